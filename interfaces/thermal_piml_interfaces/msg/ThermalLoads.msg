@@ -1,0 +1,3 @@
+# Absorbed power per dense node (W), dense node ordering.
+std_msgs/Header header
+float64[] loads_w                 # dense

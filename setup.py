@@ -1,0 +1,40 @@
+import glob
+import os
+
+from setuptools import find_packages, setup
+
+package_name = 'thermal_piml_ros'
+
+
+def tree(src):
+    """data_files entries that install every file under src into share/<pkg>/<src>."""
+    out = {}
+    for path in glob.glob(os.path.join(src, '**', '*'), recursive=True):
+        if os.path.isfile(path):
+            out.setdefault(os.path.join('share', package_name, os.path.dirname(path)), []).append(path)
+    return sorted(out.items())
+
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*', 'interfaces', 'interfaces.*']),
+    package_data={'training': ['presets/*.yaml']},
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ] + tree('config') + tree('models'),
+    install_requires=['setuptools'],
+    zip_safe=False,
+    maintainer='thermal_piml_ros developers',
+    maintainer_email='thermal-piml@example.com',
+    description='Physics-informed ML spacecraft thermal prediction for ROS 2 Jazzy.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'thermal-piml = thermal_piml_ros.cli:main',
+            'thermal_estimator = thermal_piml_ros.node.estimator_node:main',
+        ],
+    },
+)

@@ -1,0 +1,1 @@
+"""Offline training side of thermal_piml_ros: data generation, datasets, training, evaluation."""
