@@ -74,9 +74,11 @@ def scatter_edge_conductance(g_edge, slot_i, slot_j, n_pad: int):
 def conduction_power(T, nbr, g_nbr):
     """Net conducted power into every node, W: sum_k G_ik (T_nbr(i,k) - T_i).
 
-    T: (..., N) temperatures, K. nbr: (N, 4) int. g_nbr: (N, 4) conductances, W/K.
+    Node-first layout: T (N,) or (N, B) temperatures, K; nbr (N, 4) int;
+    g_nbr (N, 4) conductances, W/K.
     """
-    return jnp.sum(g_nbr * (T[..., nbr] - T[..., :, None]), axis=-1)
+    extra = (None,) * (T.ndim - 1)
+    return jnp.sum(g_nbr[(Ellipsis,) + extra] * (T[nbr] - T[:, None]), axis=1)
 
 
 def laplacian_matrix(n_nodes: int, edge_i, edge_j, g_edge) -> np.ndarray:

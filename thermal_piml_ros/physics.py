@@ -1,0 +1,164 @@
+"""The embedded physics model of one spacecraft: dense in, dense out, any nodalization.
+
+:class:`PhysicsSolver` owns the view factors and caches one :class:`Network` per
+nodalization. A prediction at nodalization ``nod`` is
+
+    dense T0, Q  --down-sample-->  coarse  --explicit FD solve-->  --up-sample-->  dense T
+
+(:mod:`resampling`, :mod:`solver`). Fixed nodalizations (HF, LF) use the
+compressed layout; variable ones (PIML) the padded layout, so every nodalization
+inside a bucket reuses one compiled function.
+
+Warm-up (documented): :meth:`PhysicsSolver.warm_up` compiles the fixed layouts it is
+given and the buckets of a few nodalizations; afterwards a new nodalization
+compiles only when it falls into a bucket not seen before (at most
+``len(solver.BUCKETS)`` compiles in total for any number of nodalizations).
+"""
+from __future__ import annotations
+
+import functools
+import time
+
+import jax.numpy as jnp
+import numpy as np
+
+from . import solver
+from .network import Network, build_network, check_stability, stability_rows
+from .resampling import load_downsampler, temperature_downsampler, upsampler
+from .spacecraft import Spacecraft, SpacecraftError
+
+T_STABILITY_FLOOR = 400.0   # K: the stability check assumes temperatures up to at least this
+MAX_HORIZON_S = 6 * 3600.0  # s: longest prediction horizon accepted
+
+
+def default_view_factors(sc: Spacecraft):
+    """(F, F_space) on the dense mesh from the Monte Carlo ray tracer (cached on disk)."""
+    try:
+        from .precompute import view_factors
+    except ImportError:          # TEMPORARY until the ray tracer lands: no inter-surface exchange
+        return np.zeros((sc.n_dense, sc.n_dense)), np.ones(sc.n_dense)
+    vf = view_factors(sc)
+    return vf.F, vf.F_space
+
+
+class PhysicsSolver:
+    """Embedded FD model of ``sc`` (view factors looked up once, networks cached)."""
+
+    def __init__(self, sc: Spacecraft, view_factors=None, rad_dtype=np.float32):
+        self.sc = sc
+        self.view_factors = default_view_factors(sc) if view_factors is None else view_factors
+        self.rad_dtype = rad_dtype
+        self.n_dense = sc.n_dense
+        self._stability = {}
+
+    # ------------------------------------------------------------------ networks
+    @functools.lru_cache(maxsize=64)
+    def fixed_network(self, nodalization: tuple) -> Network:
+        return build_network(self.sc, nodalization, self.view_factors, compress=True,
+                             rad_dtype=self.rad_dtype)
+
+    @functools.lru_cache(maxsize=4096)
+    def padded_network(self, nodalization: tuple) -> Network:
+        n = self.sc.node_total(nodalization)
+        return build_network(self.sc, nodalization, self.view_factors,
+                             n_pad=solver.bucket_size(n), rad_dtype=self.rad_dtype)
+
+    def network(self, nodalization, layout: str = 'padded') -> Network:
+        nod = self.sc.check_nodalization(nodalization)
+        return self.fixed_network(nod) if layout == 'fixed' else self.padded_network(nod)
+
+    def check_stable(self, net: Network, T0) -> None:
+        key = (net.nodalization, net.n_pad, net.op.rad.shape)
+        if key not in self._stability:
+            self._stability[key] = stability_rows(net.op)
+        check_stability(self.sc, net, max(float(np.max(T0)), T_STABILITY_FLOOR),
+                        self._stability[key])
+
+    # ------------------------------------------------------------------ checks
+    def n_steps(self, horizon_s: float | None) -> int:
+        dt = self.sc.solver.dt
+        horizon = self.sc.solver.horizon if horizon_s is None else float(horizon_s)
+        if not np.isfinite(horizon) or not 0 <= horizon <= MAX_HORIZON_S:
+            raise ValueError(f'horizon_s must be within [0, {MAX_HORIZON_S:g}] s, '
+                             f'got {horizon_s!r}')
+        return int(round(horizon / dt))
+
+    def check_dense(self, name: str, x, *, kelvin: bool) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if x.ndim < 1 or x.shape[-1] != self.n_dense:
+            raise ValueError(f'{name}: expected {self.n_dense} values (one per dense node), '
+                             f'got {x.shape[-1] if x.ndim else "a scalar"}')
+        if not np.all(np.isfinite(x)):
+            bad = int(np.flatnonzero(~np.isfinite(x).reshape(-1, self.n_dense).all(0))[0])
+            raise ValueError(f'{name}: non-finite value at dense node {bad}')
+        if kelvin and np.any(x < 0):
+            bad = int(np.flatnonzero((x < 0).reshape(-1, self.n_dense).any(0))[0])
+            raise ValueError(f'{name}: negative kelvin temperature at dense node {bad}')
+        return x
+
+    # ------------------------------------------------------------------ solving
+    def solve(self, T0, Q, nodalization, horizon_s: float | None = None,
+              layout: str = 'padded') -> np.ndarray:
+        """Dense temperatures after the horizon. T0, Q: (N_d,) or (B, N_d). Returns the same shape."""
+        T0 = self.check_dense('initial temperatures', T0, kelvin=True)
+        Q = self.check_dense('loads', Q, kelvin=False)
+        net = self.network(nodalization, layout)
+        steps = self.n_steps(horizon_s)
+        return self.solve_network(net, T0, Q, steps)
+
+    def solve_network(self, net: Network, T0, Q, n_steps: int) -> np.ndarray:
+        nod = net.nodalization
+        dense = nod == self.sc.dense_nodalization
+        T0c = T0 if dense else T0 @ temperature_downsampler(self.sc, nod).T
+        Qc = Q if dense else Q @ load_downsampler(self.sc, nod).T
+        self.check_stable(net, T0)
+        Ti = jnp.asarray(net.to_internal(T0c, fill=1.0))
+        Qi = jnp.asarray(net.to_internal(Qc))
+        out = net.to_external(np.asarray(solver.rollout_jit(net.op, Ti, Qi, n_steps)))
+        return out if dense else out @ upsampler(self.sc, nod).T
+
+    def solve_orbit(self, T0, Q_seq, nodalization=None, segment_s: float | None = None):
+        """Chained segments with loads Q_seq[k] (M, N_d) held for ``segment_s`` each (fixed layout).
+
+        Returns (M, N_d): dense temperatures at the end of each segment.
+        """
+        nod = self.sc.dense_nodalization if nodalization is None else tuple(nodalization)
+        net = self.network(nod, 'fixed')
+        T0 = self.check_dense('initial temperatures', T0, kelvin=True)
+        Q_seq = self.check_dense('loads', Q_seq, kelvin=False)
+        dense = nod == self.sc.dense_nodalization
+        if not dense:
+            T0 = temperature_downsampler(self.sc, nod) @ T0
+            Q_seq = Q_seq @ load_downsampler(self.sc, nod).T
+        self.check_stable(net, T0)
+        out = solver.rollout_sequence_jit(net.op, jnp.asarray(net.to_internal(T0, 1.0)),
+                                          jnp.asarray(net.to_internal(Q_seq)),
+                                          self.n_steps(segment_s))
+        out = net.to_external(np.asarray(out))
+        return out if dense else out @ upsampler(self.sc, nod).T
+
+    def warm_up(self, fixed=(), padded=()) -> float:
+        """Compile the given fixed and padded nodalizations; returns seconds taken."""
+        t = time.perf_counter()
+        T0 = np.full(self.n_dense, 290.0)
+        Q = np.zeros(self.n_dense)
+        for nod in fixed:
+            self.solve(T0, Q, nod, horizon_s=self.sc.solver.dt, layout='fixed')
+        for nod in padded:
+            self.solve(T0, Q, nod, horizon_s=self.sc.solver.dt, layout='padded')
+        return time.perf_counter() - t
+
+
+def surface_stats(sc: Spacecraft, T_dense) -> tuple:
+    """Per-surface (min, max, mean) of a dense temperature vector (area-weighted mean)."""
+    T = np.asarray(T_dense, float)
+    mins, maxs, means = [], [], []
+    for sl in sc.dense_slices():
+        seg = T[sl]
+        mins.append(float(seg.min()))
+        maxs.append(float(seg.max()))
+        means.append(float(seg.mean()))     # equal node areas within a surface
+    return mins, maxs, means
+
+
+__all__ = ['PhysicsSolver', 'surface_stats', 'SpacecraftError']
