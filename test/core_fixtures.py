@@ -1,0 +1,77 @@
+"""Small spacecraft files and synthetic view factors for the physics-core tests."""
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import yaml
+
+from thermal_piml_ros.resampling import radiating_areas
+from thermal_piml_ros.spacecraft import DEFAULT_SPACECRAFT, load_spacecraft, parse_spacecraft
+
+
+def plate_spacecraft(*, emissivity=0.8, absorptivity=0.5, conductivity=50.0, density=100.0,
+                     specific_heat=100.0, thickness=0.001, dense=4, dt=0.1, horizon=50.0,
+                     sides=1, size=(0.5, 0.4)):
+    data = {
+        'name': 'plate',
+        'materials': {'m': {'emissivity': emissivity, 'absorptivity': absorptivity,
+                            'specific_heat': specific_heat, 'conductivity': conductivity,
+                            'density': density, 'thickness': thickness}},
+        'surfaces': [{'name': 'plate', 'type': 'rectangle', 'material': 'm',
+                      'origin': [0.0, 0.0, 0.0], 'u': [size[0], 0.0, 0.0],
+                      'v': [0.0, size[1], 0.0], 'sides': sides}],
+        'node_limits': {'dense': dense, 'min': 1, 'max': dense, 'kappa_lower': 1,
+                        'kappa_upper': dense * dense},
+        'solver': {'dt': dt, 'horizon': horizon, 'sink_temperature': 2.7},
+    }
+    return parse_spacecraft(data)
+
+
+def rod_spacecraft(*, dense=8, conductivity=20.0, emissivity=0.0, horizon=50.0):
+    data = {
+        'name': 'rod',
+        'materials': {'m': {'emissivity': emissivity, 'absorptivity': 0.3, 'specific_heat': 500.0,
+                            'conductivity': conductivity, 'density': 1000.0,
+                            'thickness': 0.002}},
+        'surfaces': [{'name': 'rod', 'type': 'cylinder', 'material': 'm', 'base': [0, 0, 0],
+                      'axis': [0.0, 0.0, 0.4], 'radius': 0.05}],
+        'node_limits': {'dense': dense, 'min': 2, 'max': dense, 'kappa_lower': 2,
+                        'kappa_upper': dense},
+        'solver': {'dt': 0.1, 'horizon': horizon, 'sink_temperature': 2.7},
+    }
+    return parse_spacecraft(data)
+
+
+def default_data() -> dict:
+    return yaml.safe_load(DEFAULT_SPACECRAFT.read_text())
+
+
+def modified_default(**changes):
+    """The default spacecraft with top-level sections updated (e.g. solver={'dt': 50})."""
+    data = copy.deepcopy(default_data())
+    for key, value in changes.items():
+        if isinstance(value, dict) and isinstance(data.get(key), dict):
+            data[key].update(value)
+        else:
+            data[key] = value
+    return parse_spacecraft(data)
+
+
+def synthetic_view_factors(sc, seed=0, scale=2e-3):
+    """Random reciprocal view factors between nodes of different surfaces (rows sum < 1)."""
+    rng = np.random.default_rng(seed)
+    nod = sc.dense_nodalization
+    A = radiating_areas(sc, nod)
+    surf = np.repeat(np.arange(len(sc.surfaces)), [s.node_count(n) for s, n in
+                                                   zip(sc.surfaces, nod)])
+    G = rng.random((len(A), len(A))) * scale * np.outer(A, A)
+    G = 0.5 * (G + G.T) * (surf[:, None] != surf[None, :])
+    F = G / A[:, None]
+    F *= 0.6 / max(1.0, F.sum(axis=1).max())
+    F = 0.5 * (A[:, None] * F + (A[:, None] * F).T) / A[:, None]
+    return F, 1.0 - F.sum(axis=1)
+
+
+def default_spacecraft():
+    return load_spacecraft()

@@ -1,0 +1,215 @@
+"""Absorbed environmental loads per dense node: direct solar, albedo and Earth IR.
+
+All loads are absorbed power per dense node in W (SPEC sections 4 and 6), for a
+sun unit vector ``s`` in the body frame (:mod:`thermal_piml_ros.orbit`).
+
+* **Direct solar**: ``alpha S A_proj f_lit``. ``A_proj`` is the exact projected
+  area of the node towards the sun (rectangle: ``A |n . s|`` on the lit
+  radiating side, zero on the back of a one-sided face; cylinder segment:
+  ``2 r dl sin(angle(axis, s))``). ``f_lit`` is the self-shadowing factor: shadow
+  rays are cast towards the sun from a regular grid of sample points on the
+  node (``RECT_GRID`` x ``RECT_GRID`` per rectangle cell, ``CYL_AXIAL`` x
+  ``CYL_AZIMUTH`` per cylinder segment) and ``f_lit`` is the cosine-weighted
+  fraction that no part of the spacecraft blocks. Zero in eclipse (applied by
+  the caller, :func:`load_components`).
+* **Albedo**: the Earth is a Lambertian reflector of the sun with albedo ``a``;
+  a point of the Earth whose local solar zenith angle is ``z`` has radiance
+  ``a S max(cos z, 0) / pi``. Integrating over the part of the Earth a node sees
+  (with occlusion by the spacecraft, from the view-factor rays binned by the
+  Earth point they reach) gives ``alpha a S A_rad sum_k w_k max(n_k . s, 0)``,
+  with ``w_k`` the node's view factor to Earth bin k and ``n_k`` the Earth
+  normal there. This is the "view factor to the sunlit Earth" weighted by the
+  local illumination; it falls off smoothly across the terminator and is not
+  zero in eclipse near the terminator (as in reality).
+* **Earth IR**: ``epsilon q_IR A_rad F_earth`` (the Earth as a uniform diffuse
+  emitter of ``q_IR`` W/m^2 at its surface; a gray node absorbs with its IR
+  emissivity). Constant around the orbit for a nadir-pointing spacecraft.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import orbit
+from .mesh import cylinder_frame, dense_mesh
+from .raytrace import any_hit, build_scene
+from .spacecraft import Spacecraft
+
+RECT_GRID = 8            # sun sample points per rectangle node: RECT_GRID^2
+CYL_AXIAL = 4            # sun sample points per cylinder node: CYL_AXIAL x CYL_AZIMUTH
+CYL_AZIMUTH = 32
+SHADOW_RAYS_PER_BATCH = 1 << 17
+
+
+def node_optical_properties(sc: Spacecraft):
+    """(alpha (N,), epsilon (N,)) of every dense node."""
+    mesh = dense_mesh(sc)
+    alpha = np.array([sc.material_of(s).absorptivity for s in sc.surfaces])
+    eps = np.array([sc.material_of(s).emissivity for s in sc.surfaces])
+    return alpha[mesh.surface_of], eps[mesh.surface_of]
+
+
+@dataclass(frozen=True, eq=False)
+class SunSamples:
+    """Sample points for the shadow rays: position (P, 3), unit normal (P, 3) (the
+    front normal for rectangles), node (P,), surface (P,), two-sided flag (P,),
+    cylinder flag (P,)."""
+
+    points: np.ndarray
+    normals: np.ndarray
+    node: np.ndarray
+    surface: np.ndarray
+    two_sided: np.ndarray
+    cylinder: np.ndarray
+
+
+def sun_samples(sc: Spacecraft, rect_grid: int = RECT_GRID, cyl_axial: int = CYL_AXIAL,
+                cyl_azimuth: int = CYL_AZIMUTH) -> SunSamples:
+    mesh = dense_mesh(sc)
+    pts, nrm, node, surf, two, cyl = [], [], [], [], [], []
+    for s, surface in enumerate(sc.surfaces):
+        n = mesh.nodalization[s]
+        off = int(mesh.offsets[s])
+        if surface.is_2d:
+            u, v = np.asarray(surface.u, float), np.asarray(surface.v, float)
+            c = (np.arange(n * rect_grid) + 0.5) / (n * rect_grid)   # fine grid over the face
+            aa, bb = np.meshgrid(c, c, indexing='ij')
+            p = np.asarray(surface.origin) + aa.reshape(-1, 1) * u + bb.reshape(-1, 1) * v
+            i = (aa.ravel() * n).astype(int)
+            j = (bb.ravel() * n).astype(int)
+            pts.append(p)
+            nrm.append(np.broadcast_to(surface.normal, p.shape))
+            node.append(off + i * n + j)
+            two.append(np.full(len(p), surface.sides == 2))
+            cyl.append(np.zeros(len(p), bool))
+        else:
+            ax, e1, e2 = cylinder_frame(surface)
+            sa = (np.arange(n * cyl_axial) + 0.5) / (n * cyl_axial)
+            phi = (np.arange(cyl_azimuth) + 0.5) / cyl_azimuth * 2.0 * math.pi
+            ss, pp = np.meshgrid(sa, phi, indexing='ij')
+            radial = (np.cos(pp).reshape(-1, 1) * e1 + np.sin(pp).reshape(-1, 1) * e2)
+            p = (np.asarray(surface.origin) + ss.reshape(-1, 1) * np.asarray(surface.axis)
+                 + surface.radius * radial)
+            pts.append(p)
+            nrm.append(radial)
+            node.append(off + (ss.ravel() * n).astype(int))
+            two.append(np.zeros(len(p), bool))
+            cyl.append(np.ones(len(p), bool))
+        surf.append(np.full(len(pts[-1]), s))
+    return SunSamples(points=np.concatenate(pts), normals=np.concatenate(nrm),
+                      node=np.concatenate(node), surface=np.concatenate(surf),
+                      two_sided=np.concatenate(two), cylinder=np.concatenate(cyl))
+
+
+def projected_areas(sc: Spacecraft, sun: np.ndarray) -> np.ndarray:
+    """(M, N) exact unshadowed projected area of every node towards the sun, m^2."""
+    mesh = dense_mesh(sc)
+    sun = np.atleast_2d(sun)
+    out = np.zeros((len(sun), mesh.n_nodes))
+    for s, surface in enumerate(sc.surfaces):
+        sl = mesh.surface_slice(s)
+        a = mesh.areas[sl][None, :]
+        if surface.is_2d:
+            c = sun @ surface.normal
+            c = np.abs(c) if surface.sides == 2 else np.maximum(c, 0.0)
+            out[:, sl] = a * c[:, None]
+        else:
+            ax = np.asarray(surface.axis) / surface.length
+            sin_g = np.sqrt(np.clip(1.0 - (sun @ ax) ** 2, 0.0, None))
+            out[:, sl] = a / math.pi * sin_g[:, None]     # 2 r dl sin g = A sin g / pi
+    return out
+
+
+def lit_fractions(sc: Spacecraft, sun: np.ndarray, samples: SunSamples | None = None):
+    """(M, N) cosine-weighted fraction of every node that the sun reaches (self-shadowing).
+
+    Nodes that face away from the sun get 0.
+    """
+    samples = sun_samples(sc) if samples is None else samples
+    scene = build_scene(sc)
+    n_nodes = dense_mesh(sc).n_nodes
+    sun = np.atleast_2d(np.asarray(sun, float))
+    out = np.zeros((len(sun), n_nodes))
+    cos = samples.normals @ sun.T                      # (P, M)
+    cos = np.where(samples.two_sided[:, None], np.abs(cos), np.maximum(cos, 0.0))
+    per = max(1, SHADOW_RAYS_PER_BATCH // max(1, len(samples.points)))
+    for m0 in range(0, len(sun), per):
+        ms = np.arange(m0, min(len(sun), m0 + per))
+        pi, mi = np.nonzero(cos[:, ms] > 1e-12)        # lit (point, sun) pairs
+        mi = ms[mi]
+        if len(pi) == 0:
+            continue
+        blocked = any_hit(scene, samples.points[pi], sun[mi], exclude=samples.surface[pi])
+        c = cos[pi, mi]
+        key = (mi - m0) * n_nodes + samples.node[pi]
+        size = len(ms) * n_nodes
+        tot = np.bincount(key, weights=c, minlength=size)
+        vis = np.bincount(key, weights=c * ~blocked, minlength=size)
+        with np.errstate(invalid='ignore', divide='ignore'):
+            out[ms] = np.where(tot > 0, vis / np.where(tot > 0, tot, 1.0), 0.0).reshape(
+                len(ms), n_nodes)
+    return out
+
+
+def solar_loads(sc: Spacecraft, sun: np.ndarray, samples: SunSamples | None = None) -> np.ndarray:
+    """(M, N) absorbed direct solar power, W, for sun unit vectors (M, 3) (ignores eclipse)."""
+    sun = np.atleast_2d(np.asarray(sun, float))
+    alpha, _ = node_optical_properties(sc)
+    return (sc.environment.solar_constant * alpha[None, :] * projected_areas(sc, sun)
+            * lit_fractions(sc, sun, samples))
+
+
+def albedo_loads(sc: Spacecraft, vf, sun: np.ndarray) -> np.ndarray:
+    """(M, N) absorbed albedo power, W. ``vf``: :class:`~.viewfactors.ViewFactorData`."""
+    sun = np.atleast_2d(np.asarray(sun, float))
+    alpha, _ = node_optical_properties(sc)
+    env = sc.environment
+    lit = np.maximum(vf.earth_normals @ sun.T, 0.0)             # (K, M)
+    factor = (vf.earth_weights @ lit).T                         # (M, N) sunlit-Earth view factor
+    return env.solar_constant * env.albedo * (alpha * vf.A_rad)[None, :] * factor
+
+
+def earth_ir_loads(sc: Spacecraft, vf) -> np.ndarray:
+    """(N,) absorbed Earth IR power, W (constant around the orbit)."""
+    _, eps = node_optical_properties(sc)
+    return sc.environment.earth_ir * eps * vf.A_rad * vf.F_earth
+
+
+@dataclass(frozen=True, eq=False)
+class LoadComponents:
+    """Load components at M orbit positions, N dense nodes (W).
+
+    solar_sunlit (M, N): direct solar as if the sun were visible (eclipse not applied).
+    albedo (M, N); earth_ir (N,); eclipse (M,) bool; sun (M, 3) body-frame sun vectors.
+    """
+
+    solar_sunlit: np.ndarray
+    albedo: np.ndarray
+    earth_ir: np.ndarray
+    eclipse: np.ndarray
+    sun: np.ndarray
+
+    @property
+    def solar(self) -> np.ndarray:
+        return np.where(self.eclipse[:, None], 0.0, self.solar_sunlit)
+
+    @property
+    def total(self) -> np.ndarray:
+        return self.solar + self.albedo + self.earth_ir[None, :]
+
+
+def load_components(sc: Spacecraft, vf, beta_deg: float, orbit_angle_deg,
+                    samples: SunSamples | None = None) -> LoadComponents:
+    """All load components at the orbit angles (M,) in degrees for one beta."""
+    sun = orbit.sun_body(beta_deg, orbit_angle_deg)
+    return LoadComponents(solar_sunlit=solar_loads(sc, sun, samples),
+                          albedo=albedo_loads(sc, vf, sun), earth_ir=earth_ir_loads(sc, vf),
+                          eclipse=orbit.in_eclipse(sc.environment, beta_deg, orbit_angle_deg),
+                          sun=sun)
+
+
+__all__ = ['SunSamples', 'sun_samples', 'projected_areas', 'lit_fractions', 'solar_loads',
+           'albedo_loads', 'earth_ir_loads', 'LoadComponents', 'load_components',
+           'node_optical_properties']
