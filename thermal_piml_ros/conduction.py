@@ -6,14 +6,16 @@ cell grid; the conductance between neighbouring cells is
 3-point stencil with ``k (2 pi r t) / dl``. Edges of a surface are insulated and
 surfaces do not conduct to each other (the paper's assumption).
 
-The stencil is stored as a neighbour table (N, 4) of node indices and matching
-conductances, so one gather evaluates it for any nodalization (padded entries
-point at the node itself with conductance 0).
+Two storage forms evaluate the same stencil: a neighbour table (one gather, any
+node order; padded entries point at the node itself with conductance 0) and,
+when all edges join nodes a fixed index distance apart, shifted differences
+(no gather; much faster in batches). :func:`build_stencil` picks the form.
 """
 from __future__ import annotations
 
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -40,7 +42,8 @@ def surface_edges(surface, n: int):
     return a, a + 1, np.full(n - 1, 2.0 * math.pi * surface.radius / dl)
 
 
-def neighbour_table(n_nodes: int, edge_i: np.ndarray, edge_j: np.ndarray, n_pad: int | None = None):
+def neighbour_table(n_nodes: int, edge_i: np.ndarray, edge_j: np.ndarray,
+                    n_pad: int | None = None):
     """(n_pad, 4) neighbour indices and (n_pad, 4) slot of each edge end, for :func:`gather_edges`.
 
     Returns (nbr, slot_i, slot_j): ``nbr[i, k]`` is the k-th neighbour of node i (i
@@ -71,14 +74,96 @@ def scatter_edge_conductance(g_edge, slot_i, slot_j, n_pad: int):
     return flat.reshape(n_pad, MAX_NEIGHBOURS)
 
 
-def conduction_power(T, nbr, g_nbr):
-    """Net conducted power into every node, W: sum_k G_ik (T_nbr(i,k) - T_i).
+@jax.tree_util.register_pytree_node_class
+class GatherStencil:
+    """Neighbour-table form: nbr (P, 4) node indices (self where unused), g (P, 4) W/K.
 
-    Node-first layout: T (N,) or (N, B) temperatures, K; nbr (N, 4) int;
-    g_nbr (N, 4) conductances, W/K.
+    Works for any node order; used for variable (padded) nodalizations.
     """
-    extra = (None,) * (T.ndim - 1)
-    return jnp.sum(g_nbr[(Ellipsis,) + extra] * (T[nbr] - T[:, None]), axis=1)
+
+    def __init__(self, nbr, g):
+        self.nbr, self.g = nbr, g
+
+    def tree_flatten(self):
+        return (self.nbr, self.g), None
+
+    @classmethod
+    def tree_unflatten(cls, aux, children):
+        return cls(*children)
+
+    def power(self, T):
+        """Net conducted power into every node, W. T: (P,) or (P, B), node-first."""
+        extra = (None,) * (T.ndim - 1)
+        return jnp.sum(self.g[(Ellipsis,) + extra] * (T[self.nbr] - T[:, None]), axis=1)
+
+    def row_sum(self):
+        return np.asarray(self.g, float).sum(axis=1)
+
+
+@jax.tree_util.register_pytree_node_class
+class ShiftStencil:
+    """Constant-offset form: edge (i, i + d) for each static offset d, g (K, P) W/K at i.
+
+    When every edge joins nodes a fixed distance apart (HF: 1 and 10, LF: 1 and 3),
+    conduction is a few contiguous shifted differences -- no gather, which makes
+    batched solves several times faster.
+    """
+
+    def __init__(self, offsets, g):
+        self.offsets, self.g = tuple(int(d) for d in offsets), g
+
+    def tree_flatten(self):
+        return (self.g,), self.offsets
+
+    @classmethod
+    def tree_unflatten(cls, aux, children):
+        return cls(aux, children[0])
+
+    def power(self, T):
+        extra = (None,) * (T.ndim - 1)
+        out = jnp.zeros_like(T)
+        for k, d in enumerate(self.offsets):
+            flux = self.g[k, :-d][(Ellipsis,) + extra] * (T[d:] - T[:-d])  # into node i
+            pad_lo = [(0, d)] + [(0, 0)] * (T.ndim - 1)
+            pad_hi = [(d, 0)] + [(0, 0)] * (T.ndim - 1)
+            out = out + jnp.pad(flux, pad_lo) - jnp.pad(flux, pad_hi)
+        return out
+
+    def row_sum(self):
+        g = np.asarray(self.g, float)
+        total = g.sum(axis=0)
+        for k, d in enumerate(self.offsets):
+            total[d:] += g[k, :-d]
+        return total
+
+
+MAX_SHIFT_OFFSETS = 3
+
+
+def build_stencil(n_pad: int, edge_i, edge_j, g_edge, xp=np, allow_shift: bool = True):
+    """The conduction stencil for edges (i, j) in internal order with conductances g_edge.
+
+    Uses :class:`ShiftStencil` when the edges have at most ``MAX_SHIFT_OFFSETS``
+    distinct index distances (and ``allow_shift``), else :class:`GatherStencil`; padded
+    layouts always gather so that every nodalization in a bucket has one pytree structure.
+    ``g_edge`` may be a JAX array.
+    """
+    lo, hi = np.minimum(edge_i, edge_j), np.maximum(edge_i, edge_j)
+    dist = hi - lo
+    offsets = np.unique(dist)
+    g_ext = xp.concatenate([g_edge, xp.zeros(1)])
+    n_edges = len(edge_i)
+    if allow_shift and 0 < len(offsets) <= MAX_SHIFT_OFFSETS:
+        slots = np.full((len(offsets), n_pad), n_edges)
+        for k, d in enumerate(offsets):
+            sel = np.flatnonzero(dist == d)
+            slots[k, lo[sel]] = sel
+        return ShiftStencil(offsets, g_ext[slots])
+    nbr, slot_i, slot_j = neighbour_table(n_pad, edge_i, edge_j)
+    slot_edge = np.full(n_pad * MAX_NEIGHBOURS, n_edges)
+    slot_edge[slot_i] = np.arange(n_edges)
+    slot_edge[slot_j] = np.arange(n_edges)
+    return GatherStencil(nbr.astype(np.int32), g_ext[slot_edge].reshape(n_pad, MAX_NEIGHBOURS))
 
 
 def laplacian_matrix(n_nodes: int, edge_i, edge_j, g_edge) -> np.ndarray:

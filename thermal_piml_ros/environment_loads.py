@@ -34,13 +34,13 @@ import numpy as np
 
 from . import orbit
 from .mesh import cylinder_frame, dense_mesh
-from .raytrace import any_hit, build_scene
+from .raytrace import any_hit_grouped, build_scene, shadow_candidates
 from .spacecraft import Spacecraft
 
 RECT_GRID = 8            # sun sample points per rectangle node: RECT_GRID^2
 CYL_AXIAL = 4            # sun sample points per cylinder node: CYL_AXIAL x CYL_AZIMUTH
 CYL_AZIMUTH = 32
-SHADOW_RAYS_PER_BATCH = 1 << 17
+SHADOW_RAYS_PER_BATCH = 1 << 15
 
 
 def node_optical_properties(sc: Spacecraft):
@@ -53,9 +53,9 @@ def node_optical_properties(sc: Spacecraft):
 
 @dataclass(frozen=True, eq=False)
 class SunSamples:
-    """Sample points for the shadow rays: position (P, 3), unit normal (P, 3) (the
-    front normal for rectangles), node (P,), surface (P,), two-sided flag (P,),
-    cylinder flag (P,)."""
+    """Sample points for the shadow rays, sorted by node: position (P, 3), unit normal
+    (P, 3) (the front normal for rectangles), node (P,), surface (P,), two-sided flag
+    (P,), cylinder flag (P,)."""
 
     points: np.ndarray
     normals: np.ndarray
@@ -98,9 +98,11 @@ def sun_samples(sc: Spacecraft, rect_grid: int = RECT_GRID, cyl_axial: int = CYL
             two.append(np.zeros(len(p), bool))
             cyl.append(np.ones(len(p), bool))
         surf.append(np.full(len(pts[-1]), s))
-    return SunSamples(points=np.concatenate(pts), normals=np.concatenate(nrm),
-                      node=np.concatenate(node), surface=np.concatenate(surf),
-                      two_sided=np.concatenate(two), cylinder=np.concatenate(cyl))
+    node = np.concatenate(node)
+    order = np.argsort(node, kind='stable')
+    return SunSamples(points=np.concatenate(pts)[order], normals=np.concatenate(nrm)[order],
+                      node=node[order], surface=np.concatenate(surf)[order],
+                      two_sided=np.concatenate(two)[order], cylinder=np.concatenate(cyl)[order])
 
 
 def projected_areas(sc: Spacecraft, sun: np.ndarray) -> np.ndarray:
@@ -130,27 +132,40 @@ def lit_fractions(sc: Spacecraft, sun: np.ndarray, samples: SunSamples | None = 
     samples = sun_samples(sc) if samples is None else samples
     scene = build_scene(sc)
     n_nodes = dense_mesh(sc).n_nodes
+    n_s = len(sc.surfaces)
     sun = np.atleast_2d(np.asarray(sun, float))
-    out = np.zeros((len(sun), n_nodes))
-    cos = samples.normals @ sun.T                      # (P, M)
+    cos = samples.normals @ sun.T                                  # (P, M)
     cos = np.where(samples.two_sided[:, None], np.abs(cos), np.maximum(cos, 0.0))
-    per = max(1, SHADOW_RAYS_PER_BATCH // max(1, len(samples.points)))
+    cos[cos < 1e-12] = 0.0
+    starts = np.searchsorted(samples.node, np.arange(n_nodes))     # samples sorted by node
+    total = np.add.reduceat(cos, starts, axis=0).T                 # (M, N)
+    shade = np.zeros_like(total)
+    per = max(1, 4 * SHADOW_RAYS_PER_BATCH // max(1, len(samples.points)))
     for m0 in range(0, len(sun), per):
         ms = np.arange(m0, min(len(sun), m0 + per))
-        pi, mi = np.nonzero(cos[:, ms] > 1e-12)        # lit (point, sun) pairs
-        mi = ms[mi]
+        # only the parts that can shadow a surface for this sun are tested
+        cand = shadow_candidates(scene, sun[ms]).reshape(-1, n_s)  # (mb * S, S)
+        need = cand.any(axis=1).reshape(len(ms), n_s)
+        if not need.any():
+            continue
+        pts = np.flatnonzero(need.any(axis=0)[samples.surface])
+        pi, mi = np.nonzero(cos[np.ix_(pts, ms)] > 0.0)           # lit (point, sun) pairs
+        pi = pts[pi]
+        keep = need[mi, samples.surface[pi]]
+        pi, mi = pi[keep], mi[keep]
         if len(pi) == 0:
             continue
-        blocked = any_hit(scene, samples.points[pi], sun[mi], exclude=samples.surface[pi])
-        c = cos[pi, mi]
-        key = (mi - m0) * n_nodes + samples.node[pi]
-        size = len(ms) * n_nodes
-        tot = np.bincount(key, weights=c, minlength=size)
-        vis = np.bincount(key, weights=c * ~blocked, minlength=size)
-        with np.errstate(invalid='ignore', divide='ignore'):
-            out[ms] = np.where(tot > 0, vis / np.where(tot > 0, tot, 1.0), 0.0).reshape(
-                len(ms), n_nodes)
-    return out
+        masks, group = np.unique(cand, axis=0, return_inverse=True)
+        group = group.reshape(-1)[mi * n_s + samples.surface[pi]]
+        blocked = any_hit_grouped(scene, samples.points[pi], sun[ms[mi]], group, masks,
+                                  exclude=samples.surface[pi])
+        key = mi[blocked] * n_nodes + samples.node[pi[blocked]]
+        shade[ms] = np.bincount(key, weights=cos[pi[blocked], ms[mi[blocked]]],
+                                minlength=len(ms) * n_nodes).reshape(len(ms), n_nodes)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        lit = np.where(total > 0, 1.0 - shade / np.where(total > 0, total, 1.0), 0.0)
+    lit[lit < 1e-9] = 0.0                      # fully shadowed: exactly 0, not round-off
+    return lit
 
 
 def solar_loads(sc: Spacecraft, sun: np.ndarray, samples: SunSamples | None = None) -> np.ndarray:

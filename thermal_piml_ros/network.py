@@ -23,7 +23,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .conduction import MAX_NEIGHBOURS, laplacian_matrix, neighbour_table
+from .conduction import build_stencil, laplacian_matrix
 from .mesh import node_mesh
 from .radiation import SIGMA, gebhart_conductances
 from .resampling import coarse_view_factors, radiating_areas
@@ -54,8 +54,7 @@ class Operator(NamedTuple):
     """Arrays of the explicit update (internal node order, padded length P).
 
     inv_c: (P,) 1 / capacity, 1/(J/K); pads 0.
-    nbr: (P, 4) int32 neighbour node indices (self where unused).
-    g_nbr: (P, 4) conductances to those neighbours, W/K.
+    cond: the conduction stencil (:class:`conduction.ShiftStencil` or ``GatherStencil``).
     rad_diag: (P,) σ (Σ_j R_ij + R_space_i), W/K^4.
     rad: (Nc, Nc) σ R_ij between the first Nc nodes, W/K^4 (float32 or float64).
     source: (P,) σ R_space T_sink^4, W.
@@ -63,8 +62,7 @@ class Operator(NamedTuple):
     """
 
     inv_c: object
-    nbr: object
-    g_nbr: object
+    cond: object
     rad_diag: object
     rad: object
     source: object
@@ -119,7 +117,13 @@ def build_network(sc: Spacecraft, nodalization, view_factors, *, materials: Mate
         F, F_space = np.asarray(F_d), np.asarray(Fs_d)
     else:
         F, F_space = coarse_view_factors(sc, nod, np.asarray(F_d), np.asarray(Fs_d))
-    coupled = F.sum(axis=1) > 0.0
+    # A surface is radiatively coupled if any of its nodes sees another node; whole
+    # surfaces move together so that each stays contiguous (constant stencil offsets).
+    node_coupled = F.sum(axis=1) > 0.0
+    coupled = np.zeros(N, dtype=bool)
+    for s in range(len(sc.surfaces)):
+        sl = mesh.surface_slice(s)
+        coupled[sl] = node_coupled[sl].any()
     if n_pad is not None:
         compress = False
         if n_pad < N:
@@ -151,12 +155,8 @@ def build_network(sc: Spacecraft, nodalization, view_factors, *, materials: Mate
             vec = xp.concatenate([vec, xp.full(P - N, fill)])
         return vec
 
-    nbr, slot_i, slot_j = neighbour_table(P, inv_perm[mesh.edge_i], inv_perm[mesh.edge_j])
-    slot_edge = np.full(P * MAX_NEIGHBOURS, len(g_edge))
-    slot_edge[slot_i] = np.arange(len(g_edge))
-    slot_edge[slot_j] = np.arange(len(g_edge))
-    g_ext = xp.concatenate([g_edge, xp.zeros(1)])
-    g_nbr = g_ext[slot_edge].reshape(P, MAX_NEIGHBOURS)
+    stencil = build_stencil(P, inv_perm[mesh.edge_i], inv_perm[mesh.edge_j], g_edge, xp=xp,
+                            allow_shift=n_pad is None)
 
     rad_diag = SIGMA * (R.sum(axis=1) + R_space)
     R_int = R[perm][:, perm][:n_coupled, :n_coupled]
@@ -165,8 +165,7 @@ def build_network(sc: Spacecraft, nodalization, view_factors, *, materials: Mate
                                 xp.zeros((P - N, P))], axis=0)
     op = Operator(
         inv_c=internal(1.0 / cap, 0.0),
-        nbr=nbr.astype(np.int32),
-        g_nbr=g_nbr,
+        cond=stencil,
         rad_diag=internal(rad_diag, 0.0),
         rad=(SIGMA * R_int).astype(rad_dtype),
         source=internal(SIGMA * R_space * T_sink4, 0.0),
@@ -185,7 +184,7 @@ def stability_rows(op: Operator):
     rad_row = np.asarray(op.rad_diag, float).copy()
     rad = np.abs(np.asarray(op.rad, float)).sum(axis=1)
     rad_row[:rad.size] += rad
-    return 2.0 * inv_c * np.asarray(op.g_nbr, float).sum(axis=1), 4.0 * inv_c * rad_row
+    return 2.0 * inv_c * op.cond.row_sum(), 4.0 * inv_c * rad_row
 
 
 def max_stable_dt(rows, T_max: float) -> float:

@@ -99,7 +99,7 @@ class PhysicsSolver:
     # ------------------------------------------------------------------ solving
     def solve(self, T0, Q, nodalization, horizon_s: float | None = None,
               layout: str = 'padded') -> np.ndarray:
-        """Dense temperatures after the horizon. T0, Q: (N_d,) or (B, N_d). Returns the same shape."""
+        """Dense temperatures after the horizon; T0, Q: (N_d,) or (B, N_d), result the same."""
         T0 = self.check_dense('initial temperatures', T0, kelvin=True)
         Q = self.check_dense('loads', Q, kelvin=False)
         net = self.network(nodalization, layout)
@@ -118,7 +118,7 @@ class PhysicsSolver:
         return out if dense else out @ upsampler(self.sc, nod).T
 
     def solve_orbit(self, T0, Q_seq, nodalization=None, segment_s: float | None = None):
-        """Chained segments with loads Q_seq[k] (M, N_d) held for ``segment_s`` each (fixed layout).
+        """Chained segments with loads Q_seq[k] (M, N_d) held ``segment_s`` each (fixed layout).
 
         Returns (M, N_d): dense temperatures at the end of each segment.
         """

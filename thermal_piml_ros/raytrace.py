@@ -20,7 +20,7 @@ Arrays: ``origins`` and ``dirs`` are (R, 3) in the body frame (m, unit vectors).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -51,6 +51,9 @@ class Scene:
     c_radius: np.ndarray       # (Q,)
     scale: float
     eps: float
+    hull: np.ndarray = None    # (S, 4, 3) rectangle corners / cylinder end centres (repeated)
+    inflate: np.ndarray = None  # (S,) cylinder radius (0 for rectangles), for hull extents
+    _subsets: dict = field(default_factory=dict, repr=False)
 
     @property
     def n_rect(self) -> int:
@@ -84,6 +87,17 @@ def build_scene(sc: Spacecraft) -> Scene:
     pts = np.asarray(pts)
     scale = float(max(np.ptp(pts, axis=0).max(), max((s.radius for _, s in cyls), default=0.0),
                       max((s.length_u for _, s in rects), default=0.0), 1e-3))
+    hull = np.zeros((len(sc.surfaces), 4, 3))
+    inflate = np.zeros(len(sc.surfaces))
+    for i, s in enumerate(sc.surfaces):
+        o = np.asarray(s.origin, float)
+        if s.is_2d:
+            u, v = np.asarray(s.u, float), np.asarray(s.v, float)
+            hull[i] = [o, o + u, o + u + v, o + v]
+        else:
+            a = np.asarray(s.axis, float)
+            hull[i] = [o, o + a, o, o + a]
+            inflate[i] = s.radius
     return Scene(
         n_surfaces=len(sc.surfaces),
         rect_surface=np.asarray([i for i, _ in rects], int),
@@ -92,7 +106,65 @@ def build_scene(sc: Spacecraft) -> Scene:
         cyl_surface=np.asarray([i for i, _ in cyls], int),
         c_base=arr([s.origin for _, s in cyls]), c_axis=c_axis, c_length=c_len,
         c_radius=np.asarray([s.radius for _, s in cyls], float),
-        scale=scale, eps=1e-9 * scale)
+        scale=scale, eps=1e-9 * scale, hull=hull, inflate=inflate)
+
+
+def subset(scene: Scene, keep: np.ndarray) -> Scene:
+    """The scene restricted to the surfaces where ``keep`` (S,) is True (cached)."""
+    keep = np.asarray(keep, bool)
+    key = keep.tobytes()
+    if key not in scene._subsets:
+        r = keep[scene.rect_surface]
+        c = keep[scene.cyl_surface]
+        scene._subsets[key] = Scene(
+            n_surfaces=scene.n_surfaces, rect_surface=scene.rect_surface[r],
+            r_origin=scene.r_origin[r], r_u=scene.r_u[r], r_v=scene.r_v[r], r_n=scene.r_n[r],
+            r_two_sided=scene.r_two_sided[r], cyl_surface=scene.cyl_surface[c],
+            c_base=scene.c_base[c], c_axis=scene.c_axis[c], c_length=scene.c_length[c],
+            c_radius=scene.c_radius[c], scale=scene.scale, eps=scene.eps, hull=scene.hull,
+            inflate=scene.inflate)
+    return scene._subsets[key]
+
+
+def extents(scene: Scene, direction: np.ndarray):
+    """(lo, hi) of every surface along unit ``direction`` (..., 3): arrays (..., S).
+
+    Conservative for cylinders (the end circles are inflated by the radius).
+    """
+    proj = np.einsum('skc,...c->...sk', scene.hull, np.asarray(direction, float))
+    return proj.min(axis=-1) - scene.inflate, proj.max(axis=-1) + scene.inflate
+
+
+def candidates_in_front(scene: Scene, surface: int, normal: np.ndarray) -> np.ndarray:
+    """(S,) surfaces that reach strictly in front of the plane of rectangle ``surface``
+    (the side ``normal`` points to): the only ones its rays can hit."""
+    normal = np.asarray(normal, float)
+    lo, hi = extents(scene, normal)
+    keep = hi > float(scene.hull[surface, 0] @ normal) + scene.eps
+    keep[surface] = False
+    return keep
+
+
+def shadow_candidates(scene: Scene, sun: np.ndarray) -> np.ndarray:
+    """(M, S, S) bool: surface b may shadow part of surface a for sun vector m.
+
+    b must reach further towards the sun than a's lowest point, and the two must
+    overlap seen from the sun (bounding boxes in the plane perpendicular to it).
+    """
+    sun = np.atleast_2d(np.asarray(sun, float))
+    trial = np.where(np.abs(sun[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    p = np.cross(sun, trial)
+    p /= np.linalg.norm(p, axis=1, keepdims=True)
+    q = np.cross(sun, p)
+    tol = scene.eps
+    lo_s, hi_s = extents(scene, sun)
+    ok = hi_s[:, None, :] > lo_s[:, :, None] + tol
+    for w in (p, q):
+        lo, hi = extents(scene, w)
+        ok &= (hi[:, None, :] > lo[:, :, None] - tol) & (lo[:, None, :] < hi[:, :, None] + tol)
+    idx = np.arange(scene.n_surfaces)
+    ok[:, idx, idx] = False
+    return ok
 
 
 @dataclass(frozen=True, eq=False)
@@ -178,6 +250,8 @@ def first_hits(scene: Scene, origins: np.ndarray, dirs: np.ndarray,
     origins = np.asarray(origins, float)
     dirs = np.asarray(dirs, float)
     n = len(origins)
+    if scene.n_rect + scene.n_cyl == 0:
+        return _no_hits(n)
     ts, aa, bb, fr, sid = [], [], [], [], []
     if scene.n_rect:
         t, a, b, front = _rect_terms(scene, origins, dirs, exclude)
@@ -206,6 +280,28 @@ def first_hits(scene: Scene, origins: np.ndarray, dirs: np.ndarray,
                 b=np.clip(np.nan_to_num(b), 0, 1))
 
 
+def _no_hits(n: int) -> Hits:
+    return Hits(t=np.full(n, np.inf), surface=np.full(n, NO_HIT), radiating=np.zeros(n, bool),
+                a=np.zeros(n), b=np.zeros(n))
+
+
+def first_hits_grouped(scene: Scene, origins: np.ndarray, dirs: np.ndarray, group: np.ndarray,
+                       masks: np.ndarray, exclude: np.ndarray | None = None) -> Hits:
+    """:func:`first_hits` where ray r can only hit the surfaces in ``masks[group[r]]``
+    ((G, S) bool): rays are traced group by group against the reduced scenes."""
+    n = len(origins)
+    out = _no_hits(n)
+    for g in np.unique(group):
+        if not masks[g].any():
+            continue
+        r = np.flatnonzero(group == g)
+        h = first_hits(subset(scene, masks[g]), origins[r], dirs[r],
+                       None if exclude is None else exclude[r])
+        for name in ('t', 'surface', 'radiating', 'a', 'b'):
+            getattr(out, name)[r] = getattr(h, name)
+    return out
+
+
 def any_hit(scene: Scene, origins: np.ndarray, dirs: np.ndarray,
             exclude: np.ndarray | None = None) -> np.ndarray:
     """(R,) True where the ray hits any part of the spacecraft (a shadow ray is blocked)."""
@@ -218,6 +314,19 @@ def any_hit(scene: Scene, origins: np.ndarray, dirs: np.ndarray,
         out |= np.isfinite(_rect_terms(scene, origins, dirs, exclude)[0]).any(axis=1)
     if scene.n_cyl:
         out |= np.isfinite(_cyl_terms(scene, origins, dirs, exclude)[0]).any(axis=1)
+    return out
+
+
+def any_hit_grouped(scene: Scene, origins: np.ndarray, dirs: np.ndarray, group: np.ndarray,
+                    masks: np.ndarray, exclude: np.ndarray | None = None) -> np.ndarray:
+    """:func:`any_hit` where ray r can only hit the surfaces in ``masks[group[r]]``."""
+    out = np.zeros(len(origins), bool)
+    for g in np.unique(group):
+        if not masks[g].any():
+            continue
+        r = np.flatnonzero(group == g)
+        out[r] = any_hit(subset(scene, masks[g]), origins[r], dirs[r],
+                         None if exclude is None else exclude[r])
     return out
 
 
@@ -236,4 +345,6 @@ def node_index(hits: Hits, offsets: np.ndarray, n_per_dim: np.ndarray,
     return np.where(hits.surface >= 0, offsets[s] + local, NO_HIT)
 
 
-__all__ = ['Scene', 'Hits', 'build_scene', 'first_hits', 'any_hit', 'node_index', 'NO_HIT']
+__all__ = ['Scene', 'Hits', 'build_scene', 'subset', 'extents', 'candidates_in_front',
+           'shadow_candidates', 'first_hits', 'first_hits_grouped', 'any_hit', 'any_hit_grouped',
+           'node_index', 'NO_HIT']

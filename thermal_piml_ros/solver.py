@@ -2,7 +2,7 @@
 
 One explicit Euler step of the network built by :mod:`network`:
 
-    T <- T + dt / C * (Q + source - rad_diag T^4 + rad @ T^4 + Σ_k g (T_nbr - T))
+    T <- T + dt / C * (Q + source - rad_diag T^4 + rad @ T^4 + conduction(T))
 
 built from small pure pieces (:func:`power`, :func:`step`) and rolled out with
 ``lax.fori_loop`` (reverse-mode differentiable: it lowers to a scan when the
@@ -25,7 +25,6 @@ import functools
 import jax
 import jax.numpy as jnp
 
-from .conduction import conduction_power
 
 
 jax.config.update('jax_enable_x64', True)
@@ -50,7 +49,7 @@ def power(op, T, Q):
     if nc < T.shape[0]:
         cross = jnp.concatenate([cross, jnp.zeros((T.shape[0] - nc,) + T.shape[1:], T.dtype)])
     diag = (slice(None),) + (None,) * (T.ndim - 1)
-    cond = conduction_power(T, op.nbr, op.g_nbr)
+    cond = op.cond.power(T)
     return Q + op.source[diag] - op.rad_diag[diag] * T4 + cross + cond
 
 

@@ -21,7 +21,9 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
-DEFAULT_SPACECRAFT = pathlib.Path(__file__).resolve().parent.parent / 'config' / 'spacecraft.yaml'
+from .paths import shipped
+
+DEFAULT_SPACECRAFT = shipped('config', 'spacecraft.yaml')
 
 MATERIAL_KEYS = ('emissivity', 'absorptivity', 'specific_heat', 'conductivity', 'density',
                  'thickness')
@@ -140,7 +142,8 @@ class Spacecraft:
         for i, s in enumerate(self.surfaces):
             if s.name == name:
                 return i
-        raise SpacecraftError(f'unknown surface {name!r} (surfaces: {", ".join(self.surface_names)})')
+        names = ', '.join(self.surface_names)
+        raise SpacecraftError(f'unknown surface {name!r} (surfaces: {names})')
 
     def material_of(self, surface: Surface) -> Material:
         return self.materials[surface.material]

@@ -38,13 +38,13 @@ import numpy as np
 
 from .mesh import cylinder_frame, dense_mesh
 from .orbit import earth_half_angle_rad, limb_central_angle_rad
-from .raytrace import build_scene, first_hits, node_index
+from .raytrace import build_scene, candidates_in_front, first_hits_grouped, node_index
 from .spacecraft import Spacecraft
 
 DEFAULT_RAYS = 16384                 # rays per dense node
 EARTH_RINGS = 24                     # Earth bins: rings of equal central-angle width ...
 EARTH_AZIMUTHS = 36                  # ... times azimuth sectors
-RAYS_PER_BATCH = 1 << 17
+RAYS_PER_BATCH = 1 << 15         # small batches stay in cache: faster
 
 
 @dataclass(frozen=True, eq=False)
@@ -149,8 +149,8 @@ def _node_geometry(sc: Spacecraft):
 
 
 def _emit(geo: dict, nodes: np.ndarray, q: np.ndarray):
-    """Origins and directions (c * n, 3) of the rays of ``nodes`` (c,), from unit samples
-    ``q`` (c, n, 4). All nodes in one call are of one kind."""
+    """Origins, directions (c * n, 3) and back-side flags (c * n,) of the rays of ``nodes``
+    (c,), from unit samples ``q`` (c, n, 4). All nodes in one call are of one kind."""
     g = {k: v[nodes][:, None] for k, v in geo.items()}
     sin_t = np.sqrt(q[..., 2])[..., None]
     cos_t = np.sqrt(1.0 - q[..., 2])[..., None]
@@ -169,7 +169,8 @@ def _emit(geo: dict, nodes: np.ndarray, q: np.ndarray):
         pos = g['corner'] + q[..., 0][..., None] * g['eu'] + g['radius'][..., None] * radial
         tang = np.cross(g['e3'], radial)
         d = sin_t * np.cos(phi) * g['e3'] + sin_t * np.sin(phi) * tang + cos_t * radial
-    return pos.reshape(-1, 3), d.reshape(-1, 3)
+        back = np.zeros(q.shape[:2], bool)
+    return pos.reshape(-1, 3), d.reshape(-1, 3), back.reshape(-1)
 
 
 def _sobol(n: int, seed: int) -> np.ndarray:
@@ -203,10 +204,11 @@ def compute_view_factors(sc: Spacecraft, n_rays: int | None = None, seed: int = 
     counts = np.zeros((n_nodes, n_nodes))
     earth = np.zeros((n_nodes, n_bins))
     blocked = np.zeros(n_nodes)
+    masks = candidate_masks(sc, scene)
     per = max(1, RAYS_PER_BATCH // n_rays)
     chunks = []
-    for kind in (0, 1):
-        ids = np.flatnonzero(geo['kind'] == kind)
+    for s in range(len(sc.surfaces)):
+        ids = np.arange(offsets[s], offsets[s + 1])
         chunks += [ids[i:i + per] for i in range(0, len(ids), per)]
     bar = None
     if progress:
@@ -215,9 +217,10 @@ def compute_view_factors(sc: Spacecraft, n_rays: int | None = None, seed: int = 
     for nodes in chunks:
         c = len(nodes)
         q = np.mod(base[None, :, :] + shifts[nodes][:, None, :], 1.0)
-        origins, dirs = _emit(geo, nodes, q)
+        origins, dirs, back = _emit(geo, nodes, q)
         src = np.repeat(np.arange(c), n_rays)
-        hits = first_hits(scene, origins, dirs, exclude=geo['surface'][nodes][src])
+        surf = geo['surface'][nodes][src]
+        hits = first_hits_grouped(scene, origins, dirs, 2 * surf + back, masks, exclude=surf)
         dst = node_index(hits, offsets, n_dim, is_2d)
         rad = hits.radiating
         counts[nodes] += np.bincount(src[rad] * n_nodes + dst[rad],
@@ -232,6 +235,21 @@ def compute_view_factors(sc: Spacecraft, n_rays: int | None = None, seed: int = 
     if bar is not None:
         bar.close()
     return _finish(sc, counts / n_rays, earth / n_rays, blocked / n_rays, normals, n_rays, seed)
+
+
+def candidate_masks(sc: Spacecraft, scene) -> np.ndarray:
+    """(2 S, S) surfaces that rays leaving surface s can hit: row 2 s for the front
+    side (u x v) of a rectangle or the outside of a cylinder, row 2 s + 1 for the back
+    of a two-sided rectangle."""
+    n_s = len(sc.surfaces)
+    masks = np.zeros((2 * n_s, n_s), bool)
+    for s, surface in enumerate(sc.surfaces):
+        if surface.is_2d:
+            masks[2 * s] = candidates_in_front(scene, s, surface.normal)
+            masks[2 * s + 1] = candidates_in_front(scene, s, -surface.normal)
+        else:
+            masks[2 * s] = masks[2 * s + 1] = np.arange(n_s) != s
+    return masks
 
 
 def enforce_reciprocity(f_raw: np.ndarray, a_rad: np.ndarray):
@@ -279,4 +297,5 @@ def surface_view_factors(sc: Spacecraft, vf: ViewFactorData) -> np.ndarray:
 
 
 __all__ = ['DEFAULT_RAYS', 'ViewFactorData', 'compute_view_factors', 'radiating_areas',
+           'candidate_masks',
            'enforce_reciprocity', 'surface_view_factors', 'earth_bin_normals', 'earth_bin_of']

@@ -1,0 +1,39 @@
+"""Where the shipped files (config/, models/) are: the source tree or the installed share/."""
+from __future__ import annotations
+
+import os
+import pathlib
+import sys
+
+PACKAGE = 'thermal_piml_ros'
+_SOURCE_ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+
+def share_roots() -> list:
+    """Candidate roots, most specific first: the source checkout, then install prefixes."""
+    roots = []
+    if (_SOURCE_ROOT / 'config' / 'spacecraft.yaml').exists():
+        roots.append(_SOURCE_ROOT)
+    prefixes = [sys.prefix] + os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
+    for prefix in prefixes:
+        if prefix:
+            share = pathlib.Path(prefix) / 'share' / PACKAGE
+            if share.is_dir() and share not in roots:
+                roots.append(share)
+    return roots or [_SOURCE_ROOT]
+
+
+def shipped(*parts: str) -> pathlib.Path:
+    """Path of a shipped file, e.g. shipped('config', 'spacecraft.yaml'); the first root
+    where it exists, else where it would be in the first root."""
+    for root in share_roots():
+        p = root.joinpath(*parts)
+        if p.exists():
+            return p
+    return share_roots()[0].joinpath(*parts)
+
+
+def cache_dir() -> pathlib.Path:
+    """On-disk cache (view factors, orbit loads): $THERMAL_PIML_CACHE or ~/.cache/<pkg>."""
+    env = os.environ.get('THERMAL_PIML_CACHE')
+    return pathlib.Path(env) if env else pathlib.Path.home() / '.cache' / PACKAGE

@@ -1,0 +1,299 @@
+"""rosbag2 recordings of orbit simulations (written and read with ``rosbags``).
+
+One bag per orbit. Every record time carries one message on each of three topics,
+all with the same ``header.stamp`` (and the same bag timestamp):
+
+======================== ======================================== ================================
+topic                    type                                     content
+======================== ======================================== ================================
+``/thermal/loads``       ``thermal_piml_interfaces/msg/ThermalLoads``  dense absorbed power, W
+``/thermal/temperatures`` ``thermal_piml_interfaces/msg/ThermalState``  dense temperatures, K (+ stats)
+``/thermal/orbit``       ``thermal_piml_interfaces/msg/OrbitState``    orbit number, beta, angle, eclipse
+======================== ======================================== ================================
+
+The message types are the interface package's own ``.msg`` files
+(``interfaces/thermal_piml_interfaces/msg``, or the installed share directory),
+registered into the rosbags Jazzy typestore, so bags decode both with rosbags and
+with ``rclpy.serialization.deserialize_message`` into
+``thermal_piml_interfaces.msg`` types. Storage: mcap (default) or sqlite3,
+rosbag2 format version 8 (Jazzy). Stamps are ``EPOCH_S`` + seconds since the
+start of the recorded orbit (orbit noon). The bag's ``metadata.yaml`` carries
+``custom_data`` with the spacecraft hash, beta, orbit number, cadence and the
+periodicity residual of the recording.
+
+Bags are written atomically: into a hidden temporary directory next to the
+target, renamed onto the target name only when complete. Reading checks that
+the bag is complete and consistent and raises :class:`BagError` (a ValueError)
+with a one-line message otherwise.
+"""
+from __future__ import annotations
+
+import contextlib
+import functools
+import pathlib
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+
+import numpy as np
+import yaml
+
+TOPIC_LOADS = '/thermal/loads'
+TOPIC_TEMPERATURES = '/thermal/temperatures'
+TOPIC_ORBIT = '/thermal/orbit'
+PKG = 'thermal_piml_interfaces'
+TYPE_LOADS = f'{PKG}/msg/ThermalLoads'
+TYPE_STATE = f'{PKG}/msg/ThermalState'
+TYPE_ORBIT = f'{PKG}/msg/OrbitState'
+TOPICS = {TOPIC_LOADS: TYPE_LOADS, TOPIC_TEMPERATURES: TYPE_STATE, TOPIC_ORBIT: TYPE_ORBIT}
+STORAGES = ('mcap', 'sqlite3')
+EPOCH_S = 1_700_000_000          # stamp of the first record of every bag (2023-11-14 22:13 UTC)
+EPOCH_NS = EPOCH_S * 1_000_000_000
+FRAME_ID = 'spacecraft'
+CUSTOM_PREFIX = 'thermal_piml.'
+
+_MSG_DIRS = (
+    pathlib.Path(__file__).resolve().parent.parent / 'interfaces' / PKG / 'msg',
+)
+
+
+class BagError(ValueError):
+    """A bag is missing, incomplete, corrupt or inconsistent (one-line message)."""
+
+
+def _msg_dir() -> pathlib.Path:
+    for d in _MSG_DIRS:
+        if (d / 'ThermalState.msg').is_file():
+            return d
+    try:                         # installed interface package: <prefix>/share/<pkg>/msg
+        import sys
+        share = pathlib.Path(sys.prefix) / 'share' / PKG / 'msg'
+        if (share / 'ThermalState.msg').is_file():
+            return share
+    except Exception:            # pragma: no cover
+        pass
+    raise BagError(f'cannot find the {PKG} .msg files (looked in {_MSG_DIRS[0]})')
+
+
+@functools.lru_cache(maxsize=1)
+def typestore():
+    """The rosbags Jazzy typestore with the package's own message types registered."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types = {}
+    d = _msg_dir()
+    for name in ('ThermalLoads', 'ThermalState', 'OrbitState'):
+        types.update(get_types_from_msg((d / f'{name}.msg').read_text(), f'{PKG}/msg/{name}'))
+    store.register(types)
+    return store
+
+
+@dataclass
+class OrbitRecording:
+    """One recorded orbit (M records, N dense nodes)."""
+
+    time_s: np.ndarray            # (M,) s since the start of the recording
+    temperatures_k: np.ndarray    # (M, N)
+    loads_w: np.ndarray           # (M, N)
+    orbit_angle_deg: np.ndarray   # (M,)
+    eclipse: np.ndarray           # (M,) bool
+    orbit_number: int
+    beta_deg: float
+    surface_names: list = field(default_factory=list)
+    nodalization: list = field(default_factory=list)
+    model: str = 'hf'
+    custom: dict = field(default_factory=dict)   # metadata.yaml custom_data (prefix removed)
+
+    def __len__(self) -> int:
+        return len(self.time_s)
+
+
+def _stamp(store, t_s: float):
+    ns = EPOCH_NS + int(round(float(t_s) * 1e9))
+    Time = store.types['builtin_interfaces/msg/Time']
+    Header = store.types['std_msgs/msg/Header']
+    return ns, Header(stamp=Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000),
+                      frame_id=FRAME_ID)
+
+
+def _surface_stats(T: np.ndarray, offsets) -> tuple:
+    mins, maxs, means = [], [], []
+    for a, b in zip(offsets[:-1], offsets[1:]):
+        seg = T[a:b]
+        mins.append(seg.min())
+        maxs.append(seg.max())
+        means.append(seg.mean())
+    return np.array(mins), np.array(maxs), np.array(means)
+
+
+@contextlib.contextmanager
+def _atomic_dir(path: pathlib.Path):
+    """Yield a fresh (non-existent) path in a temporary directory next to ``path``;
+    move it onto ``path`` on success, remove everything on failure."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmpdir = pathlib.Path(tempfile.mkdtemp(prefix=f'.{path.name}.', dir=path.parent))
+    try:
+        inner = tmpdir / path.name
+        yield inner
+        if path.exists():
+            shutil.rmtree(path) if path.is_dir() else path.unlink()
+        inner.rename(path)
+    finally:
+        shutil.rmtree(tmpdir, ignore_errors=True)
+
+
+def write_orbit_bag(path, rec: OrbitRecording, storage: str = 'mcap', offsets=None) -> None:
+    """Write one recording as a rosbag2 bag directory at ``path`` (atomically).
+
+    ``offsets`` (S + 1,) are the dense start index of every surface (for the
+    per-surface statistics of ThermalState); default: one surface.
+    """
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    if storage not in STORAGES:
+        raise ValueError(f'storage must be one of {", ".join(STORAGES)}, got {storage!r}')
+    store = typestore()
+    T = np.asarray(rec.temperatures_k, float)
+    Q = np.asarray(rec.loads_w, float)
+    if offsets is None:
+        offsets = [0, T.shape[1]]
+    Loads, State, Orbit = (store.types[t] for t in (TYPE_LOADS, TYPE_STATE, TYPE_ORBIT))
+    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
+    names = list(rec.surface_names)
+    nod = np.asarray(rec.nodalization, dtype=np.int32)
+    with _atomic_dir(pathlib.Path(path)) as tmp:
+        with Writer(tmp, version=8, storage_plugin=plugin) as writer:
+            conns = {topic: writer.add_connection(topic, msgtype, typestore=store)
+                     for topic, msgtype in TOPICS.items()}
+            for k in range(len(rec.time_s)):
+                ns, header = _stamp(store, rec.time_s[k])
+                mins, maxs, means = _surface_stats(T[k], offsets)
+                msgs = {
+                    TOPIC_ORBIT: Orbit(header=header, orbit_number=int(rec.orbit_number),
+                                       beta_deg=float(rec.beta_deg),
+                                       orbit_angle_deg=float(rec.orbit_angle_deg[k]),
+                                       in_eclipse=bool(rec.eclipse[k])),
+                    TOPIC_LOADS: Loads(header=header, loads_w=np.ascontiguousarray(Q[k])),
+                    TOPIC_TEMPERATURES: State(
+                        header=header, model=rec.model, surface_names=names, nodalization=nod,
+                        temperatures_k=np.ascontiguousarray(T[k]), surface_min_k=mins,
+                        surface_max_k=maxs, surface_mean_k=means),
+                }
+                for topic, msg in msgs.items():
+                    writer.write(conns[topic], ns, store.serialize_cdr(msg, TOPICS[topic]))
+            for key, value in rec.custom.items():
+                writer.set_custom_data(CUSTOM_PREFIX + str(key), str(value))
+
+
+def _custom_data(path: pathlib.Path) -> dict:
+    try:
+        meta = yaml.safe_load((path / 'metadata.yaml').read_text())
+        custom = meta['rosbag2_bagfile_information'].get('custom_data') or {}
+    except Exception:
+        return {}
+    return {k[len(CUSTOM_PREFIX):]: v for k, v in custom.items()
+            if isinstance(k, str) and k.startswith(CUSTOM_PREFIX)}
+
+
+def read_orbit_bag(path, n_dense: int | None = None) -> OrbitRecording:
+    """Read and check one bag written by :func:`write_orbit_bag` (or an equivalent recorder).
+
+    Raises :class:`BagError` naming the bag and what is wrong: not a bag, corrupt or
+    truncated storage, a missing topic, a wrong message type, topics whose stamps do
+    not line up, arrays of the wrong length (``n_dense``), or no messages.
+    """
+    from rosbags.highlevel import AnyReader
+    path = pathlib.Path(path)
+    if not path.is_dir() or not (path / 'metadata.yaml').is_file():
+        raise BagError(f'bag {path}: not a rosbag2 bag directory (no metadata.yaml)')
+    data = {topic: [] for topic in TOPICS}
+    try:
+        with AnyReader([path], default_typestore=typestore()) as reader:
+            present = {c.topic: c.msgtype for c in reader.connections}
+            for topic, msgtype in TOPICS.items():
+                if topic not in present:
+                    have = ', '.join(sorted(present)) or 'none'
+                    raise BagError(f'bag {path}: topic {topic} missing (topics: {have})')
+                if present[topic] != msgtype:
+                    raise BagError(f'bag {path}: topic {topic} has type {present[topic]}, '
+                                   f'expected {msgtype}')
+            conns = [c for c in reader.connections if c.topic in TOPICS]
+            for conn, ts, raw in reader.messages(connections=conns):
+                data[conn.topic].append((ts, reader.deserialize(raw, conn.msgtype)))
+    except BagError:
+        raise
+    except Exception as exc:     # rosbags reader errors, sqlite3/mcap/yaml decoding errors
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise BagError(f'bag {path}: corrupt or truncated ({msg})') from None
+    counts = {t: len(v) for t, v in data.items()}
+    if not any(counts.values()):
+        raise BagError(f'bag {path}: no messages')
+    if len(set(counts.values())) != 1:
+        detail = ', '.join(f'{t}: {n}' for t, n in counts.items())
+        raise BagError(f'bag {path}: topics have different message counts ({detail}); '
+                       f'truncated recording?')
+    stamps = {t: np.array([_ns(m.header.stamp) for _, m in v]) for t, v in data.items()}
+    order = np.argsort(stamps[TOPIC_ORBIT], kind='stable')
+    ref = stamps[TOPIC_ORBIT][order]
+    for t in (TOPIC_LOADS, TOPIC_TEMPERATURES):
+        o = np.argsort(stamps[t], kind='stable')
+        if not np.array_equal(stamps[t][o], ref):
+            raise BagError(f'bag {path}: header stamps of {t} do not match those of {TOPIC_ORBIT}')
+        data[t] = [data[t][i] for i in o]
+    data[TOPIC_ORBIT] = [data[TOPIC_ORBIT][i] for i in order]
+    if len(ref) > 1 and np.any(np.diff(ref) <= 0):
+        raise BagError(f'bag {path}: duplicate record stamps on {TOPIC_ORBIT}')
+    orbits = [m for _, m in data[TOPIC_ORBIT]]
+    states = [m for _, m in data[TOPIC_TEMPERATURES]]
+    loads = [m for _, m in data[TOPIC_LOADS]]
+    T = _stack(path, TOPIC_TEMPERATURES, [s.temperatures_k for s in states], n_dense)
+    Q = _stack(path, TOPIC_LOADS, [m.loads_w for m in loads], n_dense)
+    if T.shape[1] != Q.shape[1]:
+        raise BagError(f'bag {path}: {TOPIC_LOADS} has {Q.shape[1]} values per message but '
+                       f'{TOPIC_TEMPERATURES} has {T.shape[1]}')
+    if not np.all(np.isfinite(T)) or np.any(T < 0) or not np.all(np.isfinite(Q)):
+        raise BagError(f'bag {path}: non-finite or negative-kelvin values')
+    numbers = {int(m.orbit_number) for m in orbits}
+    betas = {float(m.beta_deg) for m in orbits}
+    if len(numbers) != 1 or len(betas) != 1:
+        raise BagError(f'bag {path}: more than one orbit number or beta on {TOPIC_ORBIT} '
+                       f'(one bag per orbit expected)')
+    return OrbitRecording(
+        time_s=(ref - (EPOCH_NS if ref[0] >= EPOCH_NS else ref[0])) / 1e9,
+        temperatures_k=T, loads_w=Q,
+        orbit_angle_deg=np.array([float(m.orbit_angle_deg) for m in orbits]),
+        eclipse=np.array([bool(m.in_eclipse) for m in orbits]),
+        orbit_number=numbers.pop(), beta_deg=betas.pop(),
+        surface_names=list(states[0].surface_names),
+        nodalization=[int(n) for n in states[0].nodalization],
+        model=str(states[0].model), custom=_custom_data(path))
+
+
+def _ns(stamp) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _stack(path, topic, arrays, n_dense) -> np.ndarray:
+    lengths = {len(a) for a in arrays}
+    if len(lengths) != 1:
+        raise BagError(f'bag {path}: {topic} messages have different lengths '
+                       f'({", ".join(map(str, sorted(lengths)))})')
+    n = lengths.pop()
+    if n_dense is not None and n != n_dense:
+        raise BagError(f'bag {path}: {topic} has {n} values per message, the spacecraft has '
+                       f'{n_dense} dense nodes')
+    return np.asarray(np.stack(arrays), float)
+
+
+def list_bags(directory) -> list:
+    """Bag directories (those holding a metadata.yaml) directly under ``directory``, sorted."""
+    d = pathlib.Path(directory)
+    if not d.is_dir():
+        raise BagError(f'bag directory {d}: does not exist')
+    if (d / 'metadata.yaml').is_file():
+        return [d]
+    return sorted(p for p in d.iterdir()
+                  if p.is_dir() and not p.name.startswith('.') and (p / 'metadata.yaml').exists())
+
+
+__all__ = ['TOPICS', 'TOPIC_LOADS', 'TOPIC_TEMPERATURES', 'TOPIC_ORBIT', 'STORAGES', 'BagError',
+           'OrbitRecording', 'typestore', 'write_orbit_bag', 'read_orbit_bag', 'list_bags']
