@@ -33,8 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import orbit
-from .mesh import cylinder_frame, dense_mesh
-from .raytrace import any_hit_grouped, build_scene, shadow_candidates
+from .raytrace import any_hit_grouped, build_scene, cylinder_frame, dense_mesh, shadow_candidates
 from .spacecraft import Spacecraft
 
 RECT_GRID = 8            # sun sample points per rectangle node: RECT_GRID^2
@@ -105,6 +104,31 @@ def sun_samples(sc: Spacecraft, rect_grid: int = RECT_GRID, cyl_axial: int = CYL
                       two_sided=np.concatenate(two)[order], cylinder=np.concatenate(cyl)[order])
 
 
+def node_hulls(sc: Spacecraft):
+    """(hull (N, 4, 3), inflate (N,), surface (N,)) of every dense node: the cell corners
+    of a rectangle node, the segment end centres (inflated by the radius) of a
+    cylinder node (for :func:`~.raytrace.shadow_candidates`)."""
+    mesh = dense_mesh(sc)
+    hull = np.zeros((mesh.n_nodes, 4, 3))
+    inflate = np.zeros(mesh.n_nodes)
+    for s, surface in enumerate(sc.surfaces):
+        sl = mesh.surface_slice(s)
+        n = mesh.nodalization[s]
+        k = np.arange(n)
+        o = np.asarray(surface.origin, float)
+        if surface.is_2d:
+            u, v = np.asarray(surface.u, float) / n, np.asarray(surface.v, float) / n
+            ii, jj = np.meshgrid(k, k, indexing='ij')
+            c = o + ii.reshape(-1, 1) * u + jj.reshape(-1, 1) * v
+            hull[sl] = np.stack([c, c + u, c + u + v, c + v], axis=1)
+        else:
+            a = np.asarray(surface.axis, float) / n
+            c = o + k[:, None] * a
+            hull[sl] = np.stack([c, c + a, c, c + a], axis=1)
+            inflate[sl] = surface.radius
+    return hull, inflate, mesh.surface_of
+
+
 def projected_areas(sc: Spacecraft, sun: np.ndarray) -> np.ndarray:
     """(M, N) exact unshadowed projected area of every node towards the sun, m^2."""
     mesh = dense_mesh(sc)
@@ -124,6 +148,16 @@ def projected_areas(sc: Spacecraft, sun: np.ndarray) -> np.ndarray:
     return out
 
 
+def _row_groups(masks: np.ndarray):
+    """Unique rows of a (R, S) bool array and the row -> unique index map."""
+    if masks.shape[1] <= 62:
+        code = masks.astype(np.int64) @ (np.int64(1) << np.arange(masks.shape[1], dtype=np.int64))
+        codes, first, inv = np.unique(code, return_index=True, return_inverse=True)
+        return masks[first], inv
+    uniq, inv = np.unique(masks, axis=0, return_inverse=True)
+    return uniq, inv.reshape(-1)
+
+
 def lit_fractions(sc: Spacecraft, sun: np.ndarray, samples: SunSamples | None = None):
     """(M, N) cosine-weighted fraction of every node that the sun reaches (self-shadowing).
 
@@ -134,33 +168,35 @@ def lit_fractions(sc: Spacecraft, sun: np.ndarray, samples: SunSamples | None = 
     n_nodes = dense_mesh(sc).n_nodes
     n_s = len(sc.surfaces)
     sun = np.atleast_2d(np.asarray(sun, float))
-    cos = samples.normals @ sun.T                                  # (P, M)
-    cos = np.where(samples.two_sided[:, None], np.abs(cos), np.maximum(cos, 0.0))
-    cos[cos < 1e-12] = 0.0
-    starts = np.searchsorted(samples.node, np.arange(n_nodes))     # samples sorted by node
-    total = np.add.reduceat(cos, starts, axis=0).T                 # (M, N)
+    starts = np.searchsorted(samples.node, np.arange(n_nodes + 1))  # samples sorted by node
+    counts = np.diff(starts)
+    total = np.zeros((len(sun), n_nodes))
     shade = np.zeros_like(total)
-    per = max(1, 4 * SHADOW_RAYS_PER_BATCH // max(1, len(samples.points)))
+    hulls = node_hulls(sc)
+    per = 32
     for m0 in range(0, len(sun), per):
         ms = np.arange(m0, min(len(sun), m0 + per))
-        # only the parts that can shadow a surface for this sun are tested
-        cand = shadow_candidates(scene, sun[ms]).reshape(-1, n_s)  # (mb * S, S)
-        need = cand.any(axis=1).reshape(len(ms), n_s)
-        if not need.any():
+        cos = np.einsum('pc,mc->pm', samples.normals, sun[ms])         # (P, mb)
+        cos = np.where(samples.two_sided[:, None], np.abs(cos), np.maximum(cos, 0.0))
+        cos[cos < 1e-12] = 0.0
+        total[ms] = np.add.reduceat(cos, starts[:-1], axis=0).T
+        # only the parts that can shadow a node for this sun are tested
+        cand = shadow_candidates(scene, sun[ms], hulls).reshape(-1, n_s)  # (mb * N, S)
+        need = np.flatnonzero(cand.any(axis=1) & (total[ms] > 0).reshape(-1))
+        if len(need) == 0:
             continue
-        pts = np.flatnonzero(need.any(axis=0)[samples.surface])
-        pi, mi = np.nonzero(cos[np.ix_(pts, ms)] > 0.0)           # lit (point, sun) pairs
-        pi = pts[pi]
-        keep = need[mi, samples.surface[pi]]
-        pi, mi = pi[keep], mi[keep]
-        if len(pi) == 0:
-            continue
-        masks, group = np.unique(cand, axis=0, return_inverse=True)
-        group = group.reshape(-1)[mi * n_s + samples.surface[pi]]
+        masks, group = _row_groups(cand[need])
+        mi, node = np.divmod(need, n_nodes)
+        k = counts[node]
+        pi = np.repeat(starts[node] - np.cumsum(k) + k, k) + np.arange(k.sum())
+        mi, group = np.repeat(mi, k), np.repeat(group, k)
+        c = cos[pi, mi]
+        lit = c > 0.0
+        pi, mi, group, c = pi[lit], mi[lit], group[lit], c[lit]
         blocked = any_hit_grouped(scene, samples.points[pi], sun[ms[mi]], group, masks,
                                   exclude=samples.surface[pi])
         key = mi[blocked] * n_nodes + samples.node[pi[blocked]]
-        shade[ms] = np.bincount(key, weights=cos[pi[blocked], ms[mi[blocked]]],
+        shade[ms] = np.bincount(key, weights=c[blocked],
                                 minlength=len(ms) * n_nodes).reshape(len(ms), n_nodes)
     with np.errstate(invalid='ignore', divide='ignore'):
         lit = np.where(total > 0, 1.0 - shade / np.where(total > 0, total, 1.0), 0.0)

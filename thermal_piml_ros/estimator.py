@@ -405,17 +405,27 @@ class ThermalEstimator:
         self.loads_stamp_s = float(stamp_s)
         self.loads_source = 'loads'
 
-    def set_orbit(self, beta_deg: float, orbit_angle_deg: float, stamp_s: float,
-                  orbit_number: int = 0, in_eclipse: bool = False) -> None:
-        """Orbit state at clock time ``stamp_s``; its loads are evaluated now (may be slow once)."""
+    @staticmethod
+    def check_orbit(beta_deg: float, orbit_angle_deg: float) -> tuple:
+        """Validated (beta, orbit angle in [0, 360)) in degrees; raises ValueError."""
         b, a = float(beta_deg), float(orbit_angle_deg)
         if not math.isfinite(b) or abs(b) > 90.0:
             raise ValueError(f'beta_deg must be within [-90, 90] deg, got {beta_deg!r}')
         if not math.isfinite(a):
             raise ValueError(f'orbit_angle_deg must be finite, got {orbit_angle_deg!r}')
-        Q, _ = self.orbit_loads(b, a % 360.0)
+        return b, a % 360.0
+
+    def set_orbit(self, beta_deg: float, orbit_angle_deg: float, stamp_s: float,
+                  orbit_number: int = 0, in_eclipse: bool = False, loads_w=None) -> None:
+        """Orbit state at clock time ``stamp_s``.
+
+        ``loads_w``: its loads if already evaluated (``orbit_loads(beta, angle)[0]``);
+        otherwise they are evaluated here (slow on the first call for a new beta).
+        """
+        b, a = self.check_orbit(beta_deg, orbit_angle_deg)
+        Q = self.orbit_loads(b, a)[0] if loads_w is None else loads_w
         self._orbit_Q = self._check(Q, 'orbit loads', kelvin=False)
-        self.orbit = OrbitFix(float(stamp_s), int(orbit_number), b, a % 360.0, bool(in_eclipse))
+        self.orbit = OrbitFix(float(stamp_s), int(orbit_number), b, a, bool(in_eclipse))
 
     def orbit_angle_at(self, t_s: float) -> float:
         """Orbit angle (deg) of the latest orbit state propagated to clock time ``t_s``."""

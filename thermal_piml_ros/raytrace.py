@@ -29,6 +29,19 @@ from .spacecraft import Spacecraft
 NO_HIT = -1
 
 
+def dense_mesh(sc: Spacecraft):
+    """:func:`thermal_piml_ros.mesh.dense_mesh`, imported on use: the mesh module pulls in
+    jax (about 1 s), which a cache hit of the precompute must not pay for."""
+    from .mesh import dense_mesh as _dense_mesh
+    return _dense_mesh(sc)
+
+
+def cylinder_frame(surface):
+    """:func:`thermal_piml_ros.mesh.cylinder_frame`, imported on use (see :func:`dense_mesh`)."""
+    from .mesh import cylinder_frame as _cylinder_frame
+    return _cylinder_frame(surface)
+
+
 @dataclass(frozen=True, eq=False)
 class Scene:
     """Primitives of a spacecraft, in arrays ready for batched intersection.
@@ -145,25 +158,55 @@ def candidates_in_front(scene: Scene, surface: int, normal: np.ndarray) -> np.nd
     return keep
 
 
-def shadow_candidates(scene: Scene, sun: np.ndarray) -> np.ndarray:
-    """(M, S, S) bool: surface b may shadow part of surface a for sun vector m.
+def side_candidates(scene: Scene) -> np.ndarray:
+    """(2 S, S) surfaces that rays leaving surface s can hit: row 2 s for the front side
+    (u x v) of a rectangle or the outside of a cylinder, row 2 s + 1 for the back of a
+    rectangle. A rectangle's rays only reach surfaces in front of its plane."""
+    n_s = scene.n_surfaces
+    masks = np.ones((2 * n_s, n_s), bool)
+    for r, s in enumerate(scene.rect_surface):
+        masks[2 * s] = candidates_in_front(scene, s, scene.r_n[r])
+        masks[2 * s + 1] = candidates_in_front(scene, s, -scene.r_n[r])
+    idx = np.arange(n_s)
+    masks[2 * idx, idx] = masks[2 * idx + 1, idx] = False
+    return masks
 
-    b must reach further towards the sun than a's lowest point, and the two must
-    overlap seen from the sun (bounding boxes in the plane perpendicular to it).
+
+def shadow_candidates(scene: Scene, sun: np.ndarray, sources=None) -> np.ndarray:
+    """(M, A, S) bool: surface b may shadow part of source a for sun vector m.
+
+    Sources are the surfaces themselves (A = S) or, with ``sources = (hull (A, 4, 3),
+    inflate (A,), surface (A,))``, smaller pieces of them (e.g. the nodes). b must be
+    in front of the source's sunlit side (rectangles), reach further towards the sun
+    than the source's lowest point, and overlap it seen from the sun (bounding boxes
+    in the plane perpendicular to the sun).
     """
     sun = np.atleast_2d(np.asarray(sun, float))
+    if sources is None:
+        sources = (scene.hull, scene.inflate, np.arange(scene.n_surfaces))
+    src_hull, src_inflate, src_surface = sources
     trial = np.where(np.abs(sun[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
     p = np.cross(sun, trial)
     p /= np.linalg.norm(p, axis=1, keepdims=True)
     q = np.cross(sun, p)
     tol = scene.eps
-    lo_s, hi_s = extents(scene, sun)
-    ok = hi_s[:, None, :] > lo_s[:, :, None] + tol
+
+    def src_extents(w):
+        proj = np.einsum('akc,mc->mak', src_hull, w)
+        return proj.min(axis=-1) - src_inflate, proj.max(axis=-1) + src_inflate
+
+    lo_a, _ = src_extents(sun)
+    _, hi_b = extents(scene, sun)
+    ok = hi_b[:, None, :] > lo_a[:, :, None] + tol
     for w in (p, q):
-        lo, hi = extents(scene, w)
-        ok &= (hi[:, None, :] > lo[:, :, None] - tol) & (lo[:, None, :] < hi[:, :, None] + tol)
-    idx = np.arange(scene.n_surfaces)
-    ok[:, idx, idx] = False
+        lo_a, hi_a = src_extents(w)
+        lo_b, hi_b = extents(scene, w)
+        ok &= hi_b[:, None, :] > lo_a[:, :, None] - tol
+        ok &= lo_b[:, None, :] < hi_a[:, :, None] + tol
+    sides = side_candidates(scene)
+    back = np.zeros((len(sun), scene.n_surfaces), int)
+    back[:, scene.rect_surface] = (np.einsum('mc,rc->mr', sun, scene.r_n) < 0.0)
+    ok &= sides[2 * src_surface[None, :] + back[:, src_surface]]
     return ok
 
 
@@ -182,12 +225,17 @@ class Hits:
     b: np.ndarray
 
 
+def _dot3(x: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """(R, 3) @ (3, K); einsum is ~10x faster than OpenBLAS for an inner size of 3."""
+    return np.einsum('ij,jk->ik', x, m)
+
+
 def _rect_terms(scene: Scene, origins, dirs, exclude):
     """(R, P) hit distance (inf if none), local a, b and front flag for every rectangle."""
     p = scene.n_rect
     m = np.concatenate([scene.r_n, scene.r_u, scene.r_v]).T           # (3, 3P)
-    od = origins @ m
-    dd = dirs @ m
+    od = _dot3(origins, m)
+    dd = _dot3(dirs, m)
     on, ou, ov = od[:, :p], od[:, p:2 * p], od[:, 2 * p:]
     dn, du, dv = dd[:, :p], dd[:, p:2 * p], dd[:, 2 * p:]
     pn = np.einsum('ij,ij->i', scene.r_origin, scene.r_n)
@@ -211,8 +259,8 @@ def _cyl_terms(scene: Scene, origins, dirs, exclude):
     """(R, Q) hit distance (inf if none), axial fraction and outer-side flag per cylinder."""
     q = scene.n_cyl
     m = np.concatenate([scene.c_axis, scene.c_base]).T                 # (3, 2Q)
-    od = origins @ m
-    dd = dirs @ m
+    od = _dot3(origins, m)
+    dd = _dot3(dirs, m)
     oa, ob = od[:, :q], od[:, q:]
     da, db = dd[:, :q], dd[:, q:]
     ba = np.einsum('ij,ij->i', scene.c_base, scene.c_axis)
@@ -346,5 +394,5 @@ def node_index(hits: Hits, offsets: np.ndarray, n_per_dim: np.ndarray,
 
 
 __all__ = ['Scene', 'Hits', 'build_scene', 'subset', 'extents', 'candidates_in_front',
-           'shadow_candidates', 'first_hits', 'first_hits_grouped', 'any_hit', 'any_hit_grouped',
-           'node_index', 'NO_HIT']
+           'side_candidates', 'shadow_candidates', 'first_hits', 'first_hits_grouped', 'any_hit',
+           'any_hit_grouped', 'node_index', 'dense_mesh', 'cylinder_frame', 'NO_HIT']

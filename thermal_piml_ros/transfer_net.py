@@ -33,7 +33,7 @@ much larger input -- this one keeps a checkpoint (weights + Adam state) < 5 MB.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
@@ -59,7 +59,8 @@ class TransferConfig:
     dense_loads: bool = True
     init_nodes: float = 3.0
     shift_scale_K: float = 1.0
-    n_features: int = 0                 # filled in by Featurizer.config
+    increment: bool = True              # solver output form (nodalization_gradient.dense_output)
+    n_features: int = 0                 # filled in by default_config
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -217,5 +218,4 @@ def n_parameters(module: nn.Module) -> int:
     return sum(p.numel() for p in module.parameters())
 
 
-__all__ = ['TransferConfig', 'default_config', 'Featurizer', 'TransferNet', 'n_parameters',
-           'field']
+__all__ = ['TransferConfig', 'default_config', 'Featurizer', 'TransferNet', 'n_parameters']

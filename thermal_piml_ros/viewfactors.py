@@ -22,9 +22,10 @@ unbiased; its error is at most that of plain Monte Carlo, so the stated
 standard error per entry, ``sqrt(F (1 - F) / n_rays)``, is a conservative bound.
 
 Reciprocity is enforced on the exchange ``G_ij = (A_i F_ij + A_j F_ji) / 2``
-(``A = A_rad``), rows whose sum exceeds 1 are scaled down symmetrically, then
-``F = G / A`` and ``F_space = 1 - sum_j F_ij`` (so the summation rule holds to
-round-off). ``A_rad`` is the radiating area: a rectangle node's area times its
+(``A = A_rad``), rescaled symmetrically so that each row keeps its raw sum (so
+``F_space`` stays the raw escape fraction), then ``F = G / A`` and ``F_space =
+1 - sum_j F_ij`` (the summation rule holds to round-off); see
+:func:`enforce_reciprocity`. ``A_rad`` is the radiating area: a rectangle node's area times its
 number of sides, a cylinder node's lateral area.
 """
 from __future__ import annotations
@@ -36,15 +37,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mesh import cylinder_frame, dense_mesh
 from .orbit import earth_half_angle_rad, limb_central_angle_rad
-from .raytrace import build_scene, candidates_in_front, first_hits_grouped, node_index
+from .raytrace import (build_scene, cylinder_frame, dense_mesh, first_hits_grouped, node_index,
+                       side_candidates)
 from .spacecraft import Spacecraft
 
-DEFAULT_RAYS = 16384                 # rays per dense node
+
+DEFAULT_RAYS = 32768                 # rays per dense node
 EARTH_RINGS = 24                     # Earth bins: rings of equal central-angle width ...
 EARTH_AZIMUTHS = 36                  # ... times azimuth sectors
-RAYS_PER_BATCH = 1 << 15         # small batches stay in cache: faster
+RAYS_PER_BATCH = 1 << 15             # small batches stay in cache: faster
 
 
 @dataclass(frozen=True, eq=False)
@@ -60,6 +62,10 @@ class ViewFactorData:
     earth_weights: (N, K) F_earth split over K Earth bins (rows sum to F_earth).
     earth_normals: (K, 3) outward Earth surface normal at each bin centre, body frame.
     F_blocked: (N,) fraction of rays absorbed by non-radiating faces.
+    stderr_rms: rms standard error over the non-zero entries.
+    reciprocity_error: reciprocity of the raw (not yet symmetrized) surface-to-surface
+      view factors, max |A_a F_ab - A_b F_ba| / min(A_a, A_b) (view-factor units): an
+      independent check of the tracer (emission and reception of every primitive).
     """
 
     F: np.ndarray
@@ -73,17 +79,22 @@ class ViewFactorData:
     earth_normals: np.ndarray | None = None
     F_blocked: np.ndarray | None = None
     stderr_rms: float = 0.0
+    reciprocity_error: float = 0.0
 
     @property
     def n_nodes(self) -> int:
         return len(self.A_rad)
 
 
+def node_surface(sc: Spacecraft) -> np.ndarray:
+    """(N,) surface index of every dense node."""
+    return np.repeat(np.arange(len(sc.surfaces)), np.diff(sc.offsets(sc.dense_nodalization)))
+
+
 def radiating_areas(sc: Spacecraft) -> np.ndarray:
-    """(N,) A_rad: node area times sides (rectangles), lateral area (cylinders), m^2."""
-    mesh = dense_mesh(sc)
-    sides = np.array([s.sides if s.is_2d else 1 for s in sc.surfaces])[mesh.surface_of]
-    return mesh.areas * sides
+    """(N,) A_rad of the dense nodes: area times sides (rectangles), lateral area (cylinders)."""
+    from .resampling import radiating_areas as areas     # imported on use (see raytrace)
+    return areas(sc, sc.dense_nodalization)
 
 
 def earth_bin_normals(sc: Spacecraft, rings: int = EARTH_RINGS,
@@ -204,7 +215,7 @@ def compute_view_factors(sc: Spacecraft, n_rays: int | None = None, seed: int = 
     counts = np.zeros((n_nodes, n_nodes))
     earth = np.zeros((n_nodes, n_bins))
     blocked = np.zeros(n_nodes)
-    masks = candidate_masks(sc, scene)
+    masks = side_candidates(scene)
     per = max(1, RAYS_PER_BATCH // n_rays)
     chunks = []
     for s in range(len(sc.surfaces)):
@@ -237,28 +248,32 @@ def compute_view_factors(sc: Spacecraft, n_rays: int | None = None, seed: int = 
     return _finish(sc, counts / n_rays, earth / n_rays, blocked / n_rays, normals, n_rays, seed)
 
 
-def candidate_masks(sc: Spacecraft, scene) -> np.ndarray:
-    """(2 S, S) surfaces that rays leaving surface s can hit: row 2 s for the front
-    side (u x v) of a rectangle or the outside of a cylinder, row 2 s + 1 for the back
-    of a two-sided rectangle."""
-    n_s = len(sc.surfaces)
-    masks = np.zeros((2 * n_s, n_s), bool)
-    for s, surface in enumerate(sc.surfaces):
-        if surface.is_2d:
-            masks[2 * s] = candidates_in_front(scene, s, surface.normal)
-            masks[2 * s + 1] = candidates_in_front(scene, s, -surface.normal)
-        else:
-            masks[2 * s] = masks[2 * s + 1] = np.arange(n_s) != s
-    return masks
+def enforce_reciprocity(f_raw: np.ndarray, a_rad: np.ndarray, iterations: int = 200):
+    """Reciprocal view factors from a raw estimate; return (F, F_space).
 
-
-def enforce_reciprocity(f_raw: np.ndarray, a_rad: np.ndarray):
-    """Symmetrize the exchange A_i F_ij, keep rows <= 1; return (F, F_space)."""
+    The exchange ``G = A F`` is symmetrized, ``G_ij = (A_i F_ij + A_j F_ji) / 2``, then
+    scaled symmetrically, ``G_ij x_i x_j``, so that every row keeps the raw row sum
+    (symmetric Sinkhorn iteration; the correction is noise-sized and bounded to a
+    factor 2). The space view factor then stays the raw escape fraction (zero for an
+    enclosure). Rows still above 1 are scaled down symmetrically;
+    ``F_space = 1 - sum_j F_ij``.
+    """
     g = a_rad[:, None] * f_raw
     g = 0.5 * (g + g.T)
+    target = a_rad * f_raw.sum(axis=1)
+    active = (target > 0) & (g.sum(axis=1) > 0)
+    x = np.ones(len(a_rad))
+    for _ in range(iterations):
+        row = x * (g @ x)
+        if not active.any() or np.abs(row[active] / target[active] - 1.0).max() < 1e-14:
+            break
+        x = np.where(active, np.clip(x * np.sqrt(target / np.where(row > 0, row, 1.0)), 0.5, 2.0),
+                     x)
+    g = g * x[:, None] * x[None, :]
     row = g.sum(axis=1) / a_rad
     scale = np.where(row > 1.0, 1.0 / np.where(row > 0, row, 1.0), 1.0)
     g = g * np.minimum(scale[:, None], scale[None, :])
+    g = 0.5 * (g + g.T)                                  # exactly symmetric
     f = g / a_rad[:, None]
     f_space = 1.0 - f.sum(axis=1)
     return f, np.maximum(f_space, 0.0)
@@ -280,10 +295,15 @@ def _finish(sc, f_raw, earth, blocked, normals, n_rays, seed) -> ViewFactorData:
     errs = np.concatenate([se(f_raw).ravel(), se(f_space), se(f_earth)])
     nz = np.concatenate([f_raw.ravel(), f_space, f_earth]) > 0
     rms = float(np.sqrt(np.mean(errs[nz] ** 2))) if nz.any() else 0.0
+    # surface-level reciprocity of the raw estimate: an independent check of the tracer
+    onehot = np.eye(len(sc.surfaces))[node_surface(sc)]
+    g = onehot.T @ (a_rad[:, None] * f_raw) @ onehot
+    area = onehot.T @ a_rad
+    recip = float((np.abs(g - g.T) / np.minimum(area[:, None], area[None, :])).max())
     return ViewFactorData(F=f, F_space=f_space, A_rad=a_rad, stderr_max=float(errs.max()),
                           n_rays=int(n_rays), seed=int(seed), F_earth=f_earth,
                           earth_weights=earth, earth_normals=normals, F_blocked=blocked,
-                          stderr_rms=rms)
+                          stderr_rms=rms, reciprocity_error=recip)
 
 
 def surface_view_factors(sc: Spacecraft, vf: ViewFactorData) -> np.ndarray:
@@ -297,5 +317,5 @@ def surface_view_factors(sc: Spacecraft, vf: ViewFactorData) -> np.ndarray:
 
 
 __all__ = ['DEFAULT_RAYS', 'ViewFactorData', 'compute_view_factors', 'radiating_areas',
-           'candidate_masks',
+           'node_surface',
            'enforce_reciprocity', 'surface_view_factors', 'earth_bin_normals', 'earth_bin_of']

@@ -3,13 +3,13 @@
 One bag per orbit. Every record time carries one message on each of three topics,
 all with the same ``header.stamp`` (and the same bag timestamp):
 
-======================== ======================================== ================================
-topic                    type                                     content
-======================== ======================================== ================================
-``/thermal/loads``       ``thermal_piml_interfaces/msg/ThermalLoads``  dense absorbed power, W
-``/thermal/temperatures`` ``thermal_piml_interfaces/msg/ThermalState``  dense temperatures, K (+ stats)
-``/thermal/orbit``       ``thermal_piml_interfaces/msg/OrbitState``    orbit number, beta, angle, eclipse
-======================== ======================================== ================================
+* ``/thermal/loads``: ``thermal_piml_interfaces/msg/ThermalLoads``, dense absorbed
+  power per node, W;
+* ``/thermal/temperatures``: ``thermal_piml_interfaces/msg/ThermalState``, dense
+  temperatures, K, with model ``hf``, surface names, nodalization and per-surface
+  min / max / mean;
+* ``/thermal/orbit``: ``thermal_piml_interfaces/msg/OrbitState``, orbit number, beta,
+  orbit angle, eclipse flag.
 
 The message types are the interface package's own ``.msg`` files
 (``interfaces/thermal_piml_interfaces/msg``, or the installed share directory),

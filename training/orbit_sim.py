@@ -37,7 +37,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from thermal_piml_ros.mesh import node_mesh
-from thermal_piml_ros.network import conduction_matrix, material_table, max_stable_dt, stability_rows
+from thermal_piml_ros.network import (conduction_matrix, material_table, max_stable_dt,
+                                      stability_rows)
 from thermal_piml_ros.physics import T_STABILITY_FLOOR, PhysicsSolver
 from thermal_piml_ros.radiation import SIGMA, gebhart_conductances
 from thermal_piml_ros.resampling import radiating_areas
@@ -145,7 +146,7 @@ def equilibrium(netw: DenseNetwork, Q_mean: np.ndarray, T_guess: float = 280.0,
     """Steady-state dense temperatures under constant loads Q_mean, Newton's method.
 
     Nodes that can neither radiate nor conduct (a lone perfect reflector) keep
-    ``T_guess``. Result clipped to [3, 3000] K.
+    ``T_guess``. Result clipped to [1, 3000] K.
     """
     Q = np.asarray(Q_mean, float)
     T = np.full(len(Q), float(T_guess))
@@ -158,7 +159,7 @@ def equilibrium(netw: DenseNetwork, Q_mean: np.ndarray, T_guess: float = 280.0,
         except np.linalg.LinAlgError:
             dT = np.linalg.lstsq(J, -P, rcond=None)[0]
         dT = np.clip(np.nan_to_num(dT), -0.5 * T, 0.5 * T)                 # damped
-        T = np.clip(T + dT, 3.0, 3000.0)
+        T = np.clip(T + dT, 1.0, 3000.0)
         if np.max(np.abs(dT)) < 1e-6:
             break
     return T

@@ -1,0 +1,74 @@
+"""The purely data-driven ANN baseline (the paper's "ANN"), in PyTorch.
+
+Dense initial temperatures and dense loads in, dense temperatures after the
+horizon out -- no physics. As in the paper the network predicts the
+temperatures themselves (standardized per dense node with the training set's
+mean / std), not an increment over the initial state; it is trained with the
+matching loss ``L_m`` of :mod:`losses` (weights 1 / 10 for 2D / 1D nodes). The
+paper used 5 x 1500 hidden units; the default here is 2 x 128 (SiLU), which
+keeps a checkpoint with its Adam state < 5 MB.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+
+@dataclass
+class AnnConfig:
+    n_dense: int
+    hidden: tuple = (128, 128)
+    horizon_s: float = 50.0
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d['hidden'] = [int(h) for h in self.hidden]
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> 'AnnConfig':
+        d = dict(d)
+        d['hidden'] = tuple(int(h) for h in d['hidden'])
+        return cls(**d)
+
+
+class AnnNet(nn.Module):
+    """(T0 (B, N) K, Q (B, N) W) -> T (B, N) K; standardization stored as buffers."""
+
+    def __init__(self, cfg: AnnConfig):
+        super().__init__()
+        self.cfg = cfg
+        N = cfg.n_dense
+        for name in ('t0_mean', 'q_mean', 'out_mean'):
+            self.register_buffer(name, torch.zeros(N, dtype=torch.float64))
+        for name in ('t0_std', 'q_std', 'out_std'):
+            self.register_buffer(name, torch.ones(N, dtype=torch.float64))
+        layers, width = [], 2 * N
+        for h in cfg.hidden:
+            layers += [nn.Linear(width, h), nn.SiLU()]
+            width = h
+        layers.append(nn.Linear(width, N))
+        self.mlp = nn.Sequential(*layers)
+
+    def set_normalization(self, T0, Q, T_target) -> None:
+        def stats(x):
+            x = np.asarray(x, float)
+            s = x.std(axis=0)
+            return torch.as_tensor(x.mean(axis=0)), torch.as_tensor(np.where(s > 1e-9, s, 1.0))
+        with torch.no_grad():
+            for (m, s), x in zip((('t0_mean', 't0_std'), ('q_mean', 'q_std'),
+                                  ('out_mean', 'out_std')), (T0, Q, T_target)):
+                mean, std = stats(x)
+                getattr(self, m).copy_(mean)
+                getattr(self, s).copy_(std)
+
+    def forward(self, T0: torch.Tensor, Q: torch.Tensor) -> torch.Tensor:
+        x = torch.cat([(T0 - self.t0_mean) / self.t0_std, (Q - self.q_mean) / self.q_std], dim=1)
+        z = self.mlp(x.to(self.mlp[0].weight.dtype))
+        return self.out_mean + self.out_std * z.to(torch.float64)
+
+
+__all__ = ['AnnConfig', 'AnnNet']

@@ -1,0 +1,247 @@
+"""The gradient through the discrete nodalization: a per-surface separable relaxation.
+
+The problem. A node count is an integer; the solver's prediction is a step
+function of it, and the paper reports "extremely shallow gradients" between
+integer counts. The transfer network outputs continuous counts ``n`` (B, S),
+so the training loss needs a derivative with respect to each ``n_s``.
+
+The estimator (documented choice). For every sample, solve twice:
+
+* at ``lo = floor(n)`` on every surface and
+* at ``hi = lo + 1`` on every surface
+
+(``lo`` is clipped to ``[min, max - 1]`` so that ``hi`` always exists and
+``w`` stays in [0, 1]; at ``n = max`` the weight is 1), and blend per surface::
+
+    pred_s(n) = (1 - w_s) pred_lo[s] + w_s pred_hi[s],    w_s = n_s - lo_s,
+
+where ``pred[s]`` are the dense nodes of surface ``s``. Then
+
+    d pred_s / d n_s = pred_hi[s] - pred_lo[s]
+
+-- the *true discrete difference* of going from ``lo_s`` to ``lo_s + 1`` nodes,
+not the derivative of an interpolation of the solver's internals. For the
+(quadratic) matching loss of one surface the derivative at the midpoint
+``w_s = 1/2`` equals the discrete loss difference ``L(lo + 1) - L(lo)`` exactly;
+everywhere in [0, 1] it has the sign of that difference whenever the loss is
+monotone between the two counts. Two solves per sample serve all S surfaces.
+
+Assumption. Surfaces exchange heat only by radiation (no cross-surface
+conduction, SPEC section 3), so the prediction of surface ``s`` depends on its
+own count and only weakly -- through the radiation of its neighbours, which
+their nodalization barely changes over the 50 s horizon -- on the others'. The
+blend treats that weak dependence as zero (it solves the others at ``lo`` and
+``hi`` too instead of at their own counts).
+
+Limits. (1) Cross-surface radiative coupling is neglected in the derivative,
+as above. (2) It is a first-difference estimator: it sees one integer step
+either side, not a longer-range benefit (a surface that needs 6 nodes is
+reached by following the steps). (3) The relaxed prediction between integers
+is an interpolation, not a solver result; the network could, in principle,
+learn a blend that is better than either integer -- so validation, inference
+and evaluation always use the rounded, integer nodalization (:func:`round_nodes`).
+(4) The solves themselves are forward-only: under this estimator the loss
+depends on ``n`` only through the blend weights, so no reverse pass through the
+500 explicit steps is needed. The blend runs in JAX behind
+:mod:`jax_torch_bridge` (a jitted ``jax.vjp``), which also carries the
+gradient of the PIML-AS output shift.
+"""
+from __future__ import annotations
+
+from collections import defaultdict
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import torch
+
+from . import solver
+from .jax_torch_bridge import JaxFunction
+from .physics import PhysicsSolver
+from .resampling import load_downsampler, temperature_downsampler, upsampler
+
+
+def bracket(nodes: torch.Tensor, n_min: int, n_max: int):
+    """(lo (B, S) int64 numpy, w (B, S) tensor in [0, 1], differentiable in ``nodes``)."""
+    with torch.no_grad():
+        hi_lo = max(n_min, n_max - 1)
+        lo = torch.clamp(torch.floor(nodes), n_min, hi_lo)
+    w = nodes - lo
+    if n_max == n_min:
+        w = w * 0.0
+    return lo.to(torch.int64).numpy(), w
+
+
+def round_nodes(nodes, n_min: int, n_max: int) -> np.ndarray:
+    """(B, S) integer nodalizations used at inference (round half up, clipped)."""
+    n = nodes.detach().cpu().numpy() if isinstance(nodes, torch.Tensor) else np.asarray(nodes)
+    return np.clip(np.floor(n + 0.5), n_min, n_max).astype(np.int64)
+
+
+def _pow2(n: int, floor: int = 4) -> int:
+    p = floor
+    while p < n:
+        p *= 2
+    return p
+
+
+def coarse_inputs(sc, nod: tuple, T0: np.ndarray, Q: np.ndarray):
+    """Down-sampled (T0_c, Q_c) of one dense sample at ``nod`` (identity at the dense mesh)."""
+    if nod == sc.dense_nodalization:
+        return T0, Q
+    return temperature_downsampler(sc, nod) @ T0, load_downsampler(sc, nod) @ Q
+
+
+def dense_output(sc, nod: tuple, T0: np.ndarray, T0c: np.ndarray, Tc_end: np.ndarray,
+                 increment: bool) -> np.ndarray:
+    """Dense prediction from the coarse end state (external order).
+
+    ``increment=False`` (the paper): ``U Tc_end``. ``increment=True``: ``T0 + U (Tc_end - T0c)``
+    -- only the coarse model's *change* is up-sampled, so the fine structure of the initial
+    field is kept instead of being smoothed away (identical at the dense mesh).
+    """
+    if nod == sc.dense_nodalization:
+        return Tc_end
+    U = upsampler(sc, nod)
+    return T0 + U @ (Tc_end - T0c) if increment else U @ Tc_end
+
+
+class BatchSolver:
+    """Forward solves of many (sample, nodalization) pairs, batched within padding buckets.
+
+    Every pair is down-sampled on the host, placed in the padded layout of its
+    nodalization (:meth:`PhysicsSolver.padded_network`, cached), grouped by bucket
+    and solved with :func:`solver.rollout_per_sample` (operators stacked on axis 0).
+    Group sizes are rounded up to powers of two so the number of compiled shapes
+    stays small (buckets x a few sizes). ``increment`` selects the output form of
+    :func:`dense_output`.
+    """
+
+    def __init__(self, physics: PhysicsSolver, horizon_s: float | None = None,
+                 increment: bool = True):
+        self.physics = physics
+        self.sc = physics.sc
+        self.n_steps = physics.n_steps(horizon_s)
+        self.increment = increment
+
+    def solve(self, T0: np.ndarray, Q: np.ndarray, nodalizations) -> np.ndarray:
+        """T0, Q: (B, N_d); nodalizations: B tuples. Returns (B, N_d) dense temperatures."""
+        T0 = np.asarray(T0, float)
+        Q = np.asarray(Q, float)
+        out = np.empty_like(T0)
+        groups = defaultdict(list)
+        nets = {}
+        for i, nod in enumerate(nodalizations):
+            nod = tuple(int(n) for n in nod)
+            if nod not in nets:
+                nets[nod] = self.physics.padded_network(nod)
+            groups[nets[nod].n_pad].append((i, nod))
+        for P, items in groups.items():
+            ops, Ti, Qi, T0c = [], [], [], []
+            for i, nod in items:
+                net = nets[nod]
+                t0, q = coarse_inputs(self.sc, nod, T0[i], Q[i])
+                self.physics.check_stable(net, T0[i])
+                ops.append(net.op)
+                T0c.append(t0)
+                Ti.append(net.to_internal(t0, fill=1.0))
+                Qi.append(net.to_internal(q))
+            size = _pow2(len(items))
+            pad = size - len(items)
+            ops += [ops[0]] * pad
+            Ti += [Ti[0]] * pad
+            Qi += [Qi[0]] * pad
+            stacked = jax.tree_util.tree_map(lambda *x: np.stack(x), *ops)
+            res = np.asarray(solver.rollout_per_sample(stacked, jnp.asarray(np.stack(Ti)),
+                                                       jnp.asarray(np.stack(Qi)),
+                                                       n_steps=self.n_steps))
+            for k, (i, nod) in enumerate(items):
+                x = nets[nod].to_external(res[k])
+                out[i] = dense_output(self.sc, nod, T0[i], T0c[k], x, self.increment)
+        return out
+
+
+def solve_one(physics: PhysicsSolver, nod: tuple, T0: np.ndarray, Q: np.ndarray, n_steps: int,
+              increment: bool = True) -> np.ndarray:
+    """One dense sample (N_d,) at ``nod`` in the padded layout (the inference fast path)."""
+    net = physics.padded_network(nod)
+    t0, q = coarse_inputs(physics.sc, nod, T0, Q)
+    physics.check_stable(net, T0)
+    x = solver.rollout_jit(net.op, jnp.asarray(net.to_internal(t0, fill=1.0)),
+                           jnp.asarray(net.to_internal(q)), n_steps)
+    return dense_output(physics.sc, nod, T0, t0, net.to_external(np.asarray(x)), increment)
+
+
+def _blend(w, shift, pred_lo, pred_hi, surface_of):
+    """JAX: per-surface blend of two dense predictions plus a per-surface shift.
+
+    w, shift: (B, S); pred_lo, pred_hi: (B, N_d) K; surface_of: (N_d,) int.
+    """
+    wd = w[:, surface_of]
+    return pred_lo + wd * (pred_hi - pred_lo) + shift[:, surface_of]
+
+
+relaxed_blend = JaxFunction(_blend, name='relaxed_blend')
+
+
+class RelaxedNodalization:
+    """Relaxed (training) and rounded (inference) predictions at network-chosen counts."""
+
+    def __init__(self, physics: PhysicsSolver, horizon_s: float | None = None,
+                 increment: bool = True):
+        self.physics = physics
+        self.sc = physics.sc
+        self.batch = BatchSolver(physics, horizon_s, increment)
+        lim = self.sc.node_limits
+        self.n_min, self.n_max = lim.min, lim.max
+        off = self.sc.offsets(self.sc.dense_nodalization)
+        self.surface_of = np.repeat(np.arange(len(self.sc.surfaces)), np.diff(off))
+        self._surface_of_j = jnp.asarray(self.surface_of)
+
+    def brackets(self, nodes: torch.Tensor):
+        lo, w = bracket(nodes, self.n_min, self.n_max)
+        hi = np.minimum(lo + 1, self.n_max)
+        return lo, hi, w
+
+    def __call__(self, nodes: torch.Tensor, T0, Q, shift: torch.Tensor | None = None):
+        """Relaxed dense prediction (B, N_d) float64 tensor, differentiable in nodes, shift.
+
+        nodes: (B, S) continuous counts; T0, Q: (B, N_d) numpy; shift: (B, S) K or None.
+        """
+        lo, hi, w = self.brackets(nodes)
+        B = len(lo)
+        both = self.batch.solve(np.concatenate([T0, T0]), np.concatenate([Q, Q]),
+                                [tuple(r) for r in lo] + [tuple(r) for r in hi])
+        p_lo = torch.from_numpy(both[:B])
+        p_hi = torch.from_numpy(both[B:])
+        if shift is None:
+            shift = torch.zeros_like(w, dtype=torch.float64)
+        return relaxed_blend(w.to(torch.float64), shift.to(torch.float64), p_lo, p_hi,
+                             self._surface_of_j)
+
+    def rounded(self, nodes, T0, Q, shift=None):
+        """(dense prediction (B, N_d) numpy, integer nodalizations (B, S)) at rounded counts."""
+        nod = round_nodes(nodes, self.n_min, self.n_max)
+        pred = self.batch.solve(T0, Q, [tuple(r) for r in nod])
+        if shift is not None:
+            s = shift.detach().cpu().numpy() if isinstance(shift, torch.Tensor) else shift
+            pred = pred + np.asarray(s, float)[:, self.surface_of]
+        return pred, nod
+
+
+def rollout_function(physics: PhysicsSolver, nodalization, horizon_s: float | None = None):
+    """A torch-callable, differentiable solve at one nodalization (through the bridge).
+
+    Returns ``(f, net)`` with ``f(T0_i, Q_i) -> T_i``: internal-order (P,) or (B, P)
+    tensors (``net.to_internal``), reverse-mode differentiable through every explicit
+    step (``jax.vjp`` of the scan). Used by the tests and for gradient benchmarks.
+    """
+    net = physics.network(nodalization, 'padded')
+    steps = physics.n_steps(horizon_s)
+    op = net.op
+    f = JaxFunction(lambda T0, Q: solver.rollout(op, T0, Q, steps), name='rollout')
+    return f, net
+
+
+__all__ = ['bracket', 'round_nodes', 'coarse_inputs', 'dense_output', 'solve_one', 'BatchSolver', 'relaxed_blend', 'RelaxedNodalization',
+           'rollout_function']

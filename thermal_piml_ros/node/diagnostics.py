@@ -1,0 +1,162 @@
+"""REP-107 diagnostics of the thermal_estimator node.
+
+The statuses are built by pure functions into plain :class:`Status` records
+(testable without ROS); :func:`to_msg` turns them into a
+``diagnostic_msgs/DiagnosticArray`` for ``/diagnostics``.
+
+Published per diagnostics period:
+
+* one status per surface, ``<node>: surface <name>``: OK inside its operating
+  limits, WARN within ``warn_margin_k`` of a limit, ERROR outside (values:
+  min/max/mean of the estimate and the limits);
+* one status ``<node>: estimator`` for the estimator's health: the model in use
+  and any fallback (WARN, naming the reason), the age of the last input (WARN
+  when stale or none yet), deadline misses in the last period (WARN),
+  propagation errors (ERROR), and counters.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping, Sequence
+
+from ..estimator import ERROR, LEVEL_NAMES, OK, WARN, LimitCheck
+
+
+@dataclass(frozen=True)
+class Status:
+    """One DiagnosticStatus as plain data (level: 0 OK, 1 WARN, 2 ERROR, 3 STALE)."""
+
+    name: str
+    level: int
+    message: str
+    hardware_id: str
+    values: tuple = ()
+
+    @property
+    def level_name(self) -> str:
+        return LEVEL_NAMES.get(self.level, str(self.level))
+
+    def value(self, key: str):
+        return dict(self.values).get(key)
+
+
+def _fmt(x) -> str:
+    if isinstance(x, float):
+        return f'{x:.6g}'
+    return str(x)
+
+
+def surface_statuses(checks: Sequence[LimitCheck], prefix: str, hardware_id: str) -> list:
+    """One :class:`Status` per surface limit check."""
+    out = []
+    for c in checks:
+        values = (('min_K', _fmt(c.min_k)), ('max_K', _fmt(c.max_k)), ('mean_K', _fmt(c.mean_k)),
+                  ('limit_min_K', _fmt(c.limits.min_k)), ('limit_max_K', _fmt(c.limits.max_k)),
+                  ('warn_margin_K', _fmt(c.limits.warn_margin_k)))
+        out.append(Status(f'{prefix}: surface {c.surface}', c.level, c.message, hardware_id,
+                          values))
+    return out
+
+
+@dataclass
+class HealthInfo:
+    """Everything the estimator-health status reports."""
+
+    default_model: str
+    default_model_in_use: str
+    estimator_model: str
+    estimator_model_in_use: str
+    fallback_model: str
+    fallback_reasons: Mapping[str, str] = field(default_factory=dict)
+    input_age_s: float | None = None          # None: no input yet
+    input_timeout_s: float = 5.0
+    loads_source: str = 'none'
+    clock_s: float | None = None
+    deadline_misses: int = 0
+    deadline_misses_recent: int = 0
+    last_tick_s: float = 0.0
+    max_tick_s: float = 0.0
+    propagation_errors: int = 0
+    last_error: str = ''
+    error_recent: bool = False
+    estimate_finite: bool = True
+    measurements: int = 0
+    rejected_measurements: int = 0
+    requests: int = 0
+    failed_requests: int = 0
+    publish_rate_hz: float = 0.0
+    extra: Mapping[str, str] = field(default_factory=dict)
+
+
+def health_status(h: HealthInfo, prefix: str, hardware_id: str) -> Status:
+    """The estimator-health :class:`Status` (worst condition sets the level)."""
+    level, parts = OK, []
+    if not h.estimate_finite:
+        level = ERROR
+        parts.append('estimate is not finite')
+    if h.error_recent:
+        level = ERROR
+        parts.append(f'propagation failed: {h.last_error}')
+    if h.fallback_reasons:
+        level = max(level, WARN)
+        for name, reason in h.fallback_reasons.items():
+            parts.append(f'{name} in fallback to {h.fallback_model}: {reason}')
+    if h.input_age_s is None:
+        level = max(level, WARN)
+        parts.append('no loads, orbit or measurement input received yet')
+    elif h.input_age_s > h.input_timeout_s:
+        level = max(level, WARN)
+        parts.append(f'inputs stale: last input {h.input_age_s:.1f} s ago '
+                     f'(timeout {h.input_timeout_s:g} s)')
+    if h.deadline_misses_recent:
+        level = max(level, WARN)
+        parts.append(f'{h.deadline_misses_recent} deadline misses in the last period')
+    if not parts:
+        parts.append(f'estimating with {h.estimator_model_in_use}, serving '
+                     f'{h.default_model_in_use}')
+    values = [
+        ('default_model', h.default_model),
+        ('default_model_in_use', h.default_model_in_use),
+        ('estimator_model', h.estimator_model),
+        ('estimator_model_in_use', h.estimator_model_in_use),
+        ('fallback_model', h.fallback_model),
+    ]
+    values += [(f'fallback_reason.{k}', v) for k, v in h.fallback_reasons.items()]
+    values += [
+        ('input_age_s', 'none' if h.input_age_s is None else _fmt(float(h.input_age_s))),
+        ('loads_source', h.loads_source),
+        ('clock_s', 'none' if h.clock_s is None else _fmt(float(h.clock_s))),
+        ('publish_rate_hz', _fmt(float(h.publish_rate_hz))),
+        ('deadline_misses', str(h.deadline_misses)),
+        ('last_update_ms', _fmt(1e3 * h.last_tick_s)),
+        ('max_update_ms', _fmt(1e3 * h.max_tick_s)),
+        ('propagation_errors', str(h.propagation_errors)),
+        ('last_error', h.last_error or 'none'),
+        ('measurements_applied', str(h.measurements)),
+        ('measurements_rejected', str(h.rejected_measurements)),
+        ('requests', str(h.requests)),
+        ('failed_requests', str(h.failed_requests)),
+    ]
+    values += list(h.extra.items())
+    return Status(f'{prefix}: estimator', level, '; '.join(parts), hardware_id, tuple(values))
+
+
+def to_msg(statuses: Sequence[Status], stamp):
+    """diagnostic_msgs/DiagnosticArray of ``statuses`` with ``header.stamp = stamp``."""
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    arr = DiagnosticArray()
+    arr.header.stamp = stamp
+    for s in statuses:
+        arr.status.append(DiagnosticStatus(
+            level=bytes([int(s.level)]), name=s.name, message=s.message,
+            hardware_id=s.hardware_id,
+            values=[KeyValue(key=str(k), value=str(v)) for k, v in s.values]))
+    return arr
+
+
+def from_msg(status) -> Status:
+    """Plain :class:`Status` of a received diagnostic_msgs/DiagnosticStatus."""
+    level = status.level
+    level = level[0] if isinstance(level, (bytes, bytearray)) else int(level)
+    return Status(status.name, int(level), status.message, status.hardware_id,
+                  tuple((kv.key, kv.value) for kv in status.values))

@@ -1,0 +1,399 @@
+"""rclpy node ``thermal_estimator``: prediction service, estimator topic and /diagnostics.
+
+Interface (SPEC section 8, docs/ros_node.md):
+
+* service ``~/predict_temperatures`` (thermal_piml_interfaces/PredictTemperatures);
+* publishes ``~/thermal_state`` (ThermalState) at ``publish_rate_hz`` and
+  ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at ``diagnostics_rate_hz``;
+* subscribes ``~/thermal_loads`` (ThermalLoads), ``~/orbit_state`` (OrbitState)
+  and ``~/measured_temperatures`` (sensor_msgs/Temperature, degrees Celsius as
+  that message defines, ``header.frame_id = '<surface>/<dense index>'``).
+
+The node is a thin shell: the estimator, the request handling and the limit
+checks live in :mod:`thermal_piml_ros.estimator`, the parameter table in
+:mod:`.parameters`, the status building in :mod:`.diagnostics`.
+
+Threading: a MultiThreadedExecutor; the periodic update and the inputs run in
+one mutually exclusive callback group, the service in a reentrant group, so
+requests are answered while the estimate is being propagated. The estimator
+state is guarded by a lock that is never held during a service prediction.
+
+Run: ``python -m thermal_piml_ros.node.estimator_node --ros-args --params-file
+config/thermal_estimator.yaml`` (or the console script ``thermal_estimator``).
+"""
+from __future__ import annotations
+
+import array
+import sys
+import threading
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import Temperature
+from thermal_piml_interfaces.msg import OrbitState, ThermalLoads, ThermalState
+from thermal_piml_interfaces.srv import PredictTemperatures
+
+from . import diagnostics, parameters
+from ..estimator import (KELVIN_OFFSET, DeadlineMonitor, EstimatorConfig, ModelSet,
+                         SurfaceLimits, ThermalEstimator, check_limits, default_orbit_loads,
+                         run_prediction)
+from ..models import create_model
+from ..physics import PhysicsSolver
+from ..spacecraft import load_spacecraft
+
+NODE_NAME = 'thermal_estimator'
+CHECKPOINT_PARAMS = {'piml-a': 'checkpoints.piml_a', 'piml-as': 'checkpoints.piml_as',
+                     'ann': 'checkpoints.ann'}
+STATE_FRAME = 'body'
+
+
+def f64(x) -> array.array:
+    """float64[] field value (an array.array is assigned without per-element checks)."""
+    return array.array('d', np.ascontiguousarray(x, dtype=np.float64).tobytes())
+
+
+def i32(x) -> array.array:
+    return array.array('i', [int(v) for v in x])
+
+
+def one_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return text[0] if text else type(exc).__name__
+
+
+def checkpoint_factory(resolved: dict):
+    """create_model wrapper that reports a checkpoint file that does not exist."""
+    def factory(name, physics, checkpoint=None):
+        if checkpoint is not None and not resolved[name].exists():
+            raise FileNotFoundError('file not found')
+        return create_model(name, physics, checkpoint=checkpoint)
+    return factory
+
+
+class ThermalEstimatorNode(Node):
+    """The ``thermal_estimator`` node (see the module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        t_start = time.perf_counter()
+        self.values, self.sc, rows = parameters.declare_parameters(self, load_spacecraft)
+        self.rows = parameters.rows_by_name(rows)
+        self.surface_names = list(self.sc.surface_names)
+        v = self.values
+
+        # ---------------------------------------------------------------- models
+        resolved, ckpts = {}, {}
+        for name, key in CHECKPOINT_PARAMS.items():
+            if v[key]:
+                resolved[name] = parameters.resolve_path(v[key])
+                ckpts[name] = str(resolved[name])
+        physics = PhysicsSolver(self.sc)
+        self.models = ModelSet(physics, ckpts, fallback=v['fallback_model'],
+                               factory=checkpoint_factory(resolved))
+        for name, reason in self.models.fallback_reasons.items():
+            self.get_logger().warning(f'{name} unavailable, falling back to '
+                                      f'{self.models.fallback}: {reason}')
+        self.orbit_loads = default_orbit_loads(self.sc)
+        est_model, _ = self.models.get(v['estimator_model'])
+        self.estimator = ThermalEstimator(self.sc, est_model, self._estimator_config(),
+                                          v['initial_temperature_k'],
+                                          orbit_loads=self.orbit_loads)
+        self.limits = self._surface_limits()
+        self.lock = threading.Lock()           # guards self.estimator
+        self.stats_lock = threading.Lock()     # guards the request counters
+        self.requests = 0
+        self.failed_requests = 0
+        self.deadlines = DeadlineMonitor(1.0 / v['publish_rate_hz'])
+        self._misses_at_diag = 0
+        self._errors_at_diag = 0
+
+        # ---------------------------------------------------------------- ROS entities
+        self.state_group = MutuallyExclusiveCallbackGroup()
+        self.service_group = ReentrantCallbackGroup()
+        self.state_pub = self.create_publisher(ThermalState, '~/thermal_state', 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(ThermalLoads, '~/thermal_loads', self.loads_callback, 10,
+                                 callback_group=self.state_group)
+        self.create_subscription(OrbitState, '~/orbit_state', self.orbit_callback, 10,
+                                 callback_group=self.state_group)
+        self.create_subscription(Temperature, '~/measured_temperatures',
+                                 self.measurement_callback, 100,
+                                 callback_group=self.state_group)
+        self.update_timer = self.create_timer(1.0 / v['publish_rate_hz'], self.update_callback,
+                                              callback_group=self.state_group)
+        self.diag_timer = self.create_timer(1.0 / v['diagnostics_rate_hz'],
+                                            self.diagnostics_callback,
+                                            callback_group=self.state_group)
+        self.add_on_set_parameters_callback(self.validate_parameters_callback)
+        self.add_post_set_parameters_callback(self.apply_parameters_callback)
+        # The service comes last: once it is visible, models are warm and requests are fast.
+        self.service = self.create_service(PredictTemperatures, '~/predict_temperatures',
+                                           self.predict_callback,
+                                           callback_group=self.service_group)
+        warm = ', '.join(f'{k} {1e3 * s:.0f} ms' for k, s in self.models.warm_up_s.items())
+        self.get_logger().info(
+            f'ready in {time.perf_counter() - t_start:.1f} s: spacecraft {self.sc.name} '
+            f'({self.sc.n_dense} dense nodes), default model {v["default_model"]} '
+            f'(in use: {self.models.in_use(v["default_model"])}), estimator '
+            f'{self.models.in_use(v["estimator_model"])}; warm-up: {warm}')
+
+    # ------------------------------------------------------------------ settings
+    def _estimator_config(self) -> EstimatorConfig:
+        v = self.values
+        return EstimatorConfig(
+            process_noise_k2_per_s=v['estimator.process_noise_k2_per_s'],
+            initial_variance_k2=v['estimator.initial_variance_k2'],
+            measurement_variance_k2=v['estimator.measurement_variance_k2'],
+            correlation_length_m=v['estimator.correlation_length_m'],
+            innovation_gate_sigma=v['estimator.innovation_gate_sigma'],
+            input_timeout_s=v['input_timeout_s'],
+            max_gap_s=v['estimator.max_gap_s'])
+
+    def _surface_limits(self) -> dict:
+        v = self.values
+        return {s: SurfaceLimits(v[f'limits.{s}.min_k'], v[f'limits.{s}.max_k'],
+                                 v[f'limits.{s}.warn_margin_k']) for s in self.surface_names}
+
+    def clock_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # ------------------------------------------------------------------ parameters
+    def validate_parameters_callback(self, params) -> SetParametersResult:
+        """Reject a runtime change that the table or the cross checks refuse."""
+        candidate = dict(self.values)
+        for p in params:
+            row = self.rows.get(p.name)
+            if row is None:
+                continue
+            problem = parameters.value_problem(row, p.value)
+            if problem:
+                return SetParametersResult(successful=False,
+                                           reason=f"parameter '{p.name}': {problem}")
+            candidate[p.name] = p.value
+        for name, problem in parameters.cross_problems(candidate, self.surface_names):
+            return SetParametersResult(successful=False, reason=f"parameter '{name}': {problem}")
+        return SetParametersResult(successful=True)
+
+    def apply_parameters_callback(self, params) -> None:
+        """Apply accepted runtime changes (limits, rates, tuning, default model)."""
+        changed = set()
+        for p in params:
+            if p.name in self.rows:
+                value = p.value
+                if isinstance(self.rows[p.name].default, float) and isinstance(value, int):
+                    value = float(value)
+                self.values[p.name] = value
+                changed.add(p.name)
+        if not changed:
+            return
+        self.limits = self._surface_limits()
+        with self.lock:
+            self.estimator.config = self._estimator_config()
+        if 'publish_rate_hz' in changed:
+            period = 1.0 / self.values['publish_rate_hz']
+            self.update_timer.timer_period_ns = int(period * 1e9)
+            self.deadlines.period_s = period
+        if 'diagnostics_rate_hz' in changed:
+            self.diag_timer.timer_period_ns = int(1e9 / self.values['diagnostics_rate_hz'])
+        self.get_logger().info('parameters updated: ' + ', '.join(
+            f'{n}={self.values[n]}' for n in sorted(changed)))
+
+    # ------------------------------------------------------------------ inputs
+    def _stamp_s(self, header, now_s: float) -> float:
+        """The message stamp when it is set and near the node clock, else the receipt time."""
+        t = header.stamp.sec + 1e-9 * header.stamp.nanosec
+        if t <= 0 or abs(now_s - t) > self.values['estimator.max_gap_s']:
+            return now_s
+        return min(t, now_s)
+
+    def loads_callback(self, msg: ThermalLoads) -> None:
+        now = self.clock_s()
+        try:
+            with self.lock:
+                self.estimator.propagate_to(now)
+                self.estimator.set_loads(np.asarray(msg.loads_w, float), now)
+        except ValueError as exc:
+            self.get_logger().warning(f'~/thermal_loads ignored: {one_line(exc)}',
+                                      throttle_duration_sec=5.0)
+
+    def orbit_callback(self, msg: OrbitState) -> None:
+        now = self.clock_s()
+        try:
+            beta, angle = ThermalEstimator.check_orbit(msg.beta_deg, msg.orbit_angle_deg)
+            stamp = self._stamp_s(msg.header, now)
+            Q, _ = self.orbit_loads(beta, angle)          # outside the lock (slow once per beta)
+            with self.lock:
+                self.estimator.propagate_to(now)
+                self.estimator.set_orbit(beta, angle, stamp, msg.orbit_number, msg.in_eclipse,
+                                         loads_w=Q)
+        except ValueError as exc:
+            self.get_logger().warning(f'~/orbit_state ignored: {one_line(exc)}',
+                                      throttle_duration_sec=5.0)
+
+    def measurement_callback(self, msg: Temperature) -> None:
+        now = self.clock_s()
+        with self.lock:
+            try:
+                node = self.estimator.parse_frame_id(msg.header.frame_id)
+            except ValueError as exc:
+                self.estimator.counters.rejected_measurements += 1
+                error = exc
+            else:
+                try:
+                    self.estimator.propagate_to(now)
+                    self.estimator.correct(node, msg.temperature + KELVIN_OFFSET, msg.variance,
+                                           stamp_s=now)
+                    return
+                except ValueError as exc:       # counted by correct()
+                    error = exc
+        self.get_logger().warning(f'~/measured_temperatures ignored: {one_line(error)}',
+                                  throttle_duration_sec=5.0)
+
+    # ------------------------------------------------------------------ periodic
+    def update_callback(self) -> None:
+        """Propagate the estimate to the node clock and publish ~/thermal_state."""
+        t0 = time.perf_counter()
+        now = self.get_clock().now()
+        now_s = now.nanoseconds * 1e-9
+        with self.lock:
+            est = self.estimator
+            try:
+                est.propagate_to(now_s)
+            except Exception as exc:     # noqa: BLE001 -- keep publishing, report in diagnostics
+                est.counters.errors += 1
+                est.counters.last_error = one_line(exc)
+                self.get_logger().error(f'propagation failed: {one_line(exc)}',
+                                        throttle_duration_sec=5.0)
+            snap = est.snapshot()
+        msg = ThermalState()
+        msg.header.stamp = now.to_msg()
+        msg.header.frame_id = STATE_FRAME
+        msg.model = self.models.in_use(self.values['estimator_model'])
+        msg.surface_names = self.surface_names
+        msg.nodalization = i32(snap['nodalization'])
+        msg.temperatures_k = f64(snap['temperatures_k'])
+        msg.surface_min_k = f64(snap['surface_min_k'])
+        msg.surface_max_k = f64(snap['surface_max_k'])
+        msg.surface_mean_k = f64(snap['surface_mean_k'])
+        self.state_pub.publish(msg)
+        self.deadlines.record(now_s, time.perf_counter() - t0)
+
+    def diagnostics_callback(self) -> None:
+        now = self.get_clock().now()
+        now_s = now.nanoseconds * 1e-9
+        with self.lock:
+            est = self.estimator
+            mins, maxs, means = est.stats()
+            finite = bool(np.all(np.isfinite(est.T)))
+            last_input = est.last_input_s()
+            c = est.counters
+            errors, last_error = c.errors, c.last_error
+            measurements, rejected = c.measurements, c.rejected_measurements
+            source = est.loads_source
+        prefix = self.get_name()
+        hw = self.sc.name
+        statuses = diagnostics.surface_statuses(
+            check_limits(self.surface_names, mins, maxs, means, self.limits), prefix, hw)
+        misses = self.deadlines.misses
+        v = self.values
+        with self.stats_lock:
+            requests, failed = self.requests, self.failed_requests
+        info = diagnostics.HealthInfo(
+            default_model=v['default_model'],
+            default_model_in_use=self.models.in_use(v['default_model']),
+            estimator_model=v['estimator_model'],
+            estimator_model_in_use=self.models.in_use(v['estimator_model']),
+            fallback_model=self.models.fallback,
+            fallback_reasons=dict(self.models.fallback_reasons),
+            input_age_s=None if last_input is None else max(now_s - last_input, 0.0),
+            input_timeout_s=v['input_timeout_s'], loads_source=source, clock_s=now_s,
+            deadline_misses=misses, deadline_misses_recent=misses - self._misses_at_diag,
+            last_tick_s=self.deadlines.last_duration_s, max_tick_s=self.deadlines.max_duration_s,
+            propagation_errors=errors, last_error=last_error,
+            error_recent=errors > self._errors_at_diag, estimate_finite=finite,
+            measurements=measurements, rejected_measurements=rejected, requests=requests,
+            failed_requests=failed, publish_rate_hz=v['publish_rate_hz'])
+        self._misses_at_diag, self._errors_at_diag = misses, errors
+        statuses.append(diagnostics.health_status(info, prefix, hw))
+        self.diag_pub.publish(diagnostics.to_msg(statuses, now.to_msg()))
+
+    # ------------------------------------------------------------------ service
+    def _current_estimate(self) -> np.ndarray:
+        with self.lock:
+            return self.estimator.T.copy()
+
+    def predict_callback(self, request, response):
+        """~/predict_temperatures: a bad request gets success = false and says why."""
+        v = self.values
+        response.surface_names = self.surface_names
+        try:
+            res = run_prediction(
+                self.models, model=request.model, horizon_s=request.horizon_s,
+                initial_temperatures_k=np.asarray(request.initial_temperatures_k, float),
+                loads_w=np.asarray(request.loads_w, float), beta_deg=request.beta_deg,
+                orbit_angle_deg=request.orbit_angle_deg, default_model=v['default_model'],
+                default_horizon_s=v['default_horizon_s'],
+                current_estimate=self._current_estimate, orbit_loads=self.orbit_loads)
+        except Exception as exc:     # noqa: BLE001 -- every failure is an answer, never a crash
+            with self.stats_lock:
+                self.requests += 1
+                self.failed_requests += 1
+            response.success = False
+            response.message = one_line(exc)
+            response.model = request.model
+            self.get_logger().warning(f'predict_temperatures refused: {response.message}',
+                                      throttle_duration_sec=1.0)
+            return response
+        with self.stats_lock:
+            self.requests += 1
+        response.success = True
+        response.message = res.message
+        response.model = res.model
+        response.nodalization = i32(res.nodalization)
+        response.temperatures_k = f64(res.temperatures_k)
+        response.surface_min_k = f64(res.surface_min_k)
+        response.surface_max_k = f64(res.surface_max_k)
+        response.surface_mean_k = f64(res.surface_mean_k)
+        response.compute_time_s = float(res.compute_time_s)
+        return response
+
+
+def main(args=None) -> int:
+    """Console script ``thermal_estimator``: exit 0 on SIGINT/SIGTERM, 2 on bad parameters."""
+    try:
+        rclpy.init(args=args)
+    except Exception as exc:     # noqa: BLE001 -- e.g. an unreadable params file
+        print(f'{NODE_NAME}: error: {one_line(exc)}', file=sys.stderr)
+        return 2
+    node = None
+    executor = None
+    rc = 0
+    try:
+        node = ThermalEstimatorNode()
+        executor = MultiThreadedExecutor(num_threads=4)
+        rclpy.spin(node, executor=executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except parameters.ParameterError as exc:
+        print(f'{NODE_NAME}: error: {one_line(exc)}', file=sys.stderr)
+        rc = 2
+    except (ValueError, OSError) as exc:
+        print(f'{NODE_NAME}: error: {one_line(exc)}', file=sys.stderr)
+        rc = 1
+    finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return rc
+
+
+if __name__ == '__main__':
+    sys.exit(main())

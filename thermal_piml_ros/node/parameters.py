@@ -1,0 +1,377 @@
+"""The thermal_estimator node's parameters: one table, declared once, validated in one place.
+
+Every parameter is a row of :data:`PARAMETERS`. Rows whose name holds
+``{material}`` or ``{surface}`` are templates, expanded once per material /
+surface of the spacecraft file (their defaults come from that file, or from
+``default_limits.*`` for the surface limits). The node declares the static
+rows first, loads the spacecraft named by ``spacecraft_file``, then declares
+the expanded rows (see :func:`declare_parameters`).
+
+Validation (:func:`value_problem`, :func:`cross_problems`) is pure Python and
+runs on the params file at start (the node exits naming the bad parameter) and
+on every runtime change (``ros2 param set``: an invalid value is rejected and
+the node keeps its old value). Rows marked ``read_only`` are fixed after start
+(rclpy refuses changes to them).
+
+This module imports ROS message types only inside :func:`descriptor` and
+:func:`declare_parameters`, so the table and the checks are usable without ROS.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import os
+import pathlib
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from ..models import MODEL_NAMES
+from ..physics import MAX_HORIZON_S
+from ..spacecraft import MATERIAL_KEYS, Spacecraft
+
+PHYSICS_MODELS = ('hf', 'lf', 'persistence')
+REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
+
+
+class ParameterError(ValueError):
+    """An invalid parameter value; the message starts with the parameter's name."""
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter row.
+
+    ``default`` is the value used when the params file does not set it; for
+    template rows it is a callable ``(spacecraft, key, values) -> default``.
+    ``lo``/``hi`` bound numbers (``lo_open``: the lower bound is excluded).
+    """
+
+    name: str
+    default: Any
+    description: str
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    choices: tuple = ()
+    read_only: bool = False
+    integer: bool = False
+
+    @property
+    def is_template(self) -> bool:
+        return '{' in self.name
+
+
+def _material_default(sc: Spacecraft, key: tuple, values: Mapping) -> float:
+    material, prop = key
+    return float(getattr(sc.materials[material], prop))
+
+
+def _node_limit_default(sc: Spacecraft, key: tuple, values: Mapping):
+    return getattr(sc.node_limits, key[0])
+
+
+def _surface_limit_default(sc: Spacecraft, key: tuple, values: Mapping) -> float:
+    return float(values[f'default_limits.{key[1]}'])
+
+
+_MAT_RANGES = {'emissivity': (0.0, 1.0, False, 'IR emissivity (0..1)'),
+               'absorptivity': (0.0, 1.0, False, 'solar absorptivity (0..1)'),
+               'specific_heat': (0.0, 1.0e5, True, 'specific heat, J/kg/K (> 0)'),
+               'conductivity': (0.0, 1.0e4, False, 'thermal conductivity, W/m/K (>= 0)'),
+               'density': (0.0, 1.0e5, True, 'density, kg/m^3 (> 0)'),
+               'thickness': (0.0, 10.0, True, 'shell / wall thickness, m (> 0)')}
+
+
+PARAMETERS = (
+    # --------------------------------------------------------------- files and models
+    Param('spacecraft_file', 'config/spacecraft.yaml',
+          'Spacecraft YAML file (SPEC section 3). A relative path is looked up in the working '
+          'directory, then in the package share directory / repository root.', read_only=True),
+    Param('default_model', 'piml-a',
+          'Model for service requests with model = "" (one of ' + ', '.join(MODEL_NAMES) + ').',
+          choices=MODEL_NAMES),
+    Param('fallback_model', 'lf',
+          'Physics model that answers for a learned model whose checkpoint is missing or '
+          'corrupt (reported as WARN in /diagnostics).', choices=PHYSICS_MODELS, read_only=True),
+    Param('estimator_model', 'hf',
+          'Model that propagates the published estimate (hf recommended: coarser models '
+          're-sample the dense field every step).', choices=MODEL_NAMES, read_only=True),
+    Param('checkpoints.piml_a', 'models/piml_a.pt', 'Checkpoint of piml-a.', read_only=True),
+    Param('checkpoints.piml_as', 'models/piml_as.pt', 'Checkpoint of piml-as.', read_only=True),
+    Param('checkpoints.ann', 'models/ann_python.pt',
+          'Checkpoint of ann (models/ann_td.pt: the ANN trained on the synthetic TD-format '
+          'dataset).', read_only=True),
+    # --------------------------------------------------------------- rates and horizon
+    Param('publish_rate_hz', 10.0, 'Rate of ~/thermal_state and of the estimator update, Hz.',
+          lo=0.1, hi=100.0),
+    Param('diagnostics_rate_hz', 1.0, 'Rate of /diagnostics, Hz.', lo=0.1, hi=50.0),
+    Param('default_horizon_s', 50.0, 'Horizon of service requests with horizon_s = 0, s.',
+          lo=0.0, hi=MAX_HORIZON_S, lo_open=True),
+    Param('input_timeout_s', 5.0,
+          'Loads older than this give way to orbit-derived loads; no input for this long is '
+          'reported as WARN (stale inputs), s.', lo=0.0, hi=86400.0, lo_open=True),
+    Param('initial_temperature_k', 290.0, 'Uniform initial estimate, K.', lo=0.0, hi=5000.0,
+          lo_open=True, read_only=True),
+    # --------------------------------------------------------------- estimator tuning
+    Param('estimator.process_noise_k2_per_s', 0.05,
+          'Growth of the estimate variance per second, K^2/s.', lo=0.0, hi=1.0e4),
+    Param('estimator.initial_variance_k2', 25.0, 'Variance of the initial estimate, K^2.',
+          lo=0.0, hi=1.0e6, lo_open=True, read_only=True),
+    Param('estimator.measurement_variance_k2', 0.25,
+          'Sensor variance used when a Temperature message has variance 0 (unknown), K^2.',
+          lo=0.0, hi=1.0e6, lo_open=True),
+    Param('estimator.correlation_length_m', 0.15,
+          'Length of the Gaussian kernel that spreads a correction to nodes of the same '
+          'surface, m (0: the measured node only).', lo=0.0, hi=100.0),
+    Param('estimator.innovation_gate_sigma', 0.0,
+          'Reject measurements whose innovation exceeds this many standard deviations '
+          '(0: accept all).', lo=0.0, hi=1000.0),
+    Param('estimator.max_gap_s', 600.0,
+          'Clock jumps longer than this re-anchor the estimate without integrating, s.',
+          lo=0.0, hi=MAX_HORIZON_S, lo_open=True),
+    # --------------------------------------------------------------- surface limits
+    Param('default_limits.min_k', 173.15, 'Default lower operating limit of a surface, K.',
+          lo=0.0, hi=10000.0, read_only=True),
+    Param('default_limits.max_k', 373.15, 'Default upper operating limit of a surface, K.',
+          lo=0.0, hi=10000.0, read_only=True),
+    Param('default_limits.warn_margin_k', 10.0,
+          'Default warning margin inside the limits, K.', lo=0.0, hi=1000.0, read_only=True),
+    Param('limits.{surface}.min_k', _surface_limit_default,
+          'Lower operating limit of the surface, K (ERROR below).', lo=0.0, hi=10000.0),
+    Param('limits.{surface}.max_k', _surface_limit_default,
+          'Upper operating limit of the surface, K (ERROR above).', lo=0.0, hi=10000.0),
+    Param('limits.{surface}.warn_margin_k', _surface_limit_default,
+          'WARN when the surface is within this margin of a limit, K.', lo=0.0, hi=1000.0),
+    # --------------------------------------------------------------- spacecraft overrides
+    Param('node_limits.min', _node_limit_default,
+          'Fewest nodes per dimension a model may use on a surface.', lo=1, integer=True,
+          read_only=True),
+    Param('node_limits.max', _node_limit_default,
+          'Most nodes per dimension a model may use on a surface (<= node_limits.dense of '
+          'the spacecraft file).', lo=1, integer=True, read_only=True),
+    Param('node_limits.kappa_lower', _node_limit_default,
+          'Cost-loss lower node total (kappa_l).', lo=0.0, hi=1.0e6, read_only=True),
+    Param('node_limits.kappa_upper', _node_limit_default,
+          'Cost-loss upper node total (kappa_u).', lo=0.0, hi=1.0e6, read_only=True),
+) + tuple(
+    Param(f'materials.{{material}}.{prop}', _material_default, f'Material {desc}.',
+          lo=lo, hi=hi, lo_open=lo_open, read_only=True)
+    for prop, (lo, hi, lo_open, desc) in _MAT_RANGES.items())
+
+
+# ============================================================================ expansion
+
+def expanded_rows(sc: Spacecraft, values: Mapping) -> list:
+    """Concrete rows (name, default) of the template rows for spacecraft ``sc``."""
+    out = []
+    for p in PARAMETERS:
+        if not p.is_template and not p.name.startswith('node_limits.'):
+            continue
+        if p.name.startswith('node_limits.'):
+            key = (p.name.split('.', 1)[1],)
+            names = [(p.name, key)]
+        elif '{material}' in p.name:
+            prop = p.name.rsplit('.', 1)[1]
+            names = [(p.name.format(material=m), (m, prop)) for m in sc.materials]
+        else:
+            prop = p.name.rsplit('.', 1)[1]
+            names = [(p.name.format(surface=s), (s, prop)) for s in sc.surface_names]
+        for name, key in names:
+            default = p.default(sc, key, values) if callable(p.default) else p.default
+            hi = p.hi
+            if p.name == 'node_limits.min' or p.name == 'node_limits.max':
+                hi = sc.node_limits.dense
+            out.append(dataclasses.replace(p, name=name, default=default, hi=hi))
+    return out
+
+
+def phase1_rows() -> list:
+    """Rows that do not depend on the spacecraft (declared first)."""
+    return [p for p in PARAMETERS if not p.is_template and not p.name.startswith('node_limits.')]
+
+
+# ============================================================================ checks
+
+def value_problem(p: Param, value: Any) -> str | None:
+    """Why ``value`` is invalid for row ``p`` (None when valid)."""
+    if isinstance(p.default, str):
+        if not isinstance(value, str):
+            return f'must be a string, got {value!r}'
+        if p.choices and value not in p.choices:
+            return f'must be one of {", ".join(p.choices)}, got {value!r}'
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return f'must be a number, got {value!r}'
+    if p.integer and not isinstance(value, int):
+        return f'must be an integer, got {value!r}'
+    x = float(value)
+    if not math.isfinite(x):
+        return f'must be finite, got {value!r}'
+    if p.lo is not None and (x <= p.lo if p.lo_open else x < p.lo):
+        return f'must be {">" if p.lo_open else ">="} {p.lo:g}, got {x:g}'
+    if p.hi is not None and x > p.hi:
+        return f'must be <= {p.hi:g}, got {x:g}'
+    return None
+
+
+def cross_problems(values: Mapping, surface_names) -> list:
+    """(name, problem) pairs of checks that span several parameters."""
+    from ..estimator import SurfaceLimits
+    out = []
+    if 'node_limits.min' in values and 'node_limits.max' in values:
+        if values['node_limits.min'] > values['node_limits.max']:
+            out.append(('node_limits.min', f'must be <= node_limits.max '
+                                           f'({values["node_limits.max"]}), got '
+                                           f'{values["node_limits.min"]}'))
+    if 'node_limits.kappa_lower' in values and 'node_limits.kappa_upper' in values:
+        if not values['node_limits.kappa_upper'] > values['node_limits.kappa_lower']:
+            out.append(('node_limits.kappa_upper', 'must be > node_limits.kappa_lower'))
+    groups = [('default_limits', 'default_limits')] + [(s, f'limits.{s}') for s in surface_names]
+    for _, prefix in groups:
+        keys = [f'{prefix}.{k}' for k in ('min_k', 'max_k', 'warn_margin_k')]
+        if all(k in values for k in keys):
+            lim = SurfaceLimits(*(float(values[k]) for k in keys))
+            problem = lim.problem()
+            if problem:
+                out.append((prefix, problem))
+    return out
+
+
+def check_values(rows, values: Mapping, surface_names=()) -> None:
+    """Raise :class:`ParameterError` for the first invalid value of ``rows`` in ``values``."""
+    for p in rows:
+        if p.name in values:
+            problem = value_problem(p, values[p.name])
+            if problem:
+                raise ParameterError(f"parameter '{p.name}': {problem}")
+    for name, problem in cross_problems(values, surface_names):
+        raise ParameterError(f"parameter '{name}': {problem}")
+
+
+# ============================================================================ spacecraft
+
+def resolve_path(path: str, what: str = 'file') -> pathlib.Path:
+    """Absolute path of ``path``: as given, else relative to the working directory, the
+    package share directory (colcon/pip install) or the repository root; the first that
+    exists (the working-directory one when none does)."""
+    p = pathlib.Path(os.path.expanduser(str(path)))
+    if p.is_absolute():
+        return p
+    candidates = [pathlib.Path.cwd() / p]
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        candidates.append(pathlib.Path(get_package_share_directory('thermal_piml_ros')) / p)
+    except Exception:    # noqa: BLE001 -- no ament index (AMENT_PREFIX_PATH unset, not installed)
+        pass
+    candidates.append(REPO_ROOT / p)
+    for c in candidates:
+        if c.exists():
+            return c.resolve()
+    return candidates[0]
+
+
+def apply_spacecraft_overrides(sc: Spacecraft, values: Mapping) -> Spacecraft:
+    """The spacecraft with material properties and node limits taken from ``values``.
+
+    When anything differs from the file, the content hash changes too, so on-disk
+    caches keyed by it (view factors, orbit loads) are not reused for other materials.
+    """
+    mats = {}
+    for m, mat in sc.materials.items():
+        updates = {k: float(values.get(f'materials.{m}.{k}', getattr(mat, k)))
+                   for k in MATERIAL_KEYS}
+        new = dataclasses.replace(mat, **updates)
+        if new != mat:
+            mats[m] = new
+    nl = sc.node_limits
+    limits = dataclasses.replace(
+        nl, min=int(values.get('node_limits.min', nl.min)),
+        max=int(values.get('node_limits.max', nl.max)),
+        kappa_lower=float(values.get('node_limits.kappa_lower', nl.kappa_lower)),
+        kappa_upper=float(values.get('node_limits.kappa_upper', nl.kappa_upper)))
+    if not mats and limits == nl:
+        return sc
+    out = sc.with_materials(**mats) if mats else sc
+    out = dataclasses.replace(out, node_limits=limits)
+    tag = repr((sorted((k, dataclasses.astuple(v)) for k, v in out.materials.items()),
+                dataclasses.astuple(limits)))
+    return dataclasses.replace(out, sha256=hashlib.sha256((sc.sha256 + tag).encode()).hexdigest())
+
+
+# ============================================================================ rclpy glue
+
+def descriptor(p: Param):
+    """rcl_interfaces ParameterDescriptor of a row (with its range and read-only flag)."""
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+    text = p.description
+    if p.choices:
+        text += f' Choices: {", ".join(p.choices)}.'
+    d = ParameterDescriptor(description=text, read_only=p.read_only)
+    if p.choices:
+        d.additional_constraints = 'one of: ' + ', '.join(p.choices)
+    if p.integer and p.lo is not None:
+        hi = int(p.hi) if p.hi is not None else 2 ** 31 - 1
+        d.integer_range = [IntegerRange(from_value=int(p.lo), to_value=hi, step=1)]
+    elif not isinstance(p.default, str) and p.lo is not None and p.hi is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(p.lo),
+                                                     to_value=float(p.hi), step=0.0)]
+        if p.lo_open:
+            d.additional_constraints = f'> {p.lo:g}'
+    return d
+
+
+def _declare(node, rows, values: dict) -> None:
+    """Declare ``rows`` on ``node`` (each once), collecting the effective values."""
+    from rclpy.exceptions import (InvalidParameterTypeException,
+                                  InvalidParameterValueException)
+    overrides = getattr(node, '_parameter_overrides', {}) or {}
+    for p in rows:
+        default = float(p.default) if isinstance(p.default, float) else p.default
+        value, ignore = default, False
+        if p.name in overrides:
+            given = overrides[p.name].value
+            problem = value_problem(p, given)
+            if problem:
+                raise ParameterError(f"parameter '{p.name}': {problem}")
+            if isinstance(default, float) and isinstance(given, int):
+                value, ignore = float(given), True     # accept 10 for 10.0
+        try:
+            param = node.declare_parameter(p.name, value, descriptor(p), ignore_override=ignore)
+        except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
+            raise ParameterError(f"parameter '{p.name}': {exc}") from None
+        values[p.name] = param.value
+
+
+def declare_parameters(node, load_spacecraft) -> tuple:
+    """Declare every parameter of the table on ``node`` and validate them.
+
+    ``load_spacecraft(path) -> Spacecraft`` loads the file named by ``spacecraft_file``.
+    Returns (values dict, spacecraft with the overrides applied). Raises
+    :class:`ParameterError` naming the first bad parameter (also for parameters in
+    the params file that the table does not know).
+    """
+    before = set(getattr(node, '_parameters', {}) or {})
+    values: dict = {}
+    rows1 = phase1_rows()
+    _declare(node, rows1, values)
+    check_values(rows1, values)
+    path = resolve_path(values['spacecraft_file'])
+    try:
+        sc_file = load_spacecraft(path)
+    except ValueError as exc:
+        raise ParameterError(f"parameter 'spacecraft_file': {exc}") from None
+    rows2 = expanded_rows(sc_file, values)
+    _declare(node, rows2, values)
+    check_values(rows1 + rows2, values, sc_file.surface_names)
+    overrides = getattr(node, '_parameter_overrides', {}) or {}
+    known = set(values) | before
+    unknown = sorted(n for n in overrides if n not in known and not n.startswith('qos_overrides.'))
+    if unknown:
+        raise ParameterError(f"parameter '{unknown[0]}': unknown parameter of thermal_estimator "
+                             f'(see docs/ros_node.md for the table)')
+    return values, apply_spacecraft_overrides(sc_file, values), rows1 + rows2
+
+
+def rows_by_name(rows) -> dict:
+    return {p.name: p for p in rows}

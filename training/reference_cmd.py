@@ -1,0 +1,206 @@
+"""`thermal-piml reference`: the reference solver's synthetic TD-format CSV exports.
+
+For the same orbits as ``generate`` (orbit k at beta = beta_max k / (N - 1)) the
+independent reference solver (:mod:`training.reference_solver`) is spun up to its
+periodic steady state and one orbit is exported as a Thermal-Desktop-format CSV
+(:mod:`training.td_export`): ``DIR/orbit_<k>_beta_<beta>.csv`` with
+
+* ``Times`` (s since orbit noon): every ``--cadence`` s, each followed by a row one
+  horizon later (a sample's target falls on a row; the cadence is non-uniform);
+* ``case``: text, ``synthetic TD-format dataset: reference solver, orbit k, beta b deg``;
+* ``sun_x, sun_y, sun_z``: body-frame sun vector (ignored on import);
+* ``<SUBMODEL>.T<id>``: dense node temperatures in ``--unit`` (default C), submodel =
+  surface name in upper case, ids 101..110, 201.. (rectangles) / 1.. (cylinders);
+* ``SPACE.T1``: the deep-space boundary node at the sink temperature (-270.45 C for
+  2.7 K; not mapped, ignored on import, like a real export's SPACE node);
+* ``<SUBMODEL>.Q<id>``: absorbed environmental heat rate of every node at the row time, W.
+
+Plus ``DIR/node_map.yaml`` (SUBMODEL.<id> -> surface, dense index), ``DIR/cases.yaml``
+(the manifest: file -> orbit, beta, period, periodicity residual; marked
+``synthetic: true``) and ``DIR/README.txt``. Every file says that this is a
+synthetic TD-format dataset, not Thermal Desktop output.
+"""
+from __future__ import annotations
+
+import pathlib
+import re
+import sys
+import time
+
+import numpy as np
+import yaml
+
+from thermal_piml_ros.io_utils import write_text_atomic
+
+from .generate_cmd import (add_common_arguments, check_common, command_line, default_workers,
+                           now_iso, prepare_view_factors, resolve, run_tasks,
+                           spacecraft_from_text, spacecraft_text)
+
+SYNTHETIC = 'synthetic TD-format dataset'
+NOTE = (f'{SYNTHETIC}: written by the thermal_piml_ros reference solver '
+        '(training/reference_solver.py), not by Thermal Desktop')
+CSV_NAME = re.compile(r'^orbit_\d+_beta_-?\d+(\.\d+)?\.csv$')
+
+_REF: dict = {}
+
+
+def reference_task(task: dict) -> dict:
+    """Worker: simulate one orbit with the reference solver."""
+    from thermal_piml_ros.precompute import view_factors
+
+    from .reference_solver import ReferenceSolver
+    key = (task['spacecraft_text'], task['refine'])
+    if key not in _REF:
+        sc = spacecraft_from_text(task['spacecraft_text'], task['spacecraft_source'])
+        vf = view_factors(sc)
+        _REF[key] = ReferenceSolver(sc, (vf.F, vf.F_space), refine=task['refine'])
+    ref = _REF[key]
+    t = time.perf_counter()
+    res = ref.simulate_orbit(task['beta_deg'], task['orbit'], cadence_s=task['cadence_s'],
+                             tol_k=task['tol_k'], rtol=task['rtol'], atol=task['atol'],
+                             load_resolution_deg=task['load_resolution'])
+    return {'orbit': task['orbit'], 'result': res, 'seconds': time.perf_counter() - t}
+
+
+def _ours(p: pathlib.Path) -> bool:
+    try:
+        with open(p, 'rb') as f:
+            return SYNTHETIC.encode() in f.read(1 << 18)
+    except OSError:
+        return False
+
+
+def csv_name(k: int, beta: float) -> str:
+    return f'orbit_{k:03d}_beta_{beta:05.2f}.csv'
+
+
+def export_of(sc, res, unit: str):
+    """A :class:`td_export.TDExport` of one reference orbit."""
+    from .td_export import TDExport, default_node_map, from_kelvin
+    entries = default_node_map(sc)
+    cols = ['Times', 'case', 'sun_x', 'sun_y', 'sun_z']
+    n = len(res.times_s)
+    case = (f'{SYNTHETIC}: reference solver, orbit {res.orbit_number}, '
+            f'beta {res.beta_deg:.2f} deg')
+    values = {'Times': np.asarray(res.times_s, float), 'case': [case] * n,
+              'sun_x': res.sun_body[:, 0], 'sun_y': res.sun_body[:, 1],
+              'sun_z': res.sun_body[:, 2]}
+    T = from_kelvin(res.temperatures_k, unit)
+    for g, (key, _, _) in enumerate(entries):
+        sub, nid = key.split('.')
+        values[f'{sub}.T{nid}'] = T[:, g]
+        cols.append(f'{sub}.T{nid}')
+    values['SPACE.T1'] = np.full(n, float(from_kelvin(sc.solver.sink_temperature, unit)))
+    cols.append('SPACE.T1')
+    for g, (key, _, _) in enumerate(entries):
+        sub, nid = key.split('.')
+        values[f'{sub}.Q{nid}'] = res.loads_w[:, g]
+        cols.append(f'{sub}.Q{nid}')
+    return TDExport(columns=cols, values=values)
+
+
+FLOAT_FORMAT = {'time': None, 'T': '%.6f', 'Q': '%.9g'}
+
+
+def add_arguments(p) -> None:
+    add_common_arguments(p, 'sample row', 'data/td')
+    p.add_argument('--unit', default=None, choices=('C', 'K', 'F'),
+                   help='temperature unit of the CSV T columns (default: C)')
+    p.add_argument('--refine', type=int, default=None, metavar='R',
+                   help='reference mesh: R x finer per dimension than the dense mesh '
+                        '(default: 2)')
+    p.add_argument('--rtol', type=float, default=None, help='BDF relative tolerance '
+                                                            '(default: 1e-6)')
+    p.add_argument('--atol', type=float, default=None, metavar='K',
+                   help='BDF absolute tolerance, K (default: 1e-4)')
+    p.add_argument('--load-resolution', type=float, default=None, metavar='DEG',
+                   help='orbit-angle step of the load table the loads are interpolated from '
+                        '(default: 1 deg)')
+
+
+def run(args) -> int:
+    from . import orbit_sim
+    from .generate_cmd import remove_stale
+    from .td_export import default_node_map, write_node_map, write_td_csv
+    opt = resolve(args, 'reference', ('orbits', 'beta_max', 'cadence', 'out', 'unit', 'refine',
+                                      'rtol', 'atol', 'load_resolution', 'tol'))
+    check_common(opt, args)
+    if int(opt['refine']) < 1:
+        raise ValueError(f'--refine must be >= 1, got {opt["refine"]}')
+    for k in ('rtol', 'atol', 'load_resolution'):
+        if not float(opt[k]) > 0:
+            raise ValueError(f'--{k.replace("_", "-")} must be > 0, got {opt[k]}')
+    text, source = spacecraft_text(args.spacecraft)
+    sc = spacecraft_from_text(text, source)
+    horizon = sc.solver.horizon
+    period = orbit_sim.orbit_period_s(sc)
+    if float(opt['cadence']) > period / 2:
+        raise ValueError(f'--cadence {opt["cadence"]:g} s is longer than half the orbit '
+                         f'period ({period:.0f} s)')
+    betas = orbit_sim.beta_schedule(int(opt['orbits']), float(opt['beta_max']))
+    out = pathlib.Path(opt['out'])
+    if out.exists() and not out.is_dir():
+        raise ValueError(f'--out {out}: exists and is not a directory')
+    t0 = time.perf_counter()
+    prepare_view_factors(sc)
+    tasks = [{'spacecraft_text': text, 'spacecraft_source': source, 'orbit': k,
+              'beta_deg': float(b), 'cadence_s': float(opt['cadence']),
+              'tol_k': float(opt['tol']), 'rtol': float(opt['rtol']),
+              'atol': float(opt['atol']), 'refine': int(opt['refine']),
+              'load_resolution': float(opt['load_resolution'])} for k, b in enumerate(betas)]
+    workers = args.workers or default_workers(len(tasks))
+    unit = opt['unit']
+    cases = {}
+    out.mkdir(parents=True, exist_ok=True)
+
+    def write(result):
+        res = result['result']
+        name = csv_name(res.orbit_number, res.beta_deg)
+        write_td_csv(out / name, export_of(sc, res, unit), float_format=FLOAT_FORMAT)
+        info = res.info
+        cases[res.orbit_number] = {
+            'file': name, 'orbit': res.orbit_number, 'beta_deg': res.beta_deg,
+            'orbit_start_time_s': 0.0, 'orbit_angle_at_start_deg': 0.0,
+            'period_s': res.period_s, 'rows': int(len(res.times_s)),
+            'periodicity_residual_k': info['periodicity_residual_k'],
+            'periodic': bool(info['periodic']), 'coarse_orbits': info['coarse_orbits'],
+            'fine_orbits': info['fine_orbits'], 'seconds': round(result['seconds'], 3)}
+
+    run_tasks(reference_task, tasks, workers, args.dask_scheduler, 'reference', write)
+    write_node_map(out / 'node_map.yaml', sc, default_node_map(sc), temperature_unit=unit,
+                   header=f'{NOTE}\nnode map: SUBMODEL.<id> -> [surface, dense index within '
+                          f'the surface]',
+                   extra={'note': NOTE, 'spacecraft_name': sc.name,
+                          'spacecraft_sha256': sc.sha256})
+    elapsed = time.perf_counter() - t0
+    listing = [cases[k] for k in sorted(cases)]
+    manifest = {
+        'note': NOTE, 'synthetic': True, 'format': 'Thermal Desktop CSV export layout',
+        'temperature_unit': unit, 'node_map': 'node_map.yaml',
+        'spacecraft_name': sc.name, 'spacecraft_sha256': sc.sha256, 'spacecraft': source,
+        'horizon_s': horizon, 'cadence_s': float(opt['cadence']),
+        'solver': {'refine': int(opt['refine']), 'rtol': float(opt['rtol']),
+                   'atol_k': float(opt['atol']),
+                   'load_resolution_deg': float(opt['load_resolution']),
+                   'periodicity_tol_k': float(opt['tol'])},
+        'created_by': command_line(args), 'created_at': now_iso(),
+        'seconds_total': round(elapsed, 3), 'cases': listing}
+    write_text_atomic(out / 'cases.yaml', f'# {NOTE}\n' + yaml.safe_dump(manifest,
+                                                                         sort_keys=False))
+    write_text_atomic(out / 'README.txt', (
+        f'{NOTE}.\n\nThese CSV files follow the layout of Thermal Desktop exports '
+        '(Times, SUBMODEL.T<id>, SUBMODEL.Q<id>, ignored extra columns) so that the TD import '
+        'path can be exercised without a Thermal Desktop licence. They are a synthetic '
+        'TD-format dataset from an independent reference solver (implicit BDF, time-varying '
+        f'loads, {opt["refine"]}x finer mesh, Gebhart radiation), not measured or TD data.\n'
+        f'Temperatures in {unit}; see cases.yaml and node_map.yaml.\n'))
+    removed = remove_stale(out, {c['file'] for c in listing}, pattern=CSV_NAME, ours=_ours)
+    worst = max(c['periodicity_residual_k'] for c in listing)
+    bad = [c['file'] for c in listing if not c['periodic']]
+    print(f'reference: {len(listing)} {SYNTHETIC} CSV export(s) in {out} (unit {unit}), worst '
+          f'periodicity residual {worst:.3g} K, {elapsed:.1f} s'
+          + (f', removed {len(removed)} stale' if removed else ''))
+    if bad:
+        print(f'reference: warning: {len(bad)} orbit(s) did not reach the periodic criterion '
+              f'{opt["tol"]:g} K: {", ".join(bad[:5])}', file=sys.stderr)
+    return 0
