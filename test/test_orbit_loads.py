@@ -51,7 +51,10 @@ def test_sun_direction_conventions():
     assert np.allclose(np.degrees(np.arcsin(s[:, 1])), 37)            # angle to orbit plane
     env = Environment()
     assert orbit.in_eclipse(env, 0, 180)[0] and not orbit.in_eclipse(env, 0, 0)[0]
-    assert orbit.orbit_period_s(env) == pytest.approx(5676.98, abs=0.5)  # 500 km
+    a = 6371e3 + 500e3
+    kepler = 2 * math.pi * math.sqrt(a ** 3 / 3.986004418e14)
+    assert orbit.orbit_period_s(env) == pytest.approx(kepler)
+    assert orbit.orbit_period_s(env) == pytest.approx(5668.1, abs=0.1)          # 94.5 min
     assert precompute.orbit_period_s(env) == orbit.orbit_period_s(env)
 
 

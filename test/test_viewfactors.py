@@ -61,8 +61,8 @@ def perpendicular_rectangles(l_common, w, h):
     log = math.log((1 + W * W) * (1 + H * H) / (1 + r)
                    * (W * W * (1 + r) / ((1 + W * W) * r)) ** (W * W)
                    * (H * H * (1 + r) / ((1 + H * H) * r)) ** (H * H))
-    return (W * math.atan(1 / W) + H * math.atan(1 / H) - math.sqrt(r) * math.atan(1 / math.sqrt(r))
-            + 0.25 * log) / (math.pi * W)
+    return (W * math.atan(1 / W) + H * math.atan(1 / H)
+            - math.sqrt(r) * math.atan(1 / math.sqrt(r)) + 0.25 * log) / (math.pi * W)
 
 
 def plate_to_sphere(big_h, tilt):

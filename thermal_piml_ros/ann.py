@@ -22,6 +22,7 @@ class AnnConfig:
     n_dense: int
     hidden: tuple = (128, 128)
     horizon_s: float = 50.0
+    residual: bool = False        # True: predict T - T0 (the change) instead of T
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -54,6 +55,8 @@ class AnnNet(nn.Module):
         self.mlp = nn.Sequential(*layers)
 
     def set_normalization(self, T0, Q, T_target) -> None:
+        if self.cfg.residual:
+            T_target = np.asarray(T_target) - np.asarray(T0)
         def stats(x):
             x = np.asarray(x, float)
             s = x.std(axis=0)
@@ -68,7 +71,8 @@ class AnnNet(nn.Module):
     def forward(self, T0: torch.Tensor, Q: torch.Tensor) -> torch.Tensor:
         x = torch.cat([(T0 - self.t0_mean) / self.t0_std, (Q - self.q_mean) / self.q_std], dim=1)
         z = self.mlp(x.to(self.mlp[0].weight.dtype))
-        return self.out_mean + self.out_std * z.to(torch.float64)
+        out = self.out_mean + self.out_std * z.to(torch.float64)
+        return T0 + out if self.cfg.residual else out
 
 
 __all__ = ['AnnConfig', 'AnnNet']

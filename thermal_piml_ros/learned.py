@@ -45,6 +45,8 @@ CHECKPOINT_FORMAT = 'thermal_piml_ros.checkpoint'
 CHECKPOINT_VERSION = 1
 DEFAULT_FILES = {'piml-a': 'piml_a.pt', 'piml-as': 'piml_as.pt', 'ann': 'ann_python.pt'}
 ANN_FILES = {'python': 'ann_python.pt', 'td': 'ann_td.pt'}
+SOURCE_FILES = {('ann', 'python'): 'ann_python.pt', ('ann', 'td'): 'ann_td.pt',
+                ('piml-a', 'td'): 'piml_a_td.pt'}
 REQUIRED_KEYS = ('format', 'version', 'model', 'config', 'model_state', 'spacecraft_sha256')
 
 
@@ -53,9 +55,12 @@ class CheckpointError(ValueError):
 
 
 def default_checkpoint(name: str, source: str | None = None) -> pathlib.Path:
-    """Shipped checkpoint of ``name`` (``ann`` by data source: python (default) or td)."""
-    if name == 'ann' and source is not None:
-        return shipped('models', ANN_FILES[source])
+    """Shipped checkpoint of ``name``; with ``source`` the one trained on that data source
+    where it exists (``ann``: ann_python.pt / ann_td.pt; ``piml-a`` on td: piml_a_td.pt)."""
+    if source is not None and (name, source) in SOURCE_FILES:
+        p = shipped('models', SOURCE_FILES[(name, source)])
+        if p.exists() or name == 'ann':
+            return p
     return shipped('models', DEFAULT_FILES[name])
 
 

@@ -43,7 +43,7 @@ from .spacecraft import Environment, Spacecraft
 from .viewfactors import DEFAULT_RAYS, ViewFactorData
 
 CACHE_ENV = 'THERMAL_PIML_CACHE'
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 TABLE_STEP_DEG = 1.0
 MEMORY_TABLES = 32               # per-beta load tables kept in memory (about 5 MB each)
 
@@ -133,6 +133,19 @@ _VF_FIELDS = ('F', 'F_space', 'A_rad', 'F_earth', 'earth_weights', 'earth_normal
 _VF_SCALARS = ('stderr_max', 'stderr_rms', 'reciprocity_error')
 
 
+def _vf_from(z: dict | None, n_nodes: int) -> ViewFactorData | None:
+    """ViewFactorData from a cache file's arrays; None if missing, stale or malformed."""
+    if z is None:
+        return None
+    try:
+        vf = ViewFactorData(**{k: z[k] for k in _VF_FIELDS},
+                            **{k: float(z[k]) for k in _VF_SCALARS},
+                            n_rays=int(z['n_rays']), seed=int(z['seed']))
+    except (KeyError, TypeError, ValueError):
+        return None
+    return vf if vf.F.shape == (n_nodes, n_nodes) else None
+
+
 def view_factors(sc: Spacecraft, n_rays: int | None = None, seed: int = 0,
                  progress: bool = False) -> ViewFactorData:
     """Dense-mesh view factors of ``sc`` (``n_rays`` per node, default
@@ -147,11 +160,8 @@ def view_factors(sc: Spacecraft, n_rays: int | None = None, seed: int = 0,
             last_status['view_factors'] = 'memory'
             return _VF[key]
         path = cache_dir() / f'viewfactors-{key[:40]}.npz'
-        z = _load(path)
-        if z is not None and z.get('F', np.zeros((0, 0))).shape == (sc.n_dense, sc.n_dense):
-            vf = ViewFactorData(**{k: z[k] for k in _VF_FIELDS},
-                                **{k: float(z[k]) for k in _VF_SCALARS},
-                                n_rays=int(z['n_rays']), seed=int(z['seed']))
+        vf = _vf_from(_load(path), sc.n_dense)
+        if vf is not None:
             last_status['view_factors'] = 'disk'
         else:
             from .viewfactors import compute_view_factors
@@ -210,6 +220,9 @@ class _Table:
         return solar, albedo
 
 
+_TABLE_FIELDS = ('solar_sunlit', 'albedo', 'earth_ir', 'f_earth')
+
+
 def _table(sc: Spacecraft, beta: float, n_rays: int, seed: int, progress: bool) -> _Table:
     mem = (sc, beta, n_rays, seed)
     if mem in _TABLES:
@@ -222,7 +235,8 @@ def _table(sc: Spacecraft, beta: float, n_rays: int, seed: int, progress: bool) 
         path = cache_dir() / f'loads-{key[:40]}.npz'
         z = _load(path)
         n = int(round(360.0 / TABLE_STEP_DEG))
-        if z is not None and z.get('albedo', np.zeros((0, 0))).shape == (n + 1, sc.n_dense):
+        if z is not None and all(k in z for k in _TABLE_FIELDS) and \
+                z['albedo'].shape == z['solar_sunlit'].shape == (n + 1, sc.n_dense):
             last_status['loads'] = 'disk'
         else:
             from .environment_loads import load_components

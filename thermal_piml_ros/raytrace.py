@@ -11,7 +11,7 @@ The spacecraft is a set of primitives, one per surface (SPEC section 3):
   the inner one (reachable only through an open end) is opaque and blocks.
 
 :func:`first_hits` returns the nearest hit of every ray (one numpy pass per
-batch, all primitives at once: the dot products are one matrix product);
+batch over all primitives of the scene);
 :func:`any_hit` is the cheaper shadow-ray test. A ray never hits the surface
 it starts from when that surface is given in ``exclude`` (exact: a plane cannot
 see itself and the outside of a cylinder is convex).
@@ -94,12 +94,6 @@ def build_scene(sc: Spacecraft) -> Scene:
     c_len = np.linalg.norm(c_axis, axis=1)
     if len(cyls):
         c_axis = c_axis / c_len[:, None]
-    pts = [np.asarray(s.origin, float) for s in sc.surfaces]
-    pts += [np.asarray(s.origin) + np.asarray(s.u) + np.asarray(s.v) for _, s in rects]
-    pts += [np.asarray(s.origin) + np.asarray(s.axis) for _, s in cyls]
-    pts = np.asarray(pts)
-    scale = float(max(np.ptp(pts, axis=0).max(), max((s.radius for _, s in cyls), default=0.0),
-                      max((s.length_u for _, s in rects), default=0.0), 1e-3))
     hull = np.zeros((len(sc.surfaces), 4, 3))
     inflate = np.zeros(len(sc.surfaces))
     for i, s in enumerate(sc.surfaces):
@@ -111,6 +105,7 @@ def build_scene(sc: Spacecraft) -> Scene:
             a = np.asarray(s.axis, float)
             hull[i] = [o, o + a, o, o + a]
             inflate[i] = s.radius
+    scale = float(max(np.ptp(hull.reshape(-1, 3), axis=0).max() + 2.0 * inflate.max(), 1e-3))
     return Scene(
         n_surfaces=len(sc.surfaces),
         rect_surface=np.asarray([i for i, _ in rects], int),

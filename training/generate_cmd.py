@@ -151,8 +151,18 @@ def simulate_task(task: dict) -> dict:
         'seconds': time.perf_counter() - t, 'pid': os.getpid()}
 
 
-def _init_worker(env: dict) -> None:     # pragma: no cover - runs in child processes
-    os.environ.update(env)
+DASK_CONNECT_TIMEOUT_S = 5
+WORKER_ENV = ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS', 'XLA_FLAGS')
+
+
+def worker_env() -> dict:
+    """One thread per worker process (BLAS and XLA): several workers share the cores, and
+    multi-threaded small matrix products only contend (measured 1.5-5x slower)."""
+    xla = os.environ.get('XLA_FLAGS', '')
+    if 'multi_thread_eigen' not in xla:
+        xla = (xla + ' --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1').strip()
+    return {'OMP_NUM_THREADS': '1', 'OPENBLAS_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1',
+            'XLA_FLAGS': xla}
 
 
 def run_tasks(fn, tasks: list, workers: int, scheduler: str | None, desc: str, on_result):
@@ -166,7 +176,7 @@ def run_tasks(fn, tasks: list, workers: int, scheduler: str | None, desc: str, o
             except ImportError:
                 raise ValueError('--dask-scheduler needs dask.distributed installed') from None
             try:
-                client = Client(scheduler, timeout=10, set_as_default=False)
+                client = Client(scheduler, timeout=DASK_CONNECT_TIMEOUT_S)
             except Exception as exc:
                 raise ValueError(f'--dask-scheduler {scheduler}: cannot connect '
                                  f'({type(exc).__name__}: {exc})') from None
@@ -183,18 +193,26 @@ def run_tasks(fn, tasks: list, workers: int, scheduler: str | None, desc: str, o
                 bar.update(1)
         else:
             ctx = multiprocessing.get_context('spawn')
-            env = {'OMP_NUM_THREADS': '1', 'OPENBLAS_NUM_THREADS': '1', 'MKL_NUM_THREADS': '1'}
-            with cf.ProcessPoolExecutor(max_workers=min(workers, len(tasks)), mp_context=ctx,
-                                        initializer=_init_worker, initargs=(env,)) as pool:
-                futures = [pool.submit(fn, task) for task in tasks]
-                try:
-                    for fut in cf.as_completed(futures):
-                        on_result(fut.result())
-                        bar.update(1)
-                except BaseException:
-                    for f in futures:
-                        f.cancel()
-                    raise
+            saved = {k: os.environ.get(k) for k in WORKER_ENV}
+            os.environ.update(worker_env())       # inherited by the spawned workers
+            try:
+                with cf.ProcessPoolExecutor(max_workers=min(workers, len(tasks)),
+                                            mp_context=ctx) as pool:
+                    futures = [pool.submit(fn, task) for task in tasks]
+                    try:
+                        for fut in cf.as_completed(futures):
+                            on_result(fut.result())
+                            bar.update(1)
+                    except BaseException:
+                        for f in futures:
+                            f.cancel()
+                        raise
+            finally:
+                for k, v in saved.items():
+                    if v is None:
+                        os.environ.pop(k, None)
+                    else:
+                        os.environ[k] = v
     finally:
         bar.close()
 

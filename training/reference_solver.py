@@ -435,4 +435,5 @@ def simulate_reference_orbit(ref: ReferenceSolver, beta_deg: float, orbit_number
 
 
 __all__ = ['ReferenceModel', 'ReferenceSolver', 'build_model', 'LoadTable', 'load_table',
-           'integrate', 'equilibrium', 'ReferenceOrbit', 'output_times', 'simulate_reference_orbit']
+           'integrate', 'equilibrium', 'ReferenceOrbit', 'output_times',
+           'simulate_reference_orbit']

@@ -122,4 +122,69 @@ def make_dataset(physics: PhysicsSolver, n_orbits: int = 4, samples_per_orbit: i
     return Dataset(**arrays, meta=meta)
 
 
-__all__ = ['make_dataset', 'make_physics', 'orbit_loads', 'perturbed']
+def analytic_dataset(physics: PhysicsSolver, n_orbits: int = 4, samples_per_orbit: int = 8,
+                     sources=('python',), horizon_s: float | None = None,
+                     seed: int = 0) -> Dataset:
+    """A tiny dataset without ray tracing (for tests): smooth random fields.
+
+    Loads: ``alpha * 1361 W/m^2 * node area * max(0, cos)`` for a sun direction that turns
+    with the orbit angle, times a smooth per-surface modulation (a partial shadow);
+    initial temperatures: 250-320 K plus a smooth per-surface pattern. Targets: the HF
+    solve (``python``) or the perturbed-spacecraft HF solve plus per-surface offsets
+    (``td``). Orbit k has beta = 90 k / (n_orbits - 1).
+    """
+    from thermal_piml_ros.mesh import dense_mesh
+    sc = physics.sc
+    rng = np.random.default_rng(seed)
+    mesh = dense_mesh(sc)
+    alpha = np.array([sc.materials[s.material].absorptivity for s in sc.surfaces])
+    normals = np.zeros((sc.n_dense, 3))
+    for s, (surface, sl) in enumerate(zip(sc.surfaces, sc.dense_slices())):
+        normals[sl] = surface.normal if surface.is_2d else 0.0
+    pos = mesh.positions
+    td_physics = None
+    if 'td' in sources:
+        td_physics = PhysicsSolver(perturbed(sc), view_factors=physics.view_factors)
+    offsets = np.zeros(sc.n_dense)
+    for s, sl in enumerate(sc.dense_slices()):
+        offsets[sl] = TD_OFFSETS_K[s % len(TD_OFFSETS_K)]
+    cols = {k: [] for k in ('T0', 'Q', 'T_target', 'orbit', 'beta_deg', 'orbit_angle_deg',
+                            'time_s', 'source')}
+    period = _period_s(sc)
+    for k in range(n_orbits):
+        beta = 90.0 * k / max(1, n_orbits - 1)
+        ang = np.sort(rng.uniform(0, 360, samples_per_orbit))
+        th = np.radians(ang)
+        b = np.radians(beta)
+        sun = np.stack([-np.cos(b) * np.sin(th), np.full_like(th, np.sin(b)),
+                        -np.cos(b) * np.cos(th)], axis=1)
+        cos = np.clip(sun @ normals.T, 0.0, None)
+        cos[:, np.linalg.norm(normals, axis=1) == 0] = 0.5
+        shade = 0.5 + 0.5 * np.tanh((pos @ rng.normal(size=(3, samples_per_orbit))).T * 6.0)
+        Q = alpha[mesh.surface_of] * 1361.0 * mesh.areas * cos * shade
+        T0 = (rng.uniform(250, 320, (samples_per_orbit, 1))
+              + 8.0 * np.sin(pos @ rng.normal(size=(3, samples_per_orbit)) * 4.0).T)
+        for src in sources:
+            if src == 'python':
+                target = physics.solve(T0, Q, sc.dense_nodalization, horizon_s, layout='fixed')
+            else:
+                target = td_physics.solve(T0, Q, sc.dense_nodalization, horizon_s,
+                                          layout='fixed') + offsets
+            cols['T0'].append(T0)
+            cols['Q'].append(Q)
+            cols['T_target'].append(target)
+            cols['orbit'].append(np.full(samples_per_orbit, k))
+            cols['beta_deg'].append(np.full(samples_per_orbit, beta))
+            cols['orbit_angle_deg'].append(ang)
+            cols['time_s'].append(ang / 360.0 * period)
+            cols['source'].append(np.full(samples_per_orbit, src))
+    arrays = {key: np.concatenate(v) for key, v in cols.items()}
+    meta = {'spacecraft_sha256': sc.sha256, 'spacecraft_name': sc.name,
+            'horizon_s': sc.solver.horizon if horizon_s is None else horizon_s,
+            'sources': list(sources), 'created_by': 'training.synthetic_samples.analytic',
+            'n_dense': sc.n_dense, 'surface_names': sc.surface_names,
+            'synthetic_td': 'td' in sources}
+    return Dataset(**arrays, meta=meta)
+
+
+__all__ = ['make_dataset', 'analytic_dataset', 'make_physics', 'orbit_loads', 'perturbed']

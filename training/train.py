@@ -63,6 +63,7 @@ class TrainSettings:
     grad_clip: float = 1.0
     hidden: tuple = (192, 192, 192)
     ann_hidden: tuple = (128, 128)
+    ann_residual: bool = False
     init_nodes: float = 3.0
     shift_scale_K: float = 1.0
     dense_loads: bool = True
@@ -247,7 +248,7 @@ class _PimlTask(_Task):
 class _AnnTask(_Task):
     def build(self):
         cfg = AnnConfig(n_dense=self.sc.n_dense, hidden=tuple(self.s.ann_hidden),
-                        horizon_s=float(self.sc.solver.horizon))
+                        horizon_s=float(self.sc.solver.horizon), residual=self.s.ann_residual)
         return AnnNet(cfg), cfg.to_dict()
 
     def prepare(self, net, fresh: bool):

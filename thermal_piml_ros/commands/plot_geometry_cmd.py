@@ -95,8 +95,9 @@ def run(args) -> int:
         from ..orbit import in_eclipse, sun_body
         sun = sun_body(args.beta, args.orbit_angle)[0] * 0.6 * size
         centre = 0.5 * (lo + hi)
-        ax.quiver(*(centre - sun), *sun, color='orange', linewidth=3, arrow_length_ratio=0.12)
-        ax.text(*(centre - sun), 'sunlight', color='darkorange', fontsize=9)
+        ax.quiver(*(centre + sun), *(-sun), color='orange', linewidth=3,   # from the sun
+                  arrow_length_ratio=0.12)
+        ax.text(*(centre + sun), 'sunlight', color='darkorange', fontsize=9)
         dark = bool(in_eclipse(sc.environment, args.beta, args.orbit_angle)[0])
         title += (f'\nsun at beta {args.beta:g} deg, orbit angle {args.orbit_angle:g} deg'
                   + (' (in eclipse)' if dark else ''))

@@ -67,8 +67,8 @@ def run(args) -> int:
     t_vf = time.perf_counter() - t0
     print(f'view factors: {vf.n_rays} rays per node ({vf.n_rays * n_nodes / 1e6:.1f} M rays), '
           f'seed {vf.seed}; standard error per entry <= {vf.stderr_max:.4f} '
-          f'(sqrt(F(1-F)/n), rms {vf.stderr_rms:.4f}), surface reciprocity before '
-          f'enforcing it {100 * vf.reciprocity_error:.2f}%; '
+          f'(sqrt(F(1-F)/n), rms {vf.stderr_rms:.4f}); raw surface reciprocity error '
+          f'{vf.reciprocity_error:.1e}; '
           f'{_status("view_factors", last_status, t_vf)}')
 
     t0 = time.perf_counter()

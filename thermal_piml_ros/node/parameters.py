@@ -26,12 +26,12 @@ import pathlib
 from dataclasses import dataclass
 from typing import Any, Mapping
 
+from .. import paths
 from ..models import MODEL_NAMES
 from ..physics import MAX_HORIZON_S
 from ..spacecraft import MATERIAL_KEYS, Spacecraft
 
 PHYSICS_MODELS = ('hf', 'lf', 'persistence')
-REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
 class ParameterError(ValueError):
@@ -251,24 +251,18 @@ def check_values(rows, values: Mapping, surface_names=()) -> None:
 
 # ============================================================================ spacecraft
 
-def resolve_path(path: str, what: str = 'file') -> pathlib.Path:
-    """Absolute path of ``path``: as given, else relative to the working directory, the
-    package share directory (colcon/pip install) or the repository root; the first that
-    exists (the working-directory one when none does)."""
+def resolve_path(path: str) -> pathlib.Path:
+    """Absolute path of ``path``: as given when absolute; else the first that exists of
+    the working directory and the shipped-file roots (source tree, installed share/);
+    else the working-directory one."""
     p = pathlib.Path(os.path.expanduser(str(path)))
     if p.is_absolute():
         return p
-    candidates = [pathlib.Path.cwd() / p]
-    try:
-        from ament_index_python.packages import get_package_share_directory
-        candidates.append(pathlib.Path(get_package_share_directory('thermal_piml_ros')) / p)
-    except Exception:    # noqa: BLE001 -- no ament index (AMENT_PREFIX_PATH unset, not installed)
-        pass
-    candidates.append(REPO_ROOT / p)
-    for c in candidates:
-        if c.exists():
-            return c.resolve()
-    return candidates[0]
+    here = pathlib.Path.cwd() / p
+    if here.exists():
+        return here.resolve()
+    shipped = paths.shipped(*p.parts)
+    return shipped.resolve() if shipped.exists() else here
 
 
 def apply_spacecraft_overrides(sc: Spacecraft, values: Mapping) -> Spacecraft:

@@ -1,0 +1,215 @@
+"""/diagnostics, fallback, limits scenario, parameters and sim time of thermal_estimator.
+
+The ROS tests share one node process started with a corrupt piml-a checkpoint
+(fallback path), the persistence model as estimator (the estimate changes only
+through the test's measurements, so levels are deterministic), 5 Hz
+diagnostics and ``use_sim_time`` with /clock published by the test. The pure
+status-building tests at the end need no ROS graph.
+"""
+from __future__ import annotations
+
+import signal
+import subprocess
+import time
+
+import pytest
+from ros_fixtures import PARAMS_FILE, PY, REPO, domain_id_for, ros_env, running_node
+
+from thermal_piml_ros.estimator import ERROR, OK, WARN, SurfaceLimits, check_limits
+from thermal_piml_ros.node import diagnostics
+
+DOMAIN = domain_id_for(__name__)
+ENV = ros_env(DOMAIN)
+SIM_START = 1000.0
+EST = 'thermal_estimator: estimator'
+
+
+@pytest.fixture(scope='module')
+def corrupt_checkpoint(tmp_path_factory):
+    path = tmp_path_factory.mktemp('ckpt') / 'corrupt_piml_a.pt'
+    path.write_bytes(b'PK\x03\x04 this is not a torch checkpoint' * 10)
+    return path
+
+
+@pytest.fixture(scope='module')
+def ros(corrupt_checkpoint):
+    params = {'checkpoints.piml_a': str(corrupt_checkpoint), 'default_model': 'piml-a',
+              'estimator_model': 'persistence', 'diagnostics_rate_hz': 5.0,
+              'use_sim_time': 'true'}
+    with running_node(ENV, DOMAIN, params, clock=True) as (node, client):
+        yield node, client
+
+
+def diag_where(client, predicate, timeout, what, after=0.0):
+    def check():
+        d = client.latest_diagnostics(after=after)
+        return d if d is not None and predicate(d) else None
+    return client.wait_for(check, timeout, what)
+
+
+@pytest.mark.ros
+def test_fallback_is_warn_naming_the_reason(ros, corrupt_checkpoint):
+    _, client = ros
+    d = diag_where(client, lambda d: EST in d, 20.0, 'estimator status')
+    est = d[EST]
+    assert est.level == WARN
+    assert 'piml-a' in est.message and 'fallback' in est.message
+    assert corrupt_checkpoint.name in est.message          # names the reason (the bad file)
+    assert corrupt_checkpoint.name in est.value('fallback_reason.piml-a')
+    assert est.value('default_model') == 'piml-a'
+    assert est.value('default_model_in_use') == 'lf'
+    res = client.call(model='piml-a', initial_temperatures_k=[290.0] * 830, loads_w=[0.0] * 830)
+    assert res.success and res.model == 'lf'
+    assert 'fallback' in res.message and corrupt_checkpoint.name in res.message
+
+
+@pytest.mark.ros
+def test_sim_time_drives_stamps(ros):
+    _, client = ros
+    state = client.wait_for(client.latest_state, 20.0, 'thermal_state')
+    stamp = state.header.stamp.sec + 1e-9 * state.header.stamp.nanosec
+    assert SIM_START <= stamp < SIM_START + 3600.0, stamp      # /clock time, not wall time
+    d = diag_where(client, lambda d: EST in d, 10.0, 'estimator status')
+    assert SIM_START <= float(d[EST].value('clock_s')) < SIM_START + 3600.0
+
+
+@pytest.mark.ros
+def test_scenario_warn_then_error_on_one_surface_only(ros):
+    """Measurements drive gimbal_1 into its warn margin, then past its max limit."""
+    _, client = ros
+    d0 = diag_where(client, lambda d: sum(n.startswith('thermal_estimator: surface ')
+                                          for n in d) == 11, 20.0, '11 surface statuses')
+    surfaces = [n for n in d0 if n.startswith('thermal_estimator: surface ')]
+    target = 'thermal_estimator: surface gimbal_1'
+    assert all(d0[n].level == OK for n in surfaces), {n: d0[n].message for n in surfaces}
+    limit_max = float(d0[target].value('limit_max_K'))
+    margin = float(d0[target].value('warn_margin_K'))
+    for kelvin, level in ((limit_max - margin / 2, WARN), (limit_max + 10.0, ERROR)):
+        t = time.monotonic()
+        deadline = t + 15.0
+        got = None
+        while time.monotonic() < deadline and got is None:
+            client.publish_measurement('gimbal_1/5', kelvin)
+            time.sleep(0.05)
+            d = client.latest_diagnostics(after=t)
+            if d is not None and target in d and d[target].level == level:
+                got = d
+        assert got is not None, f'gimbal_1 never reached level {level} at {kelvin} K'
+        others = {n: got[n].level for n in surfaces if n != target}
+        assert set(others.values()) == {OK}, others
+        assert 'max limit' in got[target].message
+    est = got[EST]
+    assert int(est.value('measurements_applied')) > 0
+    assert est.value('input_age_s') != 'none'
+    # Unknown sensor frames are rejected and counted, the node carries on.
+    client.publish_measurement('no_such_surface/1', 300.0)
+    client.publish_measurement('gimbal_1/999', 300.0)
+    diag_where(client, lambda d: int(d[EST].value('measurements_rejected')) >= 2, 10.0,
+               'rejected measurements counted')
+
+
+@pytest.mark.ros
+def test_runtime_parameter_updates_are_validated(ros):
+    node, client = ros
+    bad = client.set_parameters({'publish_rate_hz': -1.0})
+    assert not bad[0].successful
+    bad = client.set_parameters({'limits.main_1.min_k': 400.0})      # above max_k
+    assert not bad[0].successful and 'limits.main_1' in bad[0].reason
+    bad = client.set_parameters({'default_model': 'magic'})
+    assert not bad[0].successful and 'default_model' in bad[0].reason
+    ro = client.set_parameters({'fallback_model': 'hf'})                # read-only
+    assert not ro[0].successful
+    ok = client.set_parameters({'default_model': 'hf', 'limits.main_2.warn_margin_k': 5.0})
+    assert all(r.successful for r in ok), [r.reason for r in ok]
+    res = client.call(model='', initial_temperatures_k=[290.0] * 830, loads_w=[0.0] * 830)
+    assert res.success and res.model == 'hf'
+    t = time.monotonic()
+    d = diag_where(client, lambda d: d['thermal_estimator: surface main_2'].value(
+        'warn_margin_K') == '5', 10.0, 'new warn margin in /diagnostics', after=t)
+    assert d[EST].value('default_model') == 'hf'
+    assert node.alive()
+
+
+@pytest.mark.ros
+def test_sigint_exit_0(ros):
+    node, _ = ros
+    rc, seconds = node.stop(signal.SIGINT)
+    assert rc == 0 and seconds < 2.0, (rc, seconds, node.log_text()[-2000:])
+
+
+@pytest.mark.ros
+def test_invalid_params_file_exits_naming_the_parameter(tmp_path):
+    text = PARAMS_FILE.read_text()
+    cases = {
+        'publish_rate_hz': text.replace('publish_rate_hz: 10.0', 'publish_rate_hz: -5.0'),
+        'materials.main.emissivity': text.replace('emissivity: 0.82', 'emissivity: 1.5'),
+        'publish_rte_hz': text.replace('publish_rate_hz: 10.0', 'publish_rte_hz: 10.0'),
+        'limits.gimbal_1': text.replace('gimbal_1:      {min_k: 213.15',
+                                        'gimbal_1:      {min_k: 413.15'),
+    }
+    procs = {}
+    for name, content in cases.items():
+        f = tmp_path / f'{name}.yaml'
+        f.write_text(content)
+        assert content != text
+        procs[name] = subprocess.Popen(
+            [PY, '-m', 'thermal_piml_ros.node.estimator_node', '--ros-args', '--params-file',
+             str(f)], cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+            text=True)
+    try:
+        for name, p in procs.items():
+            out, err = p.communicate(timeout=120)
+            assert p.returncode not in (0, None), name
+            assert f"'{name}'" in err, f'{name}: {err[-500:]}'
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+
+
+# ---------------------------------------------------------------------------- pure (no ROS)
+
+def test_surface_statuses_levels_and_values():
+    lim = {'a': SurfaceLimits(200.0, 300.0, 10.0), 'b': SurfaceLimits(200.0, 300.0, 10.0),
+           'c': SurfaceLimits(200.0, 300.0, 10.0), 'd': SurfaceLimits(200.0, 300.0, 10.0)}
+    checks = check_limits(['a', 'b', 'c', 'd'], [250, 205, 150, 250], [260, 260, 260, 295],
+                          [255, 230, 200, 270], lim)
+    st = diagnostics.surface_statuses(checks, 'n', 'sc')
+    assert [s.level for s in st] == [OK, WARN, ERROR, WARN]
+    assert st[0].name == 'n: surface a' and st[0].hardware_id == 'sc'
+    assert st[2].value('min_K') == '150' and st[2].value('limit_min_K') == '200'
+    assert 'below min' in st[2].message and 'min limit' in st[1].message
+
+
+def test_health_status_conditions():
+    base = dict(default_model='piml-a', default_model_in_use='piml-a', estimator_model='hf',
+                estimator_model_in_use='hf', fallback_model='lf', input_age_s=0.5)
+    ok = diagnostics.health_status(diagnostics.HealthInfo(**base), 'n', 'sc')
+    assert ok.level == OK and ok.name == 'n: estimator'
+    fb = diagnostics.health_status(diagnostics.HealthInfo(
+        **{**base, 'default_model_in_use': 'lf'},
+        fallback_reasons={'piml-a': 'checkpoint x.pt: CheckpointError: truncated'}), 'n', 'sc')
+    assert fb.level == WARN and 'x.pt' in fb.message and 'piml-a' in fb.message
+    stale = diagnostics.health_status(diagnostics.HealthInfo(
+        **{**base, 'input_age_s': 60.0}), 'n', 'sc')
+    assert stale.level == WARN and 'stale' in stale.message
+    none = diagnostics.health_status(diagnostics.HealthInfo(**{**base, 'input_age_s': None}),
+                                     'n', 'sc')
+    assert none.level == WARN and none.value('input_age_s') == 'none'
+    late = diagnostics.health_status(diagnostics.HealthInfo(
+        **base, deadline_misses=4, deadline_misses_recent=2), 'n', 'sc')
+    assert late.level == WARN and 'deadline' in late.message
+    err = diagnostics.health_status(diagnostics.HealthInfo(
+        **base, error_recent=True, last_error='boom'), 'n', 'sc')
+    assert err.level == ERROR and 'boom' in err.message
+
+
+def test_to_msg_round_trip():
+    st = [diagnostics.Status('n: surface a', WARN, 'hot', 'sc', (('max_K', '301'),)),
+          diagnostics.Status('n: estimator', OK, 'fine', 'sc')]
+    from builtin_interfaces.msg import Time
+    msg = diagnostics.to_msg(st, Time(sec=5, nanosec=0))
+    assert msg.header.stamp.sec == 5 and len(msg.status) == 2
+    assert msg.status[0].level == bytes([WARN])
+    back = [diagnostics.from_msg(s) for s in msg.status]
+    assert back == st

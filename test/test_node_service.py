@@ -1,0 +1,248 @@
+"""Acceptance tests of ~/predict_temperatures and ~/thermal_state over DDS (real processes).
+
+One node process (shipped params file) serves the whole module; the last test
+stops it with SIGINT. Select with ``pytest -m ros``.
+"""
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+from ros_fixtures import PY, REPO, domain_id_for, ros_env, run_client_script, running_node
+
+pytestmark = [pytest.mark.ros, pytest.mark.timeout(240)]
+
+MODEL_NAMES = ('piml-a', 'piml-as', 'ann', 'hf', 'lf', 'persistence')
+CHECKPOINTS = {'piml-a': 'models/piml_a.pt', 'piml-as': 'models/piml_as.pt',
+               'ann': 'models/ann_python.pt'}
+N_DENSE = 830
+
+DOMAIN = domain_id_for(__name__)
+ENV = ros_env(DOMAIN)
+
+
+@pytest.fixture(scope='module')
+def ros():
+    with running_node(ENV, DOMAIN) as (node, client):
+        yield node, client
+
+
+def case_arrays():
+    i = np.arange(N_DENSE)
+    T0 = 285.0 + 12.0 * np.sin(0.37 * i)                  # K, varied over the nodes
+    Q = 0.2 + 0.6 * ((i * 7919) % 100) / 100.0            # W per dense node
+    return T0, Q
+
+
+def physically_sensible(res, T0) -> None:
+    T = np.asarray(res.temperatures_k)
+    assert T.shape == (N_DENSE,)
+    assert np.all(np.isfinite(T))
+    assert T.min() > 0.5 * T0.min() and T.max() < 1.5 * T0.max()
+    assert len(res.surface_names) == 11 and len(res.nodalization) == 11
+    mins, maxs, means = (np.asarray(x) for x in (res.surface_min_k, res.surface_max_k,
+                                                 res.surface_mean_k))
+    assert np.all(mins <= means + 1e-9) and np.all(means <= maxs + 1e-9)
+    assert res.compute_time_s >= 0
+
+
+def test_round_trip_every_model_matches_cli(ros, tmp_path):
+    """Every model answers; the answer equals `thermal-piml predict` of the same case."""
+    _, client = ros
+    T0, Q = case_arrays()
+    case = tmp_path / 'case.json'
+    case.write_text(json.dumps({'initial_temperatures_K': T0.tolist(), 'loads_W': Q.tolist(),
+                                'horizon_s': 50.0}))
+    answers = {}
+    for model in MODEL_NAMES:
+        res = client.call(model=model, horizon_s=50.0, initial_temperatures_k=T0.tolist(),
+                          loads_w=Q.tolist())
+        assert res.success, f'{model}: {res.message}'
+        physically_sensible(res, T0)
+        if res.model != model:        # documented fallback of a learned model
+            assert model in ('piml-a', 'piml-as', 'ann')
+            assert res.model in ('hf', 'lf', 'persistence')
+            assert 'fallback' in res.message and model in res.message
+        answers[model] = res
+    # The CLI, one process per distinct answering model (in parallel).
+    procs = {}
+    for model, res in answers.items():
+        key = (res.model, CHECKPOINTS.get(res.model))
+        if key in procs:
+            continue
+        cmd = [PY, '-m', 'thermal_piml_ros.cli', 'predict', str(case), '--model', res.model]
+        if key[1]:
+            cmd += ['--checkpoint', str(REPO / key[1])]
+        procs[key] = subprocess.Popen(cmd, cwd=REPO, env=ENV, stdout=subprocess.PIPE,
+                                      stderr=subprocess.PIPE, text=True)
+    cli = {}
+    for key, p in procs.items():
+        out, err = p.communicate(timeout=180)
+        assert p.returncode == 0, f'{key}: {err}'
+        cli[key[0]] = json.loads(out)
+    for model, res in answers.items():
+        ref = cli[res.model]
+        assert ref['model'] == res.model
+        assert list(res.nodalization) == ref['nodalization']
+        assert list(res.surface_names) == ref['surface_names']
+        diff = np.max(np.abs(np.asarray(res.temperatures_k) - np.asarray(ref['temperatures_K'])))
+        assert diff <= 1e-6, f'{model}: node and CLI differ by {diff:.3g} K'
+    # persistence returns the initial temperatures exactly
+    np.testing.assert_array_equal(np.asarray(answers['persistence'].temperatures_k), T0)
+
+
+def test_defaults_model_horizon_estimate_and_orbit_loads(ros):
+    _, client = ros
+    T0, Q = case_arrays()
+    full = dict(initial_temperatures_k=T0.tolist(), loads_w=Q.tolist())
+    # model "" -> node default; horizon 0 -> 50 s default
+    a = client.call(model='', horizon_s=0.0, **full)
+    b = client.call(model='piml-a', horizon_s=50.0, **full)
+    assert a.success and b.success, (a.message, b.message)
+    assert a.model == b.model
+    np.testing.assert_allclose(a.temperatures_k, b.temperatures_k, rtol=0, atol=1e-9)
+    # empty initial temperatures -> the node's current estimate
+    state = client.wait_for(client.latest_state, 10.0, 'a thermal_state message')
+    est = client.call(model='persistence', initial_temperatures_k=[], loads_w=Q.tolist())
+    assert est.success, est.message
+    np.testing.assert_allclose(est.temperatures_k, state.temperatures_k, atol=2.0)
+    # empty loads -> loads from beta / orbit angle (the precompute module)
+    o1 = client.call(model='hf', initial_temperatures_k=T0.tolist(), loads_w=[],
+                     beta_deg=30.0, orbit_angle_deg=45.0)
+    if not o1.success and 'not available' in o1.message:
+        pytest.skip(f'orbit-derived loads unavailable: {o1.message}')
+    assert o1.success, o1.message
+    o2 = client.call(model='hf', initial_temperatures_k=T0.tolist(), loads_w=[],
+                     beta_deg=30.0, orbit_angle_deg=405.0)
+    np.testing.assert_allclose(o1.temperatures_k, o2.temperatures_k, atol=1e-9)
+    from thermal_piml_ros.precompute import loads_at
+    from thermal_piml_ros.spacecraft import load_spacecraft
+    loads, _ = loads_at(load_spacecraft(), 30.0, 45.0)
+    o3 = client.call(model='hf', initial_temperatures_k=T0.tolist(), loads_w=loads.tolist())
+    np.testing.assert_allclose(o1.temperatures_k, o3.temperatures_k, atol=1e-6)
+    night = client.call(model='hf', initial_temperatures_k=T0.tolist(), loads_w=[],
+                        beta_deg=0.0, orbit_angle_deg=180.0)
+    assert night.success and np.mean(night.temperatures_k) < np.mean(o1.temperatures_k)
+
+
+BAD_REQUESTS = [
+    ('wrong length', dict(model='hf', initial_temperatures_k=[290.0] * 5, loads_w=[0.0] * 830),
+     'initial_temperatures_k'),
+    ('wrong loads length', dict(model='lf', initial_temperatures_k=[290.0] * 830,
+                                loads_w=[0.0] * 831), 'loads_w'),
+    ('NaN temperature', dict(model='hf', initial_temperatures_k=[290.0] * 829 + [math.nan],
+                             loads_w=[0.0] * 830), 'non-finite'),
+    ('NaN load', dict(model='hf', initial_temperatures_k=[290.0] * 830,
+                      loads_w=[math.nan] + [0.0] * 829), 'non-finite'),
+    ('negative kelvin', dict(model='lf', initial_temperatures_k=[-1.0] + [290.0] * 829,
+                             loads_w=[0.0] * 830), 'negative'),
+    ('unknown model', dict(model='magic', loads_w=[0.0] * 830), 'unknown model'),
+    ('negative horizon', dict(model='hf', horizon_s=-5.0, loads_w=[0.0] * 830), 'horizon_s'),
+    ('huge horizon', dict(model='hf', horizon_s=1e9, loads_w=[0.0] * 830), 'horizon_s'),
+    ('NaN horizon', dict(model='hf', horizon_s=math.nan, loads_w=[0.0] * 830), 'horizon_s'),
+    ('beta out of range', dict(model='hf', loads_w=[], beta_deg=120.0), 'beta_deg'),
+]
+
+
+def test_bad_requests_are_refused_and_node_keeps_serving(ros):
+    node, client = ros
+    good = dict(model='lf', initial_temperatures_k=[290.0] * 830, loads_w=[0.5] * 830)
+    for label, fields, expect in BAD_REQUESTS:
+        res = client.call(**fields)
+        assert not res.success, label
+        assert expect in res.message, f'{label}: {res.message!r}'
+        assert '\n' not in res.message
+        ok = client.call(**good)
+        assert ok.success, f'after {label}: {ok.message}'
+    assert node.alive()
+
+
+def test_thermal_state_rate_and_content(ros):
+    _, client = ros
+    t0 = time.monotonic()
+    time.sleep(2.0)
+    with client.lock:
+        msgs = [m for t, m in client.states if t >= t0]
+    rate = len(msgs) / 2.0
+    assert 6.0 <= rate <= 14.0, f'thermal_state at {rate:.1f} Hz, expected about 10'
+    stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in msgs]
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))
+    m = msgs[-1]
+    assert m.model == 'hf' and len(m.temperatures_k) == N_DENSE
+    assert list(m.nodalization) == [10] * 11 and len(m.surface_names) == 11
+
+
+def test_loads_topic_drives_the_estimate(ros):
+    """Huge loads on gimbal_1 heat that surface in the published estimate, not the others."""
+    _, client = ros
+    names = list(client.wait_for(client.latest_state, 10, 'thermal_state').surface_names)
+    g = names.index('gimbal_1')
+    m1 = names.index('main_1')
+    start = client.latest_state()
+    from thermal_piml_ros.spacecraft import load_spacecraft
+    loads = np.zeros(N_DENSE)
+    loads[load_spacecraft().dense_slices()[g]] = 40.0      # W on every gimbal_1 node
+    deadline = time.monotonic() + 10.0
+    hot = None
+    while time.monotonic() < deadline:
+        client.publish_loads(loads)
+        time.sleep(0.2)
+        s = client.latest_state()
+        if s.surface_mean_k[g] > start.surface_mean_k[g] + 3.0:
+            hot = s
+            break
+    client.publish_loads(np.zeros(N_DENSE))
+    assert hot is not None, 'gimbal_1 did not heat up under 40 W per node'
+    assert abs(hot.surface_mean_k[m1] - start.surface_mean_k[m1]) < 1.0
+
+
+KILLED_CLIENT = r'''
+import sys, time, rclpy
+from thermal_piml_interfaces.srv import PredictTemperatures
+rclpy.init()
+node = rclpy.create_node('doomed_client')
+cli = node.create_client(PredictTemperatures, '/thermal_estimator/predict_temperatures')
+assert cli.wait_for_service(timeout_sec=30)
+fut = cli.call_async(PredictTemperatures.Request(model='hf', horizon_s=3600.0,
+                     initial_temperatures_k=[290.0] * 830, loads_w=[1.0] * 830))
+print('SENT', flush=True)
+rclpy.spin_until_future_complete(node, fut, timeout_sec=60)
+print('DONE', flush=True)
+'''
+
+
+def test_client_killed_mid_call_does_not_affect_node(ros):
+    node, client = ros
+    p = subprocess.Popen([PY, '-c', KILLED_CLIENT], env=ENV, cwd=REPO, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        line = p.stdout.readline()
+        assert line.strip() == 'SENT', p.stderr.read()
+        time.sleep(0.3)                                     # the node is computing 36000 steps
+        p.kill()
+        p.wait(timeout=10)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    # The node keeps answering (also while the orphaned request may still run) and publishing.
+    for _ in range(3):
+        ok = client.call(model='lf', initial_temperatures_k=[290.0] * 830, loads_w=[0.0] * 830)
+        assert ok.success, ok.message
+    t = time.monotonic()
+    client.wait_for(lambda: client.latest_state(after=t), 10, 'thermal_state after the kill')
+    assert node.alive()
+    # A separate client process also still gets answers.
+    r = run_client_script(ENV, KILLED_CLIENT.replace("horizon_s=3600.0", "horizon_s=10.0"))
+    assert r.returncode == 0 and 'DONE' in r.stdout, r.stderr
+
+
+def test_sigint_stops_node_with_exit_0_within_2s(ros):
+    node, client = ros
+    rc, seconds = node.stop(signal.SIGINT, timeout=10.0)
+    assert rc == 0, node.log_text()[-2000:]
+    assert seconds < 2.0, f'node took {seconds:.2f} s to stop'

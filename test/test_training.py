@@ -1,0 +1,178 @@
+"""Training on a tiny preset: steps, checkpoint, interrupt + resume, evaluate JSON, refusals."""
+import json
+import pathlib
+
+import numpy as np
+import pytest
+import torch
+
+from thermal_piml_ros.cli import main as cli_main
+from thermal_piml_ros.learned import (CheckpointError, load_checkpoint, load_learned_model,
+                                      read_checkpoint, save_checkpoint)
+from thermal_piml_ros.models import create_model
+from thermal_piml_ros.physics import PhysicsSolver
+from thermal_piml_ros.spacecraft import load_spacecraft
+from training.dataset_format import save_dataset
+from training.evaluate import evaluate
+from training.synthetic_samples import analytic_dataset
+from training.train import settings_for, train_model
+
+from core_fixtures import modified_default
+
+HORIZON_KEYS = ('mae_K', 'rmse_K', 'mae_by_surface_K', 'median_nodes', 'ms_per_sample')
+
+
+@pytest.fixture(scope='module')
+def physics():
+    sc = load_spacecraft()
+    n = sc.n_dense
+    return PhysicsSolver(sc, view_factors=(np.zeros((n, n)), np.ones(n)))
+
+
+@pytest.fixture(scope='module')
+def dataset(physics):
+    return analytic_dataset(physics, n_orbits=4, samples_per_orbit=8, sources=('python', 'td'))
+
+
+@pytest.fixture(scope='module')
+def trained(physics, dataset, tmp_path_factory):
+    d = tmp_path_factory.mktemp('models')
+    out = {}
+    for model, source in (('piml-a', 'python'), ('piml-as', 'td'), ('ann', 'python')):
+        s = settings_for(model, 'tiny', source=source)
+        res = train_model(dataset, physics, s, d / f'{model}.pt', progress=False)
+        assert res.path.exists() and np.isfinite(res.best_val_loss)
+        out[model] = res.path
+    return out
+
+
+def test_checkpoint_contents(physics, trained):
+    for model, path in trained.items():
+        ckpt = read_checkpoint(path)
+        for key in ('model_state', 'config', 'optimizer_state', 'step', 'best_val_loss',
+                    'spacecraft_sha256', 'source', 'scheduler_state', 'epoch'):
+            assert key in ckpt, (model, key)
+        assert ckpt['model'] == model
+        assert ckpt['spacecraft_sha256'] == physics.sc.sha256
+        assert path.stat().st_size < 5e6
+        m = load_learned_model(model, physics, path)
+        pred = m.predict(np.full(830, 290.0), np.zeros(830))
+        assert pred.temperatures_K.shape == (830,) and np.all(np.isfinite(pred.temperatures_K))
+        if model != 'ann':
+            lim = physics.sc.node_limits
+            assert all(lim.min <= n <= lim.max for n in pred.nodalization)
+
+
+def test_interrupt_and_resume(physics, dataset, tmp_path):
+    out = tmp_path / 'piml_a.pt'
+    s = settings_for('piml-a', 'tiny', epochs=3)
+    steps_per_epoch = None
+
+    def stop(step):
+        if step == steps_per_epoch + 1:        # inside the second epoch
+            raise KeyboardInterrupt
+
+    from training.train import train_val_split
+    train, _ = train_val_split(dataset.by_source('python'), s)
+    steps_per_epoch = len(train) // s.batch_size
+    with pytest.raises(KeyboardInterrupt):
+        train_model(dataset, physics, s, out, progress=False, on_step=stop)
+    first = read_checkpoint(out)                # written after epoch 0, intact
+    assert first['epoch'] == 0 and first['step'] == steps_per_epoch
+    res = train_model(dataset, physics, s, out, resume=True, progress=False)
+    assert res.epochs_run == 2                  # epochs 1 and 2 only
+    assert res.steps == 3 * steps_per_epoch
+    final = read_checkpoint(out)
+    assert final['best_val_loss'] <= first['best_val_loss']
+    # an uninterrupted run with the same seed ends with the same weights where it saved
+    out2 = tmp_path / 'piml_a_straight.pt'
+    train_model(dataset, physics, s, out2, progress=False)
+    straight = read_checkpoint(out2)
+    if straight['step'] == final['step']:
+        for k, v in straight['model_state'].items():
+            assert torch.allclose(v, final['model_state'][k], atol=1e-6), k
+
+
+def test_evaluate_json_keys(physics, dataset, trained, tmp_path):
+    path = tmp_path / 'ds.npz'
+    save_dataset(path, dataset)
+    js = tmp_path / 'metrics.json'
+    ckpts = {'piml-a': trained['piml-a'], 'piml-as': trained['piml-as'], 'ann': trained['ann']}
+    out = evaluate(physics, dataset, str(path), sources=['python'], checkpoints=ckpts,
+                   json_path=js, rollout=False)
+    data = json.loads(js.read_text())
+    assert set(('models', 'samples', 'dataset')) <= set(data)
+    assert set(data['models']) == {'piml-a', 'piml-as', 'ann', 'hf', 'lf', 'persistence'}
+    for name, m in data['models'].items():
+        assert set(HORIZON_KEYS) <= set(m), name
+        assert set(m['mae_by_surface_K']) == set(physics.sc.surface_names)
+    assert data['samples'] == int((dataset.orbit % 2 == 1).sum() / 2)
+    assert data['models']['hf']['mae_K'] < 1e-9
+    assert out['models']['lf']['median_nodes'] == 81
+
+
+def test_train_command_line(dataset, tmp_path, capsys):
+    path = tmp_path / 'ds.npz'
+    save_dataset(path, dataset)
+    out = tmp_path / 'ann.pt'
+    rc = cli_main(['train', '--model', 'ann', '--dataset', str(path), '--preset', 'tiny',
+                   '--out', str(out), '--no-progress', '--epochs', '1'])
+    assert rc == 0 and out.exists()
+    assert 'best validation loss' in capsys.readouterr().out
+    rc = cli_main(['train', '--model', 'ann', '--dataset', str(tmp_path / 'missing.npz'),
+                   '--preset', 'tiny', '--out', str(out)])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and 'not found' in err and len(err.splitlines()) == 1
+
+
+def _one_line_refusal(fn, *words):
+    with pytest.raises(CheckpointError) as info:
+        fn()
+    msg = str(info.value)
+    assert len(msg.splitlines()) == 1, msg
+    for w in words:
+        assert w in msg, msg
+    return msg
+
+
+def test_refuses_bad_checkpoints(physics, trained, tmp_path):
+    src = pathlib.Path(trained['piml-a'])
+    raw = src.read_bytes()
+    truncated = tmp_path / 'truncated.pt'
+    truncated.write_bytes(raw[:len(raw) // 2])
+    _one_line_refusal(lambda: load_learned_model('piml-a', physics, truncated), 'truncated')
+    garbage = tmp_path / 'garbage.pt'
+    garbage.write_bytes(b'not a checkpoint at all')
+    _one_line_refusal(lambda: load_learned_model('piml-a', physics, garbage), 'truncated')
+    _one_line_refusal(lambda: load_learned_model('piml-a', physics, tmp_path / 'nope.pt'),
+                      'not found')
+
+    other = modified_default(name='other_sat', solver={'dt': 0.05})
+    _one_line_refusal(lambda: load_checkpoint(src, other, 'piml-a'), 'spacecraft', 'other_sat')
+
+    ckpt = read_checkpoint(src)
+    state = dict(ckpt['model_state'])
+    key = next(k for k in state if k.endswith('weight'))
+    state[key] = torch.zeros(state[key].shape[0] + 1, state[key].shape[1])
+    bad = tmp_path / 'shapes.pt'
+    save_checkpoint(bad, dict(ckpt, model_state=state))
+    _one_line_refusal(lambda: load_learned_model('piml-a', physics, bad), 'wrong shapes')
+    _one_line_refusal(lambda: load_learned_model('piml-as', physics, src), 'piml-a model')
+
+
+def test_predict_cli_refuses_bad_checkpoint_in_one_line(tmp_path, capsys):
+    bad = tmp_path / 'bad.pt'
+    bad.write_bytes(b'\x00' * 100)
+    case = tmp_path / 'case.json'
+    case.write_text(json.dumps({'initial_temperatures_K': [290.0] * 830,
+                                'loads_W': [0.0] * 830}))
+    rc = cli_main(['predict', str(case), '--model', 'piml-a', '--checkpoint', str(bad)])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and 'checkpoint' in err
+
+
+def test_create_model_uses_learned_loader(physics, trained):
+    m = create_model('piml-as', physics, checkpoint=trained['piml-as'])
+    assert m.name == 'piml-as'
+    T, nods = m.predict_batch(np.full((3, 830), 290.0), np.zeros((3, 830)))
+    assert T.shape == (3, 830) and len(nods) == 3

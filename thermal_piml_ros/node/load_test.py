@@ -1,0 +1,347 @@
+"""Load benchmark of the thermal_estimator node: many client processes, one node.
+
+    python -m thermal_piml_ros.node.load_test --clients 4 --rate 50 --duration 20 \\
+        --models piml-a,lf,hf --json load_test.json
+
+For every model in ``--models`` (one phase each): ``--clients`` separate client
+processes together send ``--rate`` requests per second (open loop, evenly
+spaced, each client ``rate / clients``) for ``--duration`` seconds, while the
+node publishes its estimate at ``--publish-rate`` Hz. Reported per model: requests,
+failures (refused, errors, or no answer within ``--request-timeout``), round-trip
+latency p50/p90/p99/max (ms, measured in the client from the call to the
+answer), the node's compute time p50/p99, the model that answered, and the
+measured rate of ``~/thermal_state`` during the phase (counted by this process).
+
+By default the benchmark starts its own node (``--params`` file, plus
+``publish_rate_hz``), stops it with SIGINT at the end and reports its exit
+status; ``--no-start-node`` uses a node that is already running. Requests are
+planner-like: the node's current estimate as the initial state and loads from
+the orbit state (beta/orbit angle varying per request) when the node can derive
+them, otherwise explicit synthetic loads.
+
+Keep DDS local: ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a
+``ROS_DOMAIN_ID`` of your own (the benchmark sets LOCALHOST when unset).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+BETAS = (0.0, 30.0, 60.0)
+
+
+def percentile(values, q: float) -> float:
+    """Linear-interpolated percentile (q in 0..100) of a non-empty list."""
+    xs = sorted(values)
+    if not xs:
+        return float('nan')
+    pos = (len(xs) - 1) * q / 100.0
+    lo = int(math.floor(pos))
+    hi = min(lo + 1, len(xs) - 1)
+    return xs[lo] + (xs[hi] - xs[lo]) * (pos - lo)
+
+
+def make_request(model: str, k: int, mode: str, n_dense: int):
+    from thermal_piml_interfaces.srv import PredictTemperatures
+    req = PredictTemperatures.Request(model=model)
+    if mode == 'orbit':
+        req.beta_deg = BETAS[k % len(BETAS)]
+        req.orbit_angle_deg = float((37 * k) % 360)
+    else:
+        req.loads_w = [0.2 + 0.6 * ((i * 7919) % 100) / 100.0 for i in range(n_dense)]
+    return req
+
+
+# ============================================================================ worker
+
+def worker(args) -> int:
+    """One client process: open-loop requests, JSON results on stdout."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from thermal_piml_interfaces.srv import PredictTemperatures
+
+    rclpy.init(args=[])
+    node = rclpy.create_node(f'load_client_{os.getpid()}')
+    client = node.create_client(PredictTemperatures, f'{args.node}/predict_temperatures')
+    lat, compute, answered_by, failures, messages = [], [], {}, 0, {}
+    lock = threading.Lock()
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    spin = threading.Thread(target=executor.spin, daemon=True)
+    spin.start()
+    try:
+        if not client.wait_for_service(timeout_sec=30.0):
+            print(json.dumps({'error': 'service not found'}))
+            return 2
+        # Unmeasured warm-up calls (discovery of the reply path).
+        for k in range(3):
+            f = client.call_async(make_request(args.model, k, args.mode, args.n_dense))
+            t_end = time.monotonic() + 10.0
+            while not f.done() and time.monotonic() < t_end:
+                time.sleep(0.002)
+        pending = []
+
+        def done(future, t_sent):
+            nonlocal failures
+            t = time.perf_counter() - t_sent
+            res = future.result()
+            with lock:
+                if res is None or not res.success:
+                    failures += 1
+                    msg = 'no result' if res is None else res.message
+                    messages[msg] = messages.get(msg, 0) + 1
+                else:
+                    lat.append(t)
+                    compute.append(res.compute_time_s)
+                    answered_by[res.model] = answered_by.get(res.model, 0) + 1
+
+        while time.time() < args.start_at:
+            time.sleep(0.001)
+        period = 1.0 / args.rate
+        t0 = time.perf_counter()
+        n = int(round(args.duration * args.rate))
+        for k in range(n):
+            target = t0 + k * period
+            delay = target - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            req = make_request(args.model, k + args.index * 1000, args.mode, args.n_dense)
+            t_sent = time.perf_counter()
+            f = client.call_async(req)
+            f.add_done_callback(lambda fut, ts=t_sent: done(fut, ts))
+            pending.append((f, t_sent))
+        deadline = time.perf_counter() + args.request_timeout
+        while time.perf_counter() < deadline and not all(f.done() for f, _ in pending):
+            time.sleep(0.005)
+        timeouts = sum(1 for f, _ in pending if not f.done())
+        for f, _ in pending:
+            if not f.done():
+                client.remove_pending_request(f)
+        with lock:
+            out = {'sent': n, 'latency_s': lat, 'compute_s': compute, 'failures': failures,
+                   'timeouts': timeouts, 'answered_by': answered_by, 'messages': messages,
+                   'send_span_s': time.perf_counter() - t0}
+        print(json.dumps(out))
+        return 0
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+# ============================================================================ parent
+
+class TopicCounter:
+    """Counts ~/thermal_state messages (spun in a background thread)."""
+
+    def __init__(self, node_name: str):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from thermal_piml_interfaces.msg import ThermalState
+        from thermal_piml_interfaces.srv import PredictTemperatures
+        self.node = rclpy.create_node('load_test')
+        self.count = 0
+        self.n_dense = 0
+        self.node.create_subscription(ThermalState, f'{node_name}/thermal_state', self._cb, 10)
+        self.client = self.node.create_client(PredictTemperatures,
+                                              f'{node_name}/predict_temperatures')
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def _cb(self, msg) -> None:
+        self.count += 1
+        self.n_dense = len(msg.temperatures_k)
+
+    def call(self, req, timeout: float = 30.0):
+        f = self.client.call_async(req)
+        end = time.monotonic() + timeout
+        while not f.done() and time.monotonic() < end:
+            time.sleep(0.005)
+        return f.result() if f.done() else None
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+
+
+def start_node(args, env):
+    cmd = [sys.executable, '-m', 'thermal_piml_ros.node.estimator_node', '--ros-args']
+    if args.params:
+        cmd += ['--params-file', args.params]
+    cmd += ['-p', f'publish_rate_hz:={float(args.publish_rate)}']
+    return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def run_phase(args, model: str, mode: str, n_dense: int, counter: TopicCounter, env) -> dict:
+    per_client = args.rate / args.clients
+    start_at = time.time() + args.spawn_s
+    procs = []
+    for i in range(args.clients):
+        cmd = [sys.executable, '-m', 'thermal_piml_ros.node.load_test', '--worker',
+               '--node', args.node, '--model', model, '--mode', mode,
+               '--n-dense', str(n_dense), '--rate', str(per_client),
+               '--duration', str(args.duration), '--start-at', repr(start_at),
+               '--index', str(i), '--request-timeout', str(args.request_timeout)]
+        procs.append(subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
+                                      stderr=subprocess.PIPE, text=True))
+    while time.time() < start_at:
+        time.sleep(0.01)
+    c0, t0 = counter.count, time.monotonic()
+    time.sleep(args.duration)
+    c1, t1 = counter.count, time.monotonic()
+    results = []
+    for p in procs:
+        try:
+            out, err = p.communicate(timeout=args.duration + args.spawn_s + 60)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            out, err = p.communicate()
+        line = out.strip().splitlines()[-1] if out.strip() else ''
+        try:
+            results.append(json.loads(line))
+        except json.JSONDecodeError:
+            results.append({'error': (err or 'no output').strip()[-300:]})
+    lat = [x for r in results for x in r.get('latency_s', [])]
+    comp = [x for r in results for x in r.get('compute_s', [])]
+    sent = sum(r.get('sent', 0) for r in results)
+    fails = sum(r.get('failures', 0) + r.get('timeouts', 0) for r in results)
+    errors = [r['error'] for r in results if 'error' in r]
+    answered, messages = {}, {}
+    for r in results:
+        for k, v in r.get('answered_by', {}).items():
+            answered[k] = answered.get(k, 0) + v
+        for k, v in r.get('messages', {}).items():
+            messages[k] = messages.get(k, 0) + v
+    span = max((r.get('send_span_s', 0.0) for r in results), default=0.0)
+    return {
+        'requests': sent + len(errors) * round(args.duration * per_client),
+        'answered': len(lat),
+        'failures': fails + len(errors) * round(args.duration * per_client),
+        'client_errors': errors, 'failure_messages': messages, 'answered_by': answered,
+        'achieved_rate_hz': sent / span if span > 0 else 0.0,
+        'latency_ms': {'p50': 1e3 * percentile(lat, 50), 'p90': 1e3 * percentile(lat, 90),
+                       'p99': 1e3 * percentile(lat, 99), 'max': 1e3 * max(lat, default=math.nan),
+                       'mean': 1e3 * (sum(lat) / len(lat)) if lat else math.nan},
+        'compute_ms': {'p50': 1e3 * percentile(comp, 50), 'p99': 1e3 * percentile(comp, 99)},
+        'topic_rate_hz': (c1 - c0) / (t1 - t0),
+    }
+
+
+def parent(args) -> int:
+    import rclpy
+    from thermal_piml_interfaces.srv import PredictTemperatures
+
+    env = dict(os.environ)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    os.environ.update(env)
+    models = [m.strip() for m in args.models.split(',') if m.strip()]
+    proc = start_node(args, env) if args.start_node else None
+    rclpy.init(args=[])
+    counter = TopicCounter(args.node)
+    report = {'config': {'clients': args.clients, 'rate_hz': args.rate,
+                         'duration_s': args.duration, 'publish_rate_hz': args.publish_rate,
+                         'models': models, 'node': args.node,
+                         'params': args.params if args.start_node else None,
+                         'command': ' '.join([os.path.basename(sys.executable), '-m',
+                                              'thermal_piml_ros.node.load_test'] + sys.argv[1:])},
+              'machine': {'platform': platform.platform(), 'cpus': os.cpu_count(),
+                          'python': platform.python_version(),
+                          'ros_domain_id': env.get('ROS_DOMAIN_ID', '0')},
+              'models': {}}
+    rc = 0
+    try:
+        if not counter.client.wait_for_service(timeout_sec=args.startup_timeout):
+            err = proc.stderr.read() if proc and proc.poll() is not None else ''
+            print(f'load_test: the service did not appear within {args.startup_timeout:g} s '
+                  f'{err.strip()[-500:]}', file=sys.stderr)
+            return 2
+        t_end = time.monotonic() + 10.0
+        while counter.n_dense == 0 and time.monotonic() < t_end:
+            time.sleep(0.05)
+        n_dense = counter.n_dense
+        probe = counter.call(PredictTemperatures.Request(model='persistence', beta_deg=0.0))
+        mode = 'orbit' if probe is not None and probe.success else 'synthetic'
+        if mode == 'orbit':   # first call per beta builds/loads its table: not part of the timing
+            for b in BETAS:
+                counter.call(PredictTemperatures.Request(model='persistence', beta_deg=b))
+        report['config']['loads'] = mode
+        report['config']['n_dense'] = n_dense
+        for model in models:
+            print(f'load_test: {model}: {args.clients} clients x {args.rate / args.clients:g} '
+                  f'req/s for {args.duration:g} s ({mode} loads)', file=sys.stderr, flush=True)
+            res = run_phase(args, model, mode, n_dense, counter, env)
+            report['models'][model] = res
+            lat = res['latency_ms']
+            print(f'load_test: {model} (answered by {",".join(res["answered_by"]) or "-"}): '
+                  f'{res["requests"]} requests, {res["failures"]} failures, '
+                  f'p50 {lat["p50"]:.2f} ms, p99 {lat["p99"]:.2f} ms, max {lat["max"]:.2f} ms; '
+                  f'thermal_state {res["topic_rate_hz"]:.2f} Hz', file=sys.stderr, flush=True)
+            if res['failures'] or res['client_errors']:
+                rc = 1
+    finally:
+        counter.close()
+        rclpy.try_shutdown()
+        if proc is not None:
+            t = time.monotonic()
+            proc.send_signal(signal.SIGINT)
+            try:
+                code = proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                code = proc.wait()
+            report['node_exit'] = {'code': code, 'stop_s': time.monotonic() - t}
+            if code != 0:
+                rc = 1
+    text = json.dumps(report, indent=2)
+    if args.json:
+        from ..io_utils import write_text_atomic
+        write_text_atomic(args.json, text + '\n')
+    print(text)
+    return rc
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    p.add_argument('--node', default='/thermal_estimator', help='node name (with namespace)')
+    p.add_argument('--clients', type=int, default=4, help='client processes (default 4)')
+    p.add_argument('--rate', type=float, default=50.0, help='total requests/s (default 50)')
+    p.add_argument('--duration', type=float, default=20.0, help='seconds per model (default 20)')
+    p.add_argument('--models', default='piml-a,lf,hf', help='models, one phase each')
+    p.add_argument('--publish-rate', type=float, default=10.0,
+                   help='estimator publish rate of the started node, Hz (default 10)')
+    p.add_argument('--params', default='config/thermal_estimator.yaml',
+                   help='params file of the started node')
+    p.add_argument('--no-start-node', dest='start_node', action='store_false',
+                   help='use a node that is already running')
+    p.add_argument('--startup-timeout', type=float, default=120.0)
+    p.add_argument('--request-timeout', type=float, default=2.0,
+                   help='an answer later than this after the last send is a failure')
+    p.add_argument('--spawn-s', type=float, default=4.0,
+                   help='time given to the client processes to start and discover the node')
+    p.add_argument('--json', default=None, help='also write the JSON report here')
+    # worker-only options
+    p.add_argument('--worker', action='store_true', help=argparse.SUPPRESS)
+    p.add_argument('--model', default='lf', help=argparse.SUPPRESS)
+    p.add_argument('--mode', default='synthetic', help=argparse.SUPPRESS)
+    p.add_argument('--n-dense', type=int, default=0, help=argparse.SUPPRESS)
+    p.add_argument('--start-at', type=float, default=0.0, help=argparse.SUPPRESS)
+    p.add_argument('--index', type=int, default=0, help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    if args.clients < 1 or args.rate <= 0 or args.duration <= 0:
+        p.error('--clients, --rate and --duration must be positive')
+    return worker(args) if args.worker else parent(args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())
