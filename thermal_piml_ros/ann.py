@@ -57,6 +57,7 @@ class AnnNet(nn.Module):
     def set_normalization(self, T0, Q, T_target) -> None:
         if self.cfg.residual:
             T_target = np.asarray(T_target) - np.asarray(T0)
+
         def stats(x):
             x = np.asarray(x, float)
             s = x.std(axis=0)

@@ -243,5 +243,5 @@ def rollout_function(physics: PhysicsSolver, nodalization, horizon_s: float | No
     return f, net
 
 
-__all__ = ['bracket', 'round_nodes', 'coarse_inputs', 'dense_output', 'solve_one', 'BatchSolver', 'relaxed_blend', 'RelaxedNodalization',
-           'rollout_function']
+__all__ = ['bracket', 'round_nodes', 'coarse_inputs', 'dense_output', 'solve_one', 'BatchSolver',
+           'relaxed_blend', 'RelaxedNodalization', 'rollout_function']

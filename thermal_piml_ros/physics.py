@@ -33,10 +33,7 @@ MAX_HORIZON_S = 6 * 3600.0  # s: longest prediction horizon accepted
 
 def default_view_factors(sc: Spacecraft):
     """(F, F_space) on the dense mesh from the Monte Carlo ray tracer (cached on disk)."""
-    try:
-        from .precompute import view_factors
-    except ImportError:          # TEMPORARY until the ray tracer lands: no inter-surface exchange
-        return np.zeros((sc.n_dense, sc.n_dense)), np.ones(sc.n_dense)
+    from .precompute import view_factors
     vf = view_factors(sc)
     return vf.F, vf.F_space
 

@@ -130,10 +130,12 @@ class Featurizer:
         self.candidates = cand
         nd = cfg.dense_nodes
         off = sc.offsets(sc.dense_nodalization)
-        self.idx2 = np.stack([np.arange(off[s], off[s + 1]) for s in np.flatnonzero(self.is_2d)]) \
-            if self.is_2d.any() else None
-        self.idx1 = np.stack([np.arange(off[s], off[s + 1]) for s in np.flatnonzero(~self.is_2d)]) \
-            if (~self.is_2d).any() else None
+
+        def rows(mask):
+            return np.stack([np.arange(off[s], off[s + 1]) for s in np.flatnonzero(mask)]) \
+                if mask.any() else None
+        self.idx2 = rows(self.is_2d)
+        self.idx1 = rows(~self.is_2d)
         self.res2 = _residual_blocks(nd, cand, True) if cand and self.is_2d.any() else None
         self.res1 = _residual_blocks(nd, cand, False) if cand and (~self.is_2d).any() else None
         self.order = np.concatenate([np.flatnonzero(self.is_2d), np.flatnonzero(~self.is_2d)])

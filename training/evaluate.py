@@ -386,8 +386,8 @@ def evaluate_source(physics: PhysicsSolver, ds: Dataset, source: str, checkpoint
         fig_orbit_error(d / figs['orbit_error'], test, orbit, results, label)
         best = 'piml-as' if source == 'td' and 'piml-as' in results else \
             ('piml-a' if 'piml-a' in results else next(iter(results)))
-        idx = int(np.flatnonzero(test.orbit == orbit)[len(np.flatnonzero(test.orbit == orbit))
-                                                     // 2])
+        in_orbit = np.flatnonzero(test.orbit == orbit)
+        idx = int(in_orbit[len(in_orbit) // 2])
         figs['contours'] = f'{tag}_contours_{best}.png'
         fig_contours(d / figs['contours'], sc, test, idx, results[best].pred[idx], best, label)
         if roll is not None:
@@ -418,8 +418,8 @@ def markdown_report(results: dict, dataset_path: str, sc) -> str:
             lines.append(f'| {name} | {m["mae_K"]:.4f} | {m["rmse_K"]:.4f} | '
                          f'{m["median_nodes"]:.0f} | {m["ms_per_sample"]:.2f} |')
         if res.get('unavailable'):
-            lines += ['', 'Not evaluated: ' + '; '.join(f'{k}: {v}' for k, v in
-                                                       res['unavailable'].items())]
+            why = '; '.join(f'{k}: {v}' for k, v in res['unavailable'].items())
+            lines += ['', f'Not evaluated: {why}']
         lines += ['', '### MAE per surface (K)', '',
                   '| surface | ' + ' | '.join(res['models']) + ' |',
                   '| --- | ' + ' | '.join('---' for _ in res['models']) + ' |']

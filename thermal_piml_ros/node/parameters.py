@@ -88,8 +88,7 @@ PARAMETERS = (
     Param('spacecraft_file', 'config/spacecraft.yaml',
           'Spacecraft YAML file (SPEC section 3). A relative path is looked up in the working '
           'directory, then in the package share directory / repository root.', read_only=True),
-    Param('default_model', 'piml-a',
-          'Model for service requests with model = "" (one of ' + ', '.join(MODEL_NAMES) + ').',
+    Param('default_model', 'piml-a', 'Model for service requests with model = "".',
           choices=MODEL_NAMES),
     Param('fallback_model', 'lf',
           'Physics model that answers for a learned model whose checkpoint is missing or '
