@@ -32,10 +32,16 @@ MAX_HORIZON_S = 6 * 3600.0  # s: longest prediction horizon accepted
 
 
 def default_view_factors(sc: Spacecraft):
-    """(F, F_space) on the dense mesh from the Monte Carlo ray tracer (cached on disk)."""
+    """(F, F_space) on the dense mesh from the Monte Carlo ray tracer (cached on disk).
+
+    Rays that end on the insulated back of a one-sided face or inside a cylinder
+    (e.g. bench nodes under the protrusion's footprint) reach neither another node
+    nor space: that fraction is taken out of F_space, i.e. it is not emitted
+    (it returns to the emitter), instead of being lost to deep space.
+    """
     from .precompute import view_factors
     vf = view_factors(sc)
-    return vf.F, vf.F_space
+    return vf.F, np.clip(vf.F_space - vf.F_blocked, 0.0, 1.0)
 
 
 class PhysicsSolver:

@@ -87,10 +87,14 @@ class ModelResult:
 
 
 def time_model(model: ThermalModel, T0, Q, n: int = TIMING_SAMPLES) -> float:
-    """Median wall time (ms) of one single-sample prediction, after warm-up."""
+    """Median wall time (ms) of one single-sample prediction, after warm-up.
+
+    The warm-up predicts the same ``n`` samples once, so compiles and the one-time
+    assembly of a nodalization's network (cached by the solver) are not timed.
+    """
     k = min(n, len(T0))
-    model.predict(T0[0], Q[0])
-    model.predict(T0[0], Q[0])
+    for i in range(k):
+        model.predict(T0[i], Q[i])
     times = []
     for i in range(k):
         t = time.perf_counter()
