@@ -41,7 +41,8 @@ def default_view_factors(sc: Spacecraft):
     """
     from .precompute import view_factors
     vf = view_factors(sc)
-    return vf.F, np.clip(vf.F_space - vf.F_blocked, 0.0, 1.0)
+    blocked = 0.0 if vf.F_blocked is None else vf.F_blocked
+    return vf.F, np.clip(vf.F_space - blocked, 0.0, 1.0)
 
 
 class PhysicsSolver:

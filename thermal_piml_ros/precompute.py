@@ -29,7 +29,6 @@ import dataclasses
 import hashlib
 import json
 import math
-import os
 import pathlib
 import threading
 import warnings
@@ -39,6 +38,7 @@ import numpy as np
 
 from . import orbit
 from .io_utils import atomic_path
+from . import paths
 from .spacecraft import Environment, Spacecraft
 from .viewfactors import DEFAULT_RAYS, ViewFactorData
 
@@ -55,9 +55,7 @@ last_status: dict = {}           # 'view_factors' / 'loads': 'memory' | 'disk' |
 
 def cache_dir() -> pathlib.Path:
     """Directory of the disk cache (``$THERMAL_PIML_CACHE``, default ~/.cache/thermal_piml_ros)."""
-    env = os.environ.get(CACHE_ENV)
-    return pathlib.Path(env).expanduser() if env else (
-        pathlib.Path.home() / '.cache' / 'thermal_piml_ros')
+    return paths.cache_dir().expanduser()
 
 
 def orbit_period_s(env: Environment) -> float:
