@@ -60,11 +60,11 @@ NODE_PID=$!
 
 # Ready when the node logs "ready" (models built and warmed up, service up).
 for _ in $(seq 1800); do
-  grep -q '\] ready in' "$NODE_LOG" 2>/dev/null && break
+  grep -q ']: ready in' "$NODE_LOG" 2>/dev/null && break
   kill -0 "$NODE_PID" 2>/dev/null || break
   sleep 0.1
 done
-if ! grep -q '\] ready in' "$NODE_LOG" 2>/dev/null; then
+if ! grep -q ']: ready in' "$NODE_LOG" 2>/dev/null; then
   say "the node did not become ready:"
   cat "$NODE_LOG"
   exit 1
@@ -86,7 +86,7 @@ sed 's/^/[health_monitor] /' "$WORK/health_monitor.out"
 stop_node
 trap - EXIT
 say "node log after start-up:"
-sed '1,/\] ready in/d; s/^/[node] /' "$NODE_LOG"
+sed '1,/]: ready in/d; s/^/[node] /' "$NODE_LOG"
 say "planner_client exit $PLANNER_RC, health_monitor exit $MON_RC, node exit $NODE_RC"
 if [ "$PLANNER_RC" = 0 ] && [ "$MON_RC" = 0 ] && [ "$NODE_RC" = 0 ]; then
   say "OK"

@@ -29,7 +29,7 @@ if [ ! -f "$istamp" ] || [ "$(cat "$istamp")" != "$iwant" ]; then
   echo "[setup] building thermal_piml_interfaces into the venv"
   "$VPY" scripts/fix_ros_cmake_paths.py
   BUILD=$ROOT/build/thermal_piml_interfaces
-  rm -rf "$BUILD"
+  rm -rf "$BUILD"; mkdir -p "$BUILD"
   export AMENT_PREFIX_PATH=$VENV CMAKE_PREFIX_PATH=$VENV PATH=$VENV/bin:$PATH
   "$VENV/bin/cmake" -S interfaces/thermal_piml_interfaces -B "$BUILD" -G Ninja \
     -DCMAKE_INSTALL_PREFIX="$VENV" -DPython3_EXECUTABLE="$VPY" -DBUILD_TESTING=OFF \

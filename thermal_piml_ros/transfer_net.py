@@ -101,6 +101,10 @@ class _Residuals:
     k: int
     tau: int
 
+    def __post_init__(self):
+        # (2, tau, K * tau): temperature and load residual operators, transposed for x @ M
+        self.mats = torch.from_numpy(np.stack([self.temp.T, self.load.T]).copy())
+
 
 def _residual_blocks(nd: int, candidates, two_d: bool) -> _Residuals:
     temp, load = [], []
@@ -143,34 +147,38 @@ class Featurizer:
         S = len(sc.surfaces)
         self.n_features = (cfg.n_dense if cfg.dense_loads else 0) + 4 * S + 2 * S * len(cand)
 
-    def _residual_rms(self, x: np.ndarray, which: str) -> np.ndarray:
-        """(B, S, K) RMS of the unrepresented part of x (B, N) per surface and candidate."""
-        parts = []
-        for idx, res in ((self.idx2, self.res2), (self.idx1, self.res1)):
-            if idx is None or res is None:
-                continue
-            blocks = x[:, idx]                                  # (B, S_k, tau)
-            mat = res.temp if which == 'temp' else res.load     # (K * tau, tau)
-            r = (blocks @ mat.T).reshape(len(x), len(idx), res.k, res.tau)
-            parts.append(np.sqrt(np.mean(r * r, axis=-1)))
-        out = np.concatenate(parts, axis=1)                     # kinds in self.order
-        return out[:, self.inverse]
-
     def __call__(self, T0, Q) -> np.ndarray:
-        """T0, Q: (B, N_d) K and W. Returns (B, n_features) float64."""
-        T0 = np.atleast_2d(np.asarray(T0, float))
-        Q = np.atleast_2d(np.asarray(Q, float))
+        """T0, Q: (B, N_d) K and W. Returns (B, n_features) float64.
+
+        Computed in torch (single-threaded at inference, see :mod:`learned`): numpy's
+        BLAS threads contend badly with the solver's on a busy machine.
+        """
+        T0 = torch.from_numpy(np.atleast_2d(np.asarray(T0, np.float64)))
+        Q = torch.from_numpy(np.atleast_2d(np.asarray(Q, np.float64)))
+        B = T0.shape[0]
+        S = len(self.slices)
+        x = torch.stack([T0, Q])                                   # (2, B, N)
+        stats, res_t, res_q = [], [], []
+        for idx, res in ((self.idx2, self.res2), (self.idx1, self.res1)):
+            if idx is None:
+                continue
+            blocks = x[:, :, torch.from_numpy(idx)]                  # (2, B, S_k, tau)
+            stats.append(torch.stack([blocks[1].sum(-1), blocks[0].mean(-1),
+                                      blocks[0].std(-1, unbiased=False),
+                                      blocks[1].std(-1, unbiased=False)], dim=-1))
+            if res is not None:
+                r = (blocks @ res.mats[:, None]).reshape(2, B, len(idx), res.k, res.tau)
+                rms = torch.sqrt(torch.mean(r * r, dim=-1))          # (2, B, S_k, K)
+                res_t.append(rms[0])
+                res_q.append(rms[1])
+        inv = torch.from_numpy(self.inverse)
         feats = [Q] if self.cfg.dense_loads else []
-        per = []
-        for sl in self.slices:
-            per += [Q[:, sl].sum(axis=1), T0[:, sl].mean(axis=1), T0[:, sl].std(axis=1),
-                    Q[:, sl].std(axis=1)]
-        feats.append(np.stack(per, axis=1))
-        if self.candidates:
-            B = len(T0)
-            feats.append(np.log10(self._residual_rms(T0, 'temp') + LOG_FLOOR).reshape(B, -1))
-            feats.append(np.log10(self._residual_rms(Q, 'load') + LOG_FLOOR).reshape(B, -1))
-        return np.concatenate(feats, axis=1)
+        feats.append(torch.cat(stats, dim=1)[:, inv].reshape(B, 4 * S))
+        if res_t:
+            for part in (res_t, res_q):
+                feats.append(torch.log10(torch.cat(part, dim=1)[:, inv] + LOG_FLOOR)
+                             .reshape(B, -1))
+        return torch.cat(feats, dim=1).numpy()
 
 
 class TransferNet(nn.Module):

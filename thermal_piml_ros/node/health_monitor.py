@@ -5,10 +5,11 @@
 
 Subscribes to ``/diagnostics`` and ``<node>/thermal_state``, waits up to
 ``--timeout`` seconds for the first message, listens ``--duration`` seconds
-from then on and prints what it got: every DiagnosticArray as one line per status
-that is not OK (all statuses with ``--all``, and always for the first array),
-a one-line summary of the estimate about once a second, and at the end the
-counts, the measured topic rate and the worst level seen per status.
+from then on and prints what it got: for every DiagnosticArray a count per
+level and one line per status that is not OK ("unchanged" when it repeats the
+previous message; every status of the first array, and always with ``--all``);
+about once a second a one-line summary of the estimate; at the end the counts,
+the measured topic rate and the worst level seen per status.
 
 Exit status: 0 when at least one message of each topic arrived, 1 otherwise.
 """
@@ -38,6 +39,7 @@ class Monitor:
         self.state_first = None
         self.state_last = None
         self.worst: dict = {}
+        self.last: dict = {}
         self._last_print = 0.0
 
     def diagnostics_callback(self, msg: DiagnosticArray) -> None:
@@ -48,8 +50,12 @@ class Monitor:
         for s in msg.status:
             lv = level_of(s)
             self.worst[s.name] = max(self.worst.get(s.name, 0), lv)
-            if self.show_all or lv != 0 or self.diag_count == 1:
+            changed = self.last.get(s.name) != (lv, s.message)
+            self.last[s.name] = (lv, s.message)
+            if self.show_all or self.diag_count == 1 or (lv != 0 and changed):
                 print(f'    [{LEVELS.get(lv, lv)}] {s.name}: {s.message}')
+            elif lv != 0:
+                print(f'    [{LEVELS.get(lv, lv)}] {s.name}: (unchanged)')
 
     @staticmethod
     def _counts(msg) -> dict:
