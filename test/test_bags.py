@@ -73,8 +73,10 @@ def test_generated_bags_decode_with_rosbags_and_rclpy(generated, storage):
                     assert list(msg.nodalization) == list(sc.dense_nodalization)
                     assert msg.model == 'hf'
                     for j, sl in enumerate(sc.dense_slices()):
-                        assert msg.surface_max_k[j] == pytest.approx(rec.temperatures_k[i, sl]
-                                                                      .max())
+                        seg = rec.temperatures_k[i, sl]
+                        assert msg.surface_max_k[j] == pytest.approx(seg.max())
+                        assert msg.surface_min_k[j] == pytest.approx(seg.min())
+                        assert msg.surface_mean_k[j] == pytest.approx(seg.mean())
                 elif conn.topic == bags.TOPIC_LOADS:
                     np.testing.assert_array_equal(msg.loads_w, rec.loads_w[i])
                 else:

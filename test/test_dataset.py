@@ -174,6 +174,18 @@ def test_unreachable_scheduler(tmp_path):
     assert len(r.stderr.strip().splitlines()) == 1 and 'cannot connect' in r.stderr
 
 
+def test_unstable_spacecraft_refused_before_work(tmp_path):
+    data = yaml.safe_load(FIX_SC.read_text())
+    data['solver'].update(dt=250.0, horizon=500.0)
+    bad = tmp_path / 'unstable.yaml'
+    bad.write_text(yaml.safe_dump(data))
+    r = run_cli('generate', '--spacecraft', bad, '--orbits', 2, '--out', tmp_path / 'b')
+    assert r.returncode != 0
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'solver.dt' in lines[0], r.stderr
+    assert not list((tmp_path / 'b').glob('orbit_*')) if (tmp_path / 'b').exists() else True
+
+
 def rewrite_without(src: pathlib.Path, dst: pathlib.Path, topic: str) -> None:
     """Copy a bag leaving one topic out (rosbags Reader -> Writer)."""
     from rosbags.rosbag2 import Reader, StoragePlugin, Writer

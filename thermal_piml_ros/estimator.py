@@ -172,7 +172,8 @@ class ModelSet:
     """
 
     def __init__(self, physics: PhysicsSolver, checkpoints: Mapping[str, object] | None = None,
-                 fallback: str = 'lf', factory: Callable = create_model, warm_up: bool = True):
+                 fallback: str = 'lf', factory: Callable = create_model, warm_up: bool = True,
+                 warm_buckets: bool = True):
         if fallback not in PHYSICS_MODELS:
             raise ValueError(f'fallback model must be one of {", ".join(PHYSICS_MODELS)}, '
                              f'got {fallback!r}')
@@ -192,12 +193,26 @@ class ModelSet:
                 where = f'checkpoint {ckpt}: ' if ckpt else ''
                 self.fallback_reasons[name] = f'{where}{_one_line(exc)}'
                 self.models[name] = self.models[fallback]
+        if warm_up and warm_buckets and any(n in self.models and n not in self.fallback_reasons
+                                            for n in ('piml-a', 'piml-as')):
+            # Variable nodalizations run in padded buckets: compile every bucket now, so that
+            # no request pays for a compile (documented in physics.py).
+            t = time.perf_counter()
+            physics.warm_up(padded=bucket_nodalizations(physics.sc))
+            self.warm_up_s['padding buckets'] = time.perf_counter() - t
 
     def _build(self, factory, name, checkpoint, warm_up):
         model = factory(name, self.physics, checkpoint=checkpoint)
         if warm_up:
             t = time.perf_counter()
-            model.warm_up()
+            try:
+                model.warm_up()
+            except ValueError:
+                # A model bound to its trained horizon (ann) refuses the one-step warm-up:
+                # warm it up at the spacecraft's horizon instead.
+                sc = self.physics.sc
+                model.predict(np.full(sc.n_dense, 290.0), np.zeros(sc.n_dense),
+                              sc.solver.horizon)
             self.warm_up_s[name] = time.perf_counter() - t
         return model
 
@@ -213,6 +228,35 @@ class ModelSet:
     def in_use(self, name: str) -> str:
         """Name of the model that actually answers for ``name``."""
         return self.fallback if name in self.fallback_reasons else name
+
+
+def bucket_nodalizations(sc: Spacecraft) -> list:
+    """One nodalization (within the node limits) per padding bucket of the solver that
+    variable-nodalization models can reach, from the fewest nodes up."""
+    from .solver import BUCKETS, bucket_size
+    lim = sc.node_limits
+    out, seen = [], set()
+    nod = [lim.min] * len(sc.surfaces)
+    top = sc.node_total([lim.max] * len(sc.surfaces))
+    targets = sorted({bucket_size(t) for t in (*BUCKETS, top) if t <= bucket_size(top)})
+    for target in targets:
+        # Grow the nodalization (largest step that stays within the bucket) into it.
+        while bucket_size(sc.node_total(nod)) < target:
+            steps = []
+            for i in range(len(nod)):
+                if nod[i] < lim.max:
+                    trial = nod[:i] + [nod[i] + 1] + nod[i + 1:]
+                    total = sc.node_total(trial)
+                    if bucket_size(total) <= target:
+                        steps.append((total, i))
+            if not steps:
+                break
+            nod[max(steps)[1]] += 1
+        b = bucket_size(sc.node_total(nod))
+        if b == target and b not in seen:
+            seen.add(b)
+            out.append(tuple(nod))
+    return out
 
 
 # ============================================================================ requests

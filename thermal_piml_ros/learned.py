@@ -47,6 +47,7 @@ DEFAULT_FILES = {'piml-a': 'piml_a.pt', 'piml-as': 'piml_as.pt', 'ann': 'ann_pyt
 ANN_FILES = {'python': 'ann_python.pt', 'td': 'ann_td.pt'}
 SOURCE_FILES = {('ann', 'python'): 'ann_python.pt', ('ann', 'td'): 'ann_td.pt',
                 ('piml-a', 'td'): 'piml_a_td.pt'}
+LEARNED = ('piml-a', 'piml-as', 'ann')
 REQUIRED_KEYS = ('format', 'version', 'model', 'config', 'model_state', 'spacecraft_sha256')
 
 
@@ -54,14 +55,17 @@ class CheckpointError(ValueError):
     """A checkpoint cannot be used (missing, truncated, other spacecraft, wrong shapes)."""
 
 
-def default_checkpoint(name: str, source: str | None = None) -> pathlib.Path:
-    """Shipped checkpoint of ``name``; with ``source`` the one trained on that data source
-    where it exists (``ann``: ann_python.pt / ann_td.pt; ``piml-a`` on td: piml_a_td.pt)."""
+def default_checkpoint(name: str, source: str | None = None, models_dir=None) -> pathlib.Path:
+    """Shipped checkpoint of ``name`` (in ``models_dir`` if given); with ``source`` the one
+    trained on that data source where it exists (``ann``: ann_python.pt / ann_td.pt;
+    ``piml-a`` on td: piml_a_td.pt)."""
+    def where(fname):
+        return pathlib.Path(models_dir) / fname if models_dir else shipped('models', fname)
     if source is not None and (name, source) in SOURCE_FILES:
-        p = shipped('models', SOURCE_FILES[(name, source)])
+        p = where(SOURCE_FILES[(name, source)])
         if p.exists() or name == 'ann':
             return p
-    return shipped('models', DEFAULT_FILES[name])
+    return where(DEFAULT_FILES[name])
 
 
 def save_checkpoint(path, ckpt: dict) -> None:

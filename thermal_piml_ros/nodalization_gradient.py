@@ -184,11 +184,54 @@ def _blend(w, shift, pred_lo, pred_hi, surface_of):
 relaxed_blend = JaxFunction(_blend, name='relaxed_blend')
 
 
+def coupling_groups(physics: PhysicsSolver, n_groups: int) -> np.ndarray:
+    """(S,) group of every surface such that strongly coupled surfaces are apart.
+
+    Coupling of surfaces s, t: the radiative exchange area sum_{i in s, j in t} A_i F_ij of
+    the dense mesh. Greedy local search for a maximum ``n_groups``-cut (deterministic).
+    """
+    from .resampling import radiating_areas
+    sc = physics.sc
+    S = len(sc.surfaces)
+    if n_groups <= 1 or S <= 1:
+        return np.zeros(S, int)
+    F = np.asarray(physics.view_factors[0], float)
+    A = radiating_areas(sc, sc.dense_nodalization)
+    off = sc.offsets(sc.dense_nodalization)
+    onehot = np.zeros((sc.n_dense, S))
+    onehot[np.arange(sc.n_dense), np.repeat(np.arange(S), np.diff(off))] = 1.0
+    G = onehot.T @ (A[:, None] * F) @ onehot
+    G = G + G.T
+    np.fill_diagonal(G, 0.0)
+    order = np.argsort(-G.sum(axis=1), kind='stable')
+    group = np.zeros(S, int)
+    group[order] = np.arange(S) % n_groups
+    for _ in range(50):
+        changed = False
+        for s in order:
+            cost = np.array([G[s, group == k].sum() - (G[s, s] if group[s] == k else 0.0)
+                             for k in range(n_groups)])
+            best = int(np.argmin(cost))
+            if cost[best] < cost[group[s]] - 1e-15:
+                group[s] = best
+                changed = True
+        if not changed:
+            break
+    return group
+
+
 class RelaxedNodalization:
-    """Relaxed (training) and rounded (inference) predictions at network-chosen counts."""
+    """Relaxed (training) and rounded (inference) predictions at network-chosen counts.
+
+    ``n_groups`` (default 1: the two-solve estimator of the module docstring): the
+    surfaces are split into groups with :func:`coupling_groups`; the ``hi`` solve is then
+    done once per group (group at ``lo + 1``, every other surface at ``lo``), so the
+    discrete difference of a surface is taken with its strongly coupled neighbours held
+    fixed. Costs ``n_groups + 1`` solves per sample.
+    """
 
     def __init__(self, physics: PhysicsSolver, horizon_s: float | None = None,
-                 increment: bool = True):
+                 increment: bool = True, n_groups: int = 1):
         self.physics = physics
         self.sc = physics.sc
         self.batch = BatchSolver(physics, horizon_s, increment)
@@ -197,6 +240,8 @@ class RelaxedNodalization:
         off = self.sc.offsets(self.sc.dense_nodalization)
         self.surface_of = np.repeat(np.arange(len(self.sc.surfaces)), np.diff(off))
         self._surface_of_j = jnp.asarray(self.surface_of)
+        self.groups = coupling_groups(physics, n_groups)
+        self.n_groups = int(self.groups.max()) + 1
 
     def brackets(self, nodes: torch.Tensor):
         lo, w = bracket(nodes, self.n_min, self.n_max)
@@ -210,14 +255,25 @@ class RelaxedNodalization:
         """
         lo, hi, w = self.brackets(nodes)
         B = len(lo)
-        both = self.batch.solve(np.concatenate([T0, T0]), np.concatenate([Q, Q]),
-                                [tuple(r) for r in lo] + [tuple(r) for r in hi])
-        p_lo = torch.from_numpy(both[:B])
-        p_hi = torch.from_numpy(both[B:])
+        nods = [tuple(r) for r in lo]
+        for k in range(self.n_groups):
+            mix = np.where((self.groups == k)[None, :], hi, lo)
+            nods += [tuple(r) for r in mix]
+        G = self.n_groups + 1
+        out = self.batch.solve(np.concatenate([T0] * G), np.concatenate([Q] * G), nods)
+        p_lo = out[:B]
+        if self.n_groups == 1:
+            p_hi = out[B:]
+        else:
+            node_group = self.groups[self.surface_of]
+            p_hi = np.empty_like(p_lo)
+            for k in range(self.n_groups):
+                cols = node_group == k
+                p_hi[:, cols] = out[(k + 1) * B:(k + 2) * B][:, cols]
         if shift is None:
             shift = torch.zeros_like(w, dtype=torch.float64)
-        return relaxed_blend(w.to(torch.float64), shift.to(torch.float64), p_lo, p_hi,
-                             self._surface_of_j)
+        return relaxed_blend(w.to(torch.float64), shift.to(torch.float64),
+                             torch.from_numpy(p_lo), torch.from_numpy(p_hi), self._surface_of_j)
 
     def rounded(self, nodes, T0, Q, shift=None):
         """(dense prediction (B, N_d) numpy, integer nodalizations (B, S)) at rounded counts."""
@@ -243,5 +299,5 @@ def rollout_function(physics: PhysicsSolver, nodalization, horizon_s: float | No
     return f, net
 
 
-__all__ = ['bracket', 'round_nodes', 'coarse_inputs', 'dense_output', 'solve_one', 'BatchSolver',
+__all__ = ['bracket', 'round_nodes', 'coupling_groups', 'coarse_inputs', 'dense_output', 'solve_one', 'BatchSolver',
            'relaxed_blend', 'RelaxedNodalization', 'rollout_function']

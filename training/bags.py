@@ -62,17 +62,13 @@ class BagError(ValueError):
 
 
 def _msg_dir() -> pathlib.Path:
-    for d in _MSG_DIRS:
+    """The interface package's msg/ directory: the source tree, else the installed share/."""
+    import sys
+    for d in _MSG_DIRS + (pathlib.Path(sys.prefix) / 'share' / PKG / 'msg',):
         if (d / 'ThermalState.msg').is_file():
             return d
-    try:                         # installed interface package: <prefix>/share/<pkg>/msg
-        import sys
-        share = pathlib.Path(sys.prefix) / 'share' / PKG / 'msg'
-        if (share / 'ThermalState.msg').is_file():
-            return share
-    except Exception:            # pragma: no cover
-        pass
-    raise BagError(f'cannot find the {PKG} .msg files (looked in {_MSG_DIRS[0]})')
+    raise BagError(f'cannot find the {PKG} .msg files (looked in {_MSG_DIRS[0]} and '
+                   f'{sys.prefix}/share/{PKG}/msg)')
 
 
 @functools.lru_cache(maxsize=1)

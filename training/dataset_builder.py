@@ -236,6 +236,11 @@ def td_samples(src: TDSource, sc, cadence_s: float, horizon_s: float, unit: str 
     from thermal_piml_ros import precompute
 
     from .td_export import export_dense, load_node_map, read_td_csv
+    sha = src.manifest.get('spacecraft_sha256')
+    if sha and sha != sc.sha256:
+        raise DatasetError(f'TD exports {src.cases[0].path.parent}: made for spacecraft '
+                           f'{src.manifest.get("spacecraft_name", "?")} ({str(sha)[:12]}), not '
+                           f'{sc.name} ({sc.sha256[:12]}); pass the matching --spacecraft')
     node_map = load_node_map(src.node_map_path, sc)
     unit = unit or node_map.temperature_unit or src.unit or 'C'
     period_default = float(precompute.orbit_period_s(sc.environment))

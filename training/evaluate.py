@@ -119,15 +119,20 @@ def run_model(model: ThermalModel, test: Dataset, chunk: int = 256) -> ModelResu
     return ModelResult(model.name, np.concatenate(preds), nodes, totals, ms)
 
 
-def build_models(physics: PhysicsSolver, source: str, checkpoints: dict | None = None):
-    """{name: model} for every contract model that can be built; {name: reason} for the rest."""
-    from thermal_piml_ros.learned import default_checkpoint
+def build_models(physics: PhysicsSolver, source: str, checkpoints: dict | None = None,
+                 models_dir=None):
+    """{name: model} for every contract model that can be built; {name: reason} for the rest.
+
+    Learned models come from ``checkpoints[name]`` or else the shipped file for ``source``
+    (in ``models_dir`` when given, see :func:`thermal_piml_ros.learned.default_checkpoint`).
+    """
+    from thermal_piml_ros.learned import LEARNED, default_checkpoint
     checkpoints = dict(checkpoints or {})
     models, missing = {}, {}
     for name in MODEL_NAMES:
         ckpt = checkpoints.get(name)
-        if ckpt is None and name in ('ann', 'piml-a'):
-            ckpt = default_checkpoint(name, source)
+        if ckpt is None and name in LEARNED:
+            ckpt = default_checkpoint(name, source, models_dir)
         try:
             models[name] = create_model(name, physics, checkpoint=ckpt)
         except (ValueError, OSError) as exc:
@@ -340,14 +345,15 @@ def _save(fig, path) -> None:
 # ----------------------------------------------------------------------------- driver
 
 def evaluate_source(physics: PhysicsSolver, ds: Dataset, source: str, checkpoints=None,
-                    report_dir=None, rollout: bool = True, progress=None) -> dict:
+                    report_dir=None, rollout: bool = True, progress=None,
+                    models_dir=None) -> dict:
     """Metrics (and figures, when ``report_dir`` is given) for one data source."""
     sc = physics.sc
     test = ds.by_source(source).split('test')
     if len(test) == 0:
         raise ValueError(f'dataset has no held-out (odd-orbit) samples of source {source!r}')
     label = source_label(source)
-    models, missing = build_models(physics, source, checkpoints)
+    models, missing = build_models(physics, source, checkpoints, models_dir)
     results = {}
     for name, model in models.items():
         if progress:
@@ -456,7 +462,7 @@ def markdown_report(results: dict, dataset_path: str, sc) -> str:
 
 def evaluate(physics: PhysicsSolver, ds: Dataset, dataset_path: str, sources=None,
              checkpoints=None, report_dir=None, json_path=None, progress=None,
-             rollout: bool = True) -> dict:
+             rollout: bool = True, models_dir=None) -> dict:
     sc = physics.sc
     if ds.meta.get('spacecraft_sha256') not in (None, sc.sha256):
         raise ValueError('dataset was made for another spacecraft (sha256 '
@@ -468,7 +474,7 @@ def evaluate(physics: PhysicsSolver, ds: Dataset, dataset_path: str, sources=Non
             raise ValueError(f'dataset has no samples of source {s!r} '
                              f'(has: {", ".join(present) or "none"})')
     results = {s: evaluate_source(physics, ds, s, checkpoints, report_dir, rollout=rollout,
-                                  progress=progress) for s in sources}
+                                  progress=progress, models_dir=models_dir) for s in sources}
     main = results[sources[0]]
     out = {'models': main['models'], 'samples': main['samples'], 'dataset': str(dataset_path),
            'source': sources[0], 'dataset_label': main['dataset_label'],

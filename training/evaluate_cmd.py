@@ -30,6 +30,9 @@ def add_arguments(p) -> None:
     p.add_argument('--report', default=None, metavar='DIR',
                    help='write report.md, metrics.json and the PNG figures into DIR')
     p.add_argument('--quick', action='store_true', help='use (or build) the quick dataset')
+    p.add_argument('--models-dir', default=None, metavar='DIR',
+                   help='take the learned checkpoints from DIR by their shipped names '
+                        '(default: the shipped models/)')
     for name in ('piml-a', 'piml-as', 'ann'):
         p.add_argument(f'--{name}', dest=name.replace('-', '_'), default=None, metavar='CKPT',
                        help=f'checkpoint of {name} (default: the shipped one'
@@ -53,7 +56,7 @@ def run(args) -> int:
         print(f'evaluate: {msg}', file=sys.stderr, flush=True)
     out = evaluate(physics, ds, str(path), sources=[args.source] if args.source else None,
                    checkpoints=ckpts, report_dir=args.report, json_path=args.json,
-                   progress=progress)
+                   progress=progress, models_dir=args.models_dir)
     for source, res in out['sources'].items():
         print(f'{res["dataset_label"]}: {res["samples"]} held-out samples')
         for name, m in res['models'].items():

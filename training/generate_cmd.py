@@ -271,6 +271,13 @@ def _our_bag(p: pathlib.Path) -> bool:
     return p.is_dir() and meta.is_file() and 'thermal_piml.' in meta.read_text()
 
 
+def check_stable(text: str, source: str) -> None:
+    """Refuse an unstable explicit step here (one line), before any worker starts."""
+    import numpy as np
+    sc, hf = solver_for(text, source)
+    hf.check_stable(hf.network(sc.dense_nodalization, 'fixed'), np.zeros(1))
+
+
 def remove_stale(out: pathlib.Path, keep: set, pattern=BAG_NAME, ours=_our_bag) -> list:
     """Remove earlier outputs of this command (matching ``pattern`` and ``ours``) not in keep."""
     removed = []
@@ -306,6 +313,7 @@ def run(args) -> int:
         raise ValueError(f'--out {out}: exists and is not a directory')
     t0 = time.perf_counter()
     prepare_view_factors(sc)
+    check_stable(text, source)
     t_vf = time.perf_counter() - t0
     tasks = [{'spacecraft_text': text, 'spacecraft_source': source, 'orbit': k,
               'beta_deg': float(b), 'cadence_s': float(opt['cadence']),

@@ -35,9 +35,10 @@ something:
 Orbit: the true Keplerian period ``P`` (orbit angle = 360 t / P, t = 0 at orbit
 noon). Spin-up to the periodic steady state: the orbit-averaged equilibrium
 (Newton, on the dense mesh), then orbits of the same solver on the dense mesh
-(``refine = 1``) until ``max |T(t0 + P) - T(t0)| < tol`` (0.05 K), then the fine
-mesh (the parents' temperatures copied to their children) orbit after orbit until
-the same criterion holds on the fine mesh; the last fine orbit is the export.
+(``refine = 1``, rtol 1e-5, atol 1e-3 K) until ``max |T(t0 + P) - T(t0)| < tol``
+(0.05 K), one relaxation orbit on the fine mesh (the parents' temperatures copied
+to their children), then fine orbits until the same criterion holds on the fine
+mesh (dense-cell means); the last fine orbit is the export.
 """
 from __future__ import annotations
 
@@ -59,6 +60,8 @@ ATOL_K = 1e-4
 LOAD_RESOLUTION_DEG = 1.0
 EDGE_DEG = 1e-6               # the two sides of an eclipse edge in the load table
 MAX_COARSE_ORBITS = 60
+COARSE_RTOL = 1e-5            # dense-mesh spin-up: looser, but well below the criterion
+COARSE_ATOL_K = 1e-3
 MAX_FINE_ORBITS = 6
 
 
@@ -396,11 +399,11 @@ def simulate_reference_orbit(ref: ReferenceSolver, beta_deg: float, orbit_number
     if refine > 1:
         # dense-mesh spin-up (looser tolerances), then one relaxation orbit on the fine mesh
         for k in range(max_coarse_orbits):
-            _, T_end = integrate(coarse, T, table, 0.0, P, rtol=max(rtol, 1e-4),
-                                 atol=max(atol, 1e-2), stats=stats)
+            _, T_end = integrate(coarse, T, table, 0.0, P, rtol=max(rtol, COARSE_RTOL),
+                                 atol=max(atol, COARSE_ATOL_K), stats=stats)
             coarse_orbits, resid = k + 1, float(np.max(np.abs(T_end - T)))
             T = T_end
-            if resid < 0.5 * tol_k:
+            if resid < tol_k:
                 break
         _, T = integrate(fine, fine.to_fine(T), table, 0.0, P, rtol=10 * rtol,
                          atol=10 * atol, stats=stats)

@@ -68,6 +68,8 @@ class TrainSettings:
     shift_scale_K: float = 1.0
     dense_loads: bool = True
     increment: bool = True                # PIML output form (nodalization_gradient.dense_output)
+    n_groups: int = 3                     # coupling groups of the gradient estimator
+    explore_nodes: float = 0.0            # +- uniform noise on the counts while training
     temperature_scale_K: object = 1.0     # L_m in K^2; 'std': in units of the targets' std
     val_fraction: float = 0.15
     val_every: int = 1                    # epochs between validations
@@ -208,7 +210,9 @@ class _PimlTask(_Task):
         return net, cfg.to_dict()
 
     def prepare(self, net, fresh: bool):
-        self.relaxed = RelaxedNodalization(self.physics, increment=net.cfg.increment)
+        self.gen = torch.Generator().manual_seed(self.s.seed + 7)
+        self.relaxed = RelaxedNodalization(self.physics, increment=net.cfg.increment,
+                                           n_groups=self.s.n_groups)
         self.featurizer = Featurizer(self.sc, net.cfg)
         self.f_train = self.featurizer(self.train.T0, self.train.Q)
         if fresh:
@@ -219,7 +223,12 @@ class _PimlTask(_Task):
         tr = self.train
         nodes, shift = net(self.f_train_t[idx])
         nodes = nodes.to(torch.float64)
-        pred = self.relaxed(nodes, tr.T0[idx], tr.Q[idx], shift)
+        solve_at = nodes
+        if self.s.explore_nodes > 0:          # smooths the landscape over +- explore_nodes
+            noise = (torch.rand(nodes.shape, generator=self.gen, dtype=torch.float64) * 2 - 1)
+            solve_at = torch.clamp(nodes + self.s.explore_nodes * noise,
+                                   float(self.sc.node_limits.min), float(self.sc.node_limits.max))
+        pred = self.relaxed(solve_at, tr.T0[idx], tr.Q[idx], shift)
         target = torch.from_numpy(tr.T[idx])
         lm = self.loss.matching(pred / self.scale, target / self.scale)
         lc = self.loss.cost(nodes)

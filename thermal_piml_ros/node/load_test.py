@@ -179,6 +179,8 @@ def start_node(args, env):
     if args.params:
         cmd += ['--params-file', args.params]
     cmd += ['-p', f'publish_rate_hz:={float(args.publish_rate)}']
+    for item in args.param:
+        cmd += ['-p', item]
     return subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True)
 
@@ -253,6 +255,7 @@ def parent(args) -> int:
                          'duration_s': args.duration, 'publish_rate_hz': args.publish_rate,
                          'models': models, 'node': args.node,
                          'params': args.params if args.start_node else None,
+                         'node_params': args.param if args.start_node else [],
                          'command': ' '.join([os.path.basename(sys.executable), '-m',
                                               'thermal_piml_ros.node.load_test'] + sys.argv[1:])},
               'machine': {'platform': platform.platform(), 'cpus': os.cpu_count(),
@@ -322,6 +325,9 @@ def main(argv=None) -> int:
                    help='estimator publish rate of the started node, Hz (default 10)')
     p.add_argument('--params', default='config/thermal_estimator.yaml',
                    help='params file of the started node')
+    p.add_argument('--param', action='append', default=[], metavar='NAME:=VALUE',
+                   help='extra parameter of the started node (repeatable), e.g. '
+                        'checkpoints.piml_a:=/path/piml_a.pt')
     p.add_argument('--no-start-node', dest='start_node', action='store_false',
                    help='use a node that is already running')
     p.add_argument('--startup-timeout', type=float, default=120.0)

@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# Produce the shipped checkpoints and their report with ONE command:
+#
+#     bash training/ship_models.sh            # full data set (data/dataset.npz), default preset
+#     PRESET=quick bash training/ship_models.sh   # quick data set, quick preset (minutes)
+#
+# Writes models/piml_a.pt (python source), models/piml_a_td.pt, models/piml_as.pt (synthetic
+# TD-format dataset), models/ann_python.pt, models/ann_td.pt and models/report/ (report.md,
+# metrics.json, PNG figures). The data set is built first when it is missing
+# (thermal-piml generate / reference / dataset). Every step is seeded (SEED, default 0).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PYTHON:-.venv/bin/python}
+PRESET=${PRESET:-default}
+SEED=${SEED:-0}
+OUT=${OUT:-models}
+QUICK=()
+if [ "$PRESET" = quick ]; then QUICK=(--quick); fi
+DATA=()
+if [ -n "${DATASET:-}" ]; then DATA=(--dataset "$DATASET"); fi
+cli() { "$PY" -m thermal_piml_ros.cli "$@"; }
+
+mkdir -p "$OUT"
+cli train --model piml-a --source python --preset "$PRESET" --seed "$SEED" "${DATA[@]}" \
+    --out "$OUT/piml_a.pt"
+cli train --model piml-a --source td --preset "$PRESET" --seed "$SEED" "${DATA[@]}" \
+    --out "$OUT/piml_a_td.pt"
+cli train --model piml-as --source td --preset "$PRESET" --seed "$SEED" "${DATA[@]}" \
+    --out "$OUT/piml_as.pt"
+cli train --model ann --source python --preset "$PRESET" --seed "$SEED" "${DATA[@]}" \
+    --out "$OUT/ann_python.pt"
+cli train --model ann --source td --preset "$PRESET" --seed "$SEED" "${DATA[@]}" \
+    --out "$OUT/ann_td.pt"
+cli evaluate "${QUICK[@]}" "${DATA[@]}" --models-dir "$OUT" --report "$OUT/report"
