@@ -23,7 +23,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-    ] + tree('config') + tree('models'),
+    ] + tree('config') + tree('models') + tree('launch'),
     install_requires=['setuptools'],
     zip_safe=False,
     maintainer='thermal_piml_ros developers',

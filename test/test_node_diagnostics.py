@@ -109,6 +109,23 @@ def test_scenario_warn_then_error_on_one_surface_only(ros):
 
 
 @pytest.mark.ros
+def test_orbit_state_becomes_the_loads_source(ros):
+    _, client = ros
+    msg = client.OrbitState()
+    msg.orbit_number = 3
+    msg.beta_deg = 30.0
+    msg.orbit_angle_deg = 90.0
+    t = time.monotonic()
+
+    def orbit_used():
+        client.orbit_pub.publish(msg)
+        d = client.latest_diagnostics(after=t)
+        return d if d is not None and d[EST].value('loads_source') == 'orbit' else None
+    d = client.wait_for(orbit_used, 20.0, 'loads_source = orbit in /diagnostics')
+    assert float(d[EST].value('input_age_s')) < 5.0
+
+
+@pytest.mark.ros
 def test_runtime_parameter_updates_are_validated(ros):
     node, client = ros
     bad = client.set_parameters({'publish_rate_hz': -1.0})

@@ -242,7 +242,12 @@ def test_client_killed_mid_call_does_not_affect_node(ros):
 
 
 def test_sigint_stops_node_with_exit_0_within_2s(ros):
+    """Also while a long request (6 h horizon, seconds of compute) is in flight."""
     node, client = ros
+    client.client.call_async(client.Request(model='hf', horizon_s=21600.0,
+                                            initial_temperatures_k=[290.0] * 830,
+                                            loads_w=[1.0] * 830))
+    time.sleep(0.5)
     rc, seconds = node.stop(signal.SIGINT, timeout=10.0)
     assert rc == 0, node.log_text()[-2000:]
     assert seconds < 2.0, f'node took {seconds:.2f} s to stop'

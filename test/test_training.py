@@ -176,3 +176,31 @@ def test_create_model_uses_learned_loader(physics, trained):
     assert m.name == 'piml-as'
     T, nods = m.predict_batch(np.full((3, 830), 290.0), np.zeros((3, 830)))
     assert T.shape == (3, 830) and len(nods) == 3
+
+
+def test_featurizer_matches_resampling(physics):
+    """The representation-residual features equal x - U_n L_n x built from resampling."""
+    from thermal_piml_ros.resampling import load_downsampler, temperature_downsampler, upsampler
+    from thermal_piml_ros.transfer_net import LOG_FLOOR, Featurizer, default_config
+    sc = physics.sc
+    cfg = default_config(sc)
+    f = Featurizer(sc, cfg)
+    rng = np.random.default_rng(1)
+    T0, Q = rng.normal(290, 5, (2, sc.n_dense)), rng.random((2, sc.n_dense))
+    feats = f(T0, Q)
+    assert feats.shape == (2, cfg.n_features)
+    S, K = len(sc.surfaces), len(f.candidates)
+    base = sc.n_dense + 4 * S
+    for s in (0, 5, 8):
+        sl = sc.dense_slices()[s]
+        for k, n in enumerate(f.candidates):
+            nod = list(sc.dense_nodalization)
+            nod[s] = n
+            nod = tuple(nod)
+            M = upsampler(sc, nod) @ temperature_downsampler(sc, nod)
+            W = load_downsampler(sc, nod)
+            Mq = upsampler(sc, nod) @ (W / W.sum(axis=1, keepdims=True))
+            rt = np.sqrt(np.mean(((T0 - T0 @ M.T)[:, sl]) ** 2, axis=1))
+            rq = np.sqrt(np.mean(((Q - Q @ Mq.T)[:, sl]) ** 2, axis=1))
+            assert np.allclose(feats[:, base + s * K + k], np.log10(rt + LOG_FLOOR))
+            assert np.allclose(feats[:, base + S * K + s * K + k], np.log10(rq + LOG_FLOOR))

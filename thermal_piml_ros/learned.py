@@ -9,14 +9,19 @@
 
 Shipped checkpoints (``models/`` in the source tree or the installed share):
 
-=============  ======================  ============================================
-model          file                    trained on
-=============  ======================  ============================================
-``piml-a``     ``models/piml_a.pt``    python-sim data (HF rosbag recordings)
-``piml-as``    ``models/piml_as.pt``   the synthetic TD-format dataset
-``ann``        ``models/ann_python.pt`` python-sim data (default)
-(ann, td)      ``models/ann_td.pt``    the synthetic TD-format dataset
-=============  ======================  ============================================
+==============  ============================  =======================================
+model           file                          trained on
+==============  ============================  =======================================
+``piml-a``      ``models/piml_a.pt``          python-sim data (HF rosbag recordings)
+``piml-as``     ``models/piml_as.pt``         the synthetic TD-format dataset
+``ann``         ``models/ann_python.pt``      python-sim data (the default ``ann``)
+ann (td)        ``models/ann_td.pt``          the synthetic TD-format dataset
+piml-a (td)     ``models/piml_a_td.pt``       the synthetic TD-format dataset
+piml-as (py)    ``models/piml_as_python.pt``  python-sim data
+==============  ============================  =======================================
+
+The last three exist so that every row of the evaluation report is a model trained
+on that row's data source (:func:`default_checkpoint` with ``source``).
 
 A checkpoint is a plain dict (loaded with ``torch.load(weights_only=True)``,
 never unpickling arbitrary objects): ``format``, ``version``, ``model``,
@@ -46,7 +51,7 @@ CHECKPOINT_VERSION = 1
 DEFAULT_FILES = {'piml-a': 'piml_a.pt', 'piml-as': 'piml_as.pt', 'ann': 'ann_python.pt'}
 ANN_FILES = {'python': 'ann_python.pt', 'td': 'ann_td.pt'}
 SOURCE_FILES = {('ann', 'python'): 'ann_python.pt', ('ann', 'td'): 'ann_td.pt',
-                ('piml-a', 'td'): 'piml_a_td.pt'}
+                ('piml-a', 'td'): 'piml_a_td.pt', ('piml-as', 'python'): 'piml_as_python.pt'}
 LEARNED = ('piml-a', 'piml-as', 'ann')
 REQUIRED_KEYS = ('format', 'version', 'model', 'config', 'model_state', 'spacecraft_sha256')
 

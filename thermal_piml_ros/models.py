@@ -66,7 +66,7 @@ class ThermalModel:
     def warm_up(self) -> None:
         """Compile what a first prediction would compile."""
         N = self.sc.n_dense
-        self.predict(np.full(N, 290.0), np.zeros(N), self.sc.solver.dt)
+        self.predict(np.full(N, 290.0), np.zeros(N), None)
 
 
 class FixedNodalizationModel(ThermalModel):

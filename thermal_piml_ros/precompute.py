@@ -17,9 +17,10 @@ same loads; at whole degrees the values are the table's own (no interpolation).
 
 Everything is cached in memory and on disk, in ``$THERMAL_PIML_CACHE``
 (default ``~/.cache/thermal_piml_ros``), as ``.npz`` files written atomically.
-A file's key is the sha256 of the spacecraft's content hash (``sc.sha256``), the
-geometry, optics and environment actually used, the settings and
-``CACHE_VERSION``; an unreadable cache file is recomputed, an unwritable cache
+A file's key is the sha256 of what the result depends on: the geometry (surfaces,
+dense node count) and environment, plus the optics for the loads tables, the
+settings and ``CACHE_VERSION`` -- so editing only material properties other than
+the optics, or the solver settings, keeps the cached view factors; an unreadable cache file is recomputed, an unwritable cache
 directory only costs a warning.
 """
 from __future__ import annotations
@@ -66,7 +67,8 @@ def orbit_period_s(env: Environment) -> float:
 # ----------------------------------------------------------------------------- keys & files
 
 def _geometry(sc: Spacecraft) -> dict:
-    return {'sha256': sc.sha256, 'dense': sc.node_limits.dense,
+    # Geometry only: editing materials or solver settings keeps the cached view factors.
+    return {'dense': sc.node_limits.dense,
             'surfaces': [dataclasses.asdict(s) for s in sc.surfaces],
             'environment': dataclasses.asdict(sc.environment)}
 

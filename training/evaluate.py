@@ -295,7 +295,9 @@ def fig_contours(path, sc, test: Dataset, idx: int, pred: np.ndarray, name: str,
                 axes[rr][c].set_title(f'{sc.surface_names[s]}: {what}', fontsize=7)
                 axes[rr][c].set_xticks([])
                 axes[rr][c].set_yticks([])
-                fig.colorbar(im, ax=axes[rr][c], fraction=0.046)
+                cb = fig.colorbar(im, ax=axes[rr][c], fraction=0.046)
+                cb.formatter.set_useOffset(False)
+                cb.update_ticks()
         else:
             x = (np.arange(len(t)) + 0.5) / len(t)
             axes[r][c].plot(x, t, 'k-', label=truth_name)
@@ -313,7 +315,7 @@ def fig_contours(path, sc, test: Dataset, idx: int, pred: np.ndarray, name: str,
     fig.suptitle(f'{truth_name} vs {name}, unseen sample {idx} (orbit {int(test.orbit[idx])}, '
                  f'beta {test.beta_deg[idx]:.1f} deg, angle {test.orbit_angle_deg[idx]:.0f} deg, '
                  f'K) -- {label}', fontsize=9)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.97))
     _save(fig, path)
 
 

@@ -86,6 +86,19 @@ class ReferenceModel:
     R_out: np.ndarray         # (N_d,) row sum of R + R_space
     R_space: np.ndarray       # (N_d,)
     T_sink: float
+    coupled: np.ndarray = None   # (N_c,) dense nodes that exchange with other nodes
+
+    def __post_init__(self):
+        if self.coupled is None:
+            c = np.flatnonzero(np.abs(self.R).sum(axis=1) > 0)
+            object.__setattr__(self, 'coupled', c)
+            object.__setattr__(self, '_R_c', np.ascontiguousarray(self.R[np.ix_(c, c)]))
+
+    def exchange(self, U: np.ndarray) -> np.ndarray:
+        """R @ U, using only the rows and columns of coupled nodes (R is zero elsewhere)."""
+        out = np.zeros_like(U)
+        out[self.coupled] = self._R_c @ U[self.coupled]
+        return out
 
     @property
     def n_fine(self) -> int:
@@ -108,7 +121,7 @@ class ReferenceModel:
         T4 = T * T
         T4 *= T4
         U = (self.E @ T4) / c                                   # mean T^4 of every parent
-        absorbed = SIGMA * (self.R @ U + self.R_space * self.T_sink ** 4) + Q_dense
+        absorbed = SIGMA * (self.exchange(U) + self.R_space * self.T_sink ** 4) + Q_dense
         power = (absorbed[p] - SIGMA * self.R_out[p] * T4) / c[p] - self.K @ T
         return power / self.capacity
 
@@ -291,7 +304,7 @@ def integrate(model: ReferenceModel, T0: np.ndarray, table: LoadTable, t_start: 
         res = solve_ivp(fun, (a, b), T, method='BDF', jac=jac, rtol=rtol, atol=atol,
                         t_eval=t_seg, first_step=min(1.0, (b - a) / 4))
         if not res.success:
-            raise RuntimeError(f'reference solver: BDF failed at t = {res.t[-1]:.1f} s '
+            raise ValueError(f'reference solver: BDF failed at t = {res.t[-1]:.1f} s '
                                f'({res.message})')
         if len(sel):
             out[sel] = res.y[:, np.searchsorted(t_seg, t_eval[sel])].T
@@ -301,6 +314,20 @@ def integrate(model: ReferenceModel, T0: np.ndarray, table: LoadTable, t_start: 
             stats.jac_evals += res.njev
             stats.lu += res.nlu
     return out, T
+
+
+def extrapolate(T_end: np.ndarray, d: np.ndarray, prev):
+    """Spin-up acceleration: once two successive orbit-to-orbit changes shrink by a steady
+    ratio r (a slow mode dominating), jump to the geometric limit T_end + d r / (1 - r).
+
+    Returns (state, memory for the next call)."""
+    if prev is None:
+        return T_end, (d, None)
+    d_prev, r_prev = prev
+    r = float(np.linalg.norm(d) / max(np.linalg.norm(d_prev), 1e-300))
+    if r_prev is not None and 0.0 < r < 0.9 and abs(r - r_prev) < 0.1 * r:
+        return T_end + d * (r / (1.0 - r)), None
+    return T_end, (d, r)
 
 
 def equilibrium(model: ReferenceModel, Q_dense: np.ndarray, T_guess: float = 280.0,
@@ -398,11 +425,13 @@ def simulate_reference_orbit(ref: ReferenceSolver, beta_deg: float, orbit_number
     times = output_times(P, cadence_s, horizon_s)
     if refine > 1:
         # dense-mesh spin-up (looser tolerances), then one relaxation orbit on the fine mesh
+        prev = None
         for k in range(max_coarse_orbits):
             _, T_end = integrate(coarse, T, table, 0.0, P, rtol=max(rtol, COARSE_RTOL),
                                  atol=max(atol, COARSE_ATOL_K), stats=stats)
-            coarse_orbits, resid = k + 1, float(np.max(np.abs(T_end - T)))
-            T = T_end
+            d = T_end - T
+            coarse_orbits, resid = k + 1, float(np.max(np.abs(d)))
+            T, prev = extrapolate(T_end, d, prev) if resid >= tol_k else (T_end, None)
             if resid < tol_k:
                 break
         _, T = integrate(fine, fine.to_fine(T), table, 0.0, P, rtol=10 * rtol,

@@ -4,9 +4,10 @@
 #     bash training/ship_models.sh            # full data set (data/dataset.npz), default preset
 #     PRESET=quick bash training/ship_models.sh   # quick data set, quick preset (minutes)
 #
-# Writes models/piml_a.pt (python source), models/piml_a_td.pt, models/piml_as.pt (synthetic
-# TD-format dataset), models/ann_python.pt, models/ann_td.pt and models/report/ (report.md,
-# metrics.json, PNG figures). The data set is built first when it is missing
+# Writes models/piml_a.pt (python source), models/piml_as.pt (synthetic TD-format dataset),
+# models/ann_python.pt, models/ann_td.pt, the cross-source companions models/piml_a_td.pt and
+# models/piml_as_python.pt (so every row of the report is a model trained on that source),
+# and models/report/ (report.md, metrics.json, PNG figures). The data set is built first when it is missing
 # (thermal-piml generate / reference / dataset). Every step is seeded (SEED, default 0).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -27,6 +28,8 @@ cli train --model piml-a --source td --preset "$PRESET" --seed "$SEED" "${DATA[@
     --out "$OUT/piml_a_td.pt"
 cli train --model piml-as --source td --preset "$PRESET" --seed "$SEED" "${DATA[@]}" \
     --out "$OUT/piml_as.pt"
+cli train --model piml-as --source python --preset "$PRESET" --seed "$SEED" "${DATA[@]}" \
+    --out "$OUT/piml_as_python.pt"
 cli train --model ann --source python --preset "$PRESET" --seed "$SEED" "${DATA[@]}" \
     --out "$OUT/ann_python.pt"
 cli train --model ann --source td --preset "$PRESET" --seed "$SEED" "${DATA[@]}" \

@@ -7,11 +7,11 @@ solved at the bracketing integer nodalizations and the per-surface blend of
 part runs behind :mod:`thermal_piml_ros.jax_torch_bridge`). The loss is
 ``L = L_m + L_c`` (:mod:`thermal_piml_ros.losses`).
 
-Temperatures in ``L_m`` are measured in units of ``temperature_scale_K``: SPEC
-section 2 does not state the unit; the default (``'std'``) is the standard
-deviation of the training targets (the usual standardization of a regression
-target, about 20-30 K here), which sets the trade-off between accuracy and the
-cost loss. ``temperature_scale_K = 1`` gives the loss in K^2.
+Temperatures in ``L_m`` are measured in units of ``temperature_scale_K`` (default
+5 K): SPEC section 2 does not state the unit, and the unit sets the trade-off
+between accuracy and the cost loss (docs/learning.md, "The loss").
+``temperature_scale_K = 1`` gives the loss in K^2; ``'std'`` uses the standard
+deviation of the training targets.
 
 The ANN is trained on ``L_m`` alone (same weights and scale).
 
@@ -70,7 +70,7 @@ class TrainSettings:
     increment: bool = True                # PIML output form (nodalization_gradient.dense_output)
     n_groups: int = 3                     # coupling groups of the gradient estimator
     explore_nodes: float = 0.0            # +- uniform noise on the counts while training
-    temperature_scale_K: object = 1.0     # L_m in K^2; 'std': in units of the targets' std
+    temperature_scale_K: object = 5.0     # unit of T in L_m, K ('std': the targets' std)
     val_fraction: float = 0.15
     val_every: int = 1                    # epochs between validations
     max_train_samples: int = 0            # 0: all
@@ -94,13 +94,13 @@ class TrainSettings:
 
 PRESETS = {
     # tests: seconds
-    'tiny': dict(epochs=2, batch_size=8, hidden=(16, 16), ann_hidden=(16,), lr=3e-3,
-                 warmup_steps=1, max_train_samples=24, val_fraction=0.25),
+    'tiny': dict(epochs=2, ann_epochs=2, batch_size=8, hidden=(16, 16), ann_hidden=(16,),
+                 lr=3e-3, warmup_steps=1, max_train_samples=24, val_fraction=0.25),
     # the quick end-to-end path (generate -> dataset -> train -> evaluate <= 10 min)
-    'quick': dict(epochs=12, batch_size=32, hidden=(128, 128, 128), ann_hidden=(128, 128),
-                  lr=3e-3, warmup_steps=10),
+    'quick': dict(epochs=12, ann_epochs=400, batch_size=32, hidden=(128, 128, 128),
+                  ann_hidden=(128, 128), lr=3e-3, warmup_steps=10),
     # the shipped models
-    'default': dict(epochs=30, batch_size=32),
+    'default': dict(epochs=30, ann_epochs=300, batch_size=32),
 }
 
 
@@ -110,6 +110,9 @@ def settings_for(model: str, preset: str = 'default', **overrides) -> TrainSetti
     if preset not in PRESETS:
         raise ValueError(f'--preset must be one of {", ".join(PRESETS)}, got {preset!r}')
     values = dict(PRESETS[preset], model=model)
+    ann_epochs = values.pop('ann_epochs', None)
+    if model == 'ann' and ann_epochs:       # the ANN is cheap per step and needs many more
+        values['epochs'] = ann_epochs
     values.update({k: v for k, v in overrides.items() if v is not None})
     return TrainSettings(**values)
 

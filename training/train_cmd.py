@@ -61,8 +61,6 @@ def resolve_dataset(arg, quick: bool, spacecraft=None) -> pathlib.Path:
 
 def default_out(model: str, source: str) -> pathlib.Path:
     name = SOURCE_FILES.get((model, source), DEFAULT_FILES[model])
-    if model == 'piml-as' and source == 'python':
-        name = 'piml_as_python.pt'
     return pathlib.Path('models') / name
 
 

@@ -24,6 +24,7 @@ config/thermal_estimator.yaml`` (or the console script ``thermal_estimator``).
 from __future__ import annotations
 
 import array
+import os
 import sys
 import threading
 import time
@@ -388,11 +389,24 @@ def main(args=None) -> int:
         rc = 1
     finally:
         if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
+            executor.shutdown(timeout_sec=0.5)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+    _exit_if_callbacks_still_running(rc)
     return rc
+
+
+def _exit_if_callbacks_still_running(rc: int) -> None:
+    """End the process now when executor threads are still busy (e.g. a request with a
+    six-hour horizon): the interpreter would otherwise join them, and a stop must take
+    well under 2 s. Their answers could not be sent any more anyway."""
+    busy = [t for t in threading.enumerate()
+            if t is not threading.main_thread() and t.is_alive() and not t.daemon]
+    if busy:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(rc)
 
 
 if __name__ == '__main__':
