@@ -34,7 +34,7 @@ def add_arguments(p) -> None:
                    help='sample file with TD samples (default: data/dataset.npz)')
     p.add_argument('--split', default='all', choices=('all', 'train', 'test'),
                    help='samples to compare (default: all)')
-    p.add_argument('--plot', default=None, metavar='FILE.png',
+    p.add_argument('--plot', '--out', dest='plot', default=None, metavar='FILE.png',
                    help='PNG plot (default: <dataset>_compare_sources.png)')
     p.add_argument('--table', default=None, metavar='FILE.md',
                    help='also write the Markdown table here')
