@@ -204,3 +204,15 @@ def test_featurizer_matches_resampling(physics):
             rq = np.sqrt(np.mean(((Q - Q @ Mq.T)[:, sl]) ** 2, axis=1))
             assert np.allclose(feats[:, base + s * K + k], np.log10(rt + LOG_FLOOR))
             assert np.allclose(feats[:, base + S * K + s * K + k], np.log10(rq + LOG_FLOOR))
+
+
+def test_ann_horizon_and_warm_up(physics, trained):
+    m = load_learned_model('ann', physics, trained['ann'])
+    m.warm_up()
+    with pytest.raises(ValueError, match='50 s ahead only'):
+        m.predict(np.full(830, 290.0), np.zeros(830), horizon_s=10.0)
+    p = create_model('piml-a', physics, checkpoint=trained['piml-a'])
+    p.warm_up()
+    out = p.predict(np.full(830, 290.0), np.zeros(830), horizon_s=0.0)
+    assert np.allclose(out.temperatures_K, 290.0)
+    assert p.last_nodes == physics.sc.node_total(out.nodalization)

@@ -237,6 +237,11 @@ class AnnModel(ThermalModel):
             out = self.net(torch.from_numpy(T0), torch.from_numpy(Q)).numpy()
         return out, [self.sc.dense_nodalization] * len(T0)
 
+    def warm_up(self) -> None:
+        """One prediction at the trained horizon (the ANN predicts no other)."""
+        N = self.sc.n_dense
+        self.predict(np.full(N, 290.0), np.zeros(N), self.horizon_s)
+
 
 def model_from_checkpoint(name: str, physics: PhysicsSolver, path):
     ckpt, net = load_checkpoint(path, physics.sc, name)

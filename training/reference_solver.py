@@ -60,6 +60,7 @@ ATOL_K = 1e-4
 LOAD_RESOLUTION_DEG = 1.0
 EDGE_DEG = 1e-6               # the two sides of an eclipse edge in the load table
 MAX_COARSE_ORBITS = 60
+T_CLIP_K = 1e4                # radiation of trial iterates is evaluated at <= this
 COARSE_RTOL = 1e-5            # dense-mesh spin-up: looser, but well below the criterion
 COARSE_ATOL_K = 1e-3
 MAX_FINE_ORBITS = 6
@@ -118,8 +119,8 @@ class ReferenceModel:
     def rhs(self, T: np.ndarray, Q_dense: np.ndarray) -> np.ndarray:
         """dT/dt of every fine node, K/s, for dense loads Q_dense (spread by area)."""
         p, c = self.parent, self.n_children
-        T4 = T * T
-        T4 *= T4
+        T4 = np.clip(T, 0.0, T_CLIP_K) ** 2      # trial Newton iterates may overshoot:
+        T4 *= T4                                  # no overflow to inf / nan
         U = (self.E @ T4) / c                                   # mean T^4 of every parent
         absorbed = SIGMA * (self.exchange(U) + self.R_space * self.T_sink ** 4) + Q_dense
         power = (absorbed[p] - SIGMA * self.R_out[p] * T4) / c[p] - self.K @ T
@@ -129,7 +130,7 @@ class ReferenceModel:
         """Approximate Jacobian: conduction + each node's own emission (the cross-surface
         absorption term is left to the Newton iterations)."""
         p, c = self.parent, self.n_children
-        diag = -4.0 * SIGMA * self.R_out[p] / c[p] * T ** 3
+        diag = -4.0 * SIGMA * self.R_out[p] / c[p] * np.clip(T, 0.0, T_CLIP_K) ** 3
         J = sp.diags(1.0 / self.capacity) @ (sp.diags(diag) - self.K)
         return sp.csc_matrix(J)
 
@@ -305,7 +306,7 @@ def integrate(model: ReferenceModel, T0: np.ndarray, table: LoadTable, t_start: 
                         t_eval=t_seg, first_step=min(1.0, (b - a) / 4))
         if not res.success:
             raise ValueError(f'reference solver: BDF failed at t = {res.t[-1]:.1f} s '
-                               f'({res.message})')
+                             f'({res.message})')
         if len(sel):
             out[sel] = res.y[:, np.searchsorted(t_seg, t_eval[sel])].T
         T = res.y[:, -1]

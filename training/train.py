@@ -100,7 +100,7 @@ PRESETS = {
     'quick': dict(epochs=12, ann_epochs=400, batch_size=32, hidden=(128, 128, 128),
                   ann_hidden=(128, 128), lr=3e-3, warmup_steps=10),
     # the shipped models
-    'default': dict(epochs=30, ann_epochs=300, batch_size=32),
+    'default': dict(epochs=12, ann_epochs=300, batch_size=32),
 }
 
 
