@@ -20,8 +20,8 @@ Everything is cached in memory and on disk, in ``$THERMAL_PIML_CACHE``
 A file's key is the sha256 of what the result depends on: the geometry (surfaces,
 dense node count) and environment, plus the optics for the loads tables, the
 settings and ``CACHE_VERSION`` -- so editing only material properties other than
-the optics, or the solver settings, keeps the cached view factors; an unreadable cache file is recomputed, an unwritable cache
-directory only costs a warning.
+the optics, or the solver settings, keeps the cached view factors. An unreadable
+cache file is recomputed, an unwritable cache directory only costs a warning.
 """
 from __future__ import annotations
 

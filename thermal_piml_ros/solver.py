@@ -25,8 +25,6 @@ import functools
 import jax
 import jax.numpy as jnp
 
-
-
 jax.config.update('jax_enable_x64', True)
 
 # Padded node-vector lengths for variable nodalizations (any total up to 832 nodes).
