@@ -34,7 +34,11 @@ blend treats that weak dependence as zero (it solves the others at ``lo`` and
 ``hi`` too instead of at their own counts).
 
 Limits. (1) Cross-surface radiative coupling is neglected in the derivative,
-as above. (2) It is a first-difference estimator: it sees one integer step
+as above; it is not small for parts that touch (a gimbal and its solar array),
+so :class:`RelaxedNodalization` can solve the ``hi`` state once per *coupling
+group* (:func:`coupling_groups`; training uses 3 groups, 4 solves per sample),
+which takes each surface's difference with its strong neighbours held at ``lo``.
+(2) It is a first-difference estimator: it sees one integer step
 either side, not a longer-range benefit (a surface that needs 6 nodes is
 reached by following the steps). (3) The relaxed prediction between integers
 is an interpolation, not a solver result; the network could, in principle,
@@ -45,6 +49,9 @@ depends on ``n`` only through the blend weights, so no reverse pass through the
 500 explicit steps is needed. The blend runs in JAX behind
 :mod:`jax_torch_bridge` (a jitted ``jax.vjp``), which also carries the
 gradient of the PIML-AS output shift.
+
+Output form: :func:`dense_output` -- the paper's ``U T_c`` or (PIML default) the
+increment form ``T0 + U (T_c - L T0)``, see docs/learning.md.
 """
 from __future__ import annotations
 
@@ -299,5 +306,6 @@ def rollout_function(physics: PhysicsSolver, nodalization, horizon_s: float | No
     return f, net
 
 
-__all__ = ['bracket', 'round_nodes', 'coupling_groups', 'coarse_inputs', 'dense_output', 'solve_one', 'BatchSolver',
-           'relaxed_blend', 'RelaxedNodalization', 'rollout_function']
+__all__ = ['bracket', 'round_nodes', 'coupling_groups', 'coarse_inputs', 'dense_output',
+           'solve_one', 'BatchSolver', 'relaxed_blend', 'RelaxedNodalization',
+           'rollout_function']

@@ -77,13 +77,20 @@ class ModelResult:
     totals: np.ndarray          # (S,) node totals
     ms_per_sample: float
 
-    def metrics(self, sc, target) -> dict:
+    def metrics(self, sc, target, orbit=None, in_range=None) -> dict:
         err = self.pred - target
         by = {name: float(np.mean(np.abs(err[:, sl])))
               for name, sl in zip(sc.surface_names, sc.dense_slices())}
-        return {'mae_K': float(np.mean(np.abs(err))), 'rmse_K': float(np.sqrt(np.mean(err ** 2))),
-                'mae_by_surface_K': by, 'median_nodes': float(np.median(self.totals)),
-                'ms_per_sample': float(self.ms_per_sample)}
+        out = {'mae_K': float(np.mean(np.abs(err))),
+               'rmse_K': float(np.sqrt(np.mean(err ** 2))),
+               'mae_by_surface_K': by, 'median_nodes': float(np.median(self.totals)),
+               'ms_per_sample': float(self.ms_per_sample)}
+        if orbit is not None:
+            out['mae_by_orbit_K'] = {str(int(o)): float(np.mean(np.abs(err[orbit == o])))
+                                     for o in np.unique(orbit)}
+        if in_range is not None and in_range.any():
+            out['mae_in_training_beta_range_K'] = float(np.mean(np.abs(err[in_range])))
+        return out
 
 
 def time_model(model: ThermalModel, T0, Q, n: int = TIMING_SAMPLES) -> float:
@@ -361,10 +368,17 @@ def evaluate_source(physics: PhysicsSolver, ds: Dataset, source: str, checkpoint
         if progress:
             progress(f'{source}: {name}')
         results[name] = run_model(model, test)
-    metrics = {n: r.metrics(sc, test.T_target) for n, r in results.items()}
-    ref = {'lf-increment': run_model(LfIncrementModel(physics), test).metrics(sc, test.T_target)}
+    train_betas = ds.by_source(source).split('train').beta_deg
+    in_range = np.ones(len(test), bool) if len(train_betas) == 0 else \
+        (test.beta_deg >= train_betas.min() - 1e-9) & (test.beta_deg <= train_betas.max() + 1e-9)
+    metrics = {n: r.metrics(sc, test.T_target, test.orbit, in_range) for n, r in results.items()}
+    ref = {'lf-increment': run_model(LfIncrementModel(physics), test).metrics(
+        sc, test.T_target, test.orbit, in_range)}
     out = {'models': metrics, 'reference_models': ref, 'unavailable': missing,
            'samples': int(len(test)), 'source': source, 'dataset_label': label,
+           'samples_in_training_beta_range': int(in_range.sum()),
+           'training_beta_range_deg': [float(train_betas.min()), float(train_betas.max())]
+           if len(train_betas) else None,
            'orbits': sorted(int(o) for o in np.unique(test.orbit))}
     roll = None
     if rollout and source == 'python':
@@ -421,14 +435,22 @@ def markdown_report(results: dict, dataset_path: str, sc) -> str:
             lines += ['All numbers and figures in this section are on the **synthetic '
                       'TD-format dataset** (the package\'s reference solver, not Thermal '
                       'Desktop).', '']
-        lines += ['| model | MAE (K) | RMSE (K) | median nodes | ms / sample |',
-                  '| --- | --- | --- | --- | --- |']
+        rng = res.get('training_beta_range_deg')
+        lines += ['| model | MAE (K) | RMSE (K) | MAE inside the training beta range (K) | '
+                  'median nodes | ms / sample |', '| --- | --- | --- | --- | --- | --- |']
         rows = list(res['models'].items()) + [(f'{k} (reference)', v)
                                               for k, v in res.get('reference_models',
                                                                   {}).items()]
         for name, m in rows:
-            lines.append(f'| {name} | {m["mae_K"]:.4f} | {m["rmse_K"]:.4f} | '
+            inr = m.get('mae_in_training_beta_range_K')
+            inr = f'{inr:.4f}' if inr is not None else '-'
+            lines.append(f'| {name} | {m["mae_K"]:.4f} | {m["rmse_K"]:.4f} | {inr} | '
                          f'{m["median_nodes"]:.0f} | {m["ms_per_sample"]:.2f} |')
+        if rng:
+            n_in = res['samples_in_training_beta_range']
+            lines += ['', f'"Inside the training beta range": the {n_in} held-out samples whose '
+                      f'beta lies within the training orbits\' [{rng[0]:g}, {rng[1]:g}] deg '
+                      '(the others are an extrapolation in beta).']
         if res.get('unavailable'):
             why = '; '.join(f'{k}: {v}' for k, v in res['unavailable'].items())
             lines += ['', f'Not evaluated: {why}']

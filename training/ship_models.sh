@@ -35,3 +35,4 @@ cli train --model ann --source python --preset "$PRESET" --seed "$SEED" "${DATA[
 cli train --model ann --source td --preset "$PRESET" --seed "$SEED" "${DATA[@]}" \
     --out "$OUT/ann_td.pt"
 cli evaluate "${QUICK[@]}" "${DATA[@]}" --models-dir "$OUT" --report "$OUT/report"
+chmod 644 "$OUT"/*.pt "$OUT"/report/*     # atomic writes create 0600 files
