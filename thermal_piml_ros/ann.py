@@ -1,9 +1,13 @@
 """The purely data-driven ANN baseline (the paper's "ANN"), in PyTorch.
 
 Dense initial temperatures and dense loads in, dense temperatures after the
-horizon out -- no physics. As in the paper the network predicts the
+horizon out -- no physics. As in the paper the shipped ``ann`` predicts the
 temperatures themselves (standardized per dense node with the training set's
-mean / std), not an increment over the initial state; it is trained with the
+mean / std). Trained that way it extrapolates badly to the held-out beta = 90 deg
+orbit, outside the training betas 0..88 deg. ``residual=True`` predicts the change
+T - T0 instead; it is trained with ``--ann-residual`` and reported beside the others
+as the reference row ``ann-residual`` (it is the most accurate model on the
+synthetic data here, see models/report/report.md). It is trained with the
 matching loss ``L_m`` of :mod:`losses` (weights 1 / 10 for 2D / 1D nodes). The
 paper used 5 x 1500 hidden units; the default here is 2 x 128 (SiLU), which
 keeps a checkpoint with its Adam state < 5 MB.

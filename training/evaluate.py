@@ -353,6 +353,13 @@ def _save(fig, path) -> None:
 
 # ----------------------------------------------------------------------------- driver
 
+def residual_ann_checkpoint(source: str, models_dir=None) -> pathlib.Path:
+    """The ANN that predicts T - T0 (a reference row beyond the paper), if shipped."""
+    from thermal_piml_ros.paths import shipped
+    name = f'ann_residual_{source}.pt'
+    return pathlib.Path(models_dir) / name if models_dir else shipped('models', name)
+
+
 def evaluate_source(physics: PhysicsSolver, ds: Dataset, source: str, checkpoints=None,
                     report_dir=None, rollout: bool = True, progress=None,
                     models_dir=None) -> dict:
@@ -374,6 +381,11 @@ def evaluate_source(physics: PhysicsSolver, ds: Dataset, source: str, checkpoint
     metrics = {n: r.metrics(sc, test.T_target, test.orbit, in_range) for n, r in results.items()}
     ref = {'lf-increment': run_model(LfIncrementModel(physics), test).metrics(
         sc, test.T_target, test.orbit, in_range)}
+    residual = residual_ann_checkpoint(source, models_dir)
+    if residual.exists():
+        from thermal_piml_ros.learned import model_from_checkpoint
+        ref['ann-residual'] = run_model(model_from_checkpoint('ann', physics, residual),
+                                        test).metrics(sc, test.T_target, test.orbit, in_range)
     out = {'models': metrics, 'reference_models': ref, 'unavailable': missing,
            'samples': int(len(test)), 'source': source, 'dataset_label': label,
            'samples_in_training_beta_range': int(in_range.sum()),

@@ -34,5 +34,9 @@ cli train --model ann --source python --preset "$PRESET" --seed "$SEED" "${DATA[
     --out "$OUT/ann_python.pt"
 cli train --model ann --source td --preset "$PRESET" --seed "$SEED" "${DATA[@]}" \
     --out "$OUT/ann_td.pt"
+for src in python td; do     # reference rows beyond the paper: the ANN predicting T - T0
+  cli train --model ann --ann-residual --source "$src" --preset "$PRESET" --seed "$SEED" \
+      "${DATA[@]}" --out "$OUT/ann_residual_$src.pt"
+done
 cli evaluate "${QUICK[@]}" "${DATA[@]}" --models-dir "$OUT" --report "$OUT/report"
 chmod 644 "$OUT"/*.pt "$OUT"/report/*     # atomic writes create 0600 files

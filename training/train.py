@@ -63,7 +63,7 @@ class TrainSettings:
     grad_clip: float = 1.0
     hidden: tuple = (192, 192, 192)
     ann_hidden: tuple = (128, 128)
-    ann_residual: bool = False
+    ann_residual: bool = False     # True: predict T - T0 (reference variant, see ann.py)
     init_nodes: float = 3.0
     shift_scale_K: float = 1.0
     dense_loads: bool = True

@@ -85,6 +85,8 @@ def add_arguments(p) -> None:
     p.add_argument('--lr', type=float, default=None, help='peak learning rate')
     p.add_argument('--temperature-scale', default=None, metavar='K',
                    help="unit of the temperatures in L_m, K, or 'std' (default: see docs)")
+    p.add_argument('--ann-residual', action='store_true',
+                   help='ann: predict the change T - T0 instead of T (the reference variant)')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
     add_spacecraft_argument(p)
 
@@ -108,7 +110,8 @@ def run(args) -> int:
                 from None
     settings = settings_for(args.model, args.preset, source=source, epochs=args.epochs,
                             seed=args.seed, batch_size=args.batch_size, lr=args.lr,
-                            temperature_scale_K=scale)
+                            temperature_scale_K=scale,
+                            ann_residual=True if args.ann_residual else None)
     sc = spacecraft_from(args.spacecraft)
     path = resolve_dataset(args.dataset, args.preset in ('quick', 'tiny'), args.spacecraft)
     ds = load_dataset(path)
