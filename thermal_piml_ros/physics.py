@@ -19,6 +19,7 @@ from __future__ import annotations
 import functools
 import time
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -45,6 +46,11 @@ def default_view_factors(sc: Spacecraft):
     return vf.F, np.clip(vf.F_space - blocked, 0.0, 1.0)
 
 
+def _on_device(net: Network) -> Network:
+    """Move the operator's arrays to the JAX device once (not on every call)."""
+    return net._replace(op=jax.device_put(net.op))
+
+
 class PhysicsSolver:
     """Embedded FD model of ``sc`` (view factors looked up once, networks cached)."""
 
@@ -58,14 +64,14 @@ class PhysicsSolver:
     # ------------------------------------------------------------------ networks
     @functools.lru_cache(maxsize=64)
     def fixed_network(self, nodalization: tuple) -> Network:
-        return build_network(self.sc, nodalization, self.view_factors, compress=True,
-                             rad_dtype=self.rad_dtype)
+        return _on_device(build_network(self.sc, nodalization, self.view_factors,
+                                        compress=True, rad_dtype=self.rad_dtype))
 
     @functools.lru_cache(maxsize=4096)
     def padded_network(self, nodalization: tuple) -> Network:
         n = self.sc.node_total(nodalization)
-        return build_network(self.sc, nodalization, self.view_factors,
-                             n_pad=solver.bucket_size(n), rad_dtype=self.rad_dtype)
+        return _on_device(build_network(self.sc, nodalization, self.view_factors,
+                                        n_pad=solver.bucket_size(n), rad_dtype=self.rad_dtype))
 
     def network(self, nodalization, layout: str = 'padded') -> Network:
         nod = self.sc.check_nodalization(nodalization)
