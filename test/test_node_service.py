@@ -51,10 +51,20 @@ def physically_sensible(res, T0) -> None:
     assert res.compute_time_s >= 0
 
 
+def example_case():
+    """The shipped example: an HF orbit state and its loads (inside the training data)."""
+    case = json.loads((REPO / 'config' / 'cases' / 'example_beta30.json').read_text())
+    return np.asarray(case['initial_temperatures_K']), np.asarray(case['loads_W'])
+
+
 def test_round_trip_every_model_matches_cli(ros, tmp_path):
-    """Every model answers; the answer equals `thermal-piml predict` of the same case."""
+    """Every model answers; the answer equals `thermal-piml predict` of the same case.
+
+    A realistic state: the data-driven ANN is only meaningful inside its training data
+    (far outside it, it returns hundreds of kelvin of error, as the report shows).
+    """
     _, client = ros
-    T0, Q = case_arrays()
+    T0, Q = example_case()
     case = tmp_path / 'case.json'
     case.write_text(json.dumps({'initial_temperatures_K': T0.tolist(), 'loads_W': Q.tolist(),
                                 'horizon_s': 50.0}))

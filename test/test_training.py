@@ -216,3 +216,17 @@ def test_ann_horizon_and_warm_up(physics, trained):
     out = p.predict(np.full(830, 290.0), np.zeros(830), horizon_s=0.0)
     assert np.allclose(out.temperatures_K, 290.0)
     assert p.last_nodes == physics.sc.node_total(out.nodalization)
+
+
+def test_piml_as_shift_is_bounded_far_outside_the_training_data():
+    from thermal_piml_ros.paths import shipped
+    path = shipped('models', 'piml_as.pt')
+    if not path.exists():
+        pytest.skip('no shipped piml_as.pt')
+    ckpt, net = load_checkpoint(path, load_spacecraft(), 'piml-as')
+    feats = torch.full((2, net.cfg.n_features), 1e6, dtype=torch.float64)
+    feats[1] = -1e6
+    with torch.no_grad():
+        nodes, shift = net(feats)
+    assert torch.all(shift.abs() <= net.cfg.shift_max_K)
+    assert torch.all((nodes >= net.cfg.n_min) & (nodes <= net.cfg.n_max))

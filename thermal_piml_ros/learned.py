@@ -219,7 +219,9 @@ class AnnModel(ThermalModel):
     def __init__(self, physics: PhysicsSolver, net: AnnNet, checkpoint=None):
         super().__init__(physics)
         single_threaded_torch()
-        self.net = net.eval()
+        # float64 at inference: the same answer to round-off in every process (the node and
+        # the CLI agree to 1e-6 K; float32 kernels may differ by a few 1e-6 K between runs).
+        self.net = net.double().eval()
         self.checkpoint = checkpoint
         self.horizon_s = float(net.cfg.horizon_s)
         self.last_nodes = 0

@@ -24,7 +24,9 @@ the network as buffers so a checkpoint is self-contained):
    surfaces need nodes for the given state and loads (2 x 11 x 8 = 176 values).
 
 Outputs: ``nodes = min + (max - min) * sigmoid(z)`` (continuous, in [min, max];
-rounded to integers at inference) and, for PIML-AS, ``shift = shift_scale_K * z'``.
+rounded to integers at inference) and, for PIML-AS,
+``shift = shift_max_K * tanh(shift_scale_K * z' / shift_max_K)``: linear for the small
+offsets it learns, bounded for inputs far outside the training data.
 The output layer starts at ``nodes = init_nodes`` everywhere and zero shift.
 
 The default size is 3 hidden layers x 192 (SiLU); the paper used 5 x 1200 on a
@@ -59,6 +61,7 @@ class TransferConfig:
     dense_loads: bool = True
     init_nodes: float = 3.0
     shift_scale_K: float = 1.0
+    shift_max_K: float = 5.0            # bound of the PIML-AS shift (soft, tanh)
     increment: bool = True              # solver output form (nodalization_gradient.dense_output)
     n_features: int = 0                 # filled in by default_config
 
@@ -220,7 +223,10 @@ class TransferNet(nn.Module):
         z = self.head(self.body(x))
         S = self.cfg.n_surfaces
         nodes = self.cfg.n_min + (self.cfg.n_max - self.cfg.n_min) * torch.sigmoid(z[:, :S])
-        shift = self.cfg.shift_scale_K * z[:, S:] if self.cfg.shift else None
+        shift = None
+        if self.cfg.shift:
+            bound = self.cfg.shift_max_K
+            shift = bound * torch.tanh(self.cfg.shift_scale_K * z[:, S:] / bound)
         return nodes, shift
 
 
