@@ -59,7 +59,9 @@ def run(args) -> int:
     sc, T0, Q, horizon = load_case(args.case)
     physics = PhysicsSolver(sc)
     model = create_model(args.model, physics, checkpoint=args.checkpoint, nodes=args.nodes)
-    model.warm_up()                  # compile first: compute_time_s is the prediction itself
+    # The first call compiles (and validates the input); compute_time_s is then the
+    # prediction itself, as a long-running process (the node) would see it.
+    model.predict(T0, Q, horizon)
     pred = model.predict(T0, Q, horizon)
     emit_json(pred.as_dict(sc), args.out)
     return 0
