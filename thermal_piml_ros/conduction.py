@@ -67,13 +67,6 @@ def neighbour_table(n_nodes: int, edge_i: np.ndarray, edge_j: np.ndarray,
     return nbr, slot_i, slot_j
 
 
-def scatter_edge_conductance(g_edge, slot_i, slot_j, n_pad: int):
-    """(n_pad, 4) conductance table from per-edge conductances (E,); differentiable."""
-    flat = jnp.zeros(n_pad * MAX_NEIGHBOURS, dtype=g_edge.dtype)
-    flat = flat.at[slot_i].set(g_edge).at[slot_j].set(g_edge)
-    return flat.reshape(n_pad, MAX_NEIGHBOURS)
-
-
 @jax.tree_util.register_pytree_node_class
 class GatherStencil:
     """Neighbour-table form: nbr (P, 4) node indices (self where unused), g (P, 4) W/K.

@@ -13,7 +13,6 @@ the SPEC section 4 order. Material properties enter later (see
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -126,9 +125,5 @@ def cylinder_frame(surface: Surface):
     return a, e1, e2
 
 
-def total_area(sc: Spacecraft) -> float:
-    return float(sum(s.area * (s.sides if s.is_2d else 1) for s in sc.surfaces))
-
-
 __all__ = ['NodeMesh', 'node_mesh', 'dense_mesh', 'cell_centres', 'surface_node_positions',
-           'surface_node_areas', 'cylinder_frame', 'total_area', 'math']
+           'surface_node_areas', 'cylinder_frame']

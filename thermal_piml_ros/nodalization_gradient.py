@@ -64,8 +64,7 @@ import torch
 
 from . import solver
 from .jax_torch_bridge import JaxFunction
-from .physics import PhysicsSolver
-from .resampling import load_downsampler, temperature_downsampler, upsampler
+from .physics import PhysicsSolver, coarse_inputs, dense_output
 
 
 def bracket(nodes: torch.Tensor, n_min: int, n_max: int):
@@ -90,27 +89,6 @@ def _pow2(n: int, floor: int = 4) -> int:
     while p < n:
         p *= 2
     return p
-
-
-def coarse_inputs(sc, nod: tuple, T0: np.ndarray, Q: np.ndarray):
-    """Down-sampled (T0_c, Q_c) of one dense sample at ``nod`` (identity at the dense mesh)."""
-    if nod == sc.dense_nodalization:
-        return T0, Q
-    return temperature_downsampler(sc, nod) @ T0, load_downsampler(sc, nod) @ Q
-
-
-def dense_output(sc, nod: tuple, T0: np.ndarray, T0c: np.ndarray, Tc_end: np.ndarray,
-                 increment: bool) -> np.ndarray:
-    """Dense prediction from the coarse end state (external order).
-
-    ``increment=False`` (the paper): ``U Tc_end``. ``increment=True``: ``T0 + U (Tc_end - T0c)``
-    -- only the coarse model's *change* is up-sampled, so the fine structure of the initial
-    field is kept instead of being smoothed away (identical at the dense mesh).
-    """
-    if nod == sc.dense_nodalization:
-        return Tc_end
-    U = upsampler(sc, nod)
-    return T0 + U @ (Tc_end - T0c) if increment else U @ Tc_end
 
 
 class BatchSolver:
@@ -171,12 +149,7 @@ class BatchSolver:
 def solve_one(physics: PhysicsSolver, nod: tuple, T0: np.ndarray, Q: np.ndarray, n_steps: int,
               increment: bool = True) -> np.ndarray:
     """One dense sample (N_d,) at ``nod`` in the padded layout (the inference fast path)."""
-    net = physics.padded_network(nod)
-    t0, q = coarse_inputs(physics.sc, nod, T0, Q)
-    physics.check_stable(net, T0)
-    x = solver.rollout_jit(net.op, jnp.asarray(net.to_internal(t0, fill=1.0)),
-                           jnp.asarray(net.to_internal(q)), n_steps)
-    return dense_output(physics.sc, nod, T0, t0, net.to_external(np.asarray(x)), increment)
+    return physics.solve_network(physics.padded_network(nod), T0, Q, n_steps, increment)
 
 
 def _blend(w, shift, pred_lo, pred_hi, surface_of):

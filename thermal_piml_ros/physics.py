@@ -116,16 +116,16 @@ class PhysicsSolver:
         steps = self.n_steps(horizon_s)
         return self.solve_network(net, T0, Q, steps)
 
-    def solve_network(self, net: Network, T0, Q, n_steps: int) -> np.ndarray:
+    def solve_network(self, net: Network, T0, Q, n_steps: int,
+                      increment: bool = False) -> np.ndarray:
+        """Down-sample, solve ``n_steps`` on ``net``, up-sample (see :func:`dense_output`)."""
         nod = net.nodalization
-        dense = nod == self.sc.dense_nodalization
-        T0c = T0 if dense else T0 @ temperature_downsampler(self.sc, nod).T
-        Qc = Q if dense else Q @ load_downsampler(self.sc, nod).T
+        T0c, Qc = coarse_inputs(self.sc, nod, T0, Q)
         self.check_stable(net, T0)
         Ti = jnp.asarray(net.to_internal(T0c, fill=1.0))
         Qi = jnp.asarray(net.to_internal(Qc))
         out = net.to_external(np.asarray(solver.rollout_jit(net.op, Ti, Qi, n_steps)))
-        return out if dense else out @ upsampler(self.sc, nod).T
+        return dense_output(self.sc, nod, T0, T0c, out, increment)
 
     def solve_orbit(self, T0, Q_seq, nodalization=None, segment_s: float | None = None):
         """Chained segments with loads Q_seq[k] (M, N_d) held ``segment_s`` each (fixed layout).
@@ -136,16 +136,12 @@ class PhysicsSolver:
         net = self.network(nod, 'fixed')
         T0 = self.check_dense('initial temperatures', T0, kelvin=True)
         Q_seq = self.check_dense('loads', Q_seq, kelvin=False)
-        dense = nod == self.sc.dense_nodalization
-        if not dense:
-            T0 = temperature_downsampler(self.sc, nod) @ T0
-            Q_seq = Q_seq @ load_downsampler(self.sc, nod).T
+        T0c, Qc = coarse_inputs(self.sc, nod, T0, Q_seq)
         self.check_stable(net, T0)
-        out = solver.rollout_sequence_jit(net.op, jnp.asarray(net.to_internal(T0, 1.0)),
-                                          jnp.asarray(net.to_internal(Q_seq)),
+        out = solver.rollout_sequence_jit(net.op, jnp.asarray(net.to_internal(T0c, 1.0)),
+                                          jnp.asarray(net.to_internal(Qc)),
                                           self.n_steps(segment_s))
-        out = net.to_external(np.asarray(out))
-        return out if dense else out @ upsampler(self.sc, nod).T
+        return dense_output(self.sc, nod, T0, T0c, net.to_external(np.asarray(out)))
 
     def warm_up(self, fixed=(), padded=()) -> float:
         """Compile the given fixed and padded nodalizations; returns seconds taken."""
@@ -157,6 +153,27 @@ class PhysicsSolver:
         for nod in padded:
             self.solve(T0, Q, nod, horizon_s=self.sc.solver.dt, layout='padded')
         return time.perf_counter() - t
+
+
+def coarse_inputs(sc: Spacecraft, nod: tuple, T0, Q):
+    """Down-sampled (T0_c, Q_c) of dense (..., N_d) arrays at ``nod`` (identity at dense)."""
+    if nod == sc.dense_nodalization:
+        return T0, Q
+    return T0 @ temperature_downsampler(sc, nod).T, Q @ load_downsampler(sc, nod).T
+
+
+def dense_output(sc: Spacecraft, nod: tuple, T0, T0c, Tc_end, increment: bool = False):
+    """Dense prediction (..., N_d) from the coarse end state (external order).
+
+    ``increment=False`` (the paper, HF/LF): ``U Tc_end``. ``increment=True`` (PIML):
+    ``T0 + U (Tc_end - T0c)`` -- only the coarse model's *change* is up-sampled, so the
+    fine structure of the initial field is kept instead of being smoothed away.
+    Both are the identity at the dense mesh.
+    """
+    if nod == sc.dense_nodalization:
+        return Tc_end
+    U = upsampler(sc, nod)
+    return T0 + (Tc_end - T0c) @ U.T if increment else Tc_end @ U.T
 
 
 def surface_stats(sc: Spacecraft, T_dense) -> tuple:

@@ -90,7 +90,7 @@ def temperature_downsampler(sc: Spacecraft, nodalization: tuple) -> np.ndarray:
 @functools.lru_cache(maxsize=2048)
 def upsampler(sc: Spacecraft, nodalization: tuple) -> np.ndarray:
     """(N_dense, N_coarse) cubic-spline interpolation: T_dense = U @ T_coarse."""
-    return _block_diag(sc, nodalization, lambda nc, nd: spline_1d(nc, nd), coarse_rows=False)
+    return _block_diag(sc, nodalization, spline_1d, coarse_rows=False)
 
 
 def nearest_dense_index(sc: Spacecraft, nodalization) -> np.ndarray:
