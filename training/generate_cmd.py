@@ -1,7 +1,7 @@
 """`thermal-piml generate`: HF orbit simulations over a range of beta angles, one bag each.
 
 Orbit k of ``--orbits N`` (0-based) flies at beta = ``beta_max * k / (N - 1)``
-(default 46 orbits, beta 0, 2, ..., 90 deg). Every orbit is spun up to its periodic
+(default 47 orbits, beta 0 to 90 deg in steps of 90/46 deg). Every orbit is spun up to its periodic
 steady state (:mod:`training.orbit_sim`) and one orbit is recorded at ``--cadence``
 as a rosbag2 bag ``DIR/orbit_<k>_beta_<beta>`` (:mod:`training.bags`), mcap or
 sqlite3. ``DIR/generate.json`` lists the bags with their periodicity residuals
@@ -39,9 +39,9 @@ from thermal_piml_ros.spacecraft import DEFAULT_SPACECRAFT, SpacecraftError, par
 PRESET_DIR = pathlib.Path(__file__).resolve().parent / 'presets'
 BAG_NAME = re.compile(r'^orbit_\d+_beta_-?\d+(\.\d+)?$')
 FALLBACK_DEFAULTS = {
-    'generate': {'orbits': 46, 'beta_max': 90.0, 'cadence': 60.0, 'out': 'data/bags',
+    'generate': {'orbits': 47, 'beta_max': 90.0, 'cadence': 60.0, 'out': 'data/bags',
                  'storage': 'mcap', 'tol': 0.05},
-    'reference': {'orbits': 46, 'beta_max': 90.0, 'cadence': 60.0, 'out': 'data/td',
+    'reference': {'orbits': 47, 'beta_max': 90.0, 'cadence': 60.0, 'out': 'data/td',
                   'unit': 'C', 'refine': 2, 'rtol': 1e-6, 'atol': 1e-4,
                   'load_resolution': 1.0, 'tol': 0.05},
     'dataset': {'bags': 'data/bags', 'td': 'data/td', 'out': 'data/dataset.npz',
@@ -221,7 +221,7 @@ def add_common_arguments(p, what: str, out_default: str) -> None:
     add_spacecraft_argument(p)
     p.add_argument('--orbits', type=int, default=None, metavar='N',
                    help='number of orbits; orbit k at beta = beta_max * k / (N - 1) '
-                        '(default: 46)')
+                        '(default: 47)')
     p.add_argument('--beta-max', type=float, default=None, metavar='DEG',
                    help='beta of the last orbit, 0..90 deg (default: 90)')
     p.add_argument('--out', default=None, metavar='DIR',

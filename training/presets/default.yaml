@@ -1,14 +1,15 @@
 # Defaults of the data commands (thermal-piml generate / reference / dataset).
 # Options given on the command line win; --quick applies quick.yaml on top of this file.
 generate:
-  orbits: 46            # orbit k at beta = beta_max * k / (orbits - 1)
+  orbits: 47            # orbit k at beta = beta_max * k / (orbits - 1): an odd count puts
+                        # both ends (beta 0 and 90) in the even, training orbits
   beta_max: 90.0        # deg
   cadence: 60.0         # s between records (adjusted so an orbit is a whole number of records)
   out: data/bags
   storage: mcap         # or sqlite3
   tol: 0.05             # K, periodic steady state: max |T(t0 + orbit) - T(t0)|
 reference:
-  orbits: 46
+  orbits: 47
   beta_max: 90.0
   cadence: 60.0         # s between sample rows (each followed by a row one horizon later)
   out: data/td

@@ -1,12 +1,12 @@
 # --quick: a small, coarse data set for tests and demos (generate + reference + dataset in
 # well under a minute). Written under data/quick/ so it never replaces the full data set.
 generate:
-  orbits: 6             # beta 0, 18, 36, 54, 72, 90
+  orbits: 7             # beta 0, 15, ..., 90 (both ends are training orbits)
   cadence: 120.0
   out: data/quick/bags
   tol: 0.1
 reference:
-  orbits: 6
+  orbits: 7
   cadence: 120.0
   out: data/quick/td
   rtol: 1.0e-5
