@@ -20,7 +20,6 @@ import functools
 import time
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from . import solver
@@ -122,9 +121,10 @@ class PhysicsSolver:
         nod = net.nodalization
         T0c, Qc = coarse_inputs(self.sc, nod, T0, Q)
         self.check_stable(net, T0)
-        Ti = jnp.asarray(net.to_internal(T0c, fill=1.0))
-        Qi = jnp.asarray(net.to_internal(Qc))
-        out = net.to_external(np.asarray(solver.rollout_jit(net.op, Ti, Qi, n_steps)))
+        # numpy arrays go straight into the jitted call (its C++ fast path transfers them;
+        # jnp.asarray first would cost ~0.1 ms per array in Python dispatch)
+        out = net.to_external(np.asarray(solver.rollout_jit(
+            net.op, net.to_internal(T0c, fill=1.0), net.to_internal(Qc), n_steps)))
         return dense_output(self.sc, nod, T0, T0c, out, increment)
 
     def solve_orbit(self, T0, Q_seq, nodalization=None, segment_s: float | None = None):
@@ -138,9 +138,8 @@ class PhysicsSolver:
         Q_seq = self.check_dense('loads', Q_seq, kelvin=False)
         T0c, Qc = coarse_inputs(self.sc, nod, T0, Q_seq)
         self.check_stable(net, T0)
-        out = solver.rollout_sequence_jit(net.op, jnp.asarray(net.to_internal(T0c, 1.0)),
-                                          jnp.asarray(net.to_internal(Qc)),
-                                          self.n_steps(segment_s))
+        out = solver.rollout_sequence_jit(net.op, net.to_internal(T0c, 1.0),
+                                          net.to_internal(Qc), self.n_steps(segment_s))
         return dense_output(self.sc, nod, T0, T0c, net.to_external(np.asarray(out)))
 
     def warm_up(self, fixed=(), padded=()) -> float:

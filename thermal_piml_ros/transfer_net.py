@@ -34,13 +34,17 @@ much larger input -- this one keeps a checkpoint (weights + Adam state) < 5 MB.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import asdict, dataclass
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import torch
 from torch import nn
 
+from . import solver  # noqa: F401 -- JAX settings (float64, dispatch on the caller)
 from .resampling import linear_1d, overlap_1d, spline_1d
 from .spacecraft import Spacecraft
 
@@ -95,39 +99,36 @@ def default_config(sc: Spacecraft, **overrides) -> TransferConfig:
     return cfg
 
 
-@dataclass
-class _Residuals:
-    """Stacked (I - U_n L_n) blocks of one surface kind: (K * tau, tau) for K candidates."""
+def round_trips(nd: int, candidates) -> tuple:
+    """(temperature, load) 1D round trips ``U_n L_n`` on ``nd`` dense nodes, (K, nd, nd) each.
 
-    temp: np.ndarray
-    load: np.ndarray
-    k: int
-    tau: int
-
-    def __post_init__(self):
-        # (2, tau, K * tau): temperature and load residual operators, transposed for x @ M
-        self.mats = torch.from_numpy(np.stack([self.temp.T, self.load.T]).copy())
-
-
-def _residual_blocks(nd: int, candidates, two_d: bool) -> _Residuals:
+    Temperatures: bilinear down-sampling then cubic-spline up-sampling; loads: coarse cell
+    average (area overlap) then the same up-sampling. On a 2D surface the round trip is
+    the Kronecker product of two 1D ones, i.e. ``X -> R X R^T`` on the (nd, nd) node grid.
+    """
     temp, load = [], []
     for n in candidates:
         s1 = spline_1d(n, nd)                      # (nd, n)
-        t1 = s1 @ linear_1d(n, nd)                 # (nd, nd) temperature round trip
+        temp.append(s1 @ linear_1d(n, nd))
         ov = overlap_1d(n, nd)
-        avg = ov / ov.sum(axis=1, keepdims=True)   # coarse cell average of dense values
-        q1 = s1 @ avg
-        if two_d:
-            t1, q1 = np.kron(t1, t1), np.kron(q1, q1)
-        eye = np.eye(t1.shape[0])
-        temp.append(eye - t1)
-        load.append(eye - q1)
-    tau = nd * nd if two_d else nd
-    return _Residuals(np.concatenate(temp), np.concatenate(load), len(candidates), tau)
+        load.append(s1 @ (ov / ov.sum(axis=1, keepdims=True)))
+    return np.stack(temp), np.stack(load)
+
+
+def _surface_stats(blocks):
+    """(2, B, S_k, tau) [T0, Q] blocks -> (B, S_k, 4): total Q, mean T0, std T0, std Q."""
+    return jnp.stack([blocks[1].sum(-1), blocks[0].mean(-1), blocks[0].std(-1),
+                      blocks[1].std(-1)], axis=-1)
 
 
 class Featurizer:
-    """Dense (T0, Q) -> the transfer network's raw input vector (numpy, float64)."""
+    """Dense (T0, Q) -> the transfer network's raw input vector (numpy, float64).
+
+    One jitted JAX function per batch size (runs on the calling thread, see
+    :mod:`solver`): at inference the whole featurization is one dispatch. The 2D
+    residuals use the Kronecker structure (two (nd, nd) products per candidate
+    instead of one (nd^2, nd^2) one).
+    """
 
     def __init__(self, sc: Spacecraft, cfg: TransferConfig):
         self.cfg = cfg
@@ -143,45 +144,48 @@ class Featurizer:
                 if mask.any() else None
         self.idx2 = rows(self.is_2d)
         self.idx1 = rows(~self.is_2d)
-        self.res2 = _residual_blocks(nd, cand, True) if cand and self.is_2d.any() else None
-        self.res1 = _residual_blocks(nd, cand, False) if cand and (~self.is_2d).any() else None
         self.order = np.concatenate([np.flatnonzero(self.is_2d), np.flatnonzero(~self.is_2d)])
         self.inverse = np.argsort(self.order)
         S = len(sc.surfaces)
         self.n_features = (cfg.n_dense if cfg.dense_loads else 0) + 4 * S + 2 * S * len(cand)
+        trips = np.stack(round_trips(nd, cand)) if cand else None      # (2, K, nd, nd)
+        self._features = jax.jit(functools.partial(
+            _features, idx2=self.idx2, idx1=self.idx1, trips=trips, nd=nd,
+            inverse=self.inverse, dense_loads=cfg.dense_loads))
 
     def __call__(self, T0, Q) -> np.ndarray:
-        """T0, Q: (B, N_d) K and W. Returns (B, n_features) float64.
+        """T0, Q: (B, N_d) K and W. Returns (B, n_features) float64."""
+        T0 = np.atleast_2d(np.asarray(T0, np.float64))
+        Q = np.atleast_2d(np.asarray(Q, np.float64))
+        return np.array(self._features(T0, Q))          # a writable copy (torch.from_numpy)
 
-        Computed in torch (single-threaded at inference, see :mod:`learned`): numpy's
-        BLAS threads contend badly with the solver's on a busy machine.
-        """
-        T0 = torch.from_numpy(np.atleast_2d(np.asarray(T0, np.float64)))
-        Q = torch.from_numpy(np.atleast_2d(np.asarray(Q, np.float64)))
-        B = T0.shape[0]
-        S = len(self.slices)
-        x = torch.stack([T0, Q])                                   # (2, B, N)
-        stats, res_t, res_q = [], [], []
-        for idx, res in ((self.idx2, self.res2), (self.idx1, self.res1)):
-            if idx is None:
-                continue
-            blocks = x[:, :, torch.from_numpy(idx)]                  # (2, B, S_k, tau)
-            stats.append(torch.stack([blocks[1].sum(-1), blocks[0].mean(-1),
-                                      blocks[0].std(-1, unbiased=False),
-                                      blocks[1].std(-1, unbiased=False)], dim=-1))
-            if res is not None:
-                r = (blocks @ res.mats[:, None]).reshape(2, B, len(idx), res.k, res.tau)
-                rms = torch.sqrt(torch.mean(r * r, dim=-1))          # (2, B, S_k, K)
-                res_t.append(rms[0])
-                res_q.append(rms[1])
-        inv = torch.from_numpy(self.inverse)
-        feats = [Q] if self.cfg.dense_loads else []
-        feats.append(torch.cat(stats, dim=1)[:, inv].reshape(B, 4 * S))
-        if res_t:
-            for part in (res_t, res_q):
-                feats.append(torch.log10(torch.cat(part, dim=1)[:, inv] + LOG_FLOOR)
-                             .reshape(B, -1))
-        return torch.cat(feats, dim=1).numpy()
+
+def _features(T0, Q, *, idx2, idx1, trips, nd, inverse, dense_loads):
+    """JAX body of :class:`Featurizer` (the layout of the module docstring)."""
+    B = T0.shape[0]
+    x = jnp.stack([T0, Q])                                          # (2, B, N)
+    stats, rms = [], []
+    for idx, two_d in ((idx2, True), (idx1, False)):
+        if idx is None:
+            continue
+        blocks = x[:, :, idx]                                       # (2, B, S_k, tau)
+        stats.append(_surface_stats(blocks))
+        if trips is None:
+            continue
+        if two_d:
+            X = blocks.reshape(blocks.shape[:3] + (nd, nd))
+            fine = X[:, :, :, None] - jnp.einsum('fkia,fnsab,fkjb->fnskij', trips, X, trips)
+            r = fine.reshape(fine.shape[:4] + (nd * nd,))
+        else:
+            r = blocks[:, :, :, None] - jnp.einsum('fkia,fnsa->fnski', trips, blocks)
+        rms.append(jnp.sqrt(jnp.mean(r * r, axis=-1)))              # (2, B, S_k, K)
+    feats = [Q] if dense_loads else []
+    feats.append(jnp.concatenate(stats, axis=1)[:, inverse].reshape(B, -1))
+    if rms:
+        res = jnp.concatenate(rms, axis=2)[:, :, inverse]           # (2, B, S, K)
+        feats += [jnp.log10(res[0] + LOG_FLOOR).reshape(B, -1),
+                  jnp.log10(res[1] + LOG_FLOOR).reshape(B, -1)]
+    return jnp.concatenate(feats, axis=1)
 
 
 class TransferNet(nn.Module):
