@@ -251,6 +251,24 @@ def test_client_killed_mid_call_does_not_affect_node(ros):
     assert r.returncode == 0 and 'DONE' in r.stdout, r.stderr
 
 
+def test_load_benchmark_against_the_running_node(ros, tmp_path):
+    """The load benchmark (short run, 2 client processes, staggered) answers every request
+    and writes its JSON report."""
+    out = tmp_path / 'load.json'
+    r = subprocess.run([PY, '-m', 'thermal_piml_ros.node.load_test', '--no-start-node',
+                        '--clients', '2', '--rate', '20', '--duration', '2', '--models', 'lf',
+                        '--spawn-s', '6', '--json', str(out)],
+                       env=ENV, cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    report = json.loads(out.read_text())
+    assert report['config']['phase'] == 'staggered' and report['config']['clients'] == 2
+    res = report['models']['lf']
+    assert res['requests'] == 40 and res['failures'] == 0 and res['answered'] == 40
+    assert res['answered_by'] == {'lf': 40}
+    assert 0 < res['latency_ms']['p50'] <= res['latency_ms']['p99'] <= res['latency_ms']['max']
+    assert res['topic_rate_hz'] > 0
+
+
 def test_sigint_stops_node_with_exit_0_within_2s(ros):
     """Also while a long request (6 h horizon, seconds of compute) is in flight."""
     node, client = ros

@@ -158,6 +158,33 @@ def test_refuses_bad_checkpoints(physics, trained, tmp_path):
     save_checkpoint(bad, dict(ckpt, model_state=state))
     _one_line_refusal(lambda: load_learned_model('piml-a', physics, bad), 'wrong shapes')
     _one_line_refusal(lambda: load_learned_model('piml-as', physics, src), 'piml-a model')
+    lim = physics.sc.node_limits
+    odd = tmp_path / 'nodalizations.pt'
+    save_checkpoint(odd, dict(ckpt, nodalizations=[[lim.max + 1] * len(physics.sc.surfaces)]))
+    _one_line_refusal(lambda: load_learned_model('piml-a', physics, odd), 'bad nodalizations')
+
+
+def test_checkpoint_records_chosen_nodalizations_and_warm_up_builds_them(physics, dataset,
+                                                                         trained):
+    """The catalogue holds exactly the rounded nodalizations the saved network picks on its
+    training split, most frequent first; warm_up assembles their networks."""
+    from collections import Counter
+    from training.train import train_val_split
+    ckpt = read_checkpoint(trained['piml-a'])
+    nods, counts = ckpt['nodalizations'], ckpt['nodalization_counts']
+    m = load_learned_model('piml-a', physics, trained['piml-a'])
+    train, _ = train_val_split(dataset.by_source('python'), settings_for('piml-a', 'tiny'))
+    chosen, _ = m.choose(train.T0, train.Q)
+    expect = Counter(tuple(int(n) for n in row) for row in chosen)
+    assert {tuple(n) for n in nods} == set(expect) and sum(counts) == len(train)
+    assert [expect[tuple(n)] for n in nods] == counts and counts == sorted(counts, reverse=True)
+    assert m.nodalizations == [tuple(n) for n in nods]
+    physics.padded_network.cache_clear()
+    m.warm_up()
+    hits = physics.padded_network.cache_info().hits
+    for nod in m.nodalizations:
+        physics.padded_network(nod)
+    assert physics.padded_network.cache_info().hits == hits + len(m.nodalizations)
 
 
 def test_predict_cli_refuses_bad_checkpoint_in_one_line(tmp_path, capsys):

@@ -11,6 +11,8 @@ import argparse
 import importlib
 import sys
 
+from .cpu_threads import limit_blas_threads
+
 # subcommand -> (module, one-line help). Modules are imported only when needed.
 COMMANDS = {
     'precompute': ('thermal_piml_ros.commands.precompute_cmd',
@@ -69,6 +71,7 @@ def main(argv=None) -> int:
         print(f'thermal-piml {args.command}: error: not available in this build '
               f'({args._missing} is missing)', file=sys.stderr)
         return 2
+    limit_blas_threads()
     try:
         return int(_load(args.command).run(args) or 0)
     except KeyboardInterrupt:

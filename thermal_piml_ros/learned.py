@@ -28,7 +28,12 @@ never unpickling arbitrary objects): ``format``, ``version``, ``model``,
 ``config`` (to rebuild the network), ``model_state``, ``optimizer_state``,
 ``scheduler_state``, ``step``, ``epoch``, ``best_val_loss``,
 ``spacecraft_sha256``, ``spacecraft_name``, ``source``, ``train`` (the training
-settings). A truncated or unreadable file, one made for another spacecraft, or
+settings) and, for PIML, ``nodalizations``: the distinct integer nodalizations the
+network chooses on its training split, most frequent first (with
+``nodalization_counts``). :meth:`PimlModel.warm_up` builds the networks of the
+first :data:`WARM_NODALIZATIONS` of them, so that a node does not assemble an
+operator (about 10 ms, several times that on a loaded machine) in the middle of
+answering a request. A truncated or unreadable file, one made for another spacecraft, or
 one whose shapes do not fit is refused with a one-line :class:`CheckpointError`.
 """
 from __future__ import annotations
@@ -54,6 +59,7 @@ SOURCE_FILES = {('ann', 'python'): 'ann_python.pt', ('ann', 'td'): 'ann_td.pt',
                 ('piml-a', 'td'): 'piml_a_td.pt', ('piml-as', 'python'): 'piml_as_python.pt'}
 LEARNED = ('piml-a', 'piml-as', 'ann')
 REQUIRED_KEYS = ('format', 'version', 'model', 'config', 'model_state', 'spacecraft_sha256')
+WARM_NODALIZATIONS = 256    # networks built by PimlModel.warm_up (most frequent first)
 
 
 class CheckpointError(ValueError):
@@ -160,6 +166,26 @@ def load_checkpoint(path, sc, name: str | None = None):
     return ckpt, build_network(ckpt, path, sc)
 
 
+def checkpoint_nodalizations(ckpt: dict, path, sc) -> list:
+    """The checkpoint's ``nodalizations`` (tuples, checked against ``sc``; [] when absent)."""
+    try:
+        return [sc.check_nodalization(row) for row in ckpt.get('nodalizations', [])]
+    except (TypeError, ValueError) as exc:
+        raise CheckpointError(f'checkpoint {path}: bad nodalizations ({_one_line(exc)})') \
+            from None
+
+
+@torch.no_grad()
+def chosen_nodalizations(net: TransferNet, features: np.ndarray) -> tuple:
+    """(distinct nodalizations as lists, their counts), most frequent first, that ``net``
+    chooses (rounded) for the rows of ``features`` (raw featurizer output)."""
+    nodes, _ = net.eval()(torch.from_numpy(np.asarray(features, np.float64)))
+    rows, counts = np.unique(round_nodes(nodes, net.cfg.n_min, net.cfg.n_max), axis=0,
+                             return_counts=True)
+    order = np.lexsort((np.arange(len(counts)), -counts))    # stable: by count, then by value
+    return [[int(n) for n in rows[i]] for i in order], [int(counts[i]) for i in order]
+
+
 def single_threaded_torch() -> None:
     """Per-sample inference is latency-bound: one torch thread (more only contend with the
     JAX solver's threads on a loaded machine; measured 0.08 ms vs 30 ms per forward pass)."""
@@ -170,10 +196,12 @@ def single_threaded_torch() -> None:
 class PimlModel(ThermalModel):
     """PIML-A / PIML-AS: transfer network -> integer nodalization (+ shift) -> FD solve."""
 
-    def __init__(self, physics: PhysicsSolver, net: TransferNet, name: str, checkpoint=None):
+    def __init__(self, physics: PhysicsSolver, net: TransferNet, name: str, checkpoint=None,
+                 nodalizations=()):
         super().__init__(physics)
         single_threaded_torch()
         self.name = name
+        self.nodalizations = [tuple(n) for n in nodalizations]
         self.net = net.eval()
         self.cfg = net.cfg
         self.checkpoint = checkpoint
@@ -209,6 +237,12 @@ class PimlModel(ThermalModel):
             out = out + shift[:, self.surface_of]
         self.last_nodes = int(self.sc.node_total(nods[-1]))
         return out, nods
+
+    def warm_up(self) -> None:
+        """One prediction, then the networks of the checkpoint's most frequent nodalizations."""
+        super().warm_up()
+        for nod in self.nodalizations[:WARM_NODALIZATIONS]:
+            self.physics.padded_network(nod)
 
 
 class AnnModel(ThermalModel):
@@ -249,7 +283,8 @@ def model_from_checkpoint(name: str, physics: PhysicsSolver, path):
     ckpt, net = load_checkpoint(path, physics.sc, name)
     if name == 'ann':
         return AnnModel(physics, net, checkpoint=str(path))
-    return PimlModel(physics, net, name, checkpoint=str(path))
+    return PimlModel(physics, net, name, checkpoint=str(path),
+                     nodalizations=checkpoint_nodalizations(ckpt, path, physics.sc))
 
 
 def load_learned_model(name: str, physics: PhysicsSolver, checkpoint=None):
@@ -262,4 +297,5 @@ def load_learned_model(name: str, physics: PhysicsSolver, checkpoint=None):
 
 __all__ = ['CheckpointError', 'PimlModel', 'AnnModel', 'load_learned_model', 'load_checkpoint',
            'read_checkpoint', 'save_checkpoint', 'default_checkpoint', 'DEFAULT_FILES',
-           'ANN_FILES']
+           'ANN_FILES', 'chosen_nodalizations', 'checkpoint_nodalizations',
+           'WARM_NODALIZATIONS']

@@ -37,7 +37,7 @@ import torch
 
 from thermal_piml_ros.ann import AnnConfig, AnnNet
 from thermal_piml_ros.learned import (CheckpointError, build_network, check_checkpoint,
-                                      read_checkpoint, save_checkpoint)
+                                      chosen_nodalizations, read_checkpoint, save_checkpoint)
 from thermal_piml_ros.losses import PimlLoss
 from thermal_piml_ros.nodalization_gradient import RelaxedNodalization
 from thermal_piml_ros.physics import PhysicsSolver
@@ -198,6 +198,10 @@ class _Task:
         self.loss = PimlLoss(self.sc)
         self.train = train
 
+    def finalize(self, net) -> dict:
+        """Extra checkpoint entries computed from the best network (none by default)."""
+        return {}
+
 
 class _PimlTask(_Task):
     def __init__(self, settings, physics, train, scale):
@@ -237,6 +241,11 @@ class _PimlTask(_Task):
         lc = self.loss.cost(nodes)
         return lm + lc, {'L_m': float(lm.detach()), 'L_c': float(lc.detach()),
                          'nodes': float(np.median(self._totals(nodes.detach())))}
+
+    def finalize(self, net) -> dict:
+        """The nodalizations the best network chooses on the training split (for warm-up)."""
+        nods, counts = chosen_nodalizations(net, self.f_train)
+        return {'nodalizations': nods, 'nodalization_counts': counts}
 
     def _totals(self, nodes):
         is2 = self.loss.is_2d.numpy()
@@ -396,6 +405,11 @@ def train_model(ds: Dataset, physics: PhysicsSolver, settings: TrainSettings, ou
     if not out.exists():
         raise RuntimeError(f'training produced no checkpoint at {out} (validation loss '
                            'never finite)')
+    # Entries derived from the best weights (also added when resuming a finished run).
+    best_ckpt = read_checkpoint(out)
+    extra = task.finalize(build_network(best_ckpt, out, sc))
+    if any(best_ckpt.get(k) != v for k, v in extra.items()):
+        save_checkpoint(out, {**best_ckpt, **extra})
     return TrainResult(out, best, epochs_run, step, time.perf_counter() - t_start, history)
 
 

@@ -5,7 +5,8 @@ excluded), per sample of ``solver.horizon`` simulated seconds (50 s, 500
 explicit steps by default). Inputs are realistic: orbit loads of the
 spacecraft at beta = 30 deg and initial temperatures from an HF orbit
 rollout. Learned models that cannot be loaded are reported as null with the
-reason under ``unavailable``.
+reason under ``unavailable``. ``piml_new_nodalization_ms`` is the first prediction
+at a nodalization not seen before (network assembly included; the median over 12).
 """
 from __future__ import annotations
 
@@ -31,7 +32,8 @@ def add_arguments(p) -> None:
                    help=f'batch size for hf_batch_samples_per_s (default {BATCH})')
     p.add_argument('--json', default=None, metavar='FILE', help='write the JSON here (and print)')
     p.add_argument('--only', default=None,
-                   help='comma-separated subset of: hf,lf,piml-a,piml-as,ann,batch,orbit,grad')
+                   help='comma-separated subset of: hf,lf,piml-a,piml-as,ann,new-nodalization,'
+                        'batch,orbit,grad')
 
 
 def _median_ms(fn, repeats: int, warm: int = 3) -> float:
@@ -99,6 +101,38 @@ def hf_grad_fn(physics: PhysicsSolver, T0, Q):
     return lambda: grad(Q_i).block_until_ready()
 
 
+def new_nodalization_ms(physics: PhysicsSolver, T0, Q, count: int = 12) -> float:
+    """Median time of a first solve at a nodalization never seen before (its padding bucket
+    already compiled): assembling the network and its resampling matrices, then the solve.
+    Candidates are PIML-like: the two largest 2D surfaces and every 1D surface at
+    min..min+2 nodes, the other surfaces at the minimum."""
+    import itertools
+    from ..solver import bucket_size
+    sc = physics.sc
+    lim = sc.node_limits
+    two_d = sorted((i for i, s in enumerate(sc.surfaces) if s.is_2d),
+                   key=lambda i: -sc.surfaces[i].area)[:2]
+    varied = two_d + [i for i, s in enumerate(sc.surfaces) if not s.is_2d]
+    nods = []
+    for counts in itertools.product(range(lim.min + 2, lim.min - 1, -1), repeat=len(varied)):
+        nod = [lim.min] * len(sc.surfaces)
+        for i, n in zip(varied, counts):
+            nod[i] = min(n, lim.max)
+        nods.append(tuple(nod))
+    warm, fresh, seen = [], [], set()
+    for nod in nods:                       # one nodalization per bucket compiles it
+        b = bucket_size(sc.node_total(nod))
+        (fresh if b in seen else warm).append(nod)
+        seen.add(b)
+    physics.warm_up(padded=warm)
+    times = []
+    for nod in fresh[:count]:
+        t = time.perf_counter()
+        physics.solve(T0, Q, nod)
+        times.append(time.perf_counter() - t)
+    return 1e3 * statistics.median(times)
+
+
 def run(args) -> int:
     if args.repeats < 1 or args.batch < 1:
         raise ValueError('--repeats and --batch must be >= 1')
@@ -124,6 +158,8 @@ def run(args) -> int:
         out[key] = _median_ms(lambda: model.predict(T0, Q), args.repeats)
         if hasattr(model, 'last_nodes'):
             out[key.replace('_ms', '_nodes')] = model.last_nodes
+    if want('new-nodalization'):
+        out['piml_new_nodalization_ms'] = new_nodalization_ms(physics, T0, Q)
     if want('batch'):
         hf = create_model('hf', physics)
         B = args.batch

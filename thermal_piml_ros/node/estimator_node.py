@@ -41,6 +41,7 @@ from thermal_piml_interfaces.msg import OrbitState, ThermalLoads, ThermalState
 from thermal_piml_interfaces.srv import PredictTemperatures
 
 from . import diagnostics, parameters
+from ..cpu_threads import limit_blas_threads
 from ..estimator import (KELVIN_OFFSET, DeadlineMonitor, EstimatorConfig, ModelSet,
                          SurfaceLimits, ThermalEstimator, check_limits, default_orbit_loads,
                          run_prediction)
@@ -367,6 +368,7 @@ class ThermalEstimatorNode(Node):
 
 def main(args=None) -> int:
     """Console script ``thermal_estimator``: exit 0 on SIGINT/SIGTERM, 2 on bad parameters."""
+    limit_blas_threads()
     try:
         rclpy.init(args=args)
     except Exception as exc:     # noqa: BLE001 -- e.g. an unreadable params file

@@ -106,7 +106,9 @@ def worker(args) -> int:
         while time.time() < args.start_at:
             time.sleep(0.001)
         period = 1.0 / args.rate
-        t0 = time.perf_counter()
+        # staggered: client i sends at offsets i / total rate, so the merged stream is evenly
+        # spaced; aligned: every client sends at the same instants (bursts of --clients).
+        t0 = time.perf_counter() + args.offset_s
         n = int(round(args.duration * args.rate))
         for k in range(n):
             target = t0 + k * period
@@ -194,7 +196,8 @@ def run_phase(args, model: str, mode: str, n_dense: int, counter: TopicCounter, 
                '--node', args.node, '--model', model, '--mode', mode,
                '--n-dense', str(n_dense), '--rate', str(per_client),
                '--duration', str(args.duration), '--start-at', repr(start_at),
-               '--index', str(i), '--request-timeout', str(args.request_timeout)]
+               '--index', str(i), '--request-timeout', str(args.request_timeout),
+               '--offset-s', repr(i / args.rate if args.phase == 'staggered' else 0.0)]
         procs.append(subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
                                       stderr=subprocess.PIPE, text=True))
     while time.time() < start_at:
@@ -251,7 +254,7 @@ def parent(args) -> int:
     proc = start_node(args, env) if args.start_node else None
     rclpy.init(args=[])
     counter = TopicCounter(args.node)
-    report = {'config': {'clients': args.clients, 'rate_hz': args.rate,
+    report = {'config': {'clients': args.clients, 'rate_hz': args.rate, 'phase': args.phase,
                          'duration_s': args.duration, 'publish_rate_hz': args.publish_rate,
                          'models': models, 'node': args.node,
                          'params': args.params if args.start_node else None,
@@ -335,6 +338,10 @@ def main(argv=None) -> int:
                    help='an answer later than this after the last send is a failure')
     p.add_argument('--spawn-s', type=float, default=4.0,
                    help='time given to the client processes to start and discover the node')
+    p.add_argument('--phase', choices=('staggered', 'aligned'), default='staggered',
+                   help='staggered (default): the clients take turns, so the node sees one '
+                        'request every 1/rate s; aligned: all clients send at the same '
+                        'instants, bursts of --clients requests (worst case)')
     p.add_argument('--json', default=None, help='also write the JSON report here')
     # worker-only options
     p.add_argument('--worker', action='store_true', help=argparse.SUPPRESS)
@@ -343,6 +350,7 @@ def main(argv=None) -> int:
     p.add_argument('--n-dense', type=int, default=0, help=argparse.SUPPRESS)
     p.add_argument('--start-at', type=float, default=0.0, help=argparse.SUPPRESS)
     p.add_argument('--index', type=int, default=0, help=argparse.SUPPRESS)
+    p.add_argument('--offset-s', type=float, default=0.0, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.clients < 1 or args.rate <= 0 or args.duration <= 0:
         p.error('--clients, --rate and --duration must be positive')

@@ -1,0 +1,23 @@
+"""`thermal-piml bench`: a short run writes every requested figure (timings are not asserted:
+they are benchmarks, reported in the README)."""
+import json
+import math
+import subprocess
+import sys
+
+from thermal_piml_ros.spacecraft import load_spacecraft
+
+
+def test_bench_writes_the_requested_figures(tmp_path):
+    out = tmp_path / 'bench.json'
+    r = subprocess.run([sys.executable, '-m', 'thermal_piml_ros.cli', 'bench', '--repeats', '2',
+                        '--only', 'lf,piml-a,new-nodalization', '--json', str(out)],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    d = json.loads(out.read_text())
+    for key in ('lf_ms', 'piml_a_ms', 'piml_new_nodalization_ms'):
+        assert math.isfinite(d[key]) and d[key] > 0, key
+    assert 'hf_ms' not in d and d['statistic'] == 'median' and d['repeats'] == 2
+    sc = load_spacecraft()
+    fewest = sc.node_total((sc.node_limits.min,) * len(sc.surfaces))
+    assert fewest <= d['piml_a_nodes'] <= sc.n_dense and d['machine']['cores'] >= 1

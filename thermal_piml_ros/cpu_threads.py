@@ -1,0 +1,26 @@
+"""Process-wide CPU thread settings of the numeric libraries, applied by the entry points.
+
+A prediction interleaves small numpy/scipy matrix work (resampling, assembling
+the network of a new nodalization) with XLA computations and a small torch
+forward pass. With their default thread pools these contend: OpenBLAS workers
+spin while XLA's are busy, and a first prediction at a new nodalization took
+56 ms instead of 6 ms on the 2-core development machine (``thermal-piml bench``
+reports it as ``piml_new_nodalization_ms``). The entry points (the
+``thermal-piml`` CLI and the ``thermal_estimator`` node) therefore run BLAS
+single-threaded; the heavy numerics run in XLA, which keeps its own pool.
+Library users who import the package keep their own settings.
+"""
+from __future__ import annotations
+
+_LIMITS = []
+
+
+def limit_blas_threads(n: int = 1) -> None:
+    """Limit numpy/scipy's BLAS and LAPACK pools to ``n`` threads for this process."""
+    import numpy  # noqa: F401 -- threadpoolctl limits the libraries loaded so far:
+    import scipy.linalg  # noqa: F401 -- numpy's and scipy's OpenBLAS builds are separate
+    from threadpoolctl import threadpool_limits
+    _LIMITS.append(threadpool_limits(limits=n, user_api='blas'))   # keep the limit alive
+
+
+__all__ = ['limit_blas_threads']
