@@ -3,8 +3,10 @@
 Dense initial temperatures and dense loads in, dense temperatures after the
 horizon out -- no physics. As in the paper the shipped ``ann`` predicts the
 temperatures themselves (standardized per dense node with the training set's
-mean / std). Trained that way it extrapolates badly to the held-out beta = 90 deg
-orbit, outside the training betas 0..88 deg. ``residual=True`` predicts the change
+mean / std). Trained that way it does not extrapolate in beta: with the first
+release's 46-orbit split (the held-out beta = 90 deg orbit outside the training
+betas 0..88 deg) it missed that orbit by 16 K; the default split now keeps every
+held-out orbit inside the training range (docs/data.md). ``residual=True`` predicts the change
 T - T0 instead; it is trained with ``--ann-residual`` and reported beside the others
 as the reference row ``ann-residual`` (it is the most accurate model on the
 synthetic data here, see models/report/report.md). It is trained with the
