@@ -3,9 +3,11 @@
 A prediction interleaves small numpy/scipy matrix work (resampling, assembling
 the network of a new nodalization) with XLA computations and a small torch
 forward pass. With their default thread pools these contend: OpenBLAS workers
-spin while XLA's are busy, and a first prediction at a new nodalization took
-56 ms instead of 6 ms on the 2-core development machine (``thermal-piml bench``
-reports it as ``piml_new_nodalization_ms``). The entry points (the
+spin while XLA's are busy. On the 2-core development machine a first prediction
+at a new nodalization (``thermal-piml bench``: ``piml_new_nodalization_ms``) took
+15.8 ms with the default pools and 6.9-9.2 ms with one BLAS thread; with more
+nodes on the large surfaces the gap was 44 ms against 8 ms, and inside the loaded
+node it set the p99 latency (docs/ros_node.md). The entry points (the
 ``thermal-piml`` CLI and the ``thermal_estimator`` node) therefore run BLAS
 single-threaded; the heavy numerics run in XLA, which keeps its own pool.
 Library users who import the package keep their own settings.

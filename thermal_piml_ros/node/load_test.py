@@ -4,13 +4,16 @@
         --models piml-a,lf,hf --json load_test.json
 
 For every model in ``--models`` (one phase each): ``--clients`` separate client
-processes together send ``--rate`` requests per second (open loop, evenly
-spaced, each client ``rate / clients``) for ``--duration`` seconds, while the
-node publishes its estimate at ``--publish-rate`` Hz. Reported per model: requests,
-failures (refused, errors, or no answer within ``--request-timeout``), round-trip
-latency p50/p90/p99/max (ms, measured in the client from the call to the
-answer), the node's compute time p50/p99, the model that answered, and the
-measured rate of ``~/thermal_state`` during the phase (counted by this process).
+processes together send ``--rate`` requests per second for ``--duration`` seconds
+(open loop, each client evenly spaced at ``rate / clients``; ``--phase staggered``,
+the default, offsets client i by ``i / rate`` so that the node sees one request
+every ``1 / rate`` s; ``--phase aligned`` sends from all clients at the same
+instants), while the node publishes its estimate at ``--publish-rate`` Hz.
+Reported per model: requests, failures (refused, errors, or no answer within
+``--request-timeout``), round-trip latency p50/p90/p99/max (ms, measured in the
+client from the call to the answer), the node's compute time p50/p99, the model
+that answered, and the measured rate of ``~/thermal_state`` during the phase
+(counted by this process).
 
 By default the benchmark starts its own node (``--params`` file, plus
 ``publish_rate_hz``), stops it with SIGINT at the end and reports its exit
