@@ -21,6 +21,8 @@ import time
 
 import pytest
 
+from thermal_piml_ros.io_utils import patched_environ
+
 REPO = pathlib.Path(__file__).resolve().parents[1]
 PARAMS_FILE = REPO / 'config' / 'thermal_estimator.yaml'
 NODE = '/thermal_estimator'
@@ -250,19 +252,9 @@ class RosClient:
 @contextlib.contextmanager
 def local_dds(domain_id: int):
     """Set the local-DDS variables in this process for the duration (restored after)."""
-    keys = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID', 'ROS_LOCALHOST_ONLY')
-    saved = {k: os.environ.get(k) for k in keys}
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ['ROS_DOMAIN_ID'] = str(domain_id)
-    os.environ.pop('ROS_LOCALHOST_ONLY', None)
-    try:
+    with patched_environ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+                          'ROS_DOMAIN_ID': str(domain_id), 'ROS_LOCALHOST_ONLY': None}):
         yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
 
 
 @contextlib.contextmanager

@@ -5,8 +5,9 @@ the network of a new nodalization) with XLA computations and a small torch
 forward pass. With their default thread pools these contend: OpenBLAS workers
 spin while XLA's are busy. On the 2-core development machine a first prediction
 at a new nodalization (``thermal-piml bench``: ``piml_new_nodalization_ms``) took
-15.8 ms with the default pools and 6.9-9.2 ms with one BLAS thread; with more
-nodes on the large surfaces the gap was 44 ms against 8 ms, and inside the loaded
+15.8 ms with the default pools and 6.9-9.2 ms with one BLAS thread; in a
+development script with more nodes on the large surfaces the gap was 44 ms
+against 8 ms, and inside the loaded
 node it set the p99 latency (docs/ros_node.md). The entry points (the
 ``thermal-piml`` CLI and the ``thermal_estimator`` node) therefore run BLAS
 single-threaded; the heavy numerics run in XLA, which keeps its own pool.
@@ -18,7 +19,10 @@ _LIMITS = []
 
 
 def limit_blas_threads(n: int = 1) -> None:
-    """Limit numpy/scipy's BLAS and LAPACK pools to ``n`` threads for this process."""
+    """Limit numpy/scipy's BLAS and LAPACK pools to ``n`` threads for this process
+    (once: later calls, e.g. the CLI's ``main`` run again in one process, do nothing)."""
+    if _LIMITS:
+        return
     import numpy  # noqa: F401 -- threadpoolctl limits the libraries loaded so far:
     import scipy.linalg  # noqa: F401 -- numpy's and scipy's OpenBLAS builds are separate
     from threadpoolctl import threadpool_limits

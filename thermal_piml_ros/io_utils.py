@@ -1,4 +1,4 @@
-"""Small I/O helpers shared by every command: atomic writes and JSON output."""
+"""Small I/O helpers shared by every command: atomic writes, JSON output, environment."""
 from __future__ import annotations
 
 import contextlib
@@ -6,6 +6,25 @@ import json
 import os
 import pathlib
 import tempfile
+
+
+@contextlib.contextmanager
+def patched_environ(updates: dict):
+    """Set (value) or unset (None) environment variables for the duration; restore after."""
+    saved = {k: os.environ.get(k) for k in updates}
+    try:
+        for k, v in updates.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 @contextlib.contextmanager

@@ -28,7 +28,7 @@ import jax.numpy as jnp
 jax.config.update('jax_enable_x64', True)
 # Run CPU computations on the calling thread: a prediction is a chain of small dispatches
 # (featurizer, solve) whose hand-offs to XLA's worker thread cost more than they overlap
-# (measured: piml-a 1.5 -> 1.3 ms, lf 0.9 -> 0.5 ms per prediction, `thermal-piml bench`).
+# (medians of 300 predictions, flag off -> on: piml-a 1.5 -> 1.3 ms, lf 0.9 -> 0.5 ms).
 jax.config.update('jax_cpu_enable_async_dispatch', False)
 
 # Padded node-vector lengths for variable nodalizations (any total up to 832 nodes).

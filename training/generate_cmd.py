@@ -33,7 +33,7 @@ import time
 import yaml
 
 from thermal_piml_ros.commands.common import add_spacecraft_argument
-from thermal_piml_ros.io_utils import write_json_atomic
+from thermal_piml_ros.io_utils import patched_environ, write_json_atomic
 from thermal_piml_ros.spacecraft import DEFAULT_SPACECRAFT, SpacecraftError, parse_spacecraft
 
 PRESET_DIR = pathlib.Path(__file__).resolve().parent / 'presets'
@@ -152,7 +152,6 @@ def simulate_task(task: dict) -> dict:
 
 
 DASK_CONNECT_TIMEOUT_S = 5
-WORKER_ENV = ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS', 'XLA_FLAGS')
 
 
 def worker_env() -> dict:
@@ -193,26 +192,19 @@ def run_tasks(fn, tasks: list, workers: int, scheduler: str | None, desc: str, o
                 bar.update(1)
         else:
             ctx = multiprocessing.get_context('spawn')
-            saved = {k: os.environ.get(k) for k in WORKER_ENV}
-            os.environ.update(worker_env())       # inherited by the spawned workers
-            try:
-                with cf.ProcessPoolExecutor(max_workers=min(workers, len(tasks)),
-                                            mp_context=ctx) as pool:
-                    futures = [pool.submit(fn, task) for task in tasks]
-                    try:
-                        for fut in cf.as_completed(futures):
-                            on_result(fut.result())
-                            bar.update(1)
-                    except BaseException:
-                        for f in futures:
-                            f.cancel()
-                        raise
-            finally:
-                for k, v in saved.items():
-                    if v is None:
-                        os.environ.pop(k, None)
-                    else:
-                        os.environ[k] = v
+            # inherited by the spawned workers
+            with patched_environ(worker_env()), \
+                    cf.ProcessPoolExecutor(max_workers=min(workers, len(tasks)),
+                                           mp_context=ctx) as pool:
+                futures = [pool.submit(fn, task) for task in tasks]
+                try:
+                    for fut in cf.as_completed(futures):
+                        on_result(fut.result())
+                        bar.update(1)
+                except BaseException:
+                    for f in futures:
+                        f.cancel()
+                    raise
     finally:
         bar.close()
 
@@ -242,7 +234,9 @@ def add_common_arguments(p, what: str, out_default: str) -> None:
                    help='small coarse preset for tests and demos (training/presets/quick.yaml)')
 
 
-def check_common(opt: dict, args) -> None:
+def check_common(opt: dict, args) -> tuple:
+    """Check the options shared by generate and reference; return (betas, output dir)."""
+    from .orbit_sim import beta_schedule
     if opt['orbits'] is None or int(opt['orbits']) < 1:
         raise ValueError(f'--orbits must be >= 1, got {opt["orbits"]}')
     b = float(opt['beta_max'])
@@ -254,6 +248,10 @@ def check_common(opt: dict, args) -> None:
         raise ValueError(f'--tol must be > 0 K, got {opt["tol"]:g}')
     if args.workers is not None and args.workers < 1:
         raise ValueError(f'--workers must be >= 1, got {args.workers}')
+    out = pathlib.Path(opt['out'])
+    if out.exists() and not out.is_dir():
+        raise ValueError(f'--out {out}: exists and is not a directory')
+    return beta_schedule(int(opt['orbits']), b), out
 
 
 def default_workers(n_tasks: int) -> int:
@@ -303,14 +301,10 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     from . import bags, orbit_sim
     opt = resolve(args, 'generate', ('orbits', 'beta_max', 'cadence', 'out', 'storage', 'tol'))
-    check_common(opt, args)
+    betas, out = check_common(opt, args)
     text, source = spacecraft_text(args.spacecraft)
     sc = spacecraft_from_text(text, source)
     orbit_sim.orbit_plan(sc, opt['cadence'])            # validates the cadence
-    betas = orbit_sim.beta_schedule(int(opt['orbits']), float(opt['beta_max']))
-    out = pathlib.Path(opt['out'])
-    if out.exists() and not out.is_dir():
-        raise ValueError(f'--out {out}: exists and is not a directory')
     t0 = time.perf_counter()
     prepare_view_factors(sc)
     check_stable(text, source)

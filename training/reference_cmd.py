@@ -124,7 +124,7 @@ def run(args) -> int:
     from .td_export import default_node_map, write_node_map, write_td_csv
     opt = resolve(args, 'reference', ('orbits', 'beta_max', 'cadence', 'out', 'unit', 'refine',
                                       'rtol', 'atol', 'load_resolution', 'tol'))
-    check_common(opt, args)
+    betas, out = check_common(opt, args)
     if int(opt['refine']) < 1:
         raise ValueError(f'--refine must be >= 1, got {opt["refine"]}')
     for k in ('rtol', 'atol', 'load_resolution'):
@@ -137,10 +137,6 @@ def run(args) -> int:
     if float(opt['cadence']) > period / 2:
         raise ValueError(f'--cadence {opt["cadence"]:g} s is longer than half the orbit '
                          f'period ({period:.0f} s)')
-    betas = orbit_sim.beta_schedule(int(opt['orbits']), float(opt['beta_max']))
-    out = pathlib.Path(opt['out'])
-    if out.exists() and not out.is_dir():
-        raise ValueError(f'--out {out}: exists and is not a directory')
     t0 = time.perf_counter()
     prepare_view_factors(sc)
     tasks = [{'spacecraft_text': text, 'spacecraft_source': source, 'orbit': k,

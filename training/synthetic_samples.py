@@ -1,18 +1,14 @@
-"""Small self-made datasets for developing and testing the learned models.
+"""Tiny self-made datasets for the tests (no ray tracing, seconds to build).
 
 The real pipeline is ``thermal-piml generate -> reference -> dataset``
-(:mod:`training.dataset_builder`). This module makes a dataset of the same
-format directly, in seconds, for the tests and tiny presets:
+(:mod:`training.dataset_builder`). :func:`analytic_dataset` makes a dataset of the
+same format directly:
 
-* loads: ray-traced orbit loads (:func:`thermal_piml_ros.precompute.orbit_loads`,
-  falling back to :func:`environment_loads.load_components` on a coarse ray
-  count when the precompute cache is not available);
-* initial states: an HF orbit rollout (:meth:`PhysicsSolver.solve_orbit`) from
-  a uniform start, spun up for ``spin_orbits`` orbits;
+* loads: a sun-like cosine on every 2D node with a smooth partial shadow;
+* initial states: 250-320 K plus a smooth per-surface pattern;
 * ``python`` targets: the HF solve (10 nodes) over the horizon with the loads held;
-* ``td`` targets (stand-in for the reference solver's synthetic TD-format data,
-  used only where that data is not available): the HF solve of a perturbed
-  spacecraft (emissivities x 1.04, conductivities x 1.3) plus a fixed
+* ``td`` targets (a stand-in for the synthetic TD-format data): the HF solve of a
+  perturbed spacecraft (emissivities x 1.04, conductivities x 1.3) plus a fixed
   per-surface offset -- a systematic difference an output shift can learn.
 """
 from __future__ import annotations
@@ -33,93 +29,11 @@ def _period_s(sc: Spacecraft) -> float:
     return orbit_period_s(sc.environment)
 
 
-def orbit_loads(sc: Spacecraft, beta_deg: float, angles_deg, vf=None) -> np.ndarray:
-    """(M, N_d) absorbed loads, W."""
-    try:
-        from thermal_piml_ros.precompute import orbit_loads as precomputed
-    except ImportError:
-        precomputed = None
-    if precomputed is not None and vf is None:
-        return np.asarray(precomputed(sc, float(beta_deg), np.asarray(angles_deg)).loads_W)
-    from thermal_piml_ros.environment_loads import load_components
-    return np.asarray(load_components(sc, vf, beta_deg, angles_deg).total)
-
-
-def dev_view_factors(sc: Spacecraft, n_rays: int = 512):
-    """Coarse ray-traced view factors (only when the precompute cache is unavailable)."""
-    from thermal_piml_ros.viewfactors import compute_view_factors
-    return compute_view_factors(sc, n_rays=n_rays, seed=0)
-
-
-def make_physics(sc: Spacecraft, n_rays: int = 512):
-    """(PhysicsSolver, view-factor data or None) for ``sc``."""
-    try:
-        from thermal_piml_ros import precompute  # noqa: F401
-        return PhysicsSolver(sc), None
-    except ImportError:
-        vf = dev_view_factors(sc, n_rays)
-        return PhysicsSolver(sc, view_factors=(vf.F, vf.F_space)), vf
-
-
 def perturbed(sc: Spacecraft) -> Spacecraft:
     mats = {k: dataclasses.replace(m, emissivity=min(1.0, m.emissivity * 1.04),
                                    conductivity=m.conductivity * 1.3)
             for k, m in sc.materials.items()}
     return dataclasses.replace(sc, materials=mats)
-
-
-def make_dataset(physics: PhysicsSolver, n_orbits: int = 4, samples_per_orbit: int = 24,
-                 beta_max: float = 90.0, sources=('python',), spin_orbits: int = 2,
-                 vf=None, seed: int = 0) -> Dataset:
-    """Orbits k = 0..n_orbits-1 at beta = beta_max k / (n_orbits - 1); even k train, odd test."""
-    sc = physics.sc
-    rng = np.random.default_rng(seed)
-    period = _period_s(sc)
-    horizon = sc.solver.horizon
-    M = max(4, int(round(period / horizon)))             # load segments of ~one horizon
-    seg = round(period / M / sc.solver.dt) * sc.solver.dt
-    td_physics = None
-    if 'td' in sources:
-        td_physics = PhysicsSolver(perturbed(sc), view_factors=physics.view_factors)
-    offsets = np.zeros(sc.n_dense)
-    for s, sl in enumerate(sc.dense_slices()):
-        offsets[sl] = TD_OFFSETS_K[s % len(TD_OFFSETS_K)]
-    cols = {k: [] for k in ('T0', 'Q', 'T_target', 'orbit', 'beta_deg', 'orbit_angle_deg',
-                            'time_s', 'source')}
-    betas = beta_max * np.arange(n_orbits) / max(1, n_orbits - 1)
-    for k, beta in enumerate(betas):
-        angles = np.arange(M) * 360.0 / M
-        Qs = orbit_loads(sc, beta, angles, vf)
-        T = np.full(sc.n_dense, 280.0)
-        for _ in range(spin_orbits):
-            states = physics.solve_orbit(T, Qs, segment_s=seg)
-            T = states[-1]
-        states = np.concatenate([T[None], physics.solve_orbit(T, Qs, segment_s=seg)[:-1]])
-        # sample times: random points inside segments (state advanced from the segment start)
-        picks = np.sort(rng.choice(M, size=min(samples_per_orbit, M), replace=False))
-        for src in sources:
-            T0 = states[picks]
-            Q = Qs[picks]
-            if src == 'python':
-                target = physics.solve(T0, Q, sc.dense_nodalization, layout='fixed')
-            else:
-                target = td_physics.solve(T0, Q, sc.dense_nodalization, layout='fixed') + offsets
-            n = len(picks)
-            cols['T0'].append(T0)
-            cols['Q'].append(Q)
-            cols['T_target'].append(target)
-            cols['orbit'].append(np.full(n, k))
-            cols['beta_deg'].append(np.full(n, beta))
-            cols['orbit_angle_deg'].append(angles[picks])
-            cols['time_s'].append(angles[picks] / 360.0 * period)
-            cols['source'].append(np.full(n, src))
-    arrays = {k: np.concatenate(v) for k, v in cols.items()}
-    meta = {'spacecraft_sha256': sc.sha256, 'spacecraft_name': sc.name, 'horizon_s': horizon,
-            'sources': list(sources), 'created_by': 'training.synthetic_samples',
-            'n_dense': sc.n_dense, 'surface_names': sc.surface_names,
-            'synthetic_td': 'td' in sources, 'segments_per_orbit': M,
-            'note': 'development dataset (HF truth); td = perturbed HF + per-surface offsets'}
-    return Dataset(**arrays, meta=meta)
 
 
 def analytic_dataset(physics: PhysicsSolver, n_orbits: int = 4, samples_per_orbit: int = 8,
@@ -187,4 +101,4 @@ def analytic_dataset(physics: PhysicsSolver, n_orbits: int = 4, samples_per_orbi
     return Dataset(**arrays, meta=meta)
 
 
-__all__ = ['make_dataset', 'analytic_dataset', 'make_physics', 'orbit_loads', 'perturbed']
+__all__ = ['analytic_dataset', 'perturbed']
