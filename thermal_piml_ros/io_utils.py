@@ -8,23 +8,23 @@ import pathlib
 import tempfile
 
 
+def _set_environ(values: dict) -> None:
+    for k, v in values.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
+
+
 @contextlib.contextmanager
 def patched_environ(updates: dict):
     """Set (value) or unset (None) environment variables for the duration; restore after."""
     saved = {k: os.environ.get(k) for k in updates}
     try:
-        for k, v in updates.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        _set_environ(updates)
         yield
     finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        _set_environ(saved)
 
 
 @contextlib.contextmanager

@@ -1,0 +1,27 @@
+"""io_utils: atomic writes leave nothing half-written; patched_environ restores the environment."""
+import os
+
+import pytest
+
+from thermal_piml_ros.io_utils import atomic_path, patched_environ, write_json_atomic
+
+
+def test_atomic_path_keeps_the_old_file_on_failure(tmp_path):
+    target = tmp_path / 'out.json'
+    write_json_atomic(target, {'a': 1})
+    with pytest.raises(RuntimeError):
+        with atomic_path(target) as tmp:
+            tmp.write_text('half')
+            raise RuntimeError('interrupted')
+    assert target.read_text().strip().startswith('{') and '"a": 1' in target.read_text()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['out.json']
+
+
+def test_patched_environ_sets_unsets_and_restores(monkeypatch):
+    monkeypatch.setenv('TPR_KEEP', 'old')
+    monkeypatch.delenv('TPR_NEW', raising=False)
+    with pytest.raises(KeyError):
+        with patched_environ({'TPR_KEEP': None, 'TPR_NEW': 'set'}):
+            assert 'TPR_KEEP' not in os.environ and os.environ['TPR_NEW'] == 'set'
+            raise KeyError('restored even on an exception')
+    assert os.environ['TPR_KEEP'] == 'old' and 'TPR_NEW' not in os.environ
