@@ -18,8 +18,12 @@ def tree(src):
 setup(
     name=package_name,
     version='0.1.0',
-    packages=find_packages(exclude=['test', 'test.*', 'interfaces', 'interfaces.*']),
-    package_data={'training': ['presets/*.yaml']},
+    # training/ (a top-level folder of the repository) installs as thermal_piml_ros.training.
+    packages=find_packages(include=[package_name, package_name + '.*'])
+    + [f'{package_name}.training'] + [f'{package_name}.training.{p}'
+                                      for p in find_packages('training')],
+    package_dir={f'{package_name}.training': 'training'},
+    package_data={f'{package_name}.training': ['presets/*.yaml']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),

@@ -10,12 +10,14 @@ import sys
 
 import numpy as np
 
+from thermal_piml_ros.geometry.orbit import orbit_period_s  # noqa: E402
+from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft  # noqa: E402
+from thermal_piml_ros.physics.embedded_model import PhysicsSolver  # noqa: E402
+from thermal_piml_ros.radiation.cache import orbit_loads  # noqa: E402
+
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from thermal_piml_ros.physics import PhysicsSolver  # noqa: E402
-from thermal_piml_ros.precompute import orbit_loads, orbit_period_s  # noqa: E402
-from thermal_piml_ros.spacecraft import load_spacecraft  # noqa: E402
 
 BETA, ANGLE = 30.0, 60.0
 

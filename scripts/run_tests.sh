@@ -4,4 +4,6 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
-exec .venv/bin/python -m pytest -ra -q "$@"
+# -P: the tests import the installed package (training/ installs as thermal_piml_ros.training),
+# not the checkout that is the current directory.
+exec .venv/bin/python -P -m pytest -ra -q "$@"

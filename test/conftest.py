@@ -1,15 +1,42 @@
-"""Shared test setup: repo on sys.path, JAX in float64, a private on-disk cache."""
+"""Shared test setup: the installed package, JAX settings, a private on-disk cache.
+
+The tests import ``thermal_piml_ros`` as installed by ``scripts/setup.sh`` (the
+``training/`` folder installs as ``thermal_piml_ros.training``), so the session stops
+at once when that installation is older than this checkout.
+"""
 import os
 import pathlib
-import sys
+
+import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
 
 # One cache for the whole test session (view factors are ray traced once, then reused).
 os.environ.setdefault('THERMAL_PIML_CACHE', str(ROOT / 'build' / 'test-cache'))
 
-import jax  # noqa: E402
+import thermal_piml_ros  # noqa: E402
+from thermal_piml_ros.common.jax_setup import configure_jax  # noqa: E402
 
-jax.config.update('jax_enable_x64', True)
+configure_jax()
+
+
+def _stale_modules() -> list:
+    installed = pathlib.Path(thermal_piml_ros.__file__).parent
+    pairs = [(ROOT / 'thermal_piml_ros', installed), (ROOT / 'training', installed / 'training')]
+    stale = []
+    for src, dst in pairs:
+        for f in src.rglob('*.py'):
+            twin = dst / f.relative_to(src)
+            if not twin.is_file() or twin.read_bytes() != f.read_bytes():
+                stale.append(str(f.relative_to(ROOT)))
+    return stale
+
+
+def pytest_sessionstart(session):
+    if pathlib.Path(thermal_piml_ros.__file__).parent == ROOT / 'thermal_piml_ros':
+        pytest.exit('thermal_piml_ros was imported from the checkout, not from its '
+                    'installation: run the tests with `python -P -m pytest` (scripts/run_tests.sh)', returncode=3)
+    stale = _stale_modules()
+    if stale:
+        pytest.exit(f'the installed thermal_piml_ros differs from this checkout ({stale[0]} and '
+                    f'{len(stale) - 1} more): run scripts/setup.sh', returncode=3)

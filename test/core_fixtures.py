@@ -6,8 +6,9 @@ import copy
 import numpy as np
 import yaml
 
-from thermal_piml_ros.resampling import radiating_areas
-from thermal_piml_ros.spacecraft import DEFAULT_SPACECRAFT, load_spacecraft, parse_spacecraft
+from thermal_piml_ros.geometry.mesh import radiating_areas
+from thermal_piml_ros.geometry.spacecraft_parser import (DEFAULT_SPACECRAFT, load_spacecraft,
+                                                         parse_spacecraft)
 
 
 def plate_spacecraft(*, emissivity=0.8, absorptivity=0.5, conductivity=50.0, density=100.0,

@@ -21,7 +21,7 @@ import time
 
 import pytest
 
-from thermal_piml_ros.io_utils import patched_environ
+from thermal_piml_ros.common.io_utils import patched_environ
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 PARAMS_FILE = REPO / 'config' / 'thermal_estimator.yaml'

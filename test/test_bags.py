@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from training import bags
+from thermal_piml_ros.training import bags
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 FIX_SC = ROOT / 'test' / 'fixtures' / 'td' / 'spacecraft.yaml'
@@ -46,7 +46,7 @@ def test_generated_bags_decode_with_rosbags_and_rclpy(generated, storage):
     from rosbags.highlevel import AnyReader
     from thermal_piml_interfaces.msg import OrbitState, ThermalLoads, ThermalState
 
-    from thermal_piml_ros.spacecraft import load_spacecraft
+    from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
     sc = load_spacecraft(FIX_SC)
     classes = {bags.TOPIC_LOADS: ThermalLoads, bags.TOPIC_TEMPERATURES: ThermalState,
                bags.TOPIC_ORBIT: OrbitState}

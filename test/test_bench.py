@@ -5,7 +5,7 @@ import math
 import subprocess
 import sys
 
-from thermal_piml_ros.spacecraft import load_spacecraft
+from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
 
 
 def test_bench_writes_the_requested_figures(tmp_path):

@@ -3,12 +3,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import torch
-
-from thermal_piml_ros.jax_torch_bridge import _JaxVjp, JaxFunction
-from thermal_piml_ros.nodalization_gradient import relaxed_blend, rollout_function
-from thermal_piml_ros.physics import PhysicsSolver
-
 from core_fixtures import plate_spacecraft
+
+from thermal_piml_ros.learning.bridge import JaxFunction, _JaxVjp
+from thermal_piml_ros.learning.nodalization_relaxation import relaxed_blend, rollout_function
+from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 
 
 def _t(*shape, seed=0):

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 import yaml
 
-from training import bags
-from training.dataset_format import load_dataset
-from training.td_export import read_td_csv, to_kelvin
+from thermal_piml_ros.training import bags
+from thermal_piml_ros.training.dataset_format import load_dataset
+from thermal_piml_ros.training.td_csv import read_td_csv, to_kelvin
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 FIX_SC = ROOT / 'test' / 'fixtures' / 'td' / 'spacecraft.yaml'
@@ -31,7 +31,7 @@ def ok(result):
 
 @pytest.fixture(scope='module')
 def sc():
-    from thermal_piml_ros.spacecraft import load_spacecraft
+    from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
     return load_spacecraft(FIX_SC)
 
 
@@ -70,7 +70,7 @@ def test_dataset_contents(data, sc):
 
 
 def test_bag_targets_are_hf_runs(data, sc):
-    from thermal_piml_ros.physics import PhysicsSolver
+    from thermal_piml_ros.physics.embedded_model import PhysicsSolver
     ds = load_dataset(data / 'ds.npz').by_source('python')
     hf = PhysicsSolver(sc)
     idx = [0, len(ds) // 2, len(ds) - 1]
@@ -111,7 +111,7 @@ def test_td_targets_are_the_exports_rows(data, sc):
 def test_td_without_q_columns_uses_orbit_loads(data, sc, tmp_path):
     td = tmp_path / 'td'
     shutil.copytree(data / 'td', td)
-    from training.td_export import TDExport, write_td_csv
+    from thermal_piml_ros.training.td_csv import TDExport, write_td_csv
     for f in td.glob('*.csv'):
         e = read_td_csv(f)
         cols = [c for c in e.columns if '.Q' not in c]
@@ -259,7 +259,7 @@ def test_compare_sources(data, tmp_path):
 
 
 def test_presets_agree_with_fallbacks():
-    from training.generate_cmd import FALLBACK_DEFAULTS, load_preset
+    from thermal_piml_ros.training.presets import FALLBACK_DEFAULTS, load_preset
     default = load_preset('default')
     assert default == FALLBACK_DEFAULTS
     quick = load_preset('quick')

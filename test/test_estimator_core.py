@@ -6,13 +6,16 @@ import math
 import numpy as np
 import pytest
 
-from thermal_piml_ros.estimator import (ERROR, OK, WARN, DeadlineMonitor, EstimatorConfig,
-                                        ModelSet, SurfaceLimits, ThermalEstimator,
-                                        check_limits, limit_level, run_prediction)
-from thermal_piml_ros.models import create_model
+from thermal_piml_ros.estimation.deadline import DeadlineMonitor
+from thermal_piml_ros.estimation.estimator import EstimatorConfig, ThermalEstimator
+from thermal_piml_ros.estimation.limits import (ERROR, OK, WARN, SurfaceLimits, check_limits,
+                                                limit_level)
+from thermal_piml_ros.estimation.model_set import ModelSet
+from thermal_piml_ros.estimation.prediction_service import run_prediction
+from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
+from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.node import parameters
-from thermal_piml_ros.physics import PhysicsSolver
-from thermal_piml_ros.spacecraft import load_spacecraft
+from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 
 
 @pytest.fixture(scope='module')

@@ -7,13 +7,14 @@ import sys
 import numpy as np
 import pytest
 import yaml
-
 from test_viewfactors import cyl, make_spacecraft, rect
-from thermal_piml_ros import orbit
-from thermal_piml_ros.environment_loads import lit_fractions, solar_loads
-from thermal_piml_ros.spacecraft import (DEFAULT_SPACECRAFT, SpacecraftError, load_spacecraft,
-                                         parse_spacecraft)
-from thermal_piml_ros.viewfactors import compute_view_factors
+
+from thermal_piml_ros.geometry import orbit
+from thermal_piml_ros.geometry.spacecraft import SpacecraftError
+from thermal_piml_ros.geometry.spacecraft_parser import (DEFAULT_SPACECRAFT, load_spacecraft,
+                                                         parse_spacecraft)
+from thermal_piml_ros.radiation.environment_loads import lit_fractions, solar_loads
+from thermal_piml_ros.radiation.view_factors import compute_view_factors
 
 ROOT = DEFAULT_SPACECRAFT.parent.parent
 S = 1361.0

@@ -3,7 +3,7 @@ import os
 
 import pytest
 
-from thermal_piml_ros.io_utils import atomic_path, patched_environ, write_json_atomic
+from thermal_piml_ros.common.io_utils import atomic_path, patched_environ, write_json_atomic
 
 
 def test_atomic_path_keeps_the_old_file_on_failure(tmp_path):

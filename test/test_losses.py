@@ -4,8 +4,9 @@ import math
 import numpy as np
 import torch
 
-from thermal_piml_ros.losses import PimlLoss, cost_loss, matching_loss, node_cost, node_weights
-from thermal_piml_ros.spacecraft import load_spacecraft
+from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
+from thermal_piml_ros.learning.losses import (PimlLoss, cost_loss, matching_loss, node_cost,
+                                              node_weights)
 
 
 def test_node_weights_default_spacecraft():

@@ -9,14 +9,14 @@ L(k + 1) - L(k) obtained from two hard solves -- and, without cross-surface radi
 import numpy as np
 import pytest
 import torch
-
-from thermal_piml_ros.losses import PimlLoss
-from thermal_piml_ros.nodalization_gradient import (BatchSolver, RelaxedNodalization, bracket,
-                                                    round_nodes)
-from thermal_piml_ros.physics import PhysicsSolver
-from thermal_piml_ros.spacecraft import load_spacecraft
-
 from core_fixtures import synthetic_view_factors
+
+from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
+from thermal_piml_ros.learning.losses import PimlLoss
+from thermal_piml_ros.learning.nodalization_relaxation import RelaxedNodalization, bracket
+from thermal_piml_ros.models.piml import round_nodes
+from thermal_piml_ros.physics.batch_solver import BatchSolver
+from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 
 HORIZON = 5.0
 
@@ -28,7 +28,7 @@ def sc():
 
 def _case(sc, seed=0):
     """(T0, Q) with per-surface structure: a hot corner, a gradient and a shadowed strip."""
-    from thermal_piml_ros.mesh import dense_mesh
+    from thermal_piml_ros.geometry.mesh import dense_mesh
     rng = np.random.default_rng(seed)
     pos = dense_mesh(sc).positions
     T0 = 285.0 + 15.0 * np.tanh(4.0 * (pos @ rng.normal(size=3))) + 4.0 * np.sin(9.0 * pos[:, 0])

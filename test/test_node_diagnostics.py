@@ -15,7 +15,7 @@ import time
 import pytest
 from ros_fixtures import PARAMS_FILE, PY, REPO, domain_id_for, ros_env, running_node
 
-from thermal_piml_ros.estimator import ERROR, OK, WARN, SurfaceLimits, check_limits
+from thermal_piml_ros.estimation.limits import ERROR, OK, WARN, SurfaceLimits, check_limits
 from thermal_piml_ros.node import diagnostics
 
 DOMAIN = domain_id_for(__name__)

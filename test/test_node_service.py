@@ -130,8 +130,8 @@ def test_defaults_model_horizon_estimate_and_orbit_loads(ros):
     o2 = client.call(model='hf', initial_temperatures_k=T0.tolist(), loads_w=[],
                      beta_deg=30.0, orbit_angle_deg=405.0)
     np.testing.assert_allclose(o1.temperatures_k, o2.temperatures_k, atol=1e-9)
-    from thermal_piml_ros.precompute import loads_at
-    from thermal_piml_ros.spacecraft import load_spacecraft
+    from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
+    from thermal_piml_ros.radiation.cache import loads_at
     loads, _ = loads_at(load_spacecraft(), 30.0, 45.0)
     o3 = client.call(model='hf', initial_temperatures_k=T0.tolist(), loads_w=loads.tolist())
     np.testing.assert_allclose(o1.temperatures_k, o3.temperatures_k, atol=1e-6)
@@ -194,7 +194,7 @@ def test_loads_topic_drives_the_estimate(ros):
     g = names.index('gimbal_1')
     m1 = names.index('main_1')
     start = client.latest_state()
-    from thermal_piml_ros.spacecraft import load_spacecraft
+    from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
     loads = np.zeros(N_DENSE)
     loads[load_spacecraft().dense_slices()[g]] = 40.0      # W on every gimbal_1 node
     deadline = time.monotonic() + 10.0

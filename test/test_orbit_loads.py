@@ -5,12 +5,13 @@ import sys
 
 import numpy as np
 import pytest
-
 from test_viewfactors import make_spacecraft, rect
-from thermal_piml_ros import orbit, precompute
-from thermal_piml_ros.environment_loads import albedo_loads, solar_loads
-from thermal_piml_ros.spacecraft import Environment
-from thermal_piml_ros.viewfactors import compute_view_factors
+
+from thermal_piml_ros.geometry import orbit
+from thermal_piml_ros.geometry.spacecraft import Environment
+from thermal_piml_ros.radiation import cache as precompute
+from thermal_piml_ros.radiation.environment_loads import albedo_loads, solar_loads
+from thermal_piml_ros.radiation.view_factors import compute_view_factors
 
 ROOT = __import__('pathlib').Path(__file__).resolve().parent.parent
 S, Q_IR = 1361.0, 237.0

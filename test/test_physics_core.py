@@ -6,16 +6,18 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
-
 from core_fixtures import (default_spacecraft, plate_spacecraft, rod_spacecraft,
                            synthetic_view_factors)
-from thermal_piml_ros import solver
-from thermal_piml_ros.network import (MaterialTable, build_network, conduction_matrix,
-                                      material_table)
-from thermal_piml_ros.physics import PhysicsSolver
-from thermal_piml_ros.radiation import SIGMA, gebhart_conductances, net_radiation
-from thermal_piml_ros.resampling import (load_downsampler, radiating_areas,
-                                         temperature_downsampler, upsampler)
+
+from thermal_piml_ros.common.constants import SIGMA
+from thermal_piml_ros.geometry.mesh import radiating_areas
+from thermal_piml_ros.physics import explicit_solver as solver
+from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+from thermal_piml_ros.physics.network import (MaterialTable, build_network, conduction_matrix,
+                                              material_table)
+from thermal_piml_ros.physics.resampling import (load_downsampler, temperature_downsampler,
+                                                 upsampler)
+from thermal_piml_ros.radiation.gebhart import gebhart_conductances, net_radiation
 
 
 def isolated(sc):
@@ -119,7 +121,7 @@ def test_resampling_is_identity_at_dense():
 def test_spline_upsampling_reproduces_smooth_fields():
     sc = default_spacecraft()
     nod = sc.uniform_nodalization(6)
-    from thermal_piml_ros.mesh import node_mesh
+    from thermal_piml_ros.geometry.mesh import node_mesh
     for nodes in (node_mesh(sc, nod), node_mesh(sc)):
         assert nodes.n_nodes > 0
     dense_pos = node_mesh(sc).positions
@@ -212,7 +214,8 @@ def test_variable_nodalizations_do_not_recompile_per_call():
 
 def test_unstable_time_step_is_refused():
     from core_fixtures import modified_default
-    from thermal_piml_ros.spacecraft import SpacecraftError
+
+    from thermal_piml_ros.geometry.spacecraft import SpacecraftError
     sc = modified_default(solver={'dt': 50.0, 'horizon': 500.0})
     ps = PhysicsSolver(sc, view_factors=synthetic_view_factors(sc))
     with pytest.raises(SpacecraftError, match='solver.dt'):

@@ -7,7 +7,6 @@ import sys
 import numpy as np
 import pytest
 import yaml
-
 from core_fixtures import default_data
 
 N = 830

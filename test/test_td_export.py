@@ -10,8 +10,8 @@ import pathlib
 import numpy as np
 import pytest
 
-from training import td_export as td
-from thermal_piml_ros.spacecraft import load_spacecraft
+from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
+from thermal_piml_ros.training import td_csv as td
 
 FIX = pathlib.Path(__file__).resolve().parent / 'fixtures' / 'td'
 

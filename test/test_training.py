@@ -5,19 +5,18 @@ import pathlib
 import numpy as np
 import pytest
 import torch
-
-from thermal_piml_ros.cli import main as cli_main
-from thermal_piml_ros.learned import (CheckpointError, load_checkpoint, load_learned_model,
-                                      read_checkpoint, save_checkpoint)
-from thermal_piml_ros.models import create_model
-from thermal_piml_ros.physics import PhysicsSolver
-from thermal_piml_ros.spacecraft import load_spacecraft
-from training.dataset_format import save_dataset
-from training.evaluate import evaluate
-from training.synthetic_samples import analytic_dataset
-from training.train import settings_for, train_model
-
 from core_fixtures import modified_default
+
+from thermal_piml_ros.cli.main import main as cli_main
+from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
+from thermal_piml_ros.models.checkpoints import (CheckpointError, load_checkpoint, read_checkpoint,
+                                                 save_checkpoint)
+from thermal_piml_ros.models.registry import create_model, load_learned_model
+from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+from thermal_piml_ros.training.dataset_format import save_dataset
+from thermal_piml_ros.training.evaluation.evaluate import evaluate
+from thermal_piml_ros.training.synthetic_samples import analytic_dataset
+from thermal_piml_ros.training.train import settings_for, train_model
 
 HORIZON_KEYS = ('mae_K', 'rmse_K', 'mae_by_surface_K', 'median_nodes', 'ms_per_sample')
 
@@ -72,7 +71,7 @@ def test_interrupt_and_resume(physics, dataset, tmp_path):
         if step == steps_per_epoch + 1:        # inside the second epoch
             raise KeyboardInterrupt
 
-    from training.train import train_val_split
+    from thermal_piml_ros.training.train import train_val_split
     train, _ = train_val_split(dataset.by_source('python'), s)
     steps_per_epoch = len(train) // s.batch_size
     with pytest.raises(KeyboardInterrupt):
@@ -169,7 +168,8 @@ def test_checkpoint_records_chosen_nodalizations_and_warm_up_builds_them(physics
     """The catalogue holds exactly the rounded nodalizations the saved network picks on its
     training split, most frequent first; warm_up assembles their networks."""
     from collections import Counter
-    from training.train import train_val_split
+
+    from thermal_piml_ros.training.train import train_val_split
     ckpt = read_checkpoint(trained['piml-a'])
     nods, counts = ckpt['nodalizations'], ckpt['nodalization_counts']
     m = load_learned_model('piml-a', physics, trained['piml-a'])
@@ -207,8 +207,9 @@ def test_create_model_uses_learned_loader(physics, trained):
 
 def test_featurizer_matches_resampling(physics):
     """The representation-residual features equal x - U_n L_n x built from resampling."""
-    from thermal_piml_ros.resampling import load_downsampler, temperature_downsampler, upsampler
-    from thermal_piml_ros.transfer_net import LOG_FLOOR, Featurizer, default_config
+    from thermal_piml_ros.models.transfer_net import LOG_FLOOR, Featurizer, default_config
+    from thermal_piml_ros.physics.resampling import (load_downsampler, temperature_downsampler,
+                                                     upsampler)
     sc = physics.sc
     cfg = default_config(sc)
     f = Featurizer(sc, cfg)
@@ -246,7 +247,7 @@ def test_ann_horizon_and_warm_up(physics, trained):
 
 
 def test_piml_as_shift_is_bounded_far_outside_the_training_data():
-    from thermal_piml_ros.paths import shipped
+    from thermal_piml_ros.common.paths import shipped
     path = shipped('models', 'piml_as.pt')
     if not path.exists():
         pytest.skip('no shipped piml_as.pt')

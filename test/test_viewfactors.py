@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from thermal_piml_ros import orbit
-from thermal_piml_ros.spacecraft import load_spacecraft, parse_spacecraft
-from thermal_piml_ros.viewfactors import (DEFAULT_RAYS, EARTH_AZIMUTHS, EARTH_RINGS,
-                                          compute_view_factors, surface_view_factors)
+from thermal_piml_ros.geometry import orbit
+from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft, parse_spacecraft
+from thermal_piml_ros.radiation.view_factors import (DEFAULT_RAYS, EARTH_AZIMUTHS, EARTH_RINGS,
+                                                     compute_view_factors, surface_view_factors)
 
 TOL = 0.01          # closed-form agreement required at the default ray count
 

@@ -289,7 +289,3 @@ def list_bags(directory) -> list:
         return [d]
     return sorted(p for p in d.iterdir()
                   if p.is_dir() and not p.name.startswith('.') and (p / 'metadata.yaml').exists())
-
-
-__all__ = ['TOPICS', 'TOPIC_LOADS', 'TOPIC_TEMPERATURES', 'TOPIC_ORBIT', 'STORAGES', 'BagError',
-           'OrbitRecording', 'typestore', 'write_orbit_bag', 'read_orbit_bag', 'list_bags']

@@ -2,7 +2,7 @@
 
 A sample is (T0: dense temperatures at time t, Q: dense loads at t, T_target: dense
 temperatures at t + horizon) with its orbit number, beta, orbit angle and time
-(:mod:`training.dataset_format`). Even orbit numbers are the training split, odd
+(:mod:`thermal_piml_ros.training.dataset_format`). Even orbit numbers are the training split, odd
 ones the held-out split.
 
 * **Bags** (source ``python``): every record spaced ``cadence`` apart (a stride of
@@ -21,6 +21,8 @@ ones the held-out split.
 """
 from __future__ import annotations
 
+from thermal_piml_ros.geometry.orbit import orbit_period_s
+
 import math
 import pathlib
 import re
@@ -29,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 import yaml
 
-from .dataset_format import Dataset
+from thermal_piml_ros.training.dataset_format import Dataset
 
 BATCH = 256
 
@@ -63,7 +65,7 @@ def _empty(n: int, source: str) -> Samples:
 
 def read_bags(bag_dir, sc) -> list:
     """Every bag under ``bag_dir``, checked against ``sc``; sorted by orbit number."""
-    from .bags import list_bags, read_orbit_bag
+    from thermal_piml_ros.training.bags import list_bags, read_orbit_bag
     paths = list_bags(bag_dir)
     if not paths:
         raise DatasetError(f'bag directory {bag_dir}: no rosbag2 bags in it')
@@ -233,9 +235,9 @@ def _at_times(times: np.ndarray, values: np.ndarray, t: np.ndarray, kind: str) -
 
 def td_samples(src: TDSource, sc, cadence_s: float, horizon_s: float, unit: str | None = None,
                progress=None) -> Samples:
-    from thermal_piml_ros import precompute
-
-    from .td_export import export_dense, load_node_map, read_td_csv
+    from thermal_piml_ros.radiation import cache as precompute
+    from thermal_piml_ros.training.td_csv import read_td_csv
+    from thermal_piml_ros.training.td_node_map import export_dense, load_node_map
     sha = src.manifest.get('spacecraft_sha256')
     if sha and sha != sc.sha256:
         raise DatasetError(f'TD exports {src.cases[0].path.parent}: made for spacecraft '
@@ -243,7 +245,7 @@ def td_samples(src: TDSource, sc, cadence_s: float, horizon_s: float, unit: str 
                            f'{sc.name} ({sc.sha256[:12]}); pass the matching --spacecraft')
     node_map = load_node_map(src.node_map_path, sc)
     unit = unit or node_map.temperature_unit or src.unit or 'C'
-    period_default = float(precompute.orbit_period_s(sc.environment))
+    period_default = orbit_period_s(sc.environment)
     parts = []
     for case in src.cases:
         dense = export_dense(read_td_csv(case.path), node_map, unit)
@@ -287,7 +289,3 @@ def to_dataset(parts: list, meta: dict) -> Dataset:
                    time_s=cat('time_s'),
                    source=np.concatenate([np.full(len(p), p.source, dtype='U16')
                                           for p in parts]), meta=meta)
-
-
-__all__ = ['DatasetError', 'Samples', 'read_bags', 'bag_samples', 'hf_targets', 'TDSource',
-           'td_source', 'td_samples', 'to_dataset']

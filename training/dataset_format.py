@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from thermal_piml_ros.io_utils import atomic_path
+from thermal_piml_ros.common.io_utils import atomic_path
 
 ARRAYS = ('T0', 'Q', 'T_target', 'orbit', 'beta_deg', 'orbit_angle_deg', 'time_s', 'source')
 

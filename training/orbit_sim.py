@@ -29,6 +29,8 @@ Spin-up, fast:
 """
 from __future__ import annotations
 
+from thermal_piml_ros.geometry.orbit import orbit_period_s
+
 import dataclasses
 import math
 import time
@@ -36,15 +38,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from thermal_piml_ros.mesh import node_mesh
-from thermal_piml_ros.network import (conduction_matrix, material_table, max_stable_dt,
-                                      stability_rows)
-from thermal_piml_ros.physics import T_STABILITY_FLOOR, PhysicsSolver
-from thermal_piml_ros.radiation import SIGMA, gebhart_conductances
-from thermal_piml_ros.resampling import radiating_areas
-from thermal_piml_ros.spacecraft import Spacecraft
-
-from .bags import OrbitRecording
+from thermal_piml_ros.common.constants import SIGMA
+from thermal_piml_ros.geometry.mesh import node_mesh, radiating_areas
+from thermal_piml_ros.geometry.spacecraft import Spacecraft
+from thermal_piml_ros.physics.embedded_model import T_STABILITY_FLOOR, PhysicsSolver
+from thermal_piml_ros.physics.network import (conduction_matrix, material_table, max_stable_dt,
+                                              stability_rows)
+from thermal_piml_ros.radiation.gebhart import gebhart_conductances
+from thermal_piml_ros.training.bags import OrbitRecording
 
 TOL_K = 0.05             # periodicity criterion, K
 DT_SPIN_MAX = 5.0        # s, largest step of the cheap spin-up scheme
@@ -53,12 +54,8 @@ MAX_HF_ORBITS = 6
 
 
 def _precompute():
-    from thermal_piml_ros import precompute
+    from thermal_piml_ros.radiation import cache as precompute
     return precompute
-
-
-def orbit_period_s(sc: Spacecraft) -> float:
-    return float(_precompute().orbit_period_s(sc.environment))
 
 
 @dataclass(frozen=True)
@@ -83,7 +80,7 @@ def orbit_plan(sc: Spacecraft, cadence_s: float) -> OrbitPlan:
     cadence_s = float(cadence_s)
     if not math.isfinite(cadence_s) or cadence_s <= 0:
         raise ValueError(f'--cadence must be > 0 s, got {cadence_s:g}')
-    period = orbit_period_s(sc)
+    period = orbit_period_s(sc.environment)
     if cadence_s > period / 2:
         raise ValueError(f'--cadence {cadence_s:g} s is longer than half the orbit period '
                          f'({period:.0f} s)')
@@ -259,7 +256,3 @@ def beta_schedule(n_orbits: int, beta_max: float) -> np.ndarray:
     if n_orbits == 1:
         return np.zeros(1)
     return beta_max * np.arange(n_orbits) / (n_orbits - 1)
-
-
-__all__ = ['TOL_K', 'OrbitPlan', 'orbit_plan', 'orbit_loads', 'equilibrium', 'simulate_orbit',
-           'beta_schedule', 'SimInfo', 'DenseNetwork']

@@ -3,7 +3,7 @@
 No Thermal Desktop licence exists here, so ``thermal-piml reference`` writes
 Thermal-Desktop-format CSV exports from this solver instead; everything that
 shows its data calls it a **synthetic TD-format dataset**. It is built to differ
-from the embedded FD solver (:mod:`thermal_piml_ros.solver`) in numerics and to
+from the embedded FD solver (:mod:`thermal_piml_ros.physics.explicit_solver`) in numerics and to
 carry more physics, so that training on it and comparing against it means
 something:
 
@@ -42,6 +42,8 @@ mesh (dense-cell means); the last fine orbit is the export.
 """
 from __future__ import annotations
 
+from thermal_piml_ros.geometry.orbit import orbit_period_s
+
 import math
 import time
 from dataclasses import dataclass, field
@@ -50,9 +52,10 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.integrate import solve_ivp
 
-from thermal_piml_ros import orbit
-from thermal_piml_ros.radiation import SIGMA, gebhart_conductances
-from thermal_piml_ros.spacecraft import Spacecraft
+from thermal_piml_ros.common.constants import SIGMA
+from thermal_piml_ros.geometry import orbit
+from thermal_piml_ros.geometry.spacecraft import Spacecraft
+from thermal_piml_ros.radiation.gebhart import gebhart_conductances
 
 TOL_K = 0.05
 RTOL = 1e-6
@@ -67,7 +70,7 @@ MAX_FINE_ORBITS = 6
 
 
 def _precompute():
-    from thermal_piml_ros import precompute
+    from thermal_piml_ros.radiation import cache as precompute
     return precompute
 
 
@@ -254,7 +257,7 @@ def load_table(sc: Spacecraft, beta_deg: float, resolution_deg: float = LOAD_RES
             all(ecl[np.argmin(np.abs(angles - (e1 - EDGE_DEG)))] and
                 not ecl[np.argmin(np.abs(angles - (e1 + EDGE_DEG)))] for e1 in edges[1:])
         edges = edges if ok else ()
-    period = float(_precompute().orbit_period_s(sc.environment))
+    period = orbit_period_s(sc.environment)
     return LoadTable(angles_deg=angles, loads=np.asarray(ol.loads_W, float), eclipse=ecl,
                      period_s=period, edges_deg=edges)
 
@@ -465,8 +468,3 @@ def simulate_reference_orbit(ref: ReferenceSolver, beta_deg: float, orbit_number
               'periodic': periodic, 'tol_k': tol_k, 'rtol': rtol, 'atol_k': atol,
               'load_table_angles': len(table.angles_deg), 'rhs_evals': stats.rhs_evals,
               'lu_decompositions': stats.lu, 'seconds': secs})
-
-
-__all__ = ['ReferenceModel', 'ReferenceSolver', 'build_model', 'LoadTable', 'load_table',
-           'integrate', 'equilibrium', 'ReferenceOrbit', 'output_times',
-           'simulate_reference_orbit']

@@ -1,7 +1,7 @@
 """Tiny self-made datasets for the tests (no ray tracing, seconds to build).
 
 The real pipeline is ``thermal-piml generate -> reference -> dataset``
-(:mod:`training.dataset_builder`). :func:`analytic_dataset` makes a dataset of the
+(:mod:`thermal_piml_ros.training.dataset_builder`). :func:`analytic_dataset` makes a dataset of the
 same format directly:
 
 * loads: a sun-like cosine on every 2D node with a smooth partial shadow;
@@ -13,20 +13,17 @@ same format directly:
 """
 from __future__ import annotations
 
+from thermal_piml_ros.geometry.orbit import orbit_period_s
+
 import dataclasses
+
 import numpy as np
 
-from thermal_piml_ros.physics import PhysicsSolver
-from thermal_piml_ros.spacecraft import Spacecraft
-
-from .dataset_format import Dataset
+from thermal_piml_ros.geometry.spacecraft import Spacecraft
+from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+from thermal_piml_ros.training.dataset_format import Dataset
 
 TD_OFFSETS_K = (0.8, -0.5, 0.3, 0.6, -0.9, 1.2, -1.5, -1.0, 2.0, -0.7, 0.9)
-
-
-def _period_s(sc: Spacecraft) -> float:
-    from thermal_piml_ros.orbit import orbit_period_s
-    return orbit_period_s(sc.environment)
 
 
 def perturbed(sc: Spacecraft) -> Spacecraft:
@@ -47,7 +44,7 @@ def analytic_dataset(physics: PhysicsSolver, n_orbits: int = 4, samples_per_orbi
     solve (``python``) or the perturbed-spacecraft HF solve plus per-surface offsets
     (``td``). Orbit k has beta = 90 k / (n_orbits - 1).
     """
-    from thermal_piml_ros.mesh import dense_mesh
+    from thermal_piml_ros.geometry.mesh import dense_mesh
     sc = physics.sc
     rng = np.random.default_rng(seed)
     mesh = dense_mesh(sc)
@@ -64,7 +61,7 @@ def analytic_dataset(physics: PhysicsSolver, n_orbits: int = 4, samples_per_orbi
         offsets[sl] = TD_OFFSETS_K[s % len(TD_OFFSETS_K)]
     cols = {k: [] for k in ('T0', 'Q', 'T_target', 'orbit', 'beta_deg', 'orbit_angle_deg',
                             'time_s', 'source')}
-    period = _period_s(sc)
+    period = orbit_period_s(sc.environment)
     for k in range(n_orbits):
         beta = 90.0 * k / max(1, n_orbits - 1)
         ang = np.sort(rng.uniform(0, 360, samples_per_orbit))
@@ -95,10 +92,8 @@ def analytic_dataset(physics: PhysicsSolver, n_orbits: int = 4, samples_per_orbi
     arrays = {key: np.concatenate(v) for key, v in cols.items()}
     meta = {'spacecraft_sha256': sc.sha256, 'spacecraft_name': sc.name,
             'horizon_s': sc.solver.horizon if horizon_s is None else horizon_s,
-            'sources': list(sources), 'created_by': 'training.synthetic_samples.analytic',
+            'sources': list(sources),
+            'created_by': 'thermal_piml_ros.training.synthetic_samples.analytic_dataset',
             'n_dense': sc.n_dense, 'surface_names': sc.surface_names,
             'synthetic_td': 'td' in sources}
     return Dataset(**arrays, meta=meta)
-
-
-__all__ = ['analytic_dataset', 'perturbed']

@@ -3,9 +3,9 @@
 PIML-A / PIML-AS are trained end to end through the embedded FD solver: the
 transfer network proposes continuous node counts (and shifts); every sample is
 solved at the bracketing integer nodalizations and the per-surface blend of
-:mod:`thermal_piml_ros.nodalization_gradient` carries the gradient back (the JAX
-part runs behind :mod:`thermal_piml_ros.jax_torch_bridge`). The loss is
-``L = L_m + L_c`` (:mod:`thermal_piml_ros.losses`).
+:mod:`thermal_piml_ros.learning.nodalization_relaxation` carries the gradient back (the JAX
+part runs behind :mod:`thermal_piml_ros.learning.bridge`). The loss is
+``L = L_m + L_c`` (:mod:`thermal_piml_ros.learning.losses`).
 
 Temperatures in ``L_m`` are measured in units of ``temperature_scale_K`` (default
 5 K): SPEC section 2 does not state the unit, and the unit sets the trade-off
@@ -16,9 +16,10 @@ deviation of the training targets.
 The ANN is trained on ``L_m`` alone (same weights and scale).
 
 Validation uses held-out samples of the *training* orbits (a seeded
-``val_fraction``; the odd orbits stay untouched for :mod:`training.evaluate`)
+``val_fraction``; the odd orbits stay untouched for
+:mod:`thermal_piml_ros.training.evaluation.evaluate`)
 with the rounded, integer nodalization that inference uses. The checkpoint
-(:func:`thermal_piml_ros.learned.save_checkpoint`, atomic) is written only when
+(:func:`thermal_piml_ros.models.checkpoints.save_checkpoint`, atomic) is written only when
 the validation loss improves; ``resume`` continues from it (model, optimizer,
 LR schedule, epoch) -- the data order of every epoch is a function of
 (seed, epoch), so a resumed run sees the same batches as an uninterrupted one.
@@ -35,15 +36,15 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from thermal_piml_ros.ann import AnnConfig, AnnNet
-from thermal_piml_ros.learned import (CheckpointError, build_network, check_checkpoint,
-                                      chosen_nodalizations, read_checkpoint, save_checkpoint)
-from thermal_piml_ros.losses import PimlLoss
-from thermal_piml_ros.nodalization_gradient import RelaxedNodalization
-from thermal_piml_ros.physics import PhysicsSolver
-from thermal_piml_ros.transfer_net import Featurizer, TransferNet, default_config
-
-from .dataset_format import Dataset
+from thermal_piml_ros.learning.losses import PimlLoss
+from thermal_piml_ros.learning.nodalization_relaxation import RelaxedNodalization
+from thermal_piml_ros.models.ann import AnnConfig, AnnNet
+from thermal_piml_ros.models.checkpoints import (CheckpointError, build_network, check_checkpoint,
+                                                 read_checkpoint, save_checkpoint)
+from thermal_piml_ros.models.piml import chosen_nodalizations
+from thermal_piml_ros.models.transfer_net import Featurizer, TransferNet, default_config
+from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+from thermal_piml_ros.training.dataset_format import Dataset
 
 MODELS = ('piml-a', 'piml-as', 'ann')
 
@@ -411,7 +412,3 @@ def train_model(ds: Dataset, physics: PhysicsSolver, settings: TrainSettings, ou
     if any(best_ckpt.get(k) != v for k, v in extra.items()):
         save_checkpoint(out, {**best_ckpt, **extra})
     return TrainResult(out, best, epochs_run, step, time.perf_counter() - t_start, history)
-
-
-__all__ = ['MODELS', 'PRESETS', 'TrainSettings', 'settings_for', 'train_model', 'TrainResult',
-           'train_val_split']

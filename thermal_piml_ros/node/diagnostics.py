@@ -19,7 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
-from ..estimator import ERROR, LEVEL_NAMES, OK, WARN, LimitCheck
+from thermal_piml_ros.estimation.limits import ERROR, LEVEL_NAMES, OK, WARN, LimitCheck
 
 
 @dataclass(frozen=True)

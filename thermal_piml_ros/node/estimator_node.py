@@ -10,7 +10,7 @@ Interface (SPEC section 8, docs/ros_node.md):
   that message defines, ``header.frame_id = '<surface>/<dense index>'``).
 
 The node is a thin shell: the estimator, the request handling and the limit
-checks live in :mod:`thermal_piml_ros.estimator`, the parameter table in
+checks live in :mod:`thermal_piml_ros.estimation.estimator`, the parameter table in
 :mod:`.parameters`, the status building in :mod:`.diagnostics`.
 
 Threading: a MultiThreadedExecutor; the periodic update and the inputs run in
@@ -22,6 +22,8 @@ Run: ``python -m thermal_piml_ros.node.estimator_node --ros-args --params-file
 config/thermal_estimator.yaml`` (or the console script ``thermal_estimator``).
 """
 from __future__ import annotations
+
+from thermal_piml_ros.common.jax_setup import configure_jax
 
 import array
 import os
@@ -40,14 +42,17 @@ from sensor_msgs.msg import Temperature
 from thermal_piml_interfaces.msg import OrbitState, ThermalLoads, ThermalState
 from thermal_piml_interfaces.srv import PredictTemperatures
 
-from . import diagnostics, parameters
-from ..cpu_threads import limit_blas_threads
-from ..estimator import (KELVIN_OFFSET, DeadlineMonitor, EstimatorConfig, ModelSet,
-                         SurfaceLimits, ThermalEstimator, check_limits, default_orbit_loads,
-                         run_prediction)
-from ..models import create_model
-from ..physics import PhysicsSolver
-from ..spacecraft import load_spacecraft
+from thermal_piml_ros.common.constants import KELVIN_OFFSET
+from thermal_piml_ros.common.cpu_threads import limit_blas_threads
+from thermal_piml_ros.estimation.deadline import DeadlineMonitor
+from thermal_piml_ros.estimation.estimator import EstimatorConfig, ThermalEstimator
+from thermal_piml_ros.estimation.limits import SurfaceLimits, check_limits
+from thermal_piml_ros.estimation.model_set import ModelSet, default_orbit_loads
+from thermal_piml_ros.estimation.prediction_service import run_prediction
+from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
+from thermal_piml_ros.models.registry import create_model
+from thermal_piml_ros.node import diagnostics, parameters
+from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 
 NODE_NAME = 'thermal_estimator'
 CHECKPOINT_PARAMS = {'piml-a': 'checkpoints.piml_a', 'piml-as': 'checkpoints.piml_as',
@@ -369,6 +374,7 @@ class ThermalEstimatorNode(Node):
 def main(args=None) -> int:
     """Console script ``thermal_estimator``: exit 0 on SIGINT/SIGTERM, 2 on bad parameters."""
     limit_blas_threads()
+    configure_jax()
     try:
         rclpy.init(args=args)
     except Exception as exc:     # noqa: BLE001 -- e.g. an unreadable params file

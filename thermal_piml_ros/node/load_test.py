@@ -314,7 +314,7 @@ def parent(args) -> int:
                 rc = 1
     text = json.dumps(report, indent=2)
     if args.json:
-        from ..io_utils import write_text_atomic
+        from thermal_piml_ros.common.io_utils import write_text_atomic
         write_text_atomic(args.json, text + '\n')
     print(text)
     return rc

@@ -26,10 +26,10 @@ import pathlib
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-from .. import paths
-from ..models import MODEL_NAMES
-from ..physics import MAX_HORIZON_S
-from ..spacecraft import MATERIAL_KEYS, Spacecraft
+from thermal_piml_ros.common import paths
+from thermal_piml_ros.geometry.spacecraft import MATERIAL_KEYS, Spacecraft
+from thermal_piml_ros.models.registry import MODEL_NAMES
+from thermal_piml_ros.physics.embedded_model import MAX_HORIZON_S
 
 PHYSICS_MODELS = ('hf', 'lf', 'persistence')
 
@@ -216,7 +216,7 @@ def value_problem(p: Param, value: Any) -> str | None:
 
 def cross_problems(values: Mapping, surface_names) -> list:
     """(name, problem) pairs of checks that span several parameters."""
-    from ..estimator import SurfaceLimits
+    from thermal_piml_ros.estimation.limits import SurfaceLimits
     out = []
     if 'node_limits.min' in values and 'node_limits.max' in values:
         if values['node_limits.min'] > values['node_limits.max']:
@@ -316,8 +316,7 @@ def descriptor(p: Param):
 
 def _declare(node, rows, values: dict) -> None:
     """Declare ``rows`` on ``node`` (each once), collecting the effective values."""
-    from rclpy.exceptions import (InvalidParameterTypeException,
-                                  InvalidParameterValueException)
+    from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
     overrides = getattr(node, '_parameter_overrides', {}) or {}
     for p in rows:
         default = float(p.default) if isinstance(p.default, float) else p.default

@@ -1,0 +1,134 @@
+"""Helpers shared by the command modules: spacecraft option, physics solver, JSON output."""
+from __future__ import annotations
+
+import datetime
+import json
+import pathlib
+import shlex
+import shutil
+import sys
+
+from thermal_piml_ros.common.io_utils import to_jsonable, write_json_atomic
+from thermal_piml_ros.geometry.spacecraft_parser import DEFAULT_SPACECRAFT, load_spacecraft
+from thermal_piml_ros.training.presets import preset_options
+
+
+def add_spacecraft_argument(parser) -> None:
+    parser.add_argument('--spacecraft', default=None, metavar='FILE',
+                        help=f'spacecraft YAML file (default: {DEFAULT_SPACECRAFT.name} '
+                             'shipped in config/)')
+
+
+def spacecraft_from(path):
+    return load_spacecraft(path)
+
+
+def emit_json(obj, out: str | None) -> None:
+    """Write JSON to ``out`` atomically, or to stdout."""
+    obj = to_jsonable(obj)
+    if out:
+        write_json_atomic(out, obj)
+    else:
+        json.dump(obj, sys.stdout, indent=2)
+        sys.stdout.write('\n')
+
+
+def read_json(path, what: str) -> dict:
+    p = pathlib.Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise ValueError(f'{what} {p}: {exc.strerror or exc}') from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f'{what} {p}: not valid JSON ({exc.msg} at line {exc.lineno})') from None
+    if not isinstance(data, dict):
+        raise ValueError(f'{what} {p}: must be a JSON object')
+    return data
+
+
+def resolve(args, command: str, keys) -> dict:
+    """Option values: command line (not None) > --quick preset > default preset."""
+    base = preset_options(command, getattr(args, 'quick', False))
+    out = {}
+    for k in keys:
+        v = getattr(args, k, None)
+        out[k] = base.get(k) if v is None else v
+    return out
+
+
+def command_line(args) -> str:
+    """The command as typed (best effort): ``thermal-piml <cmd> ...``."""
+    argv = sys.argv[1:]
+    if args.command in argv:
+        return 'thermal-piml ' + shlex.join(argv[argv.index(args.command):])
+    parts = [args.command]
+    for k, v in sorted(vars(args).items()):
+        if k in ('command',) or k.startswith('_') or v is None or v is False:
+            continue
+        parts += [f'--{k.replace("_", "-")}'] + ([] if v is True else [str(v)])
+    return 'thermal-piml ' + shlex.join(parts)
+
+
+def now_iso() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')
+
+
+def add_common_arguments(p, what: str, out_default: str) -> None:
+    add_spacecraft_argument(p)
+    p.add_argument('--orbits', type=int, default=None, metavar='N',
+                   help='number of orbits; orbit k at beta = beta_max * k / (N - 1) '
+                        '(default: 47)')
+    p.add_argument('--beta-max', type=float, default=None, metavar='DEG',
+                   help='beta of the last orbit, 0..90 deg (default: 90)')
+    p.add_argument('--out', default=None, metavar='DIR',
+                   help=f'output directory (default: {out_default}; with --quick: '
+                        f'data/quick/{pathlib.Path(out_default).name})')
+    p.add_argument('--cadence', type=float, default=None, metavar='S',
+                   help=f'{what} cadence, s (default: 60)')
+    p.add_argument('--workers', type=int, default=None, metavar='N',
+                   help='local worker processes (default: one per CPU core; 1 = in this '
+                        'process)')
+    p.add_argument('--dask-scheduler', default=None, metavar='ADDR',
+                   help='run the simulations on this dask.distributed scheduler '
+                        '(e.g. tcp://10.0.0.5:8786) instead of local processes')
+    p.add_argument('--tol', type=float, default=None, metavar='K',
+                   help='periodic steady state criterion max |T(t0 + orbit) - T(t0)| '
+                        '(default: 0.05 K)')
+    p.add_argument('--quick', action='store_true',
+                   help='small coarse preset for tests and demos (training/presets/quick.yaml)')
+
+
+def check_common(opt: dict, args) -> tuple:
+    """Check the options shared by generate and reference; return (betas, output dir)."""
+    from thermal_piml_ros.training.orbit_sim import beta_schedule
+    if opt['orbits'] is None or int(opt['orbits']) < 1:
+        raise ValueError(f'--orbits must be >= 1, got {opt["orbits"]}')
+    b = float(opt['beta_max'])
+    if not 0.0 <= b <= 90.0:
+        raise ValueError(f'--beta-max must be within [0, 90] deg, got {b:g}')
+    if not float(opt['cadence']) > 0:
+        raise ValueError(f'--cadence must be > 0 s, got {opt["cadence"]:g}')
+    if not float(opt['tol']) > 0:
+        raise ValueError(f'--tol must be > 0 K, got {opt["tol"]:g}')
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f'--workers must be >= 1, got {args.workers}')
+    out = pathlib.Path(opt['out'])
+    if out.exists() and not out.is_dir():
+        raise ValueError(f'--out {out}: exists and is not a directory')
+    return beta_schedule(int(opt['orbits']), b), out
+
+
+def remove_stale(out: pathlib.Path, keep: set, pattern, ours) -> list:
+    """Remove earlier outputs of this command (matching ``pattern`` and ``ours``) not in keep."""
+    removed = []
+    for p in out.iterdir():
+        if p.name in keep or not pattern.match(p.name) or not ours(p):
+            continue
+        if p.is_dir():
+            shutil.rmtree(p, ignore_errors=True)
+        else:
+            p.unlink(missing_ok=True)
+        removed.append(p.name)
+    return removed

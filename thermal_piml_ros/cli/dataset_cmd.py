@@ -1,0 +1,124 @@
+"""`thermal-piml dataset`: samples from bags and/or TD exports, with the even/odd orbit split.
+
+Reads ``--bags DIR`` (rosbag2 recordings from ``generate``) and/or ``--td DIR``
+(Thermal Desktop CSV exports with a node map, e.g. the synthetic TD-format dataset
+from ``reference``) and writes one sample file (:mod:`thermal_piml_ros.training.dataset_format`,
+default ``data/dataset.npz``) with its metadata: spacecraft hash, horizon,
+sources, the creating command. Without ``--bags`` and ``--td`` both default
+directories are used where they exist. Every input is read and checked before
+anything is computed; on any error nothing is written.
+"""
+from __future__ import annotations
+
+from thermal_piml_ros.training.td_csv import SYNTHETIC
+
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+from thermal_piml_ros.cli.common import add_spacecraft_argument, command_line, now_iso, resolve
+from thermal_piml_ros.training.task_pool import progress
+
+
+def add_arguments(p) -> None:
+    add_spacecraft_argument(p)
+    p.add_argument('--bags', default=None, metavar='DIR',
+                   help='directory of rosbag2 bags from "generate" (default: data/bags)')
+    p.add_argument('--td', default=None, metavar='DIR',
+                   help='directory of Thermal Desktop CSV exports + node_map.yaml (+ cases.yaml) '
+                        '(default: data/td)')
+    p.add_argument('--node-map', default=None, metavar='FILE',
+                   help='node-map YAML for the TD exports (default: DIR/node_map.yaml)')
+    p.add_argument('--td-unit', default=None, choices=('C', 'K', 'F'),
+                   help='temperature unit of the TD exports (default: the node map\'s '
+                        'temperature_unit, else C)')
+    p.add_argument('--out', default=None, metavar='FILE',
+                   help='sample file to write (default: data/dataset.npz; with --quick: '
+                        'data/quick/dataset.npz)')
+    p.add_argument('--cadence', type=float, default=None, metavar='S',
+                   help='seconds between samples (default: 60)')
+    p.add_argument('--quick', action='store_true',
+                   help='the quick preset (training/presets/quick.yaml): data/quick/...')
+
+
+def run(args) -> int:
+    from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
+    from thermal_piml_ros.training import dataset_builder as db
+    from thermal_piml_ros.training.dataset_format import save_dataset
+    opt = resolve(args, 'dataset', ('bags', 'td', 'out', 'cadence'))
+    cadence = float(opt['cadence'])
+    if not cadence > 0:
+        raise ValueError(f'--cadence must be > 0 s, got {cadence:g}')
+    if args.bags is None and args.td is None:
+        bag_dir = opt['bags'] if pathlib.Path(opt['bags']).is_dir() else None
+        td_dir = opt['td'] if pathlib.Path(opt['td']).is_dir() else None
+        if bag_dir is None and td_dir is None:
+            raise ValueError(f'no input: give --bags DIR and/or --td DIR (the defaults '
+                             f'{opt["bags"]} and {opt["td"]} do not exist)')
+    else:
+        bag_dir, td_dir = args.bags, args.td
+    out = pathlib.Path(opt['out'])
+    if out.is_dir():
+        raise ValueError(f'--out {out}: is a directory')
+    t0 = time.perf_counter()
+    sc = load_spacecraft(args.spacecraft)
+    horizon = float(sc.solver.horizon)
+
+    # 1. read and check every input
+    recordings = db.read_bags(bag_dir, sc) if bag_dir else []
+    src = db.td_source(td_dir, args.node_map) if td_dir else None
+    parts = []
+    if src is not None:
+        bar = progress(len(src.cases), 'TD exports', 'file')
+        try:
+            parts.append(db.td_samples(src, sc, cadence, horizon, unit=args.td_unit,
+                                       progress=bar.update))
+        finally:
+            bar.close()
+    t_read = time.perf_counter() - t0
+
+    # 2. HF targets of the bag samples
+    t1 = time.perf_counter()
+    if recordings:
+        from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+        bs = db.bag_samples(recordings, cadence, sc.n_dense)
+        hf = PhysicsSolver(sc)
+        bar = progress(len(bs), 'HF targets', 'sample')
+        try:
+            bs.T_target = db.hf_targets(hf, bs.T0, bs.Q, horizon, progress=bar.update)
+        finally:
+            bar.close()
+        parts.insert(0, bs)
+    t_hf = time.perf_counter() - t1
+
+    sources = [p.source for p in parts if len(p)]
+    synthetic = bool(src is not None and src.synthetic)
+    meta = {
+        'spacecraft_sha256': sc.sha256, 'spacecraft_name': sc.name, 'spacecraft': sc.source,
+        'horizon_s': horizon, 'dt_s': sc.solver.dt, 'sources': sources,
+        'created_by': command_line(args), 'created_at': now_iso(), 'n_dense': sc.n_dense,
+        'surface_names': sc.surface_names, 'synthetic_td': synthetic,
+        'cadence_s': cadence, 'split': 'even orbit numbers: train; odd: test (held out)',
+        'bags': str(bag_dir) if bag_dir else None, 'td': str(td_dir) if td_dir else None,
+        'bag_target': 'embedded HF solver from the recorded state, loads held for the horizon',
+        'td_target': 'the export\'s own temperatures one horizon later',
+    }
+    if src is not None:
+        meta['td_note'] = ('synthetic TD-format dataset (reference solver, not Thermal Desktop)'
+                           if synthetic else 'Thermal Desktop exports')
+        meta['td_unit'] = args.td_unit or src.unit
+    ds = db.to_dataset(parts, meta)
+    counts = {s: {'train': int(np.sum((ds.source == s) & ds.is_train)),
+                  'test': int(np.sum((ds.source == s) & ~ds.is_train))} for s in sources}
+    ds.meta['counts'] = counts
+    ds.meta['seconds'] = {'read': round(t_read, 3), 'hf_targets': round(t_hf, 3),
+                          'total': round(time.perf_counter() - t0, 3)}
+    save_dataset(out, ds)
+    desc = ', '.join(f'{s}: {c["train"]} train / {c["test"]} test' for s, c in counts.items())
+    label = {'python': 'bags', 'td': SYNTHETIC if synthetic else 'TD'}
+    used = ' + '.join(label[s] for s in sources)
+    print(f'dataset: {len(ds)} samples ({desc}) from {used}, horizon {horizon:g} s -> {out} '
+          f'({time.perf_counter() - t0:.1f} s)', file=sys.stdout)
+    return 0

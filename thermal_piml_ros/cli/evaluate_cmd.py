@@ -1,0 +1,65 @@
+"""`thermal-piml evaluate`: every model on the held-out (odd) orbits, report + plots + JSON.
+
+Examples::
+
+    thermal-piml evaluate                                   # data/dataset.npz (built if missing)
+    thermal-piml evaluate --source python --json metrics.json
+    thermal-piml evaluate --report models/report            # report.md, PNGs, metrics.json
+
+``--json`` writes ``{"models": {NAME: {"mae_K", "rmse_K", "mae_by_surface_K",
+"median_nodes", "ms_per_sample"}}, "samples", "dataset", ...}`` for the first
+evaluated source (python when present) and every source under ``sources``.
+Every number of the ``td`` source is on the *synthetic TD-format dataset*.
+"""
+from __future__ import annotations
+
+import sys
+
+from thermal_piml_ros.cli.common import add_spacecraft_argument, spacecraft_from
+from thermal_piml_ros.cli.train_cmd import resolve_dataset
+
+
+def add_arguments(p) -> None:
+    p.add_argument('--dataset', default=None, metavar='FILE',
+                   help='sample file (default data/dataset.npz, data/quick/dataset.npz with '
+                        '--quick; built first if missing)')
+    p.add_argument('--source', default=None, choices=('python', 'td'),
+                   help='evaluate one data source (default: every source in the dataset)')
+    p.add_argument('--json', default=None, metavar='FILE', help='write the metrics JSON here')
+    p.add_argument('--report', default=None, metavar='DIR',
+                   help='write report.md, metrics.json and the PNG figures into DIR')
+    p.add_argument('--quick', action='store_true', help='use (or build) the quick dataset')
+    p.add_argument('--models-dir', default=None, metavar='DIR',
+                   help='take the learned checkpoints from DIR by their shipped names '
+                        '(default: the shipped models/)')
+    for name in ('piml-a', 'piml-as', 'ann'):
+        p.add_argument(f'--{name}', dest=name.replace('-', '_'), default=None, metavar='CKPT',
+                       help=f'checkpoint of {name} (default: the shipped one'
+                            + (', by source' if name == 'ann' else '') + ')')
+    add_spacecraft_argument(p)
+
+
+def run(args) -> int:
+    from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+    from thermal_piml_ros.training.dataset_format import load_dataset
+    from thermal_piml_ros.training.evaluation.evaluate import evaluate
+    sc = spacecraft_from(args.spacecraft)
+    path = resolve_dataset(args.dataset, args.quick, args.spacecraft)
+    ds = load_dataset(path)
+    physics = PhysicsSolver(sc)
+    ckpts = {k: getattr(args, k.replace('-', '_')) for k in ('piml-a', 'piml-as', 'ann')}
+    ckpts = {k: v for k, v in ckpts.items() if v is not None}
+
+    def progress(msg):
+        print(f'evaluate: {msg}', file=sys.stderr, flush=True)
+    out = evaluate(physics, ds, str(path), sources=[args.source] if args.source else None,
+                   checkpoints=ckpts, report_dir=args.report, json_path=args.json,
+                   progress=progress, models_dir=args.models_dir)
+    for source, res in out['sources'].items():
+        print(f'{res["dataset_label"]}: {res["samples"]} held-out samples')
+        for name, m in res['models'].items():
+            print(f'  {name:12s} MAE {m["mae_K"]:.4f} K  RMSE {m["rmse_K"]:.4f} K  '
+                  f'median nodes {m["median_nodes"]:.0f}  {m["ms_per_sample"]:.2f} ms/sample')
+        for name, why in res.get('unavailable', {}).items():
+            print(f'  {name:12s} not evaluated: {why}')
+    return 0

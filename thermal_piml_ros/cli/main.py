@@ -1,0 +1,86 @@
+"""`thermal-piml`: the package's one console script.
+
+Each subcommand lives in its own module, which defines ``add_arguments(parser)``
+and ``run(args) -> int``; this file only lists them (SPEC section 9). Any
+``ValueError`` or ``OSError`` (bad input: a file, an option, a value) becomes a
+one-line ``thermal-piml <cmd>: error: ...`` on stderr and exit status 2.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from thermal_piml_ros.common.cpu_threads import limit_blas_threads
+
+# subcommand -> (module, one-line help). Modules are imported only when needed.
+COMMANDS = {
+    'precompute': ('thermal_piml_ros.cli.precompute_cmd',
+                   'view factors and orbit loads for a spacecraft file (cached)'),
+    'predict': ('thermal_piml_ros.cli.predict_cmd', 'one prediction from a JSON case file'),
+    'plot-loads': ('thermal_piml_ros.cli.plot_loads_cmd',
+                   'PNG of absorbed loads per surface against orbit angle'),
+    'plot-geometry': ('thermal_piml_ros.cli.plot_geometry_cmd',
+                      'PNG rendering of the spacecraft geometry and its nodes'),
+    'generate': ('thermal_piml_ros.cli.generate_cmd',
+                 'HF orbit simulations written as rosbag2 bags'),
+    'reference': ('thermal_piml_ros.cli.reference_cmd',
+                  'synthetic TD-format CSV exports from the independent reference solver'),
+    'dataset': ('thermal_piml_ros.cli.dataset_cmd',
+                'samples from bags and/or TD exports (even/odd split)'),
+    'compare-sources': ('thermal_piml_ros.cli.compare_cmd',
+                        'per-surface difference of the reference solver from the embedded one'),
+    'train': ('thermal_piml_ros.cli.train_cmd', 'train piml-a, piml-as or ann'),
+    'evaluate': ('thermal_piml_ros.cli.evaluate_cmd',
+                 'all models on the held-out orbits: report + plots'),
+    'bench': ('thermal_piml_ros.cli.bench_cmd', 'timing of every model (JSON)'),
+}
+
+
+def _load(name: str):
+    return importlib.import_module(COMMANDS[name][0])
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog='thermal-piml',
+        description='Physics-informed ML spacecraft thermal prediction (thermal_piml_ros).')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND')
+    for name, (module, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        if only is None or only == name:
+            try:
+                _load(name).add_arguments(p)
+            except ModuleNotFoundError as exc:
+                if not exc.name or not module.startswith(exc.name):
+                    raise
+                p.set_defaults(_missing=module)
+    return parser
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    name = next((a for a in argv if not a.startswith('-')), None)
+    parser = build_parser(only=name if name in COMMANDS else None)
+    args = parser.parse_args(argv)
+    if not args.command:
+        parser.print_help()
+        return 2
+    if getattr(args, '_missing', None):
+        print(f'thermal-piml {args.command}: error: not available in this build '
+              f'({args._missing} is missing)', file=sys.stderr)
+        return 2
+    limit_blas_threads()
+    try:
+        return int(_load(args.command).run(args) or 0)
+    except KeyboardInterrupt:
+        print(f'thermal-piml {args.command}: interrupted', file=sys.stderr)
+        return 130
+    except (ValueError, OSError) as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f'thermal-piml {args.command}: error: {msg}', file=sys.stderr)
+        return 2
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,67 @@
+"""`thermal-piml predict CASE.json --model MODEL`: one prediction (SPEC section 10)."""
+from __future__ import annotations
+
+import pathlib
+
+import numpy as np
+
+from thermal_piml_ros.cli.common import emit_json, read_json
+from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
+from thermal_piml_ros.models.registry import MODEL_NAMES, create_model
+from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+
+
+def add_arguments(p) -> None:
+    p.add_argument('case', help='case JSON: {"spacecraft", "initial_temperatures_K", "loads_W", '
+                                '"horizon_s"}')
+    p.add_argument('--model', default='hf', choices=MODEL_NAMES, help='model (default: hf)')
+    p.add_argument('--nodes', default=None,
+                   help='nodalization for hf/lf: "n1,n2,..." (one per surface) or '
+                        '"surface=n,..." (others keep the model default)')
+    p.add_argument('--checkpoint', default=None, help='checkpoint for piml-a/piml-as/ann '
+                                                      '(default: the shipped one)')
+    p.add_argument('--out', default=None, help='write the JSON here (default: stdout)')
+
+
+def _number_list(case: dict, key: str) -> np.ndarray:
+    if key not in case:
+        raise ValueError(f'case file: missing "{key}"')
+    value = case[key]
+    if not isinstance(value, list) or not all(isinstance(v, (int, float)) and
+                                              not isinstance(v, bool) for v in value):
+        raise ValueError(f'case file: "{key}" must be a list of numbers')
+    return np.asarray(value, float)
+
+
+def load_case(path):
+    """(spacecraft, T0, Q, horizon) from a case file; the spacecraft path is taken relative
+    to the working directory, then to the case file's folder."""
+    case = read_json(path, 'case file')
+    sc_path = case.get('spacecraft')
+    if sc_path is not None:
+        if not isinstance(sc_path, str):
+            raise ValueError('case file: "spacecraft" must be a path string')
+        p = pathlib.Path(sc_path)
+        if not p.is_absolute() and not p.exists():
+            alt = pathlib.Path(path).resolve().parent / p
+            p = alt if alt.exists() else p
+        sc_path = p
+    sc = load_spacecraft(sc_path)
+    T0 = _number_list(case, 'initial_temperatures_K')
+    Q = _number_list(case, 'loads_W')
+    horizon = case.get('horizon_s', sc.solver.horizon)
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, float)):
+        raise ValueError('case file: "horizon_s" must be a number')
+    return sc, T0, Q, float(horizon)
+
+
+def run(args) -> int:
+    sc, T0, Q, horizon = load_case(args.case)
+    physics = PhysicsSolver(sc)
+    model = create_model(args.model, physics, checkpoint=args.checkpoint, nodes=args.nodes)
+    # The first call compiles (and validates the input); compute_time_s is then the
+    # prediction itself, as a long-running process (the node) would see it.
+    model.predict(T0, Q, horizon)
+    pred = model.predict(T0, Q, horizon)
+    emit_json(pred.as_dict(sc), args.out)
+    return 0

@@ -1,0 +1,126 @@
+"""`thermal-piml train --model piml-a|piml-as|ann`: train a learned model, write its checkpoint.
+
+Examples::
+
+    thermal-piml train --model piml-a                       # data/dataset.npz, python source
+    thermal-piml train --model piml-as --source td          # the synthetic TD-format dataset
+    thermal-piml train --model piml-a --preset quick        # data/quick/dataset.npz, fast
+    thermal-piml train --model piml-a --resume              # continue an interrupted run
+
+The dataset defaults to ``data/dataset.npz`` (``data/quick/dataset.npz`` with
+``--preset quick``) and is built first if missing (``generate``, ``reference``,
+``dataset``). The checkpoint (default ``models/<model>.pt`` by the shipped
+names of :mod:`thermal_piml_ros.models.checkpoints`) is written atomically, only when the
+validation loss improves. See docs/learning.md.
+"""
+from __future__ import annotations
+
+import pathlib
+import subprocess
+import sys
+
+from thermal_piml_ros.cli.common import add_spacecraft_argument, spacecraft_from
+from thermal_piml_ros.models.checkpoints import DEFAULT_FILES, SOURCE_FILES
+
+DEFAULT_DATASET = pathlib.Path('data/dataset.npz')
+QUICK_DATASET = pathlib.Path('data/quick/dataset.npz')
+
+
+def default_dataset(quick: bool) -> pathlib.Path:
+    return QUICK_DATASET if quick else DEFAULT_DATASET
+
+
+def build_dataset(path: pathlib.Path, quick: bool, spacecraft=None) -> None:
+    """Run ``generate``, ``reference`` and ``dataset`` (the other data commands) to make it."""
+    base = [sys.executable, '-m', 'thermal_piml_ros.cli']
+    extra = ['--quick'] if quick else []
+    sc_arg = ['--spacecraft', str(spacecraft)] if spacecraft else []
+    steps = [['generate'] + extra + sc_arg, ['reference'] + extra + sc_arg,
+             ['dataset'] + extra + ['--out', str(path)] + sc_arg]
+    for cmd in steps:
+        print(f'thermal-piml {" ".join(cmd)}  (building the missing dataset {path})',
+              file=sys.stderr)
+        r = subprocess.run(base + cmd)
+        if r.returncode != 0:
+            raise ValueError(f'could not build the dataset {path}: thermal-piml {cmd[0]} '
+                             f'exited with status {r.returncode}')
+
+
+def resolve_dataset(arg, quick: bool, spacecraft=None) -> pathlib.Path:
+    """The dataset path: given (must exist) or the default (built when missing)."""
+    if arg is not None:
+        path = pathlib.Path(arg)
+        if not path.is_file():
+            raise ValueError(f'dataset {path}: not found')
+        return path
+    path = default_dataset(quick)
+    if not path.is_file():
+        build_dataset(path, quick, spacecraft)
+    return path
+
+
+def default_out(model: str, source: str) -> pathlib.Path:
+    name = SOURCE_FILES.get((model, source), DEFAULT_FILES[model])
+    return pathlib.Path('models') / name
+
+
+def add_arguments(p) -> None:
+    from thermal_piml_ros.training.train import MODELS, PRESETS
+    p.add_argument('--model', required=True, choices=MODELS, help='model to train')
+    p.add_argument('--dataset', default=None, metavar='FILE',
+                   help='sample file (default data/dataset.npz, or data/quick/dataset.npz with '
+                        '--preset quick; built first if missing)')
+    p.add_argument('--source', default=None, choices=('python', 'td'),
+                   help='data source to train on (default: python; td for piml-as)')
+    p.add_argument('--epochs', type=int, default=None, help='epochs (default: from the preset)')
+    p.add_argument('--seed', type=int, default=0, help='random seed (default 0)')
+    p.add_argument('--out', default=None, metavar='FILE',
+                   help='checkpoint to write (default by model and source: models/piml_a.pt, '
+                        'piml_a_td.pt, piml_as.pt, ann_python.pt, ann_td.pt)')
+    p.add_argument('--resume', action='store_true',
+                   help='continue from the checkpoint at --out (model, optimizer, schedule)')
+    p.add_argument('--preset', default='default', choices=tuple(PRESETS),
+                   help='training size: quick, default (shipped models) or tiny (tests)')
+    p.add_argument('--batch-size', type=int, default=None, help='samples per step')
+    p.add_argument('--lr', type=float, default=None, help='peak learning rate')
+    p.add_argument('--temperature-scale', default=None, metavar='K',
+                   help="unit of the temperatures in L_m, K, or 'std' (default: see docs)")
+    p.add_argument('--ann-residual', action='store_true',
+                   help='ann: predict the change T - T0 instead of T (the reference variant)')
+    p.add_argument('--no-progress', action='store_true', help='no progress bar')
+    add_spacecraft_argument(p)
+
+
+def run(args) -> int:
+    from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+    from thermal_piml_ros.training.dataset_format import load_dataset
+    from thermal_piml_ros.training.train import settings_for, train_model
+    source = args.source or ('td' if args.model == 'piml-as' else 'python')
+    if args.epochs is not None and args.epochs < 1:
+        raise ValueError(f'--epochs must be >= 1, got {args.epochs}')
+    if args.batch_size is not None and args.batch_size < 1:
+        raise ValueError(f'--batch-size must be >= 1, got {args.batch_size}')
+    scale = args.temperature_scale
+    if scale is not None and scale != 'std':
+        try:
+            scale = float(scale)
+        except ValueError:
+            raise ValueError(f"--temperature-scale must be a number or 'std', got {scale!r}") \
+                from None
+    settings = settings_for(args.model, args.preset, source=source, epochs=args.epochs,
+                            seed=args.seed, batch_size=args.batch_size, lr=args.lr,
+                            temperature_scale_K=scale,
+                            ann_residual=True if args.ann_residual else None)
+    sc = spacecraft_from(args.spacecraft)
+    path = resolve_dataset(args.dataset, args.preset in ('quick', 'tiny'), args.spacecraft)
+    ds = load_dataset(path)
+    out = pathlib.Path(args.out) if args.out else default_out(args.model, source)
+    physics = PhysicsSolver(sc)
+    res = train_model(ds, physics, settings, out, resume=args.resume,
+                      progress=not args.no_progress)
+    last = res.history[-1] if res.history else {}
+    extra = ', '.join(f'{k} {v:.4g}' for k, v in last.items()
+                      if k.startswith('val_') and isinstance(v, float))
+    print(f'{args.model}: best validation loss {res.best_val_loss:.5g} ({extra}); '
+          f'{res.steps} steps in {res.seconds:.0f} s -> {out}')
+    return 0

@@ -1,0 +1,80 @@
+"""TODO(thermal_piml_ros.estimator)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+# REP-107 / diagnostic_msgs levels.
+OK, WARN, ERROR, STALE = 0, 1, 2, 3
+LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}
+
+
+# ============================================================================ limits
+
+@dataclass(frozen=True)
+class SurfaceLimits:
+    """Operating limits of one surface, K."""
+
+    min_k: float
+    max_k: float
+    warn_margin_k: float = 0.0
+
+    def problem(self) -> str | None:
+        """Why these limits are invalid, or None."""
+        vals = (self.min_k, self.max_k, self.warn_margin_k)
+        if not all(math.isfinite(v) for v in vals):
+            return 'limits must be finite'
+        if self.min_k < 0:
+            return f'min_k must be >= 0 K, got {self.min_k:g}'
+        if not self.max_k > self.min_k:
+            return f'max_k ({self.max_k:g} K) must be > min_k ({self.min_k:g} K)'
+        if self.warn_margin_k < 0:
+            return f'warn_margin_k must be >= 0, got {self.warn_margin_k:g}'
+        if 2 * self.warn_margin_k >= self.max_k - self.min_k:
+            return (f'warn_margin_k ({self.warn_margin_k:g} K) must be less than half of '
+                    f'max_k - min_k ({self.max_k - self.min_k:g} K)')
+        return None
+
+
+@dataclass(frozen=True)
+class LimitCheck:
+    """Result of the limit check of one surface."""
+
+    surface: str
+    level: int
+    message: str
+    min_k: float
+    max_k: float
+    mean_k: float
+    limits: SurfaceLimits
+
+
+def limit_level(t_min: float, t_max: float, lim: SurfaceLimits) -> tuple:
+    """(level, message) of a surface whose nodes span [t_min, t_max] K."""
+    if not (math.isfinite(t_min) and math.isfinite(t_max)):
+        return ERROR, 'non-finite temperature in the estimate'
+    if t_max > lim.max_k:
+        return ERROR, f'above max limit: {t_max:.2f} K > {lim.max_k:.2f} K'
+    if t_min < lim.min_k:
+        return ERROR, f'below min limit: {t_min:.2f} K < {lim.min_k:.2f} K'
+    if t_max > lim.max_k - lim.warn_margin_k:
+        return WARN, (f'within {lim.warn_margin_k:g} K of max limit: {t_max:.2f} K '
+                      f'(max {lim.max_k:.2f} K)')
+    if t_min < lim.min_k + lim.warn_margin_k:
+        return WARN, (f'within {lim.warn_margin_k:g} K of min limit: {t_min:.2f} K '
+                      f'(min {lim.min_k:.2f} K)')
+    return OK, f'within limits: {t_min:.2f}..{t_max:.2f} K in [{lim.min_k:.2f}, {lim.max_k:.2f}] K'
+
+
+def check_limits(names: Sequence[str], mins, maxs, means,
+                 limits: Mapping[str, SurfaceLimits]) -> list:
+    """One :class:`LimitCheck` per surface (surfaces without limits are skipped)."""
+    out = []
+    for name, lo, hi, mean in zip(names, mins, maxs, means):
+        lim = limits.get(name)
+        if lim is None:
+            continue
+        level, msg = limit_level(float(lo), float(hi), lim)
+        out.append(LimitCheck(name, level, msg, float(lo), float(hi), float(mean), lim))
+    return out

@@ -1,0 +1,79 @@
+"""TODO(thermal_piml_ros.estimator)."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from thermal_piml_ros.estimation.model_set import ModelSet
+from thermal_piml_ros.physics.embedded_model import MAX_HORIZON_S, PhysicsSolver, surface_stats
+
+# ============================================================================ requests
+
+
+@dataclass
+class PredictionResult:
+    model: str                       # the model that answered (fallback model if any)
+    temperatures_k: np.ndarray       # (N,)
+    nodalization: tuple
+    surface_min_k: list
+    surface_max_k: list
+    surface_mean_k: list
+    compute_time_s: float
+    message: str
+
+
+def _dense(physics: PhysicsSolver, name: str, values, *, kelvin: bool) -> np.ndarray:
+    x = np.asarray(values, dtype=float).reshape(-1)
+    return physics.check_dense(name, x, kelvin=kelvin)
+
+
+def run_prediction(models: ModelSet, *, model: str, horizon_s: float, initial_temperatures_k,
+                   loads_w, beta_deg: float, orbit_angle_deg: float,
+                   default_model: str, default_horizon_s: float,
+                   current_estimate: Callable, orbit_loads: Callable) -> PredictionResult:
+    """Serve one prediction request (SPEC section 8 semantics).
+
+    Args:
+      model: a name of MODEL_NAMES, or '' for ``default_model``.
+      horizon_s: seconds ahead, 0 for ``default_horizon_s``.
+      initial_temperatures_k: (N,) dense K, or empty for ``current_estimate()``.
+      loads_w: (N,) dense W, or empty for ``orbit_loads(beta_deg, orbit_angle_deg)[0]``.
+      current_estimate: () -> (N,) the estimator's current dense temperatures.
+      orbit_loads: (beta_deg, orbit_angle_deg) -> ((N,) loads W, in_eclipse).
+
+    Raises ValueError with a one-line message naming the bad field.
+    """
+    physics = models.physics
+    name = model.strip() if isinstance(model, str) else model
+    name = name or default_model
+    mdl, note = models.get(name)
+    h = float(horizon_s)
+    if not math.isfinite(h) or h < 0 or h > MAX_HORIZON_S:
+        raise ValueError(f'horizon_s must be within (0, {MAX_HORIZON_S:g}] s '
+                         f'(0 = node default {default_horizon_s:g} s), got {horizon_s!r}')
+    h = h or float(default_horizon_s)
+    if len(initial_temperatures_k) == 0:
+        T0 = np.array(current_estimate(), dtype=float)
+    else:
+        T0 = _dense(physics, 'initial_temperatures_k', initial_temperatures_k, kelvin=True)
+    if len(loads_w) == 0:
+        b, a = float(beta_deg), float(orbit_angle_deg)
+        if not math.isfinite(b) or abs(b) > 90.0:
+            raise ValueError(f'beta_deg must be within [-90, 90] deg, got {beta_deg!r}')
+        if not math.isfinite(a):
+            raise ValueError(f'orbit_angle_deg must be finite, got {orbit_angle_deg!r}')
+        Q = np.asarray(orbit_loads(b, a % 360.0)[0], float)
+    else:
+        Q = _dense(physics, 'loads_w', loads_w, kelvin=False)
+    pred = mdl.predict(T0, Q, h)
+    T = np.asarray(pred.temperatures_K, float)
+    if not np.all(np.isfinite(T)):
+        raise ValueError(f'model {models.in_use(name)} produced non-finite temperatures')
+    mins, maxs, means = surface_stats(physics.sc, T)
+    return PredictionResult(model=models.in_use(name), temperatures_k=T,
+                            nodalization=tuple(int(n) for n in pred.nodalization),
+                            surface_min_k=mins, surface_max_k=maxs, surface_mean_k=means,
+                            compute_time_s=float(pred.compute_time_s), message=note or 'ok')

@@ -1,0 +1,82 @@
+"""TODO(thermal_piml_ros.learned)."""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from thermal_piml_ros.common.cpu_threads import single_threaded_torch
+from thermal_piml_ros.models.base import ThermalModel
+from thermal_piml_ros.models.transfer_net import Featurizer, TransferNet
+from thermal_piml_ros.physics.batch_solver import BatchSolver, solve_one
+from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+
+WARM_NODALIZATIONS = 256    # networks built by PimlModel.warm_up (most frequent first)
+
+
+@torch.no_grad()
+def chosen_nodalizations(net: TransferNet, features: np.ndarray) -> tuple:
+    """(distinct nodalizations as lists, their counts), most frequent first, that ``net``
+    chooses (rounded) for the rows of ``features`` (raw featurizer output)."""
+    nodes, _ = net.eval()(torch.from_numpy(np.asarray(features, np.float64)))
+    rows, counts = np.unique(round_nodes(nodes, net.cfg.n_min, net.cfg.n_max), axis=0,
+                             return_counts=True)
+    order = np.lexsort((np.arange(len(counts)), -counts))    # stable: by count, then by value
+    return [[int(n) for n in rows[i]] for i in order], [int(counts[i]) for i in order]
+
+
+class PimlModel(ThermalModel):
+    """PIML-A / PIML-AS: transfer network -> integer nodalization (+ shift) -> FD solve."""
+
+    def __init__(self, physics: PhysicsSolver, net: TransferNet, name: str, checkpoint=None,
+                 nodalizations=()):
+        super().__init__(physics)
+        single_threaded_torch()
+        self.name = name
+        self.nodalizations = [tuple(n) for n in nodalizations]
+        self.net = net.eval()
+        self.cfg = net.cfg
+        self.checkpoint = checkpoint
+        self.featurizer = Featurizer(self.sc, self.cfg)
+        off = self.sc.offsets(self.sc.dense_nodalization)
+        self.surface_of = np.repeat(np.arange(len(self.sc.surfaces)), np.diff(off))
+        self.last_nodes = None
+        self._batch = {}
+
+    def choose(self, T0, Q):
+        """(nodalizations (B, S) int, shifts (B, S) K or None) for dense T0, Q (B, N)."""
+        feats = torch.from_numpy(self.featurizer(T0, Q))
+        with torch.inference_mode():
+            nodes, shift = self.net(feats)
+        nod = round_nodes(nodes, self.cfg.n_min, self.cfg.n_max)
+        return nod, (None if shift is None else shift.numpy().astype(float))
+
+    def predict_batch(self, T0, Q, horizon_s=None):
+        T0 = self.physics.check_dense('initial temperatures', T0, kelvin=True)
+        Q = self.physics.check_dense('loads', Q, kelvin=False)
+        T0, Q = np.atleast_2d(T0), np.atleast_2d(Q)
+        nod, shift = self.choose(T0, Q)
+        nods = [tuple(int(n) for n in row) for row in nod]
+        steps = self.physics.n_steps(horizon_s)
+        if len(nods) == 1:
+            out = solve_one(self.physics, nods[0], T0[0], Q[0], steps, self.cfg.increment)[None]
+        else:
+            if steps not in self._batch:
+                self._batch[steps] = BatchSolver(self.physics, steps * self.sc.solver.dt,
+                                                 self.cfg.increment)
+            out = self._batch[steps].solve(T0, Q, nods)
+        if shift is not None:
+            out = out + shift[:, self.surface_of]
+        self.last_nodes = int(self.sc.node_total(nods[-1]))
+        return out, nods
+
+    def warm_up(self) -> None:
+        """One prediction, then the networks of the checkpoint's most frequent nodalizations."""
+        super().warm_up()
+        for nod in self.nodalizations[:WARM_NODALIZATIONS]:
+            self.physics.padded_network(nod)
+
+
+def round_nodes(nodes, n_min: int, n_max: int) -> np.ndarray:
+    """(B, S) integer nodalizations used at inference (round half up, clipped)."""
+    n = nodes.detach().cpu().numpy() if isinstance(nodes, torch.Tensor) else np.asarray(nodes)
+    return np.clip(np.floor(n + 0.5), n_min, n_max).astype(np.int64)

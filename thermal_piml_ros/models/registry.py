@@ -1,0 +1,57 @@
+"""TODO(thermal_piml_ros.estimator)."""
+from __future__ import annotations
+
+import pathlib
+
+from thermal_piml_ros.models.ann import AnnModel
+from thermal_piml_ros.models.checkpoints import (DEFAULT_FILES, checkpoint_nodalizations,
+                                                 default_checkpoint, load_checkpoint)
+from thermal_piml_ros.models.physical import (LF_NODES, FixedNodalizationModel, PersistenceModel,
+                                              parse_nodes)
+from thermal_piml_ros.models.piml import PimlModel
+from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+
+PHYSICS_MODELS = ('hf', 'lf', 'persistence')
+LEARNED = ('piml-a', 'piml-as', 'ann')
+
+
+def model_from_checkpoint(name: str, physics: PhysicsSolver, path):
+    ckpt, net = load_checkpoint(path, physics.sc, name)
+    if name == 'ann':
+        return AnnModel(physics, net, checkpoint=str(path))
+    return PimlModel(physics, net, name, checkpoint=str(path),
+                     nodalizations=checkpoint_nodalizations(ckpt, path, physics.sc))
+
+
+def load_learned_model(name: str, physics: PhysicsSolver, checkpoint=None):
+    """Entry point of :func:`models.create_model` for ``piml-a``, ``piml-as`` and ``ann``."""
+    if name not in DEFAULT_FILES:
+        raise ValueError(f'{name!r} is not a learned model')
+    path = default_checkpoint(name) if checkpoint is None else pathlib.Path(checkpoint)
+    return model_from_checkpoint(name, physics, path)
+
+
+MODEL_NAMES = ('piml-a', 'piml-as', 'ann', 'hf', 'lf', 'persistence')
+LEARNED_MODELS = ('piml-a', 'piml-as', 'ann')
+
+
+def create_model(name: str, physics: PhysicsSolver, checkpoint=None, nodes: str | None = None):
+    """Build the model called ``name`` (one of :data:`MODEL_NAMES`)."""
+    sc = physics.sc
+    if name not in MODEL_NAMES:
+        raise ValueError(f'unknown model {name!r} (choose from {", ".join(MODEL_NAMES)})')
+    if nodes is not None and name not in ('hf', 'lf'):
+        raise ValueError('--nodes applies to the physics models hf and lf only')
+    if name == 'hf':
+        base = sc.dense_nodalization
+        nod = base if nodes is None else parse_nodes(sc, nodes, base)
+        return FixedNodalizationModel(physics, nod, 'hf')
+    if name == 'lf':
+        base = sc.uniform_nodalization(min(max(LF_NODES, sc.node_limits.min),
+                                           sc.node_limits.max))
+        nod = base if nodes is None else parse_nodes(sc, nodes, base)
+        return FixedNodalizationModel(physics, nod, 'lf')
+    if name == 'persistence':
+        return PersistenceModel(physics)
+    from thermal_piml_ros.models.registry import load_learned_model
+    return load_learned_model(name, physics, checkpoint)

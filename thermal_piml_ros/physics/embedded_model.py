@@ -1,0 +1,192 @@
+"""The embedded physics model of one spacecraft: dense in, dense out, any nodalization.
+
+:class:`PhysicsSolver` owns the view factors and caches one :class:`Network` per
+nodalization. A prediction at nodalization ``nod`` is
+
+    dense T0, Q  --down-sample-->  coarse  --explicit FD solve-->  --up-sample-->  dense T
+
+(:mod:`resampling`, :mod:`solver`). Fixed nodalizations (HF, LF) use the
+compressed layout; variable ones (PIML) the padded layout, so every nodalization
+inside a bucket reuses one compiled function.
+
+Warm-up (documented): :meth:`PhysicsSolver.warm_up` compiles the fixed layouts it is
+given and the buckets of a few nodalizations; afterwards a new nodalization
+compiles only when it falls into a bucket not seen before (at most
+``len(solver.BUCKETS)`` compiles in total for any number of nodalizations).
+"""
+from __future__ import annotations
+
+from thermal_piml_ros.common.jax_setup import configure_jax
+
+import functools
+import time
+
+import jax
+import numpy as np
+
+from thermal_piml_ros.geometry.spacecraft import Spacecraft
+from thermal_piml_ros.physics import explicit_solver as solver
+from thermal_piml_ros.physics.network import (Network, build_network, check_stability,
+                                              stability_rows)
+from thermal_piml_ros.physics.resampling import (load_downsampler, temperature_downsampler,
+                                                 upsampler)
+
+T_STABILITY_FLOOR = 400.0   # K: the stability check assumes temperatures up to at least this
+MAX_HORIZON_S = 6 * 3600.0  # s: longest prediction horizon accepted
+
+
+def default_view_factors(sc: Spacecraft):
+    """(F, F_space) on the dense mesh from the Monte Carlo ray tracer (cached on disk).
+
+    Rays that end on the insulated back of a one-sided face or inside a cylinder
+    (e.g. bench nodes under the protrusion's footprint) reach neither another node
+    nor space: that fraction is taken out of F_space, i.e. it is not emitted
+    (it returns to the emitter), instead of being lost to deep space.
+    """
+    from thermal_piml_ros.radiation.cache import view_factors
+    vf = view_factors(sc)
+    blocked = 0.0 if vf.F_blocked is None else vf.F_blocked
+    return vf.F, np.clip(vf.F_space - blocked, 0.0, 1.0)
+
+
+def _on_device(net: Network) -> Network:
+    """Move the operator's arrays to the JAX device once (not on every call)."""
+    return net._replace(op=jax.device_put(net.op))
+
+
+class PhysicsSolver:
+    """Embedded FD model of ``sc`` (view factors looked up once, networks cached)."""
+
+    def __init__(self, sc: Spacecraft, view_factors=None, rad_dtype=np.float32):
+        configure_jax()
+        self.sc = sc
+        self.view_factors = default_view_factors(sc) if view_factors is None else view_factors
+        self.rad_dtype = rad_dtype
+        self.n_dense = sc.n_dense
+        self._stability = {}
+
+    # ------------------------------------------------------------------ networks
+    @functools.lru_cache(maxsize=64)
+    def fixed_network(self, nodalization: tuple) -> Network:
+        return _on_device(build_network(self.sc, nodalization, self.view_factors,
+                                        compress=True, rad_dtype=self.rad_dtype))
+
+    @functools.lru_cache(maxsize=4096)
+    def padded_network(self, nodalization: tuple) -> Network:
+        n = self.sc.node_total(nodalization)
+        return _on_device(build_network(self.sc, nodalization, self.view_factors,
+                                        n_pad=solver.bucket_size(n), rad_dtype=self.rad_dtype))
+
+    def network(self, nodalization, layout: str = 'padded') -> Network:
+        nod = self.sc.check_nodalization(nodalization)
+        return self.fixed_network(nod) if layout == 'fixed' else self.padded_network(nod)
+
+    def check_stable(self, net: Network, T0) -> None:
+        key = (net.nodalization, net.n_pad, net.op.rad.shape)
+        if key not in self._stability:
+            self._stability[key] = stability_rows(net.op)
+        check_stability(self.sc, net, max(float(np.max(T0)), T_STABILITY_FLOOR),
+                        self._stability[key])
+
+    # ------------------------------------------------------------------ checks
+    def n_steps(self, horizon_s: float | None) -> int:
+        dt = self.sc.solver.dt
+        horizon = self.sc.solver.horizon if horizon_s is None else float(horizon_s)
+        if not np.isfinite(horizon) or not 0 <= horizon <= MAX_HORIZON_S:
+            raise ValueError(f'horizon_s must be within [0, {MAX_HORIZON_S:g}] s, '
+                             f'got {horizon_s!r}')
+        return int(round(horizon / dt))
+
+    def check_dense(self, name: str, x, *, kelvin: bool) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if x.ndim < 1 or x.shape[-1] != self.n_dense:
+            raise ValueError(f'{name}: expected {self.n_dense} values (one per dense node), '
+                             f'got {x.shape[-1] if x.ndim else "a scalar"}')
+        if not np.all(np.isfinite(x)):
+            bad = int(np.flatnonzero(~np.isfinite(x).reshape(-1, self.n_dense).all(0))[0])
+            raise ValueError(f'{name}: non-finite value at dense node {bad}')
+        if kelvin and np.any(x < 0):
+            bad = int(np.flatnonzero((x < 0).reshape(-1, self.n_dense).any(0))[0])
+            raise ValueError(f'{name}: negative kelvin temperature at dense node {bad}')
+        return x
+
+    # ------------------------------------------------------------------ solving
+    def solve(self, T0, Q, nodalization, horizon_s: float | None = None,
+              layout: str = 'padded') -> np.ndarray:
+        """Dense temperatures after the horizon; T0, Q: (N_d,) or (B, N_d), result the same."""
+        T0 = self.check_dense('initial temperatures', T0, kelvin=True)
+        Q = self.check_dense('loads', Q, kelvin=False)
+        net = self.network(nodalization, layout)
+        steps = self.n_steps(horizon_s)
+        return self.solve_network(net, T0, Q, steps)
+
+    def solve_network(self, net: Network, T0, Q, n_steps: int,
+                      increment: bool = False) -> np.ndarray:
+        """Down-sample, solve ``n_steps`` on ``net``, up-sample (see :func:`dense_output`)."""
+        nod = net.nodalization
+        T0c, Qc = coarse_inputs(self.sc, nod, T0, Q)
+        self.check_stable(net, T0)
+        # numpy arrays go straight into the jitted call (its C++ fast path transfers them;
+        # jnp.asarray first would cost ~0.1 ms per array in Python dispatch)
+        out = net.to_external(np.asarray(solver.rollout_jit(
+            net.op, net.to_internal(T0c, fill=1.0), net.to_internal(Qc), n_steps)))
+        return dense_output(self.sc, nod, T0, T0c, out, increment)
+
+    def solve_orbit(self, T0, Q_seq, nodalization=None, segment_s: float | None = None):
+        """Chained segments with loads Q_seq[k] (M, N_d) held ``segment_s`` each (fixed layout).
+
+        Returns (M, N_d): dense temperatures at the end of each segment.
+        """
+        nod = self.sc.dense_nodalization if nodalization is None else tuple(nodalization)
+        net = self.network(nod, 'fixed')
+        T0 = self.check_dense('initial temperatures', T0, kelvin=True)
+        Q_seq = self.check_dense('loads', Q_seq, kelvin=False)
+        T0c, Qc = coarse_inputs(self.sc, nod, T0, Q_seq)
+        self.check_stable(net, T0)
+        out = solver.rollout_sequence_jit(net.op, net.to_internal(T0c, 1.0),
+                                          net.to_internal(Qc), self.n_steps(segment_s))
+        return dense_output(self.sc, nod, T0, T0c, net.to_external(np.asarray(out)))
+
+    def warm_up(self, fixed=(), padded=()) -> float:
+        """Compile the given fixed and padded nodalizations; returns seconds taken."""
+        t = time.perf_counter()
+        T0 = np.full(self.n_dense, 290.0)
+        Q = np.zeros(self.n_dense)
+        for nod in fixed:
+            self.solve(T0, Q, nod, horizon_s=self.sc.solver.dt, layout='fixed')
+        for nod in padded:
+            self.solve(T0, Q, nod, horizon_s=self.sc.solver.dt, layout='padded')
+        return time.perf_counter() - t
+
+
+def coarse_inputs(sc: Spacecraft, nod: tuple, T0, Q):
+    """Down-sampled (T0_c, Q_c) of dense (..., N_d) arrays at ``nod`` (identity at dense)."""
+    if nod == sc.dense_nodalization:
+        return T0, Q
+    return T0 @ temperature_downsampler(sc, nod).T, Q @ load_downsampler(sc, nod).T
+
+
+def dense_output(sc: Spacecraft, nod: tuple, T0, T0c, Tc_end, increment: bool = False):
+    """Dense prediction (..., N_d) from the coarse end state (external order).
+
+    ``increment=False`` (the paper, HF/LF): ``U Tc_end``. ``increment=True`` (PIML):
+    ``T0 + U (Tc_end - T0c)`` -- only the coarse model's *change* is up-sampled, so the
+    fine structure of the initial field is kept instead of being smoothed away.
+    Both are the identity at the dense mesh.
+    """
+    if nod == sc.dense_nodalization:
+        return Tc_end
+    U = upsampler(sc, nod)
+    return T0 + (Tc_end - T0c) @ U.T if increment else Tc_end @ U.T
+
+
+def surface_stats(sc: Spacecraft, T_dense) -> tuple:
+    """Per-surface (min, max, mean) of a dense temperature vector (area-weighted mean)."""
+    T = np.asarray(T_dense, float)
+    mins, maxs, means = [], [], []
+    for sl in sc.dense_slices():
+        seg = T[sl]
+        mins.append(float(seg.min()))
+        maxs.append(float(seg.max()))
+        means.append(float(seg.mean()))     # equal node areas within a surface
+    return mins, maxs, means

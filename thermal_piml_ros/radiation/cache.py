@@ -1,0 +1,304 @@
+"""Cached view factors and orbit loads: the API the solver, the node and the training use.
+
+* :func:`view_factors` -- Monte Carlo view factors of the dense mesh
+  (:mod:`thermal_piml_ros.radiation.view_factors`), :class:`ViewFactorData`.
+* :func:`orbit_loads` -- absorbed loads per dense node around one orbit
+  (:mod:`thermal_piml_ros.radiation.environment_loads`), :class:`OrbitLoads`.
+* :func:`loads_at` -- the loads at one orbit position, fast after the first call
+  for a given beta (a ROS node calls it per request).
+* :func:`orbit_period_s` -- the Keplerian period of the circular orbit.
+
+Loads come from a per-beta table at ``TABLE_STEP_DEG`` (1 deg) resolution of
+the sunlit direct solar and the albedo loads (both continuous in the orbit
+angle), interpolated linearly in angle; the eclipse is evaluated exactly at the
+requested angle and switches the direct solar off. :func:`orbit_loads` and
+:func:`loads_at` share that table, so a ROS node and the training data see the
+same loads; at whole degrees the values are the table's own (no interpolation).
+
+Everything is cached in memory and on disk, in ``$THERMAL_PIML_CACHE``
+(default ``~/.cache/thermal_piml_ros``), as ``.npz`` files written atomically.
+A file's key is the sha256 of what the result depends on: the geometry (surfaces,
+dense node count) and environment, plus the optics for the loads tables, the
+settings and ``CACHE_VERSION`` -- so editing only material properties other than
+the optics, or the solver settings, keeps the cached view factors. An unreadable
+cache file is recomputed, an unwritable cache directory only costs a warning.
+"""
+from __future__ import annotations
+
+from thermal_piml_ros.geometry.orbit import orbit_period_s
+
+import collections
+import dataclasses
+import hashlib
+import json
+import math
+import pathlib
+import threading
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from thermal_piml_ros.common.io_utils import atomic_path
+from thermal_piml_ros.common.paths import cache_dir
+from thermal_piml_ros.geometry import orbit
+from thermal_piml_ros.geometry.spacecraft import Environment, Spacecraft
+from thermal_piml_ros.radiation.view_factors import DEFAULT_RAYS, ViewFactorData
+
+CACHE_ENV = 'THERMAL_PIML_CACHE'
+CACHE_VERSION = 2
+TABLE_STEP_DEG = 1.0
+MEMORY_TABLES = 32               # per-beta load tables kept in memory (about 5 MB each)
+
+_LOCK = threading.RLock()        # one computation at a time; cache hits do not wait
+_VF: dict = {}
+_TABLES: collections.OrderedDict = collections.OrderedDict()
+last_status: dict = {}           # 'view_factors' / 'loads': 'memory' | 'disk' | 'computed'
+
+
+# ----------------------------------------------------------------------------- keys & files
+
+def _geometry(sc: Spacecraft) -> dict:
+    # Geometry only: editing materials or solver settings keeps the cached view factors.
+    return {'dense': sc.node_limits.dense,
+            'surfaces': [dataclasses.asdict(s) for s in sc.surfaces],
+            'environment': dataclasses.asdict(sc.environment)}
+
+
+def _key(kind: str, **parts) -> str:
+    text = json.dumps({'kind': kind, 'version': CACHE_VERSION, **parts}, sort_keys=True,
+                      default=float)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _vf_key(sc: Spacecraft, n_rays: int, seed: int) -> str:
+    return _key('view_factors', geometry=_geometry(sc), n_rays=n_rays, seed=seed)
+
+
+def _table_key(sc: Spacecraft, beta: float, n_rays: int, seed: int) -> str:
+    optics = {s.name: [sc.material_of(s).absorptivity, sc.material_of(s).emissivity]
+              for s in sc.surfaces}
+    return _key('loads_table', geometry=_geometry(sc), optics=optics, beta=beta,
+                step=TABLE_STEP_DEG, vf=_vf_key(sc, n_rays, seed))
+
+
+def _load(path: pathlib.Path):
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError, KeyError, EOFError) as exc:   # corrupt: recompute
+        warnings.warn(f'ignoring unreadable cache file {path}: {exc}', RuntimeWarning)
+        return None
+
+
+def _save(path: pathlib.Path, arrays: dict) -> None:
+    try:
+        with atomic_path(path) as tmp:
+            with open(tmp, 'wb') as f:
+                np.savez(f, **arrays)
+    except OSError as exc:
+        warnings.warn(f'could not write the cache file {path}: {exc}', RuntimeWarning)
+
+
+def _check_settings(n_rays, seed):
+    n_rays = DEFAULT_RAYS if n_rays is None else int(n_rays)
+    if n_rays < 1:
+        raise ValueError(f'n_rays must be >= 1, got {n_rays}')
+    seed = int(seed)
+    if seed < 0:
+        raise ValueError(f'seed must be >= 0, got {seed}')
+    return n_rays, seed
+
+
+def _check_beta(beta_deg) -> float:
+    beta = float(beta_deg)
+    if not math.isfinite(beta) or abs(beta) > 90.0:
+        raise ValueError(f'beta must be within [-90, 90] deg, got {beta_deg!r}')
+    return round(beta, 9)
+
+
+# ----------------------------------------------------------------------------- view factors
+
+_VF_FIELDS = ('F', 'F_space', 'A_rad', 'F_earth', 'earth_weights', 'earth_normals', 'F_blocked')
+_VF_SCALARS = ('stderr_max', 'stderr_rms', 'reciprocity_error')
+
+
+def _vf_from(z: dict | None, n_nodes: int) -> ViewFactorData | None:
+    """ViewFactorData from a cache file's arrays; None if missing, stale or malformed."""
+    if z is None:
+        return None
+    try:
+        vf = ViewFactorData(**{k: z[k] for k in _VF_FIELDS},
+                            **{k: float(z[k]) for k in _VF_SCALARS},
+                            n_rays=int(z['n_rays']), seed=int(z['seed']))
+    except (KeyError, TypeError, ValueError):
+        return None
+    return vf if vf.F.shape == (n_nodes, n_nodes) else None
+
+
+def view_factors(sc: Spacecraft, n_rays: int | None = None, seed: int = 0,
+                 progress: bool = False) -> ViewFactorData:
+    """Dense-mesh view factors of ``sc`` (``n_rays`` per node, default
+    :data:`~.viewfactors.DEFAULT_RAYS`), cached in memory and on disk."""
+    n_rays, seed = _check_settings(n_rays, seed)
+    key = _vf_key(sc, n_rays, seed)
+    if key in _VF:
+        last_status['view_factors'] = 'memory'
+        return _VF[key]
+    with _LOCK:
+        if key in _VF:
+            last_status['view_factors'] = 'memory'
+            return _VF[key]
+        path = cache_dir() / f'viewfactors-{key[:40]}.npz'
+        vf = _vf_from(_load(path), sc.n_dense)
+        if vf is not None:
+            last_status['view_factors'] = 'disk'
+        else:
+            from thermal_piml_ros.radiation.view_factors import compute_view_factors
+            vf = compute_view_factors(sc, n_rays=n_rays, seed=seed, progress=progress)
+            _save(path, {k: getattr(vf, k) for k in _VF_FIELDS + _VF_SCALARS + ('n_rays', 'seed')})
+            last_status['view_factors'] = 'computed'
+        _VF[key] = vf
+        return vf
+
+
+# ----------------------------------------------------------------------------- orbit loads
+
+@dataclass(frozen=True, eq=False)
+class OrbitLoads:
+    """Absorbed loads at M orbit positions for one beta; N dense nodes (SPEC section 4).
+
+    orbit_angle_deg (M,): as requested (0 = orbit noon, eclipse centred at 180).
+    time_s (M,): orbit_angle_deg / 360 * period_s.
+    eclipse (M,) bool: inside the Earth's cylindrical shadow.
+    loads_W (M, N): total absorbed power per node, W (= solar + albedo + Earth IR).
+    view_factors_earth (M, N): view factor to the Earth (constant: nadir pointing; a
+      read-only broadcast view).
+    sun_body (M, 3): unit sun vector, body frame.
+    period_s: orbit period, s.  beta_deg: the beta angle.
+    solar_W, albedo_W (M, N); earth_ir_W (N,): the components, W.
+    """
+
+    orbit_angle_deg: np.ndarray
+    time_s: np.ndarray
+    eclipse: np.ndarray
+    loads_W: np.ndarray
+    view_factors_earth: np.ndarray
+    sun_body: np.ndarray
+    period_s: float
+    beta_deg: float = 0.0
+    solar_W: np.ndarray | None = None
+    albedo_W: np.ndarray | None = None
+    earth_ir_W: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class _Table:
+    solar_sunlit: np.ndarray     # (K + 1, N) at angles 0, step, ..., 360
+    albedo: np.ndarray           # (K + 1, N)
+    earth_ir: np.ndarray         # (N,)
+    f_earth: np.ndarray          # (N,)
+    env: Environment
+    beta: float
+
+    def interpolate(self, angles: np.ndarray):
+        pos = np.mod(angles, 360.0) / TABLE_STEP_DEG
+        i = np.clip(np.floor(pos).astype(int), 0, len(self.albedo) - 2)
+        w = (pos - i)[:, None]
+        solar = (1.0 - w) * self.solar_sunlit[i] + w * self.solar_sunlit[i + 1]
+        albedo = (1.0 - w) * self.albedo[i] + w * self.albedo[i + 1]
+        return solar, albedo
+
+
+_TABLE_FIELDS = ('solar_sunlit', 'albedo', 'earth_ir', 'f_earth')
+
+
+def _table(sc: Spacecraft, beta: float, n_rays: int, seed: int, progress: bool) -> _Table:
+    mem = (sc, beta, n_rays, seed)
+    if mem in _TABLES:
+        last_status['loads'] = 'memory'
+        return _TABLES[mem]
+    with _LOCK:
+        if mem in _TABLES:
+            return _TABLES[mem]
+        key = _table_key(sc, beta, n_rays, seed)
+        path = cache_dir() / f'loads-{key[:40]}.npz'
+        z = _load(path)
+        n = int(round(360.0 / TABLE_STEP_DEG))
+        if z is not None and all(k in z for k in _TABLE_FIELDS) and \
+                z['albedo'].shape == z['solar_sunlit'].shape == (n + 1, sc.n_dense):
+            last_status['loads'] = 'disk'
+        else:
+            from thermal_piml_ros.radiation.environment_loads import load_components
+            vf = view_factors(sc, n_rays, seed, progress)
+            c = load_components(sc, vf, beta, np.arange(n) * TABLE_STEP_DEG)
+            z = {'solar_sunlit': np.concatenate([c.solar_sunlit, c.solar_sunlit[:1]]),
+                 'albedo': np.concatenate([c.albedo, c.albedo[:1]]),
+                 'earth_ir': c.earth_ir, 'f_earth': vf.F_earth}
+            _save(path, z)
+            last_status['loads'] = 'computed'
+        table = _Table(solar_sunlit=z['solar_sunlit'], albedo=z['albedo'],
+                       earth_ir=z['earth_ir'], f_earth=z['f_earth'], env=sc.environment,
+                       beta=beta)
+        _TABLES[mem] = table
+        while len(_TABLES) > MEMORY_TABLES:
+            _TABLES.popitem(last=False)
+        return table
+
+
+def _angles(orbit_angle_deg) -> np.ndarray:
+    a = np.atleast_1d(np.asarray(orbit_angle_deg, float)).ravel()
+    if not np.isfinite(a).all():
+        raise ValueError('orbit angles must be finite')
+    return a
+
+
+def orbit_loads(sc: Spacecraft, beta_deg: float, orbit_angle_deg, n_rays: int | None = None,
+                seed: int = 0, progress: bool = False) -> OrbitLoads:
+    """Absorbed loads of every dense node at the orbit angles (M,) in degrees for one beta."""
+    beta = _check_beta(beta_deg)
+    n_rays, seed = _check_settings(n_rays, seed)
+    angles = _angles(orbit_angle_deg)
+    table = _table(sc, beta, n_rays, seed, progress)
+    eclipse = orbit.in_eclipse(sc.environment, beta, angles)
+    solar, albedo = table.interpolate(angles)
+    solar = np.where(eclipse[:, None], 0.0, solar)
+    return OrbitLoads(
+        orbit_angle_deg=angles, time_s=orbit.time_s(sc.environment, angles), eclipse=eclipse,
+        loads_W=solar + albedo + table.earth_ir[None, :],
+        view_factors_earth=np.broadcast_to(table.f_earth, solar.shape),
+        sun_body=orbit.sun_body(beta, angles), period_s=orbit_period_s(sc.environment),
+        beta_deg=beta, solar_W=solar, albedo_W=albedo, earth_ir_W=table.earth_ir)
+
+
+def loads_at(sc: Spacecraft, beta_deg: float, orbit_angle_deg: float,
+             n_rays: int | None = None, seed: int = 0):
+    """(loads_W (N,), in_eclipse) at one orbit position; microseconds after the first
+    call for a given beta (which loads or builds the table)."""
+    beta = _check_beta(beta_deg)
+    mem = (sc, beta, DEFAULT_RAYS if n_rays is None else int(n_rays), int(seed))
+    table = _TABLES.get(mem)
+    if table is None:
+        table = _table(sc, beta, *_check_settings(n_rays, seed), False)
+    angle = float(orbit_angle_deg)
+    if not math.isfinite(angle):
+        raise ValueError(f'orbit angle must be finite, got {orbit_angle_deg!r}')
+    theta = angle % 360.0
+    pos = theta / TABLE_STEP_DEG
+    i = min(int(pos), len(table.albedo) - 2)
+    w = pos - i
+    eclipse = bool(orbit.in_eclipse(sc.environment, beta, theta)[0])
+    loads = (1.0 - w) * table.albedo[i] + w * table.albedo[i + 1] + table.earth_ir
+    if not eclipse:
+        loads += (1.0 - w) * table.solar_sunlit[i] + w * table.solar_sunlit[i + 1]
+    return loads, eclipse
+
+
+def clear_memory_cache() -> None:
+    """Forget the in-memory caches (the disk cache stays)."""
+    with _LOCK:
+        _VF.clear()
+        _TABLES.clear()
+        last_status.clear()

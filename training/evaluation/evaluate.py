@@ -1,0 +1,145 @@
+"""Evaluation of every model on the held-out (odd) orbits: metrics, figures, a Markdown report.
+
+For each data source in the dataset (``python``: HF recordings; ``td``: the
+**synthetic TD-format dataset** written by the reference solver) the six
+models of :data:`thermal_piml_ros.models.registry.MODEL_NAMES` predict every held-out
+sample one horizon ahead. Metrics per model: MAE and RMSE over all dense nodes
+and samples (K), MAE per surface, the median node count per sample and the
+median wall time per single-sample prediction (ms, after warm-up).
+
+Figures (PNG, as in the paper): per-surface MAE of every model; histograms of
+the nodalizations PIML chose per surface (with LF's error per surface, to show
+where the nodes went); the error over one orbit near beta = 45 deg (median and
+95 % interval over the dense nodes, per sample); HF-vs-predicted temperatures of
+every surface for one unseen sample (2D maps; 1D surfaces as line plots); and,
+beyond the paper, the error of a full-orbit rollout that chains 50 s
+predictions (python source: against the HF orbit rollout).
+
+Also beyond the contract, as references in ``reference_models`` (not in
+``models``): ``lf-increment`` -- the 3-node model in the increment output form
+that PIML uses (:func:`thermal_piml_ros.physics.embedded_model.dense_output`),
+so that PIML's gain from adaptation can be told apart from its gain from the
+output form.
+"""
+from __future__ import annotations
+
+import pathlib
+
+import numpy as np
+
+from thermal_piml_ros.common.io_utils import to_jsonable, write_json_atomic
+from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+from thermal_piml_ros.training.dataset_format import Dataset
+from thermal_piml_ros.training.evaluation.figures import (fig_contours, fig_histograms,
+                                                          fig_orbit_error, fig_rollout,
+                                                          fig_surface_mae)
+from thermal_piml_ros.training.evaluation.metrics import run_model
+from thermal_piml_ros.training.evaluation.models import (LfIncrementModel, build_models,
+                                                         residual_ann_checkpoint)
+from thermal_piml_ros.training.evaluation.report import markdown_report, source_label
+from thermal_piml_ros.training.evaluation.rollouts import orbit_rollout, pick_orbit
+
+
+def evaluate_source(physics: PhysicsSolver, ds: Dataset, source: str, checkpoints=None,
+                    report_dir=None, rollout: bool = True, progress=None,
+                    models_dir=None) -> dict:
+    """Metrics (and figures, when ``report_dir`` is given) for one data source."""
+    sc = physics.sc
+    test = ds.by_source(source).split('test')
+    if len(test) == 0:
+        raise ValueError(f'dataset has no held-out (odd-orbit) samples of source {source!r}')
+    label = source_label(source)
+    models, missing = build_models(physics, source, checkpoints, models_dir)
+    results = {}
+    for name, model in models.items():
+        if progress:
+            progress(f'{source}: {name}')
+        results[name] = run_model(model, test)
+    train_betas = ds.by_source(source).split('train').beta_deg
+    in_range = np.ones(len(test), bool) if len(train_betas) == 0 else \
+        (test.beta_deg >= train_betas.min() - 1e-9) & (test.beta_deg <= train_betas.max() + 1e-9)
+    metrics = {n: r.metrics(sc, test.T_target, test.orbit, in_range) for n, r in results.items()}
+    ref = {'lf-increment': run_model(LfIncrementModel(physics), test).metrics(
+        sc, test.T_target, test.orbit, in_range)}
+    residual = residual_ann_checkpoint(source, models_dir)
+    if residual.exists():
+        from thermal_piml_ros.models.registry import model_from_checkpoint
+        ref['ann-residual'] = run_model(model_from_checkpoint('ann', physics, residual),
+                                        test).metrics(sc, test.T_target, test.orbit, in_range)
+    out = {'models': metrics, 'reference_models': ref, 'unavailable': missing,
+           'samples': int(len(test)), 'source': source, 'dataset_label': label,
+           'samples_in_training_beta_range': int(in_range.sum()),
+           'training_beta_range_deg': [float(train_betas.min()), float(train_betas.max())]
+           if len(train_betas) else None,
+           'orbits': sorted(int(o) for o in np.unique(test.orbit))}
+    roll = None
+    if rollout and source == 'python':
+        try:
+            roll = orbit_rollout(physics, models, test, pick_orbit(test))
+        except Exception as exc:       # loads unavailable for a spacecraft: report, go on
+            out['rollout_error'] = str(exc).splitlines()[0]
+        if roll is not None:
+            out['rollout'] = {'orbit': roll['orbit'], 'beta_deg': roll['beta_deg'],
+                              'steps': int(len(roll['time_s'])),
+                              'horizon_s': float(sc.solver.horizon),
+                              'mae_K': {n: float(np.mean(np.abs(s - roll['truth'])))
+                                        for n, s in roll.items()
+                                        if n not in ('time_s', 'truth', 'beta_deg', 'orbit')},
+                              'final_mae_K': {n: float(np.mean(np.abs(s[-1] - roll['truth'][-1])))
+                                              for n, s in roll.items()
+                                              if n not in ('time_s', 'truth', 'beta_deg',
+                                                           'orbit')}}
+    if report_dir is not None:
+        d = pathlib.Path(report_dir)
+        tag = source
+        figs = {}
+        figs['surface_mae'] = f'{tag}_surface_mae.png'
+        fig_surface_mae(d / figs['surface_mae'], sc, metrics, label)
+        if any(n.startswith('piml') for n in results):
+            figs['nodalization_histogram'] = f'{tag}_nodalization_histogram.png'
+            fig_histograms(d / figs['nodalization_histogram'], sc, results, metrics.get('lf'),
+                           label)
+        orbit = pick_orbit(test)
+        figs['orbit_error'] = f'{tag}_orbit_error_beta45.png'
+        fig_orbit_error(d / figs['orbit_error'], test, orbit, results, label)
+        best = 'piml-as' if source == 'td' and 'piml-as' in results else \
+            ('piml-a' if 'piml-a' in results else next(iter(results)))
+        in_orbit = np.flatnonzero(test.orbit == orbit)
+        idx = int(in_orbit[len(in_orbit) // 2])
+        figs['contours'] = f'{tag}_contours_{best}.png'
+        fig_contours(d / figs['contours'], sc, test, idx, results[best].pred[idx], best, label)
+        if roll is not None:
+            figs['rollout'] = f'{tag}_orbit_rollout.png'
+            fig_rollout(d / figs['rollout'], roll, label)
+        out['figures'] = figs
+    return out
+
+
+def evaluate(physics: PhysicsSolver, ds: Dataset, dataset_path: str, sources=None,
+             checkpoints=None, report_dir=None, json_path=None, progress=None,
+             rollout: bool = True, models_dir=None) -> dict:
+    sc = physics.sc
+    if ds.meta.get('spacecraft_sha256') not in (None, sc.sha256):
+        raise ValueError('dataset was made for another spacecraft (sha256 '
+                         f'{str(ds.meta["spacecraft_sha256"])[:12]}, not {sc.sha256[:12]})')
+    present = [s for s in ('python', 'td') if np.any(ds.source == s)]
+    sources = present if sources is None else list(sources)
+    for s in sources:
+        if s not in present:
+            raise ValueError(f'dataset has no samples of source {s!r} '
+                             f'(has: {", ".join(present) or "none"})')
+    results = {s: evaluate_source(physics, ds, s, checkpoints, report_dir, rollout=rollout,
+                                  progress=progress, models_dir=models_dir) for s in sources}
+    main = results[sources[0]]
+    out = {'models': main['models'], 'samples': main['samples'], 'dataset': str(dataset_path),
+           'source': sources[0], 'dataset_label': main['dataset_label'],
+           'spacecraft_sha256': sc.sha256, 'sources': results}
+    out = to_jsonable(out)
+    if report_dir is not None:
+        d = pathlib.Path(report_dir)
+        from thermal_piml_ros.common.io_utils import write_text_atomic
+        write_text_atomic(d / 'report.md', markdown_report(results, dataset_path, sc))
+        write_json_atomic(d / 'metrics.json', out)
+    if json_path is not None:
+        write_json_atomic(json_path, out)
+    return out

@@ -1,0 +1,64 @@
+"""TODO(training.evaluate)."""
+from __future__ import annotations
+
+import pathlib
+
+import numpy as np
+
+from thermal_piml_ros.models.base import ThermalModel
+from thermal_piml_ros.models.registry import MODEL_NAMES, create_model
+from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+
+
+class LfIncrementModel(ThermalModel):
+    """3-node model with the increment output form (reference row, not a contract model)."""
+
+    name = 'lf-increment'
+
+    def __init__(self, physics: PhysicsSolver, n: int = 3):
+        super().__init__(physics)
+        from thermal_piml_ros.physics.batch_solver import BatchSolver
+        lim = self.sc.node_limits
+        self.nod = self.sc.uniform_nodalization(min(max(n, lim.min), lim.max))
+        self._solver = BatchSolver
+        self._cache = {}
+
+    def predict_batch(self, T0, Q, horizon_s=None):
+        steps = self.physics.n_steps(horizon_s)
+        if steps not in self._cache:
+            self._cache[steps] = self._solver(self.physics, steps * self.sc.solver.dt, True)
+        T0 = np.atleast_2d(T0)
+        return self._cache[steps].solve(T0, np.atleast_2d(Q), [self.nod] * len(T0)), \
+            [self.nod] * len(T0)
+
+
+def build_models(physics: PhysicsSolver, source: str, checkpoints: dict | None = None,
+                 models_dir=None):
+    """{name: model} for every contract model that can be built; {name: reason} for the rest.
+
+    Learned models come from ``checkpoints[name]`` or else the shipped file for ``source``
+    (in ``models_dir`` when given, see
+    :func:`thermal_piml_ros.models.checkpoints.default_checkpoint`).
+    """
+    from thermal_piml_ros.models.checkpoints import default_checkpoint
+    from thermal_piml_ros.models.registry import LEARNED
+    checkpoints = dict(checkpoints or {})
+    models, missing = {}, {}
+    for name in MODEL_NAMES:
+        ckpt = checkpoints.get(name)
+        if ckpt is None and name in LEARNED:
+            ckpt = default_checkpoint(name, source, models_dir)
+        try:
+            models[name] = create_model(name, physics, checkpoint=ckpt)
+        except (ValueError, OSError) as exc:
+            missing[name] = str(exc).splitlines()[0]
+    return models, missing
+
+
+# ----------------------------------------------------------------------------- driver
+
+def residual_ann_checkpoint(source: str, models_dir=None) -> pathlib.Path:
+    """The ANN that predicts T - T0 (a reference row beyond the paper), if shipped."""
+    from thermal_piml_ros.common.paths import shipped
+    name = f'ann_residual_{source}.pt'
+    return pathlib.Path(models_dir) / name if models_dir else shipped('models', name)

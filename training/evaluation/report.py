@@ -1,0 +1,72 @@
+"""TODO(training.evaluate)."""
+from __future__ import annotations
+
+from thermal_piml_ros.training.td_csv import SYNTHETIC
+
+TD_LABEL = SYNTHETIC
+PY_LABEL = 'python-sim data (HF recordings)'
+
+
+def source_label(source: str) -> str:
+    return TD_LABEL if source == 'td' else PY_LABEL
+
+
+def markdown_report(results: dict, dataset_path: str, sc) -> str:
+    lines = ['# thermal_piml_ros evaluation', '',
+             f'Dataset: `{dataset_path}`; spacecraft `{sc.name}` (sha256 {sc.sha256[:12]}); '
+             f'held-out odd orbits; horizon {sc.solver.horizon:g} s.', '']
+    for source, res in results.items():
+        label = res['dataset_label']
+        lines += [f'## {label} ({res["samples"]} held-out samples, orbits '
+                  f'{", ".join(map(str, res["orbits"]))})', '']
+        if source == 'td':
+            lines += ['All numbers and figures in this section are on the **synthetic '
+                      'TD-format dataset** (the package\'s reference solver, not Thermal '
+                      'Desktop).', '']
+        rng = res.get('training_beta_range_deg')
+        lines += ['| model | MAE (K) | RMSE (K) | MAE inside the training beta range (K) | '
+                  'median nodes | ms / sample |', '| --- | --- | --- | --- | --- | --- |']
+        rows = list(res['models'].items()) + [(f'{k} (reference)', v)
+                                              for k, v in res.get('reference_models',
+                                                                  {}).items()]
+        for name, m in rows:
+            inr = m.get('mae_in_training_beta_range_K')
+            inr = f'{inr:.4f}' if inr is not None else '-'
+            lines.append(f'| {name} | {m["mae_K"]:.4f} | {m["rmse_K"]:.4f} | {inr} | '
+                         f'{m["median_nodes"]:.0f} | {m["ms_per_sample"]:.2f} |')
+        if rng:
+            n_in = res['samples_in_training_beta_range']
+            lines += ['', f'"Inside the training beta range": the {n_in} held-out samples whose '
+                      f'beta lies within the training orbits\' [{rng[0]:g}, {rng[1]:g}] deg '
+                      '(the others are an extrapolation in beta).']
+        if res.get('unavailable'):
+            why = '; '.join(f'{k}: {v}' for k, v in res['unavailable'].items())
+            lines += ['', f'Not evaluated: {why}']
+        lines += ['', '### MAE per surface (K)', '',
+                  '| surface | ' + ' | '.join(res['models']) + ' |',
+                  '| --- | ' + ' | '.join('---' for _ in res['models']) + ' |']
+        for s in sc.surface_names:
+            lines.append(f'| {s} | ' + ' | '.join(f'{m["mae_by_surface_K"][s]:.4f}'
+                                                  for m in res['models'].values()) + ' |')
+        if 'rollout' in res:
+            r = res['rollout']
+            lines += ['', f'### Full-orbit rollout (beyond the paper): {r["steps"]} chained '
+                      f'{r["horizon_s"]:g} s predictions over orbit {r["orbit"]} '
+                      f'(beta {r["beta_deg"]:.1f} deg), against the HF rollout', '',
+                      '| model | mean MAE over the orbit (K) | MAE at the end (K) |',
+                      '| --- | --- | --- |']
+            for n, v in r['mae_K'].items():
+                lines.append(f'| {n} | {v:.4f} | {r["final_mae_K"][n]:.4f} |')
+        if res.get('figures'):
+            lines += ['']
+            captions = {'surface_mae': 'Per-surface MAE of every model',
+                        'nodalization_histogram': 'Nodalizations chosen per surface',
+                        'orbit_error': 'Error over one held-out orbit near beta 45 deg',
+                        'contours': 'Predicted vs truth per surface, one unseen sample',
+                        'rollout': 'Full-orbit rollout error'}
+            for key, fname in res['figures'].items():
+                lines += [f'![{captions.get(key, key)} -- {label}]({fname})', '']
+        lines.append('')
+    lines += ['Timing: median wall time of one single-sample prediction after warm-up on '
+              'this machine (the physics models include down/up-sampling).', '']
+    return '\n'.join(lines)
