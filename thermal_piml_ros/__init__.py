@@ -1,7 +1,24 @@
-"""thermal_piml_ros: fast physics-informed spacecraft surface-temperature prediction.
+"""thermal_piml_ros: fast physics-informed spacecraft surface-temperature predictions.
 
-The core (everything directly in this package) imports no ROS; the ROS node
-lives in :mod:`thermal_piml_ros.node` and the offline training in the
-top-level :mod:`training` package.
+Subpackages, lowest layer first (``docs/architecture.md``): :mod:`.common`,
+:mod:`.geometry`, :mod:`.radiation`, :mod:`.physics`, :mod:`.models`, :mod:`.learning`,
+:mod:`.estimation` (the core, which imports no ROS), then :mod:`.node` (rclpy),
+:mod:`.training` (offline data and training) and :mod:`.cli` (the ``thermal-piml``
+commands).
 """
+import importlib.util as _util
+import pathlib as _pathlib
+import sys as _sys
+
 __version__ = '0.1.0'
+
+# The repository keeps training/ at its top level; setup.py installs it as
+# thermal_piml_ros/training. In a source checkout, map the name onto that folder.
+_HERE = _pathlib.Path(__file__).resolve().parent
+_CHECKOUT_TRAINING = _HERE.parent / 'training'
+if not (_HERE / 'training').is_dir() and (_CHECKOUT_TRAINING / '__init__.py').is_file():
+    _spec = _util.spec_from_file_location(
+        f'{__name__}.training', _CHECKOUT_TRAINING / '__init__.py',
+        submodule_search_locations=[str(_CHECKOUT_TRAINING)])
+    _sys.modules[_spec.name] = _util.module_from_spec(_spec)
+    _spec.loader.exec_module(_sys.modules[_spec.name])

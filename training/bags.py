@@ -28,6 +28,8 @@ with a one-line message otherwise.
 """
 from __future__ import annotations
 
+from thermal_piml_ros.common.errors import one_line
+
 import contextlib
 import functools
 import pathlib
@@ -218,8 +220,7 @@ def read_orbit_bag(path, n_dense: int | None = None) -> OrbitRecording:
     except BagError:
         raise
     except Exception as exc:     # rosbags reader errors, sqlite3/mcap/yaml decoding errors
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise BagError(f'bag {path}: corrupt or truncated ({msg})') from None
+        raise BagError(f'bag {path}: corrupt or truncated ({one_line(exc)})') from None
     counts = {t: len(v) for t, v in data.items()}
     if not any(counts.values()):
         raise BagError(f'bag {path}: no messages')

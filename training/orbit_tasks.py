@@ -1,4 +1,6 @@
-"""TODO(training.generate_cmd)."""
+"""The per-orbit work items of ``generate`` (HF simulation, recorded as a bag) and
+``reference`` (the reference solver, exported as a synthetic TD-format CSV).
+"""
 from __future__ import annotations
 
 import os

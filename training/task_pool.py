@@ -1,4 +1,10 @@
-"""TODO(training.generate_cmd)."""
+"""Work spread over processes: in-process, local spawned processes, or a dask cluster.
+
+Each worker gets the spacecraft as YAML text and builds its
+:class:`~thermal_piml_ros.physics.embedded_model.PhysicsSolver` once per process
+(:func:`solver_for`); the view factors are computed once, beforehand, in the parent
+(:func:`prepare_view_factors`), so workers only read the cache.
+"""
 from __future__ import annotations
 
 import concurrent.futures as cf

@@ -38,6 +38,8 @@ round-trip form (or a requested format), text cells verbatim.
 """
 from __future__ import annotations
 
+from thermal_piml_ros.common.constants import KELVIN_OFFSET
+
 import csv
 import io
 import math
@@ -67,8 +69,8 @@ def to_kelvin(values, unit: str) -> np.ndarray:
     if unit == 'K':
         return x.copy()
     if unit == 'C':
-        return x + 273.15
-    return (x - 32.0) * (5.0 / 9.0) + 273.15
+        return x + KELVIN_OFFSET
+    return (x - 32.0) * (5.0 / 9.0) + KELVIN_OFFSET
 
 
 def from_kelvin(values, unit: str) -> np.ndarray:
@@ -77,8 +79,8 @@ def from_kelvin(values, unit: str) -> np.ndarray:
     if unit == 'K':
         return x.copy()
     if unit == 'C':
-        return x - 273.15
-    return (x - 273.15) * (9.0 / 5.0) + 32.0
+        return x - KELVIN_OFFSET
+    return (x - KELVIN_OFFSET) * (9.0 / 5.0) + 32.0
 
 
 def check_unit(unit) -> str:

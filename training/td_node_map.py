@@ -1,4 +1,6 @@
-"""TODO(training.td_export)."""
+"""The TD node map (``node_map.yaml``: TD node ``SUBMODEL.id`` -> surface and dense index)
+and the conversion of a parsed export onto the dense mesh.
+"""
 from __future__ import annotations
 
 import pathlib

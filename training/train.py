@@ -26,6 +26,8 @@ LR schedule, epoch) -- the data order of every epoch is a function of
 """
 from __future__ import annotations
 
+from thermal_piml_ros.models.names import LEARNED_MODELS
+
 import dataclasses
 import math
 import pathlib
@@ -45,8 +47,6 @@ from thermal_piml_ros.models.piml import chosen_nodalizations
 from thermal_piml_ros.models.transfer_net import Featurizer, TransferNet, default_config
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 from thermal_piml_ros.training.dataset_format import Dataset
-
-MODELS = ('piml-a', 'piml-as', 'ann')
 
 
 @dataclass
@@ -106,8 +106,8 @@ PRESETS = {
 
 
 def settings_for(model: str, preset: str = 'default', **overrides) -> TrainSettings:
-    if model not in MODELS:
-        raise ValueError(f'--model must be one of {", ".join(MODELS)}, got {model!r}')
+    if model not in LEARNED_MODELS:
+        raise ValueError(f'--model must be one of {", ".join(LEARNED_MODELS)}, got {model!r}')
     if preset not in PRESETS:
         raise ValueError(f'--preset must be one of {", ".join(PRESETS)}, got {preset!r}')
     values = dict(PRESETS[preset], model=model)

@@ -1,1 +1,1 @@
-"""TODO."""
+"""The ``thermal-piml`` console script: the command table (:mod:`.main`), a module per command."""

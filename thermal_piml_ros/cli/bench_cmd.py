@@ -10,6 +10,8 @@ at a nodalization not seen before (network assembly included; the median over 12
 """
 from __future__ import annotations
 
+from thermal_piml_ros.common.errors import one_line
+
 import os
 import platform
 import statistics
@@ -155,7 +157,7 @@ def run(args) -> int:
             model = create_model(name, physics)
         except Exception as exc:          # a learned model without a checkpoint
             out[key] = None
-            unavailable[name] = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            unavailable[name] = one_line(exc)
             continue
         out[key] = _median_ms(lambda: model.predict(T0, Q), args.repeats)
         if hasattr(model, 'last_nodes'):

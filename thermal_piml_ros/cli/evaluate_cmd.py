@@ -13,6 +13,8 @@ Every number of the ``td`` source is on the *synthetic TD-format dataset*.
 """
 from __future__ import annotations
 
+from thermal_piml_ros.models.names import LEARNED_MODELS
+
 import sys
 
 from thermal_piml_ros.cli.common import add_spacecraft_argument, spacecraft_from
@@ -32,7 +34,7 @@ def add_arguments(p) -> None:
     p.add_argument('--models-dir', default=None, metavar='DIR',
                    help='take the learned checkpoints from DIR by their shipped names '
                         '(default: the shipped models/)')
-    for name in ('piml-a', 'piml-as', 'ann'):
+    for name in LEARNED_MODELS:
         p.add_argument(f'--{name}', dest=name.replace('-', '_'), default=None, metavar='CKPT',
                        help=f'checkpoint of {name} (default: the shipped one'
                             + (', by source' if name == 'ann' else '') + ')')
@@ -47,7 +49,7 @@ def run(args) -> int:
     path = resolve_dataset(args.dataset, args.quick, args.spacecraft)
     ds = load_dataset(path)
     physics = PhysicsSolver(sc)
-    ckpts = {k: getattr(args, k.replace('-', '_')) for k in ('piml-a', 'piml-as', 'ann')}
+    ckpts = {k: getattr(args, k.replace('-', '_')) for k in LEARNED_MODELS}
     ckpts = {k: v for k, v in ckpts.items() if v is not None}
 
     def progress(msg):

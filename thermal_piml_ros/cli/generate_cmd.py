@@ -4,9 +4,9 @@ Orbit k of ``--orbits N`` (0-based) flies at beta = ``beta_max * k / (N - 1)``
 (default 47 orbits, beta 0 to 90 deg in steps of 90/46 deg). Every orbit is spun up to
 its periodic steady state (:mod:`thermal_piml_ros.training.orbit_sim`) and one orbit is
 recorded at ``--cadence`` as a rosbag2 bag ``DIR/orbit_<k>_beta_<beta>``
-(:mod:`thermal_piml_ros.training.bags`), mcap or sqlite3. ``DIR/generate.json`` lists the bags with their periodicity residuals
-and timings. ``generate`` owns the ``orbit_*`` bags in its output directory:
-earlier ones that this run does not produce are removed at the end.
+(:mod:`thermal_piml_ros.training.bags`), mcap or sqlite3. ``DIR/generate.json`` lists the
+bags with their periodicity residuals and timings. ``generate`` owns the ``orbit_*`` bags
+in its output directory: earlier ones that this run does not produce are removed at the end.
 
 Work is spread over local processes (``--workers``, default: one per CPU core;
 ``concurrent.futures`` with the spawn start method) or, with ``--dask-scheduler

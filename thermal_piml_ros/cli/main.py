@@ -7,6 +7,8 @@ one-line ``thermal-piml <cmd>: error: ...`` on stderr and exit status 2.
 """
 from __future__ import annotations
 
+from thermal_piml_ros.common.errors import one_line
+
 import argparse
 import importlib
 import sys
@@ -77,8 +79,7 @@ def main(argv=None) -> int:
         print(f'thermal-piml {args.command}: interrupted', file=sys.stderr)
         return 130
     except (ValueError, OSError) as exc:
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f'thermal-piml {args.command}: error: {msg}', file=sys.stderr)
+        print(f'thermal-piml {args.command}: error: {one_line(exc)}', file=sys.stderr)
         return 2
 
 

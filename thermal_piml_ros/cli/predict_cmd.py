@@ -7,7 +7,8 @@ import numpy as np
 
 from thermal_piml_ros.cli.common import emit_json, read_json
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
-from thermal_piml_ros.models.registry import MODEL_NAMES, create_model
+from thermal_piml_ros.models.names import MODEL_NAMES
+from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 
 

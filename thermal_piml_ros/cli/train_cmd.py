@@ -65,8 +65,9 @@ def default_out(model: str, source: str) -> pathlib.Path:
 
 
 def add_arguments(p) -> None:
-    from thermal_piml_ros.training.train import MODELS, PRESETS
-    p.add_argument('--model', required=True, choices=MODELS, help='model to train')
+    from thermal_piml_ros.models.names import LEARNED_MODELS
+    from thermal_piml_ros.training.train import PRESETS
+    p.add_argument('--model', required=True, choices=LEARNED_MODELS, help='model to train')
     p.add_argument('--dataset', default=None, metavar='FILE',
                    help='sample file (default data/dataset.npz, or data/quick/dataset.npz with '
                         '--preset quick; built first if missing)')

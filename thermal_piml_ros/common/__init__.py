@@ -1,1 +1,1 @@
-"""TODO."""
+"""Shared foundations of every layer: constants, errors, files, paths, threads, JAX settings."""

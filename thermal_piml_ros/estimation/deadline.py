@@ -1,4 +1,4 @@
-"""TODO(thermal_piml_ros.estimator)."""
+"""Deadline monitor: estimator ticks that run late, counted and reported in ``/diagnostics``."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field

@@ -51,6 +51,8 @@ limit, OK otherwise (REP-107 levels).
 """
 from __future__ import annotations
 
+from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
+
 from thermal_piml_ros.geometry.orbit import orbit_period_s
 
 import math
@@ -120,8 +122,8 @@ class ThermalEstimator:
     """
 
     def __init__(self, sc: Spacecraft, model, config: EstimatorConfig | None = None,
-                 initial_temperature_k: float = 290.0, orbit_loads: Callable | None = None,
-                 positions: np.ndarray | None = None):
+                 initial_temperature_k: float = DEFAULT_TEMPERATURE_K,
+                 orbit_loads: Callable | None = None, positions: np.ndarray | None = None):
         self.sc = sc
         self.model = model
         self.config = config or EstimatorConfig()

@@ -1,4 +1,8 @@
-"""TODO(thermal_piml_ros.estimator)."""
+"""Surface limit levels (REP-107: OK / WARN / ERROR / STALE) and the limit check.
+
+Per surface: ERROR when any node is outside ``[min_k, max_k]``, WARN when any node is
+within ``warn_margin_k`` of a limit, OK otherwise.
+"""
 from __future__ import annotations
 
 import math

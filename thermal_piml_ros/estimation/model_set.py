@@ -1,7 +1,11 @@
-"""TODO(thermal_piml_ros.estimator)."""
+"""Every model of :data:`~thermal_piml_ros.models.registry.MODEL_NAMES`, built once and warmed
+up; a learned model whose checkpoint is missing or corrupt is replaced by a physics
+*fallback* model and the reason is kept (reported in ``/diagnostics``).
+"""
 from __future__ import annotations
 
-from thermal_piml_ros.models.registry import PHYSICS_MODELS
+from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
+
 
 from thermal_piml_ros.common.errors import one_line
 
@@ -11,7 +15,8 @@ from typing import Callable, Mapping
 import numpy as np
 
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
-from thermal_piml_ros.models.registry import LEARNED_MODELS, MODEL_NAMES, create_model
+from thermal_piml_ros.models.names import LEARNED_MODELS, MODEL_NAMES, PHYSICS_MODELS, PIML_MODELS
+from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 
 # ============================================================================ models
@@ -64,7 +69,7 @@ class ModelSet:
                 self.fallback_reasons[name] = f'{where}{one_line(exc)}'
                 self.models[name] = self.models[fallback]
         if warm_up and warm_buckets and any(n in self.models and n not in self.fallback_reasons
-                                            for n in ('piml-a', 'piml-as')):
+                                            for n in PIML_MODELS):
             # Variable nodalizations run in padded buckets: compile every bucket now, so that
             # no request pays for a compile (documented in physics.py).
             t = time.perf_counter()
@@ -81,7 +86,7 @@ class ModelSet:
                 # A model bound to its trained horizon (ann) refuses the one-step warm-up:
                 # warm it up at the spacecraft's horizon instead.
                 sc = self.physics.sc
-                model.predict(np.full(sc.n_dense, 290.0), np.zeros(sc.n_dense),
+                model.predict(np.full(sc.n_dense, DEFAULT_TEMPERATURE_K), np.zeros(sc.n_dense),
                               sc.solver.horizon)
             self.warm_up_s[name] = time.perf_counter() - t
         return model

@@ -1,4 +1,8 @@
-"""TODO(thermal_piml_ros.estimator)."""
+"""The core of ``~/predict_temperatures`` (the node's service callback calls
+:func:`run_prediction`): validate one request, fill in the defaults (the node's default
+model and horizon, the current estimate, orbit-derived loads) and predict. Bad input
+raises ``ValueError`` with a one-line message that names the field.
+"""
 from __future__ import annotations
 
 import math

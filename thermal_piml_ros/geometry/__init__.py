@@ -1,1 +1,1 @@
-"""TODO."""
+"""Geometry: spacecraft files (schema, parser, intersections), per-surface meshes, the orbit."""

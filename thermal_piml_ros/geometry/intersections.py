@@ -1,4 +1,9 @@
-"""TODO(thermal_piml_ros.spacecraft)."""
+"""Surfaces must not cross each other: the intersection test of the spacecraft parser.
+
+Rectangles are clipped against each other; cylinders are sampled along generator lines
+(:data:`_CROSS_SAMPLES` per cylinder) and tested against rectangles and other cylinders.
+Touching (a shared edge, a gimbal standing on a face) is allowed within a tolerance.
+"""
 from __future__ import annotations
 
 import math

@@ -1,4 +1,15 @@
-"""TODO(thermal_piml_ros.conduction)."""
+"""Per-surface meshes: node positions, areas and the thermal network geometry.
+
+A *nodalization* is a tuple with one entry per surface: nodes per dimension
+(n x n cells on a rectangle, n cells along a cylinder). :func:`node_mesh`
+returns the geometry of the whole spacecraft at one nodalization, with nodes in
+the SPEC section 4 order. Material properties enter later (see
+:mod:`thermal_piml_ros.physics.network`), so everything here is pure geometry:
+
+* capacity per node = rho c_p t * ``area``  (2D: cell area; 1D: 2 pi r dl);
+* conductance of an edge = k t * ``edge_geom`` (2D: shared edge length /
+  centre distance; 1D: 2 pi r / dl) -- see :mod:`thermal_piml_ros.physics.conduction`.
+"""
 from __future__ import annotations
 
 import functools

@@ -1,4 +1,11 @@
-"""TODO(thermal_piml_ros.spacecraft)."""
+"""The spacecraft schema (SPEC section 3) as frozen dataclasses, and its error type.
+
+:class:`Spacecraft` holds materials, surfaces, node limits, solver settings and the
+environment, and defines the dense node ordering (SPEC section 4) once: surfaces in file
+order; a 2D surface at ``n`` nodes per dimension has ``n * n`` nodes with node ``(i, j)``
+(``i`` along ``u``, ``j`` along ``v``) at flat index ``i * n + j``; a 1D surface has ``n``
+nodes along its axis. Files are read by :mod:`.spacecraft_parser`.
+"""
 from __future__ import annotations
 
 import dataclasses

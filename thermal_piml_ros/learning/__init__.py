@@ -1,1 +1,1 @@
-"""TODO."""
+"""Learning: the JAX-PyTorch bridge, the relaxed nodalization (its gradient) and the losses."""

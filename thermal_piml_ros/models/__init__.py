@@ -1,1 +1,3 @@
-"""TODO."""
+"""Prediction models behind one interface: the registry of model names, the physical
+models (hf, lf, persistence), PIML-A/AS, the ANN, the transfer network, checkpoints.
+"""

@@ -16,6 +16,8 @@ keeps a checkpoint with its Adam state < 5 MB.
 """
 from __future__ import annotations
 
+from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
+
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -117,4 +119,4 @@ class AnnModel(ThermalModel):
     def warm_up(self) -> None:
         """One prediction at the trained horizon (the ANN predicts no other)."""
         N = self.sc.n_dense
-        self.predict(np.full(N, 290.0), np.zeros(N), self.horizon_s)
+        self.predict(np.full(N, DEFAULT_TEMPERATURE_K), np.zeros(N), self.horizon_s)

@@ -1,5 +1,9 @@
-"""TODO(thermal_piml_ros.models)."""
+"""The interface every prediction model implements: dense initial temperatures and loads
+in, dense temperatures after the horizon out (SPEC sections 4, 10).
+"""
 from __future__ import annotations
+
+from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
 
 import time
 from dataclasses import dataclass
@@ -50,4 +54,4 @@ class ThermalModel:
     def warm_up(self) -> None:
         """Compile what a first prediction would compile."""
         N = self.sc.n_dense
-        self.predict(np.full(N, 290.0), np.zeros(N), None)
+        self.predict(np.full(N, DEFAULT_TEMPERATURE_K), np.zeros(N), None)

@@ -38,6 +38,8 @@ one whose shapes do not fit is refused with a one-line :class:`CheckpointError`.
 """
 from __future__ import annotations
 
+from thermal_piml_ros.models.names import PIML_MODELS
+
 from thermal_piml_ros.common.errors import one_line
 
 import pathlib
@@ -117,7 +119,7 @@ def build_network(ckpt: dict, path, sc):
     """Rebuild the torch module stored in ``ckpt`` and load its weights (shape-checked)."""
     kind = ckpt['model']
     try:
-        if kind in ('piml-a', 'piml-as'):
+        if kind in PIML_MODELS:
             cfg = TransferConfig.from_dict(ckpt['config'])
             is_2d = tuple(s.is_2d for s in sc.surfaces)
             if cfg.n_dense != sc.n_dense or tuple(cfg.surface_is_2d) != is_2d:

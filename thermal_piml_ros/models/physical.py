@@ -1,4 +1,7 @@
-"""TODO(thermal_piml_ros.models)."""
+"""The physical models: ``hf`` (the FD solver on the dense mesh), ``lf`` (3 nodes per
+surface dimension) and ``persistence`` (prediction = initial temperatures), and the
+``--nodes`` parser for custom fixed nodalizations.
+"""
 from __future__ import annotations
 
 from thermal_piml_ros.geometry.spacecraft import Spacecraft, SpacecraftError

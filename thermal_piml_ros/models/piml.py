@@ -1,4 +1,8 @@
-"""TODO(thermal_piml_ros.learned)."""
+"""PIML-A / PIML-AS inference: the transfer network picks an integer nodalization (and,
+for PIML-AS, per-surface shifts) from the state and loads; the embedded FD solver runs
+at the **rounded** counts in the padded layout (one compiled function per padding
+bucket), and the shift is added per surface.
+"""
 from __future__ import annotations
 
 import numpy as np

@@ -1,4 +1,16 @@
-"""TODO(thermal_piml_ros.estimator)."""
+"""The model registry: :func:`create_model` builds any model of :mod:`.names`.
+
+Every model maps (dense initial temperatures, dense loads, horizon) to dense
+temperatures after the horizon (SPEC sections 4, 10):
+
+* ``hf`` -- the embedded FD solver at the dense nodalization (10-node: 830 nodes);
+* ``lf`` -- the same solver at 3 nodes on every surface (81 nodes);
+* ``persistence`` -- prediction = initial temperatures (the floor every model must beat);
+* ``piml-a`` / ``piml-as`` / ``ann`` -- learned models (:mod:`.piml`, :mod:`.ann`),
+  loaded from checkpoints.
+
+The core imports no ROS: the node and the CLI both call :func:`create_model`.
+"""
 from __future__ import annotations
 
 import pathlib
@@ -8,11 +20,9 @@ from thermal_piml_ros.models.checkpoints import (DEFAULT_FILES, checkpoint_nodal
                                                  default_checkpoint, load_checkpoint)
 from thermal_piml_ros.models.physical import (LF_NODES, FixedNodalizationModel, PersistenceModel,
                                               parse_nodes)
+from thermal_piml_ros.models.names import MODEL_NAMES
 from thermal_piml_ros.models.piml import PimlModel
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
-
-PHYSICS_MODELS = ('hf', 'lf', 'persistence')
-LEARNED = ('piml-a', 'piml-as', 'ann')
 
 
 def model_from_checkpoint(name: str, physics: PhysicsSolver, path):
@@ -29,10 +39,6 @@ def load_learned_model(name: str, physics: PhysicsSolver, checkpoint=None):
         raise ValueError(f'{name!r} is not a learned model')
     path = default_checkpoint(name) if checkpoint is None else pathlib.Path(checkpoint)
     return model_from_checkpoint(name, physics, path)
-
-
-MODEL_NAMES = ('piml-a', 'piml-as', 'ann', 'hf', 'lf', 'persistence')
-LEARNED_MODELS = ('piml-a', 'piml-as', 'ann')
 
 
 def create_model(name: str, physics: PhysicsSolver, checkpoint=None, nodes: str | None = None):

@@ -85,7 +85,6 @@ class HealthInfo:
     requests: int = 0
     failed_requests: int = 0
     publish_rate_hz: float = 0.0
-    extra: Mapping[str, str] = field(default_factory=dict)
 
 
 def health_status(h: HealthInfo, prefix: str, hardware_id: str) -> Status:
@@ -137,7 +136,6 @@ def health_status(h: HealthInfo, prefix: str, hardware_id: str) -> Status:
         ('requests', str(h.requests)),
         ('failed_requests', str(h.failed_requests)),
     ]
-    values += list(h.extra.items())
     return Status(f'{prefix}: estimator', level, '; '.join(parts), hardware_id, tuple(values))
 
 

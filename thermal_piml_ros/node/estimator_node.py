@@ -23,6 +23,8 @@ config/thermal_estimator.yaml`` (or the console script ``thermal_estimator``).
 """
 from __future__ import annotations
 
+from thermal_piml_ros.common.errors import one_line
+
 from thermal_piml_ros.common.jax_setup import configure_jax
 
 import array
@@ -67,11 +69,6 @@ def f64(x) -> array.array:
 
 def i32(x) -> array.array:
     return array.array('i', [int(v) for v in x])
-
-
-def one_line(exc: BaseException) -> str:
-    text = str(exc).strip().splitlines()
-    return text[0] if text else type(exc).__name__
 
 
 def checkpoint_factory(resolved: dict):

@@ -18,6 +18,8 @@ This module imports ROS message types only inside :func:`descriptor` and
 """
 from __future__ import annotations
 
+from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
+
 import dataclasses
 import hashlib
 import math
@@ -28,10 +30,8 @@ from typing import Any, Mapping
 
 from thermal_piml_ros.common import paths
 from thermal_piml_ros.geometry.spacecraft import MATERIAL_KEYS, Spacecraft
-from thermal_piml_ros.models.registry import MODEL_NAMES
+from thermal_piml_ros.models.names import MODEL_NAMES, PHYSICS_MODELS
 from thermal_piml_ros.physics.embedded_model import MAX_HORIZON_S
-
-PHYSICS_MODELS = ('hf', 'lf', 'persistence')
 
 
 class ParameterError(ValueError):
@@ -110,8 +110,8 @@ PARAMETERS = (
     Param('input_timeout_s', 5.0,
           'Loads older than this give way to orbit-derived loads; no input for this long is '
           'reported as WARN (stale inputs), s.', lo=0.0, hi=86400.0, lo_open=True),
-    Param('initial_temperature_k', 290.0, 'Uniform initial estimate, K.', lo=0.0, hi=5000.0,
-          lo_open=True, read_only=True),
+    Param('initial_temperature_k', DEFAULT_TEMPERATURE_K, 'Uniform initial estimate, K.', lo=0.0,
+          hi=5000.0, lo_open=True, read_only=True),
     # --------------------------------------------------------------- estimator tuning
     Param('estimator.process_noise_k2_per_s', 0.05,
           'Growth of the estimate variance per second, K^2/s.', lo=0.0, hi=1.0e4),

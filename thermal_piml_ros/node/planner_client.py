@@ -22,6 +22,8 @@ and the bad one was refused; 1 otherwise; 2 when the service is not found.
 """
 from __future__ import annotations
 
+from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
+
 import argparse
 import math
 import sys
@@ -119,7 +121,7 @@ def main(argv=None) -> int:
                 elif not all(math.isfinite(t) and t > 0 for t in res.temperatures_k):
                     print('    non-physical temperatures in the answer')
                     rc = 1
-        bad = [290.0] * n_dense
+        bad = [DEFAULT_TEMPERATURE_K] * n_dense
         bad[5] = float('nan')
         res, rtt = call(node, client, PredictTemperatures.Request(
             model='hf', initial_temperatures_k=bad, loads_w=[0.0] * n_dense), args.timeout)
@@ -127,7 +129,8 @@ def main(argv=None) -> int:
         if res is None or res.success:
             rc = 1
         res, rtt = call(node, client, PredictTemperatures.Request(
-            model='hf', initial_temperatures_k=[290.0] * n_dense, loads_w=[0.0] * n_dense),
+            model='hf', initial_temperatures_k=[DEFAULT_TEMPERATURE_K] * n_dense,
+            loads_w=[0.0] * n_dense),
             args.timeout)
         ok = res is not None and res.success
         print(f'[after the bad request] hf: {"ok" if ok else "FAILED"} '

@@ -1,1 +1,4 @@
-"""TODO."""
+"""Physics: conduction stencil, thermal network, explicit FD solver, resampling, the
+embedded model (:class:`~thermal_piml_ros.physics.embedded_model.PhysicsSolver`) and
+batched solves.
+"""

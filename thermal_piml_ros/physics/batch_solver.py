@@ -1,4 +1,9 @@
-"""TODO(thermal_piml_ros.nodalization_gradient)."""
+"""Forward solves of many (sample, nodalization) pairs, and the single-sample fast path.
+
+PIML inference (:mod:`thermal_piml_ros.models.piml`), training and evaluation solve each
+sample at its own nodalization; :class:`BatchSolver` groups the pairs by padding bucket
+so one compiled rollout serves every nodalization of a bucket.
+"""
 from __future__ import annotations
 
 from collections import defaultdict

@@ -16,6 +16,8 @@ compiles only when it falls into a bucket not seen before (at most
 """
 from __future__ import annotations
 
+from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
+
 from thermal_piml_ros.common.jax_setup import configure_jax
 
 import functools
@@ -150,7 +152,7 @@ class PhysicsSolver:
     def warm_up(self, fixed=(), padded=()) -> float:
         """Compile the given fixed and padded nodalizations; returns seconds taken."""
         t = time.perf_counter()
-        T0 = np.full(self.n_dense, 290.0)
+        T0 = np.full(self.n_dense, DEFAULT_TEMPERATURE_K)
         Q = np.zeros(self.n_dense)
         for nod in fixed:
             self.solve(T0, Q, nod, horizon_s=self.sc.solver.dt, layout='fixed')

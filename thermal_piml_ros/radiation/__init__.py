@@ -1,1 +1,1 @@
-"""TODO."""
+"""Radiation: ray tracer, view factors, environment loads, Gebhart factors, the disk cache."""

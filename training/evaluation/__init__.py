@@ -1,1 +1,1 @@
-"""TODO."""
+"""Evaluation of every model on the held-out orbits: metrics, rollouts, figures, the report."""

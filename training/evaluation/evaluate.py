@@ -23,6 +23,8 @@ output form.
 """
 from __future__ import annotations
 
+from thermal_piml_ros.common.errors import one_line
+
 import pathlib
 
 import numpy as np
@@ -77,7 +79,7 @@ def evaluate_source(physics: PhysicsSolver, ds: Dataset, source: str, checkpoint
         try:
             roll = orbit_rollout(physics, models, test, pick_orbit(test))
         except Exception as exc:       # loads unavailable for a spacecraft: report, go on
-            out['rollout_error'] = str(exc).splitlines()[0]
+            out['rollout_error'] = one_line(exc)
         if roll is not None:
             out['rollout'] = {'orbit': roll['orbit'], 'beta_deg': roll['beta_deg'],
                               'steps': int(len(roll['time_s'])),

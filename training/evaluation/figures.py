@@ -1,4 +1,4 @@
-"""TODO(training.evaluate)."""
+"""The PNG figures of the evaluation report (matplotlib, Agg backend)."""
 from __future__ import annotations
 
 import numpy as np

@@ -1,4 +1,4 @@
-"""TODO(training.evaluate)."""
+"""Error metrics and timings of one model on a test set (per sample, per surface, overall)."""
 from __future__ import annotations
 
 import statistics

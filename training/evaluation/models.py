@@ -1,12 +1,15 @@
-"""TODO(training.evaluate)."""
+"""The models an evaluation compares: shipped (or given) checkpoints and the physical baselines."""
 from __future__ import annotations
+
+from thermal_piml_ros.common.errors import one_line
 
 import pathlib
 
 import numpy as np
 
 from thermal_piml_ros.models.base import ThermalModel
-from thermal_piml_ros.models.registry import MODEL_NAMES, create_model
+from thermal_piml_ros.models.names import MODEL_NAMES
+from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 
 
@@ -41,17 +44,17 @@ def build_models(physics: PhysicsSolver, source: str, checkpoints: dict | None =
     :func:`thermal_piml_ros.models.checkpoints.default_checkpoint`).
     """
     from thermal_piml_ros.models.checkpoints import default_checkpoint
-    from thermal_piml_ros.models.registry import LEARNED
+    from thermal_piml_ros.models.names import LEARNED_MODELS
     checkpoints = dict(checkpoints or {})
     models, missing = {}, {}
     for name in MODEL_NAMES:
         ckpt = checkpoints.get(name)
-        if ckpt is None and name in LEARNED:
+        if ckpt is None and name in LEARNED_MODELS:
             ckpt = default_checkpoint(name, source, models_dir)
         try:
             models[name] = create_model(name, physics, checkpoint=ckpt)
         except (ValueError, OSError) as exc:
-            missing[name] = str(exc).splitlines()[0]
+            missing[name] = one_line(exc)
     return models, missing
 
 

@@ -1,4 +1,4 @@
-"""TODO(training.evaluate)."""
+"""The Markdown evaluation report (``models/report/report.md``) and the data-source labels."""
 from __future__ import annotations
 
 from thermal_piml_ros.training.td_csv import SYNTHETIC

@@ -1,4 +1,4 @@
-"""TODO(training.evaluate)."""
+"""Chained predictions along a held-out orbit (the full-orbit rollout of the report)."""
 from __future__ import annotations
 
 import numpy as np
