@@ -28,8 +28,6 @@ with a one-line message otherwise.
 """
 from __future__ import annotations
 
-from thermal_piml_ros.common.errors import one_line
-
 import contextlib
 import functools
 import pathlib
@@ -39,6 +37,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import yaml
+
+from thermal_piml_ros.common.errors import one_line
 
 TOPIC_LOADS = '/thermal/loads'
 TOPIC_TEMPERATURES = '/thermal/temperatures'

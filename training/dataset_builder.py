@@ -21,8 +21,6 @@ ones the held-out split.
 """
 from __future__ import annotations
 
-from thermal_piml_ros.geometry.orbit import orbit_period_s
-
 import math
 import pathlib
 import re
@@ -31,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import yaml
 
+from thermal_piml_ros.geometry.orbit import orbit_period_s
 from thermal_piml_ros.training.dataset_format import Dataset
 
 BATCH = 256

@@ -29,8 +29,6 @@ Spin-up, fast:
 """
 from __future__ import annotations
 
-from thermal_piml_ros.geometry.orbit import orbit_period_s
-
 import dataclasses
 import math
 import time
@@ -40,6 +38,7 @@ import numpy as np
 
 from thermal_piml_ros.common.constants import SIGMA
 from thermal_piml_ros.geometry.mesh import node_mesh, radiating_areas
+from thermal_piml_ros.geometry.orbit import orbit_period_s
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.physics.embedded_model import T_STABILITY_FLOOR, PhysicsSolver
 from thermal_piml_ros.physics.network import (conduction_matrix, material_table, max_stable_dt,

@@ -8,8 +8,8 @@ import time
 
 import numpy as np
 
-from thermal_piml_ros.training.td_csv import SYNTHETIC
 from thermal_piml_ros.training.task_pool import solver_for, spacecraft_from_text
+from thermal_piml_ros.training.td_csv import SYNTHETIC
 
 
 def bag_name(k: int, beta: float) -> str:
@@ -55,7 +55,7 @@ def csv_name(k: int, beta: float) -> str:
 
 
 def export_of(sc, res, unit: str):
-    """A :class:`td_export.TDExport` of one reference orbit."""
+    """A :class:`~thermal_piml_ros.training.td_csv.TDExport` of one reference orbit."""
     from thermal_piml_ros.training.td_csv import TDExport, from_kelvin
     from thermal_piml_ros.training.td_node_map import default_node_map
     entries = default_node_map(sc)

@@ -42,8 +42,6 @@ mesh (dense-cell means); the last fine orbit is the export.
 """
 from __future__ import annotations
 
-from thermal_piml_ros.geometry.orbit import orbit_period_s
-
 import math
 import time
 from dataclasses import dataclass, field
@@ -54,6 +52,7 @@ from scipy.integrate import solve_ivp
 
 from thermal_piml_ros.common.constants import SIGMA
 from thermal_piml_ros.geometry import orbit
+from thermal_piml_ros.geometry.orbit import orbit_period_s
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.radiation.gebhart import gebhart_conductances
 

@@ -13,12 +13,11 @@ same format directly:
 """
 from __future__ import annotations
 
-from thermal_piml_ros.geometry.orbit import orbit_period_s
-
 import dataclasses
 
 import numpy as np
 
+from thermal_piml_ros.geometry.orbit import orbit_period_s
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 from thermal_piml_ros.training.dataset_format import Dataset

@@ -38,8 +38,6 @@ round-trip form (or a requested format), text cells verbatim.
 """
 from __future__ import annotations
 
-from thermal_piml_ros.common.constants import KELVIN_OFFSET
-
 import csv
 import io
 import math
@@ -49,6 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from thermal_piml_ros.common.constants import KELVIN_OFFSET
 from thermal_piml_ros.common.io_utils import atomic_path
 
 SYNTHETIC = 'synthetic TD-format dataset'   # the name of every file the reference solver writes

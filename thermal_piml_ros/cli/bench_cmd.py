@@ -10,8 +10,6 @@ at a nodalization not seen before (network assembly included; the median over 12
 """
 from __future__ import annotations
 
-from thermal_piml_ros.common.errors import one_line
-
 import os
 import platform
 import statistics
@@ -21,6 +19,7 @@ import time
 import numpy as np
 
 from thermal_piml_ros.cli.common import add_spacecraft_argument, emit_json, spacecraft_from
+from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 

@@ -8,6 +8,7 @@ import shlex
 import shutil
 import sys
 
+from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.common.io_utils import to_jsonable, write_json_atomic
 from thermal_piml_ros.geometry.spacecraft_parser import DEFAULT_SPACECRAFT, load_spacecraft
 from thermal_piml_ros.training.presets import preset_options
@@ -132,3 +133,44 @@ def remove_stale(out: pathlib.Path, keep: set, pattern, ours) -> list:
             p.unlink(missing_ok=True)
         removed.append(p.name)
     return removed
+
+
+DEFAULT_DATASET = pathlib.Path('data/dataset.npz')
+QUICK_DATASET = pathlib.Path('data/quick/dataset.npz')
+
+
+def default_dataset(quick: bool) -> pathlib.Path:
+    return QUICK_DATASET if quick else DEFAULT_DATASET
+
+
+def build_dataset(path: pathlib.Path, quick: bool, spacecraft=None) -> None:
+    """Run ``generate``, ``reference`` and ``dataset`` in this process to make ``path``."""
+    from thermal_piml_ros.cli.main import run_command
+    extra = ['--quick'] if quick else []
+    sc_arg = ['--spacecraft', str(spacecraft)] if spacecraft else []
+    steps = [['generate'] + extra + sc_arg, ['reference'] + extra + sc_arg,
+             ['dataset'] + extra + ['--out', str(path)] + sc_arg]
+    for cmd in steps:
+        print(f'thermal-piml {shlex.join(cmd)}  (building the missing dataset {path})',
+              file=sys.stderr)
+        try:
+            status = run_command(cmd)
+        except (ValueError, OSError) as exc:
+            raise ValueError(f'could not build the dataset {path}: thermal-piml {cmd[0]}: '
+                             f'{one_line(exc)}') from None
+        if status != 0:
+            raise ValueError(f'could not build the dataset {path}: thermal-piml {cmd[0]} '
+                             f'exited with status {status}')
+
+
+def resolve_dataset(arg, quick: bool, spacecraft=None) -> pathlib.Path:
+    """The dataset path: given (must exist) or the default (built when missing)."""
+    if arg is not None:
+        path = pathlib.Path(arg)
+        if not path.is_file():
+            raise ValueError(f'dataset {path}: not found')
+        return path
+    path = default_dataset(quick)
+    if not path.is_file():
+        build_dataset(path, quick, spacecraft)
+    return path

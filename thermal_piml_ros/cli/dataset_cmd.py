@@ -10,8 +10,6 @@ anything is computed; on any error nothing is written.
 """
 from __future__ import annotations
 
-from thermal_piml_ros.training.td_csv import SYNTHETIC
-
 import pathlib
 import sys
 import time
@@ -20,6 +18,7 @@ import numpy as np
 
 from thermal_piml_ros.cli.common import add_spacecraft_argument, command_line, now_iso, resolve
 from thermal_piml_ros.training.task_pool import progress
+from thermal_piml_ros.training.td_csv import SYNTHETIC
 
 
 def add_arguments(p) -> None:

@@ -13,12 +13,10 @@ Every number of the ``td`` source is on the *synthetic TD-format dataset*.
 """
 from __future__ import annotations
 
-from thermal_piml_ros.models.names import LEARNED_MODELS
-
 import sys
 
-from thermal_piml_ros.cli.common import add_spacecraft_argument, spacecraft_from
-from thermal_piml_ros.cli.train_cmd import resolve_dataset
+from thermal_piml_ros.cli.common import add_spacecraft_argument, resolve_dataset, spacecraft_from
+from thermal_piml_ros.models.names import LEARNED_MODELS
 
 
 def add_arguments(p) -> None:

@@ -7,13 +7,12 @@ one-line ``thermal-piml <cmd>: error: ...`` on stderr and exit status 2.
 """
 from __future__ import annotations
 
-from thermal_piml_ros.common.errors import one_line
-
 import argparse
 import importlib
 import sys
 
 from thermal_piml_ros.common.cpu_threads import limit_blas_threads
+from thermal_piml_ros.common.errors import one_line
 
 # subcommand -> (module, one-line help). Modules are imported only when needed.
 COMMANDS = {
@@ -48,16 +47,17 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         prog='thermal-piml',
         description='Physics-informed ML spacecraft thermal prediction (thermal_piml_ros).')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND')
-    for name, (module, help_text) in COMMANDS.items():
+    for name, (_, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
         if only is None or only == name:
-            try:
-                _load(name).add_arguments(p)
-            except ModuleNotFoundError as exc:
-                if not exc.name or not module.startswith(exc.name):
-                    raise
-                p.set_defaults(_missing=module)
+            _load(name).add_arguments(p)
     return parser
+
+
+def run_command(argv) -> int:
+    """Run ``thermal-piml ARGV`` in this process (bad input raises, as in :func:`main`)."""
+    args = build_parser(only=argv[0]).parse_args(list(argv))
+    return int(_load(args.command).run(args) or 0)
 
 
 def main(argv=None) -> int:
@@ -67,10 +67,6 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if not args.command:
         parser.print_help()
-        return 2
-    if getattr(args, '_missing', None):
-        print(f'thermal-piml {args.command}: error: not available in this build '
-              f'({args._missing} is missing)', file=sys.stderr)
         return 2
     limit_blas_threads()
     try:

@@ -14,6 +14,7 @@ import numpy as np
 
 from thermal_piml_ros.cli.common import add_spacecraft_argument, spacecraft_from
 from thermal_piml_ros.common.io_utils import atomic_path
+from thermal_piml_ros.common.validation import check_beta
 
 
 def add_arguments(p) -> None:
@@ -36,8 +37,8 @@ def run(args) -> int:
             raise ValueError(f'--{name.replace("_", "-")} must be finite')
     if (args.beta is None) != (args.orbit_angle is None):
         raise ValueError('--beta and --orbit-angle go together')
-    if args.beta is not None and abs(args.beta) > 90:
-        raise ValueError(f'--beta must be within [-90, 90] deg, got {args.beta:g}')
+    if args.beta is not None:
+        check_beta(args.beta, '--beta')
     sc = spacecraft_from(args.spacecraft)
 
     import matplotlib

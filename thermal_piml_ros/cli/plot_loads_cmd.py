@@ -12,6 +12,7 @@ import numpy as np
 
 from thermal_piml_ros.cli.common import add_spacecraft_argument, spacecraft_from
 from thermal_piml_ros.common.io_utils import atomic_path
+from thermal_piml_ros.common.validation import check_beta
 
 COMPONENTS = {'total': 'loads_W', 'solar': 'solar_W', 'albedo': 'albedo_W',
               'earth-ir': 'earth_ir_W'}
@@ -40,10 +41,7 @@ def parse_betas(text: str) -> list:
             from None
     if not betas:
         raise ValueError('--betas: give at least one beta angle')
-    for b in betas:
-        if not math.isfinite(b) or abs(b) > 90:
-            raise ValueError(f'--betas: {b:g} is outside [-90, 90] deg')
-    return betas
+    return [check_beta(b, '--betas') for b in betas]
 
 
 def run(args) -> int:

@@ -11,13 +11,13 @@ seed, stderr_max.
 """
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
 
 from thermal_piml_ros.cli.common import add_spacecraft_argument, spacecraft_from
 from thermal_piml_ros.common.io_utils import atomic_path
+from thermal_piml_ros.common.validation import check_beta
 from thermal_piml_ros.radiation.view_factors import node_surface
 
 
@@ -43,8 +43,7 @@ def _check(args) -> None:
         raise ValueError(f'--rays must be >= 1, got {args.rays}')
     if args.seed < 0:
         raise ValueError(f'--seed must be >= 0, got {args.seed}')
-    if not math.isfinite(args.beta) or abs(args.beta) > 90.0:
-        raise ValueError(f'--beta must be within [-90, 90] deg, got {args.beta:g}')
+    check_beta(args.beta, '--beta')
 
 
 def _status(name: str, status: dict, seconds: float) -> str:

@@ -22,10 +22,6 @@ synthetic TD-format dataset, not Thermal Desktop output.
 """
 from __future__ import annotations
 
-from thermal_piml_ros.training.td_csv import SYNTHETIC
-
-from thermal_piml_ros.geometry.orbit import orbit_period_s
-
 import pathlib
 import re
 import sys
@@ -36,9 +32,11 @@ import yaml
 from thermal_piml_ros.cli.common import (add_common_arguments, check_common, command_line, now_iso,
                                          resolve)
 from thermal_piml_ros.common.io_utils import write_text_atomic
+from thermal_piml_ros.geometry.orbit import orbit_period_s
 from thermal_piml_ros.training.orbit_tasks import csv_name, export_of, reference_task
 from thermal_piml_ros.training.task_pool import (default_workers, prepare_view_factors, run_tasks,
                                                  spacecraft_from_text, spacecraft_text)
+from thermal_piml_ros.training.td_csv import SYNTHETIC
 
 NOTE = (f'{SYNTHETIC}: written by the thermal_piml_ros reference solver '
         '(training/reference_solver.py), not by Thermal Desktop')

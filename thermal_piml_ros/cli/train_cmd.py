@@ -16,47 +16,9 @@ validation loss improves. See docs/learning.md.
 from __future__ import annotations
 
 import pathlib
-import subprocess
-import sys
 
-from thermal_piml_ros.cli.common import add_spacecraft_argument, spacecraft_from
+from thermal_piml_ros.cli.common import add_spacecraft_argument, resolve_dataset, spacecraft_from
 from thermal_piml_ros.models.checkpoints import DEFAULT_FILES, SOURCE_FILES
-
-DEFAULT_DATASET = pathlib.Path('data/dataset.npz')
-QUICK_DATASET = pathlib.Path('data/quick/dataset.npz')
-
-
-def default_dataset(quick: bool) -> pathlib.Path:
-    return QUICK_DATASET if quick else DEFAULT_DATASET
-
-
-def build_dataset(path: pathlib.Path, quick: bool, spacecraft=None) -> None:
-    """Run ``generate``, ``reference`` and ``dataset`` (the other data commands) to make it."""
-    base = [sys.executable, '-m', 'thermal_piml_ros.cli']
-    extra = ['--quick'] if quick else []
-    sc_arg = ['--spacecraft', str(spacecraft)] if spacecraft else []
-    steps = [['generate'] + extra + sc_arg, ['reference'] + extra + sc_arg,
-             ['dataset'] + extra + ['--out', str(path)] + sc_arg]
-    for cmd in steps:
-        print(f'thermal-piml {" ".join(cmd)}  (building the missing dataset {path})',
-              file=sys.stderr)
-        r = subprocess.run(base + cmd)
-        if r.returncode != 0:
-            raise ValueError(f'could not build the dataset {path}: thermal-piml {cmd[0]} '
-                             f'exited with status {r.returncode}')
-
-
-def resolve_dataset(arg, quick: bool, spacecraft=None) -> pathlib.Path:
-    """The dataset path: given (must exist) or the default (built when missing)."""
-    if arg is not None:
-        path = pathlib.Path(arg)
-        if not path.is_file():
-            raise ValueError(f'dataset {path}: not found')
-        return path
-    path = default_dataset(quick)
-    if not path.is_file():
-        build_dataset(path, quick, spacecraft)
-    return path
 
 
 def default_out(model: str, source: str) -> pathlib.Path:
@@ -66,7 +28,7 @@ def default_out(model: str, source: str) -> pathlib.Path:
 
 def add_arguments(p) -> None:
     from thermal_piml_ros.models.names import LEARNED_MODELS
-    from thermal_piml_ros.training.train import PRESETS
+    from thermal_piml_ros.training.train_settings import PRESETS
     p.add_argument('--model', required=True, choices=LEARNED_MODELS, help='model to train')
     p.add_argument('--dataset', default=None, metavar='FILE',
                    help='sample file (default data/dataset.npz, or data/quick/dataset.npz with '
@@ -95,7 +57,8 @@ def add_arguments(p) -> None:
 def run(args) -> int:
     from thermal_piml_ros.physics.embedded_model import PhysicsSolver
     from thermal_piml_ros.training.dataset_format import load_dataset
-    from thermal_piml_ros.training.train import settings_for, train_model
+    from thermal_piml_ros.training.train import train_model
+    from thermal_piml_ros.training.train_settings import settings_for
     source = args.source or ('td' if args.model == 'piml-as' else 'python')
     if args.epochs is not None and args.epochs < 1:
         raise ValueError(f'--epochs must be >= 1, got {args.epochs}')

@@ -1,16 +1,7 @@
-"""The thermal state estimator, the prediction service core and the limit checks (no ROS).
+"""The thermal state estimator (no ROS): :class:`ThermalEstimator`, the dense estimate.
 
-The ROS node (:mod:`thermal_piml_ros.node.estimator_node`) is a thin shell over
-the three pieces in this module, which are plain Python and tested without ROS:
-
-* :class:`ModelSet` -- every model of :data:`~thermal_piml_ros.models.registry.MODEL_NAMES`,
-  built once and warmed up; a learned model whose checkpoint is missing or
-  corrupt is replaced by a physics *fallback* model and the reason is kept.
-* :func:`run_prediction` -- one ``~/predict_temperatures`` request: validate,
-  fill in the defaults (node default model and horizon, the current estimate,
-  orbit-derived loads) and predict. Bad input raises ``ValueError`` with a
-  one-line message that names the field.
-* :class:`ThermalEstimator` -- the dense temperature estimate.
+The node (:mod:`thermal_piml_ros.node.estimator_node`) propagates it on a timer and
+corrects it with every measurement; it is plain Python and tested without ROS.
 
 Estimator method
 ----------------
@@ -44,16 +35,8 @@ so the measured node moves by ``P_k / (P_k + R)`` of the innovation, its
 neighbours on the same surface by less, and no other surface moves.
 ``innovation_gate_sigma > 0`` rejects measurements with
 ``|z - T_k| > gate * sqrt(S)`` (outlier rejection; off by default).
-
-Limit checks (:func:`check_limits`): per surface, ERROR when any node is
-outside ``[min_k, max_k]``, WARN when any node is within ``warn_margin_k`` of a
-limit, OK otherwise (REP-107 levels).
 """
 from __future__ import annotations
-
-from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
-
-from thermal_piml_ros.geometry.orbit import orbit_period_s
 
 import math
 from dataclasses import dataclass
@@ -61,7 +44,10 @@ from typing import Callable
 
 import numpy as np
 
+from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
+from thermal_piml_ros.common.validation import check_beta, check_dense, check_orbit_angle
 from thermal_piml_ros.estimation.model_set import default_orbit_loads
+from thermal_piml_ros.geometry.orbit import orbit_period_s
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.physics.embedded_model import surface_stats
 
@@ -160,17 +146,7 @@ class ThermalEstimator:
         self._carry_s = 0.0
 
     def _check(self, x, what: str, *, kelvin: bool) -> np.ndarray:
-        x = np.asarray(x, float).reshape(-1)
-        if x.shape[0] != self.n:
-            raise ValueError(f'{what}: expected {self.n} values (one per dense node), '
-                             f'got {x.shape[0]}')
-        if not np.all(np.isfinite(x)):
-            raise ValueError(f'{what}: non-finite value at dense node '
-                             f'{int(np.flatnonzero(~np.isfinite(x))[0])}')
-        if kelvin and np.any(x < 0):
-            raise ValueError(f'{what}: negative kelvin temperature at dense node '
-                             f'{int(np.flatnonzero(x < 0)[0])}')
-        return x
+        return check_dense(what, np.asarray(x, float).reshape(-1), self.n, kelvin=kelvin)
 
     def set_loads(self, loads_w, stamp_s: float) -> None:
         """Dense absorbed loads (W) received at clock time ``stamp_s``."""
@@ -181,12 +157,7 @@ class ThermalEstimator:
     @staticmethod
     def check_orbit(beta_deg: float, orbit_angle_deg: float) -> tuple:
         """Validated (beta, orbit angle in [0, 360)) in degrees; raises ValueError."""
-        b, a = float(beta_deg), float(orbit_angle_deg)
-        if not math.isfinite(b) or abs(b) > 90.0:
-            raise ValueError(f'beta_deg must be within [-90, 90] deg, got {beta_deg!r}')
-        if not math.isfinite(a):
-            raise ValueError(f'orbit_angle_deg must be finite, got {orbit_angle_deg!r}')
-        return b, a % 360.0
+        return check_beta(beta_deg), check_orbit_angle(orbit_angle_deg)
 
     def set_orbit(self, beta_deg: float, orbit_angle_deg: float, stamp_s: float,
                   orbit_number: int = 0, in_eclipse: bool = False, loads_w=None) -> None:

@@ -4,16 +4,13 @@ up; a learned model whose checkpoint is missing or corrupt is replaced by a phys
 """
 from __future__ import annotations
 
-from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
-
-
-from thermal_piml_ros.common.errors import one_line
-
 import time
 from typing import Callable, Mapping
 
 import numpy as np
 
+from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
+from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.models.names import LEARNED_MODELS, MODEL_NAMES, PHYSICS_MODELS, PIML_MODELS
 from thermal_piml_ros.models.registry import create_model

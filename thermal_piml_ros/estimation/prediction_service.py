@@ -11,6 +11,7 @@ from typing import Callable
 
 import numpy as np
 
+from thermal_piml_ros.common.validation import check_beta, check_orbit_angle
 from thermal_piml_ros.estimation.model_set import ModelSet
 from thermal_piml_ros.physics.embedded_model import MAX_HORIZON_S, PhysicsSolver, surface_stats
 
@@ -64,12 +65,8 @@ def run_prediction(models: ModelSet, *, model: str, horizon_s: float, initial_te
     else:
         T0 = _dense(physics, 'initial_temperatures_k', initial_temperatures_k, kelvin=True)
     if len(loads_w) == 0:
-        b, a = float(beta_deg), float(orbit_angle_deg)
-        if not math.isfinite(b) or abs(b) > 90.0:
-            raise ValueError(f'beta_deg must be within [-90, 90] deg, got {beta_deg!r}')
-        if not math.isfinite(a):
-            raise ValueError(f'orbit_angle_deg must be finite, got {orbit_angle_deg!r}')
-        Q = np.asarray(orbit_loads(b, a % 360.0)[0], float)
+        Q = np.asarray(orbit_loads(check_beta(beta_deg), check_orbit_angle(orbit_angle_deg))[0],
+                       float)
     else:
         Q = _dense(physics, 'loads_w', loads_w, kelvin=False)
     pred = mdl.predict(T0, Q, h)

@@ -12,7 +12,7 @@
   nodes per dimension. ``kappa_l`` / ``kappa_u`` come from the spacecraft file
   (``node_limits``; 38 = every surface at 2 nodes, 306 = every surface at 6).
   During training ``n_ij`` is the relaxed, continuous node count of the transfer
-  network (:mod:`nodalization_gradient`), so ``L_c`` is smooth in it.
+  network (:mod:`.nodalization_relaxation`), so ``L_c`` is smooth in it.
 
 ``L_c`` is 1 at ``kappa_u`` nodes and falls by a factor 10 every
 ``(kappa_u - kappa_l) / 4`` = 67 nodes below it; it stays positive, so it always

@@ -47,7 +47,7 @@ and evaluation always use the rounded, integer nodalization (:func:`round_nodes`
 (4) The solves themselves are forward-only: under this estimator the loss
 depends on ``n`` only through the blend weights, so no reverse pass through the
 500 explicit steps is needed. The blend runs in JAX behind
-:mod:`jax_torch_bridge` (a jitted ``jax.vjp``), which also carries the
+:mod:`.bridge` (a jitted ``jax.vjp``), which also carries the
 gradient of the PIML-AS output shift.
 
 Output form: :func:`dense_output` -- the paper's ``U T_c`` or (PIML default) the

@@ -3,13 +3,12 @@ in, dense temperatures after the horizon out (SPEC sections 4, 10).
 """
 from __future__ import annotations
 
-from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
-
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
+from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver, surface_stats
 

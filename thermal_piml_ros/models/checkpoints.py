@@ -1,11 +1,8 @@
-"""Learned models behind the :class:`models.ThermalModel` interface, and their checkpoints.
+"""Checkpoints of the learned models: where they are, how they are read, checked and rebuilt.
 
-* :class:`PimlModel` -- ``piml-a`` / ``piml-as``: the transfer network
-  (:mod:`transfer_net`) picks a nodalization (and, for PIML-AS, per-surface
-  shifts) from the state and loads; the embedded FD solver runs at the
-  **rounded** integer counts in the padded layout (one compiled function per
-  padding bucket), and the shift is added per surface.
-* :class:`AnnModel` -- ``ann``: the data-driven network of :mod:`ann`.
+The models themselves are :class:`~.piml.PimlModel` (``piml-a`` / ``piml-as``) and
+:class:`~.ann.AnnModel` (``ann``); :func:`~.registry.load_learned_model` builds one
+from its checkpoint.
 
 Shipped checkpoints (``models/`` in the source tree or the installed share):
 
@@ -38,17 +35,15 @@ one whose shapes do not fit is refused with a one-line :class:`CheckpointError`.
 """
 from __future__ import annotations
 
-from thermal_piml_ros.models.names import PIML_MODELS
-
-from thermal_piml_ros.common.errors import one_line
-
 import pathlib
 
 import torch
 
+from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.common.io_utils import atomic_path
 from thermal_piml_ros.common.paths import shipped
 from thermal_piml_ros.models.ann import AnnConfig, AnnNet
+from thermal_piml_ros.models.names import PIML_MODELS
 from thermal_piml_ros.models.transfer_net import TransferConfig, TransferNet
 
 CHECKPOINT_FORMAT = 'thermal_piml_ros.checkpoint'

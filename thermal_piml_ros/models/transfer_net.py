@@ -18,7 +18,7 @@ the network as buffers so a checkpoint is self-contained):
    and of the load pattern a coarse ``n``-node mesh cannot represent --
    ``log10`` of the RMS of ``x - U_n L_n x`` on that surface (``L_n`` the
    bilinear down-sampler, ``U_n`` the cubic-spline up-sampler of
-   :mod:`resampling`; for loads ``L_n`` is the area-overlap average). On the
+   :mod:`~.physics.resampling`; for loads ``L_n`` is the area-overlap average). On the
    50 s horizon the error of a coarse model is dominated by exactly this
    representation error, so these 2 x S x (max - min) values tell the net which
    surfaces need nodes for the given state and loads (2 x 11 x 8 = 176 values).
@@ -65,7 +65,7 @@ class TransferConfig:
     init_nodes: float = 3.0
     shift_scale_K: float = 1.0
     shift_max_K: float = 5.0            # bound of the PIML-AS shift (soft, tanh)
-    increment: bool = True              # solver output form (nodalization_gradient.dense_output)
+    increment: bool = True              # solver output form (physics.embedded_model.dense_output)
     n_features: int = 0                 # filled in by default_config
 
     def to_dict(self) -> dict:
@@ -124,7 +124,7 @@ class Featurizer:
     """Dense (T0, Q) -> the transfer network's raw input vector (numpy, float64).
 
     One jitted JAX function per batch size (runs on the calling thread, see
-    :mod:`solver`): at inference the whole featurization is one dispatch. The 2D
+    :mod:`~.physics.explicit_solver`): at inference the whole featurization is one dispatch. The 2D
     residuals use the Kronecker structure (two (nd, nd) products per candidate
     instead of one (nd^2, nd^2) one).
     """

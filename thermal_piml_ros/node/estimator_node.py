@@ -23,10 +23,6 @@ config/thermal_estimator.yaml`` (or the console script ``thermal_estimator``).
 """
 from __future__ import annotations
 
-from thermal_piml_ros.common.errors import one_line
-
-from thermal_piml_ros.common.jax_setup import configure_jax
-
 import array
 import os
 import sys
@@ -46,6 +42,8 @@ from thermal_piml_interfaces.srv import PredictTemperatures
 
 from thermal_piml_ros.common.constants import KELVIN_OFFSET
 from thermal_piml_ros.common.cpu_threads import limit_blas_threads
+from thermal_piml_ros.common.errors import one_line
+from thermal_piml_ros.common.jax_setup import configure_jax
 from thermal_piml_ros.estimation.deadline import DeadlineMonitor
 from thermal_piml_ros.estimation.estimator import EstimatorConfig, ThermalEstimator
 from thermal_piml_ros.estimation.limits import SurfaceLimits, check_limits

@@ -18,8 +18,6 @@ This module imports ROS message types only inside :func:`descriptor` and
 """
 from __future__ import annotations
 
-from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
-
 import dataclasses
 import hashlib
 import math
@@ -29,6 +27,7 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 from thermal_piml_ros.common import paths
+from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
 from thermal_piml_ros.geometry.spacecraft import MATERIAL_KEYS, Spacecraft
 from thermal_piml_ros.models.names import MODEL_NAMES, PHYSICS_MODELS
 from thermal_piml_ros.physics.embedded_model import MAX_HORIZON_S

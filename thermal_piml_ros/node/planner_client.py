@@ -22,8 +22,6 @@ and the bad one was refused; 1 otherwise; 2 when the service is not found.
 """
 from __future__ import annotations
 
-from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
-
 import argparse
 import math
 import sys
@@ -33,6 +31,8 @@ import rclpy
 from rclpy.node import Node
 from thermal_piml_interfaces.msg import ThermalState
 from thermal_piml_interfaces.srv import PredictTemperatures
+
+from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
 
 DEFAULT_MODELS = ('piml-a', 'hf', 'lf', 'persistence')
 

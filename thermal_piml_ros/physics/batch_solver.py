@@ -28,7 +28,7 @@ class BatchSolver:
 
     Every pair is down-sampled on the host, placed in the padded layout of its
     nodalization (:meth:`PhysicsSolver.padded_network`, cached), grouped by bucket
-    and solved with :func:`solver.rollout_per_sample` (operators stacked on axis 0).
+    and solved with :func:`.explicit_solver.rollout_per_sample` (operators stacked on axis 0).
     Group sizes are rounded up to powers of two so the number of compiled shapes
     stays small (buckets x a few sizes). ``increment`` selects the output form of
     :func:`dense_output`.

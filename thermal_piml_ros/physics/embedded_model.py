@@ -5,20 +5,16 @@ nodalization. A prediction at nodalization ``nod`` is
 
     dense T0, Q  --down-sample-->  coarse  --explicit FD solve-->  --up-sample-->  dense T
 
-(:mod:`resampling`, :mod:`solver`). Fixed nodalizations (HF, LF) use the
+(:mod:`.resampling`, :mod:`.explicit_solver`). Fixed nodalizations (HF, LF) use the
 compressed layout; variable ones (PIML) the padded layout, so every nodalization
 inside a bucket reuses one compiled function.
 
 Warm-up (documented): :meth:`PhysicsSolver.warm_up` compiles the fixed layouts it is
 given and the buckets of a few nodalizations; afterwards a new nodalization
 compiles only when it falls into a bucket not seen before (at most
-``len(solver.BUCKETS)`` compiles in total for any number of nodalizations).
+``len(explicit_solver.BUCKETS)`` compiles in total for any number of nodalizations).
 """
 from __future__ import annotations
-
-from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
-
-from thermal_piml_ros.common.jax_setup import configure_jax
 
 import functools
 import time
@@ -26,6 +22,9 @@ import time
 import jax
 import numpy as np
 
+from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
+from thermal_piml_ros.common.jax_setup import configure_jax
+from thermal_piml_ros.common.validation import check_dense
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.physics import explicit_solver as solver
 from thermal_piml_ros.physics.network import (Network, build_network, check_stability,
@@ -100,17 +99,8 @@ class PhysicsSolver:
         return int(round(horizon / dt))
 
     def check_dense(self, name: str, x, *, kelvin: bool) -> np.ndarray:
-        x = np.asarray(x, dtype=float)
-        if x.ndim < 1 or x.shape[-1] != self.n_dense:
-            raise ValueError(f'{name}: expected {self.n_dense} values (one per dense node), '
-                             f'got {x.shape[-1] if x.ndim else "a scalar"}')
-        if not np.all(np.isfinite(x)):
-            bad = int(np.flatnonzero(~np.isfinite(x).reshape(-1, self.n_dense).all(0))[0])
-            raise ValueError(f'{name}: non-finite value at dense node {bad}')
-        if kelvin and np.any(x < 0):
-            bad = int(np.flatnonzero((x < 0).reshape(-1, self.n_dense).any(0))[0])
-            raise ValueError(f'{name}: negative kelvin temperature at dense node {bad}')
-        return x
+        """:func:`~thermal_piml_ros.common.validation.check_dense` at this spacecraft's size."""
+        return check_dense(name, x, self.n_dense, kelvin=kelvin)
 
     # ------------------------------------------------------------------ solving
     def solve(self, T0, Q, nodalization, horizon_s: float | None = None,

@@ -1,6 +1,6 @@
 """The differentiable explicit finite-difference solver (JAX).
 
-One explicit Euler step of the network built by :mod:`network`:
+One explicit Euler step of the network built by :mod:`.network`:
 
     T <- T + dt / C * (Q + source - rad_diag T^4 + rad @ T^4 + conduction(T))
 

@@ -1,9 +1,9 @@
 """The thermal network of a spacecraft at one nodalization: the solver's operator.
 
-:func:`build_network` combines the mesh geometry (:mod:`mesh`), the conduction
-stencil (:mod:`conduction`), looked-up view factors (:mod:`resampling`) and the
-Gebhart radiation exchange (:mod:`radiation`) with the material properties into
-an :class:`Operator` -- a pytree of arrays that :mod:`solver` steps in time.
+:func:`build_network` combines the mesh geometry (:mod:`~.geometry.mesh`), the conduction
+stencil (:mod:`.conduction`), looked-up view factors (:mod:`.resampling`) and the
+Gebhart radiation exchange (:mod:`~.radiation.gebhart`) with the material properties into
+an :class:`Operator` -- a pytree of arrays that :mod:`.explicit_solver` steps in time.
 
 Two layouts of the same operator exist:
 

@@ -20,14 +20,12 @@ At the dense nodalization every map is the identity (to round-off).
 """
 from __future__ import annotations
 
-from thermal_piml_ros.geometry.mesh import radiating_areas
-
 import functools
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from thermal_piml_ros.geometry.mesh import cell_centres
+from thermal_piml_ros.geometry.mesh import cell_centres, radiating_areas
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 
 

@@ -25,8 +25,6 @@ cache file is recomputed, an unwritable cache directory only costs a warning.
 """
 from __future__ import annotations
 
-from thermal_piml_ros.geometry.orbit import orbit_period_s
-
 import collections
 import dataclasses
 import hashlib
@@ -41,7 +39,9 @@ import numpy as np
 
 from thermal_piml_ros.common.io_utils import atomic_path
 from thermal_piml_ros.common.paths import cache_dir
+from thermal_piml_ros.common.validation import check_beta
 from thermal_piml_ros.geometry import orbit
+from thermal_piml_ros.geometry.orbit import orbit_period_s
 from thermal_piml_ros.geometry.spacecraft import Environment, Spacecraft
 from thermal_piml_ros.radiation.view_factors import DEFAULT_RAYS, ViewFactorData
 
@@ -113,10 +113,7 @@ def _check_settings(n_rays, seed):
 
 
 def _check_beta(beta_deg) -> float:
-    beta = float(beta_deg)
-    if not math.isfinite(beta) or abs(beta) > 90.0:
-        raise ValueError(f'beta must be within [-90, 90] deg, got {beta_deg!r}')
-    return round(beta, 9)
+    return round(check_beta(beta_deg, 'beta'), 9)
 
 
 # ----------------------------------------------------------------------------- view factors

@@ -23,12 +23,11 @@ output form.
 """
 from __future__ import annotations
 
-from thermal_piml_ros.common.errors import one_line
-
 import pathlib
 
 import numpy as np
 
+from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.common.io_utils import to_jsonable, write_json_atomic
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 from thermal_piml_ros.training.dataset_format import Dataset

@@ -1,12 +1,11 @@
 """The models an evaluation compares: shipped (or given) checkpoints and the physical baselines."""
 from __future__ import annotations
 
-from thermal_piml_ros.common.errors import one_line
-
 import pathlib
 
 import numpy as np
 
+from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.models.base import ThermalModel
 from thermal_piml_ros.models.names import MODEL_NAMES
 from thermal_piml_ros.models.registry import create_model

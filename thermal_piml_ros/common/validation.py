@@ -1,0 +1,41 @@
+"""Validators of the inputs every layer accepts: dense node vectors and orbit angles.
+
+Each returns the checked value or raises ``ValueError`` with a one-line message that
+names the input (``loads_w: non-finite value at dense node 12``).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def check_dense(name: str, x, n_dense: int, *, kelvin: bool) -> np.ndarray:
+    """``x`` as a float array (..., n_dense): finite, and non-negative when ``kelvin``."""
+    x = np.asarray(x, dtype=float)
+    if x.ndim < 1 or x.shape[-1] != n_dense:
+        raise ValueError(f'{name}: expected {n_dense} values (one per dense node), '
+                         f'got {x.shape[-1] if x.ndim else "a scalar"}')
+    if not np.all(np.isfinite(x)):
+        bad = int(np.flatnonzero(~np.isfinite(x).reshape(-1, n_dense).all(0))[0])
+        raise ValueError(f'{name}: non-finite value at dense node {bad}')
+    if kelvin and np.any(x < 0):
+        bad = int(np.flatnonzero((x < 0).reshape(-1, n_dense).any(0))[0])
+        raise ValueError(f'{name}: negative kelvin temperature at dense node {bad}')
+    return x
+
+
+def check_beta(beta_deg, name: str = 'beta_deg') -> float:
+    """The beta angle, deg: finite and within [-90, 90]."""
+    b = float(beta_deg)
+    if not math.isfinite(b) or abs(b) > 90.0:
+        raise ValueError(f'{name} must be within [-90, 90] deg, got {beta_deg!r}')
+    return b
+
+
+def check_orbit_angle(orbit_angle_deg, name: str = 'orbit_angle_deg') -> float:
+    """The orbit angle, deg: finite; returned in [0, 360)."""
+    a = float(orbit_angle_deg)
+    if not math.isfinite(a):
+        raise ValueError(f'{name} must be finite, got {orbit_angle_deg!r}')
+    return a % 360.0
