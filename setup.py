@@ -37,7 +37,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'thermal-piml = thermal_piml_ros.cli:main',
+            'thermal-piml = thermal_piml_ros.cli.main:main',
             'thermal_estimator = thermal_piml_ros.node.estimator_node:main',
         ],
     },
