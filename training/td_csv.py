@@ -1,4 +1,4 @@
-"""Thermal Desktop CSV exports (SPEC section 7): parser, writer and the node map.
+"""Thermal Desktop CSV exports (SPEC section 7): the parser and the writer.
 
 CSV layout (as written from a Thermal Desktop save file, OpenTD / pyopentd style):
 
@@ -21,16 +21,6 @@ the problem: an empty file or one without data rows, duplicate column names, a
 non-numeric or non-finite cell in a ``Times``/``T``/``Q`` column (row, line and
 column named), a row with too few cells (a truncated last row says so) or too
 many, times that do not increase, missing ``Times``.
-
-Node map (YAML)::
-
-    temperature_unit: C          # optional; the unit of the export's T columns
-    nodes:                       # SUBMODEL.<id> -> (surface, dense index within it)
-      MAIN_1.101: {surface: main_1, index: 0}
-      MAIN_1.102: [main_1, 1]    # short form
-
-A node map must cover every dense node of the spacecraft exactly once (the
-uncovered nodes are listed otherwise). Submodel names compare case-insensitively.
 
 Import followed by export is lossless: :func:`write_td_csv` writes every column
 of a :class:`TDExport` back in its order, numbers in Python's shortest

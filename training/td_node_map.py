@@ -1,5 +1,15 @@
 """The TD node map (``node_map.yaml``: TD node ``SUBMODEL.id`` -> surface and dense index)
-and the conversion of a parsed export onto the dense mesh.
+and the conversion of a parsed export (:mod:`.td_csv`) onto the dense mesh.
+
+Node map (YAML)::
+
+    temperature_unit: C          # optional; the unit of the export's T columns
+    nodes:                       # SUBMODEL.<id> -> (surface, dense index within it)
+      MAIN_1.101: {surface: main_1, index: 0}
+      MAIN_1.102: [main_1, 1]    # short form
+
+A node map must cover every dense node of the spacecraft exactly once (the
+uncovered nodes are listed otherwise). Submodel names compare case-insensitively.
 """
 from __future__ import annotations
 

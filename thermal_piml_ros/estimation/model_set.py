@@ -1,4 +1,4 @@
-"""Every model of :data:`~thermal_piml_ros.models.registry.MODEL_NAMES`, built once and warmed
+"""Every model of :data:`~thermal_piml_ros.models.names.MODEL_NAMES`, built once and warmed
 up; a learned model whose checkpoint is missing or corrupt is replaced by a physics
 *fallback* model and the reason is kept (reported in ``/diagnostics``).
 """

@@ -2,7 +2,7 @@
 
 For each data source in the dataset (``python``: HF recordings; ``td``: the
 **synthetic TD-format dataset** written by the reference solver) the six
-models of :data:`thermal_piml_ros.models.registry.MODEL_NAMES` predict every held-out
+models of :data:`thermal_piml_ros.models.names.MODEL_NAMES` predict every held-out
 sample one horizon ahead. Metrics per model: MAE and RMSE over all dense nodes
 and samples (K), MAE per surface, the median node count per sample and the
 median wall time per single-sample prediction (ms, after warm-up).
