@@ -16,8 +16,6 @@ def bag_name(k: int, beta: float) -> str:
     return f'orbit_{k:03d}_beta_{beta:05.2f}'
 
 
-# ----------------------------------------------------------------------------- work
-
 def simulate_task(task: dict) -> dict:
     """Worker: spin up and record one orbit. Returns the recording and its info."""
     from thermal_piml_ros.training import orbit_sim

@@ -18,7 +18,8 @@ import yaml
 
 from thermal_piml_ros.common.io_utils import patched_environ
 from thermal_piml_ros.geometry.spacecraft import SpacecraftError
-from thermal_piml_ros.geometry.spacecraft_parser import DEFAULT_SPACECRAFT, parse_spacecraft
+from thermal_piml_ros.geometry.spacecraft_parser import (DEFAULT_SPACECRAFT, load_spacecraft,
+                                                         parse_spacecraft)
 
 
 def progress(total: int, desc: str, unit: str):
@@ -26,8 +27,6 @@ def progress(total: int, desc: str, unit: str):
     return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, disable=None,
                 dynamic_ncols=True)
 
-
-# ----------------------------------------------------------------------------- spacecraft
 
 def spacecraft_text(path) -> tuple:
     """(yaml text, source name) of a spacecraft file (validated on load)."""
@@ -43,7 +42,7 @@ _CACHE: dict = {}
 
 
 def spacecraft_from_text(text: str, source: str):
-    from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
+    """The spacecraft of a file's text (the file itself when it still has that text)."""
     if source and pathlib.Path(source).is_file() and pathlib.Path(source).read_text() == text:
         return load_spacecraft(source)
     try:

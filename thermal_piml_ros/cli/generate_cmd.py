@@ -39,8 +39,6 @@ def _our_bag(p: pathlib.Path) -> bool:
     return p.is_dir() and meta.is_file() and 'thermal_piml.' in meta.read_text()
 
 
-# ----------------------------------------------------------------------------- command
-
 def add_arguments(p) -> None:
     add_common_arguments(p, 'record', 'data/bags')
     p.add_argument('--storage', default=None, choices=('mcap', 'sqlite3'),

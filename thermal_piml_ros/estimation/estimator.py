@@ -51,8 +51,6 @@ from thermal_piml_ros.geometry.orbit import orbit_period_s
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.physics.embedded_model import surface_stats
 
-# ============================================================================ estimator
-
 
 @dataclass
 class EstimatorConfig:

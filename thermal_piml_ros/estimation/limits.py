@@ -14,8 +14,6 @@ OK, WARN, ERROR, STALE = 0, 1, 2, 3
 LEVEL_NAMES = {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}
 
 
-# ============================================================================ limits
-
 @dataclass(frozen=True)
 class SurfaceLimits:
     """Operating limits of one surface, K."""

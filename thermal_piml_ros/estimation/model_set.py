@@ -16,8 +16,6 @@ from thermal_piml_ros.models.names import LEARNED_MODELS, MODEL_NAMES, PHYSICS_M
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 
-# ============================================================================ models
-
 
 def default_orbit_loads(sc: Spacecraft) -> Callable:
     """``f(beta_deg, orbit_angle_deg) -> (loads_W (N,), in_eclipse)`` from the precompute module.

@@ -15,8 +15,6 @@ from thermal_piml_ros.common.validation import check_beta, check_orbit_angle
 from thermal_piml_ros.estimation.model_set import ModelSet
 from thermal_piml_ros.physics.embedded_model import MAX_HORIZON_S, PhysicsSolver, surface_stats
 
-# ============================================================================ requests
-
 
 @dataclass
 class PredictionResult:

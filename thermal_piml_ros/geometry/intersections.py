@@ -13,7 +13,6 @@ import numpy as np
 
 from thermal_piml_ros.geometry.spacecraft import SpacecraftError, Surface
 
-# ----------------------------------------------------------------------------- intersections
 # Surfaces may touch (share an edge, stand on each other, meet end to end) but not pass
 # through each other. Tolerances are relative to the size of the spacecraft.
 

@@ -29,8 +29,6 @@ from thermal_piml_ros.geometry.spacecraft import (MATERIAL_KEYS, Environment, Ma
 DEFAULT_SPACECRAFT = shipped('config', 'spacecraft.yaml')
 
 
-# ----------------------------------------------------------------------------- parsing
-
 def _num(value: Any, key: str, *, lo: float | None = None, hi: float | None = None,
          lo_open: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):

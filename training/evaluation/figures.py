@@ -7,8 +7,6 @@ from thermal_piml_ros.common.io_utils import atomic_path
 from thermal_piml_ros.training.dataset_format import Dataset
 from thermal_piml_ros.training.evaluation.report import TD_LABEL
 
-# ----------------------------------------------------------------------------- figures
-
 
 def _plt():
     import matplotlib

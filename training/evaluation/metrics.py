@@ -13,8 +13,6 @@ from thermal_piml_ros.training.dataset_format import Dataset
 TIMING_SAMPLES = 20
 
 
-# ----------------------------------------------------------------------------- metrics
-
 @dataclass
 class ModelResult:
     name: str

@@ -57,8 +57,6 @@ def build_models(physics: PhysicsSolver, source: str, checkpoints: dict | None =
     return models, missing
 
 
-# ----------------------------------------------------------------------------- driver
-
 def residual_ann_checkpoint(source: str, models_dir=None) -> pathlib.Path:
     """The ANN that predicts T - T0 (a reference row beyond the paper), if shipped."""
     from thermal_piml_ros.common.paths import shipped

@@ -6,8 +6,6 @@ import numpy as np
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 from thermal_piml_ros.training.dataset_format import Dataset
 
-# ----------------------------------------------------------------------------- rollout
-
 
 def pick_orbit(test: Dataset, beta: float = 45.0) -> int:
     """The held-out orbit whose beta is nearest to ``beta``."""
