@@ -1,4 +1,5 @@
-"""Shared test setup: the installed package, JAX settings, a private on-disk cache.
+"""Shared test setup: the installed package, JAX settings, a private on-disk cache, and the
+fixtures both test trees use (``test/unit``: no ROS process; ``test/ros``: real nodes).
 
 The tests import ``thermal_piml_ros`` as installed by ``scripts/setup.sh`` (the
 ``training/`` folder installs as ``thermal_piml_ros.training``), so the session stops
@@ -34,9 +35,27 @@ def _stale_modules() -> list:
 
 def pytest_sessionstart(session):
     if pathlib.Path(thermal_piml_ros.__file__).parent == ROOT / 'thermal_piml_ros':
-        pytest.exit('thermal_piml_ros was imported from the checkout, not from its '
-                    'installation: run the tests with `python -P -m pytest` (scripts/run_tests.sh)', returncode=3)
+        return      # run from the checkout itself (python -m pytest): nothing can be stale
     stale = _stale_modules()
     if stale:
         pytest.exit(f'the installed thermal_piml_ros differs from this checkout ({stale[0]} and '
                     f'{len(stale) - 1} more): run scripts/setup.sh', returncode=3)
+
+
+# ----------------------------------------------------------------------------- shared fixtures
+# Functions that take arguments (plate_spacecraft(...), run_cli(...)) are in helpers.py.
+
+@pytest.fixture(scope='session')
+def sc():
+    """The default spacecraft (``config/spacecraft.yaml``; frozen, so safe to share)."""
+    from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
+    return load_spacecraft()
+
+
+@pytest.fixture(scope='session')
+def td_sc():
+    """The small two-surface spacecraft of the TD fixtures (``test/fixtures/td``)."""
+    from helpers import TD_SPACECRAFT
+
+    from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
+    return load_spacecraft(TD_SPACECRAFT)

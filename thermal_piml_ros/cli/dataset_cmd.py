@@ -21,6 +21,10 @@ from thermal_piml_ros.training.task_pool import progress
 from thermal_piml_ros.training.td_csv import SYNTHETIC
 
 
+# options whose defaults come from the presets (training/presets/*.yaml, key 'dataset')
+OPTIONS = ('bags', 'td', 'out', 'cadence')
+
+
 def add_arguments(p) -> None:
     add_spacecraft_argument(p)
     p.add_argument('--bags', default=None, metavar='DIR',
@@ -46,7 +50,7 @@ def run(args) -> int:
     from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
     from thermal_piml_ros.training import dataset_builder as db
     from thermal_piml_ros.training.dataset_format import save_dataset
-    opt = resolve(args, 'dataset', ('bags', 'td', 'out', 'cadence'))
+    opt = resolve(args, 'dataset', OPTIONS)
     cadence = float(opt['cadence'])
     if not cadence > 0:
         raise ValueError(f'--cadence must be > 0 s, got {cadence:g}')

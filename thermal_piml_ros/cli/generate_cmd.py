@@ -34,6 +34,10 @@ from thermal_piml_ros.training.task_pool import (check_stable, default_workers,
 BAG_NAME = re.compile(r'^orbit_\d+_beta_-?\d+(\.\d+)?$')
 
 
+# options whose defaults come from the presets (training/presets/*.yaml, key 'generate')
+OPTIONS = ('orbits', 'beta_max', 'cadence', 'out', 'storage', 'tol')
+
+
 def _our_bag(p: pathlib.Path) -> bool:
     meta = p / 'metadata.yaml'
     return p.is_dir() and meta.is_file() and 'thermal_piml.' in meta.read_text()
@@ -47,7 +51,7 @@ def add_arguments(p) -> None:
 
 def run(args) -> int:
     from thermal_piml_ros.training import bags, orbit_sim
-    opt = resolve(args, 'generate', ('orbits', 'beta_max', 'cadence', 'out', 'storage', 'tol'))
+    opt = resolve(args, 'generate', OPTIONS)
     betas, out = check_common(opt, args)
     text, source = spacecraft_text(args.spacecraft)
     sc = spacecraft_from_text(text, source)

@@ -43,6 +43,11 @@ NOTE = (f'{SYNTHETIC}: written by the thermal_piml_ros reference solver '
 CSV_NAME = re.compile(r'^orbit_\d+_beta_-?\d+(\.\d+)?\.csv$')
 
 
+# options whose defaults come from the presets (training/presets/*.yaml, key 'reference')
+OPTIONS = ('orbits', 'beta_max', 'cadence', 'out', 'unit', 'refine', 'rtol', 'atol',
+           'load_resolution', 'tol')
+
+
 def _ours(p: pathlib.Path) -> bool:
     try:
         with open(p, 'rb') as f:
@@ -74,8 +79,7 @@ def run(args) -> int:
     from thermal_piml_ros.cli.common import remove_stale
     from thermal_piml_ros.training.td_csv import write_td_csv
     from thermal_piml_ros.training.td_node_map import default_node_map, write_node_map
-    opt = resolve(args, 'reference', ('orbits', 'beta_max', 'cadence', 'out', 'unit', 'refine',
-                                      'rtol', 'atol', 'load_resolution', 'tol'))
+    opt = resolve(args, 'reference', OPTIONS)
     betas, out = check_common(opt, args)
     if int(opt['refine']) < 1:
         raise ValueError(f'--refine must be >= 1, got {opt["refine"]}')

@@ -59,5 +59,4 @@ def create_model(name: str, physics: PhysicsSolver, checkpoint=None, nodes: str 
         return FixedNodalizationModel(physics, nod, 'lf')
     if name == 'persistence':
         return PersistenceModel(physics)
-    from thermal_piml_ros.models.registry import load_learned_model
     return load_learned_model(name, physics, checkpoint)

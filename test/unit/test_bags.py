@@ -1,21 +1,11 @@
 """Bags written by `generate`: rosbags AnyReader opens them and rclpy decodes every message
 into the interface package's Python types; reading refuses broken bags in one line."""
-import pathlib
-import subprocess
-import sys
-
 import numpy as np
 import pytest
+from helpers import TD_SPACECRAFT as FIX_SC
+from helpers import run_cli
 
 from thermal_piml_ros.training import bags
-
-ROOT = pathlib.Path(__file__).resolve().parent.parent
-FIX_SC = ROOT / 'test' / 'fixtures' / 'td' / 'spacecraft.yaml'
-
-
-def run_cli(*args):
-    return subprocess.run([sys.executable, '-m', 'thermal_piml_ros.cli', *map(str, args)],
-                          capture_output=True, text=True, cwd=ROOT, timeout=300)
 
 
 @pytest.fixture(scope='module')
@@ -134,7 +124,7 @@ def _bag_without(path, topic, storage='mcap'):
             w.write(conn, 10**9, store.serialize_cdr(cls(**kw), msgtype))
 
 
-def test_read_refusals(tmp_path):
+def test_reading_a_broken_bag_is_refused_in_one_line(tmp_path):
     good = tmp_path / 'good'
     bags.write_orbit_bag(good, small_recording(), storage='mcap')
 

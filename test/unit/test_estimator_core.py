@@ -12,15 +12,9 @@ from thermal_piml_ros.estimation.limits import (ERROR, OK, WARN, SurfaceLimits, 
                                                 limit_level)
 from thermal_piml_ros.estimation.model_set import ModelSet
 from thermal_piml_ros.estimation.prediction_service import run_prediction
-from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.node import parameters
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
-
-
-@pytest.fixture(scope='module')
-def sc():
-    return load_spacecraft()
 
 
 @pytest.fixture(scope='module')
@@ -62,7 +56,7 @@ def test_limit_levels_at_the_boundaries():
     assert limit_level(250, 300.0, SurfaceLimits(200.0, 300.0, 0.0))[0] == OK
 
 
-def test_check_limits_per_surface():
+def test_check_limits_reports_each_limited_surface_out_of_range():
     lim = {'a': SurfaceLimits(200, 300, 5), 'b': SurfaceLimits(200, 300, 5)}
     out = check_limits(['a', 'b', 'c'], [250, 250, 0], [299, 310, 1e9], [260, 260, 0], lim)
     assert [(c.surface, c.level) for c in out] == [('a', WARN), ('b', ERROR)]
@@ -71,7 +65,7 @@ def test_check_limits_per_surface():
 @pytest.mark.parametrize('args, word', [((300, 200, 1), 'max_k'), ((200, 300, -1), 'warn'),
                                         ((200, 300, 60), 'half'), ((-1, 300, 1), 'min_k'),
                                         ((200, math.inf, 1), 'finite')])
-def test_surface_limits_problems(args, word):
+def test_inconsistent_surface_limits_name_the_problem(args, word):
     assert word in SurfaceLimits(*args).problem()
 
 
@@ -166,7 +160,7 @@ def test_kalman_correction_spreads_within_the_surface_only(sc, hf):
     assert est.T[k] == pytest.approx(300.0, abs=0.05)
 
 
-def test_measurement_variance_from_message_and_gate(sc, hf):
+def test_message_variance_weights_the_update_and_the_gate_rejects_outliers(sc, hf):
     est = ThermalEstimator(sc, hf, EstimatorConfig(innovation_gate_sigma=3.0),
                            orbit_loads=FakeOrbit(sc.n_dense))
     k = est.parse_frame_id('gimbal_2/0')
@@ -181,13 +175,13 @@ def test_measurement_variance_from_message_and_gate(sc, hf):
 
 @pytest.mark.parametrize('frame', ['main_1', 'nope/1', 'main_1/100', 'main_1/x', '/3',
                                    'gimbal_1/10'])
-def test_bad_sensor_frames(sc, hf, frame):
+def test_bad_sensor_frame_ids_are_refused(sc, hf, frame):
     est = ThermalEstimator(sc, hf, orbit_loads=FakeOrbit(sc.n_dense))
     with pytest.raises(ValueError, match='frame_id'):
         est.parse_frame_id(frame)
 
 
-def test_deadline_monitor():
+def test_deadline_monitor_counts_overruns_and_late_ticks():
     d = DeadlineMonitor(0.1)
     d.record(0.0, 0.01)
     d.record(0.1, 0.2)        # overran its period
@@ -228,7 +222,7 @@ def request(models, sc, **kw):
     return run_prediction(models, **base)
 
 
-def test_run_prediction_defaults(models, sc):
+def test_run_prediction_fills_empty_fields_with_defaults(models, sc):
     r = request(models, sc, model='', horizon_s=0.0)
     ref = request(models, sc, model='lf', horizon_s=50.0)
     assert r.model == 'lf' and r.message == 'ok'
@@ -262,7 +256,7 @@ def test_run_prediction_refuses_bad_input(models, sc, kw, word):
 
 # ---------------------------------------------------------------------------- parameters
 
-def test_parameter_table_expansion_and_checks(sc):
+def test_parameter_table_expands_per_material_and_surface_and_checks_values(sc):
     values = {p.name: p.default for p in parameters.phase1_rows()}
     rows = parameters.expanded_rows(sc, values)
     names = [p.name for p in rows]
@@ -287,7 +281,7 @@ def test_parameter_table_expansion_and_checks(sc):
         parameters.check_values(parameters.phase1_rows(), {**values, 'publish_rate_hz': -1.0})
 
 
-def test_spacecraft_overrides(sc):
+def test_spacecraft_overrides_give_a_new_spacecraft_only_when_values_change(sc):
     values = {f'materials.{m}.{k}': getattr(mat, k) for m, mat in sc.materials.items()
               for k in ('emissivity', 'absorptivity', 'specific_heat', 'conductivity',
                         'density', 'thickness')}

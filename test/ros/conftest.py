@@ -1,11 +1,13 @@
-"""Helpers for the ROS acceptance tests: a real node process, real clients, DDS on loopback.
+"""Fixtures of the ROS tests: a real node process, real clients, DDS on loopback.
 
-Used by test_node_service.py and test_node_diagnostics.py (``from ros_fixtures import ...``;
-pytest puts test/ on sys.path). Every test module gets its own ROS_DOMAIN_ID
-(:func:`domain_id_for`, 1..101, derived from the pid and the module name) and
-``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``; child processes get the whole
-environment (the ros-wheels bootstrapper needs LD_LIBRARY_PATH and its guard
-variable together). Node processes are always stopped in a ``finally``.
+Every test module here gets its own ``ROS_DOMAIN_ID`` (fixture ``ros_domain_id``:
+1..101, derived from the pid and the module name) and, for the whole module, the
+local-DDS settings in this process (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``, that
+domain id; autouse fixture ``local_dds``). Child processes get ``ros_env``: the whole
+environment (the ros-wheels bootstrapper needs LD_LIBRARY_PATH and its guard variable
+together) plus those settings. ``running_node(params, clock=...)`` starts
+``thermal_piml_ros.node.estimator_node`` and an rclpy client; node processes are
+always stopped in a ``finally``.
 """
 from __future__ import annotations
 
@@ -20,10 +22,10 @@ import threading
 import time
 
 import pytest
+from helpers import REPO_ROOT as REPO
 
 from thermal_piml_ros.common.io_utils import patched_environ
 
-REPO = pathlib.Path(__file__).resolve().parents[1]
 PARAMS_FILE = REPO / 'config' / 'thermal_estimator.yaml'
 NODE = '/thermal_estimator'
 PY = sys.executable
@@ -35,7 +37,7 @@ def domain_id_for(module_name: str) -> int:
     return 1 + (os.getpid() * 13 + salt) % 101
 
 
-def ros_env(domain_id: int) -> dict:
+def child_env(domain_id: int) -> dict:
     """The whole current environment plus the local-DDS settings and the repo on PYTHONPATH."""
     env = dict(os.environ)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -250,7 +252,7 @@ class RosClient:
 
 
 @contextlib.contextmanager
-def local_dds(domain_id: int):
+def local_dds_environ(domain_id: int):
     """Set the local-DDS variables in this process for the duration (restored after)."""
     with patched_environ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
                           'ROS_DOMAIN_ID': str(domain_id), 'ROS_LOCALHOST_ONLY': None}):
@@ -258,13 +260,13 @@ def local_dds(domain_id: int):
 
 
 @contextlib.contextmanager
-def running_node(env: dict, domain_id: int, params: dict | None = None,
-                 startup_timeout: float = 150.0, clock: bool = False):
+def start_running_node(env: dict, domain_id: int, params: dict | None = None,
+                       startup_timeout: float = 150.0, clock: bool = False):
     """Start a node process and a client; yield (node, client); always stop both."""
     node = NodeProcess(env, params)
     client = None
     try:
-        with local_dds(domain_id):
+        with local_dds_environ(domain_id):
             client = RosClient(domain_id)
             if clock:
                 client.start_clock()
@@ -284,7 +286,50 @@ def running_node(env: dict, domain_id: int, params: dict | None = None,
         node.close()
 
 
-def run_client_script(env: dict, code: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
-    """Run a short Python client script as its own process."""
-    return subprocess.run([PY, '-c', code], env=env, cwd=REPO, capture_output=True, text=True,
-                          timeout=timeout)
+# ----------------------------------------------------------------------------- fixtures
+
+@pytest.fixture(scope='module')
+def ros_domain_id(request) -> int:
+    """This test module's ROS_DOMAIN_ID."""
+    return domain_id_for(request.module.__name__)
+
+
+@pytest.fixture(scope='module', autouse=True)
+def local_dds(ros_domain_id):
+    """Local DDS in this process for the whole module (the environment is restored after)."""
+    with local_dds_environ(ros_domain_id):
+        yield ros_domain_id
+
+
+@pytest.fixture(scope='module')
+def ros_env(ros_domain_id) -> dict:
+    """The environment for child processes (node, CLI, client scripts) of this module."""
+    return child_env(ros_domain_id)
+
+
+@pytest.fixture(scope='session')
+def node_params_file() -> pathlib.Path:
+    """The shipped parameter file of the node (config/thermal_estimator.yaml)."""
+    return PARAMS_FILE
+
+
+@pytest.fixture(scope='module')
+def running_node(ros_env, ros_domain_id):
+    """``with running_node(params, clock=False) as (node, client):`` a node process
+    (:class:`NodeProcess`) and an rclpy client (:class:`RosClient`) on this module's domain;
+    both are stopped when the block ends."""
+    def start(params: dict | None = None, *, startup_timeout: float = 150.0,
+              clock: bool = False):
+        return start_running_node(ros_env, ros_domain_id, params,
+                                  startup_timeout=startup_timeout, clock=clock)
+    return start
+
+
+@pytest.fixture(scope='module')
+def run_client_script(ros_env):
+    """``run_client_script(code, timeout=60)``: a short Python client script as its own
+    process on this module's domain (returns the CompletedProcess)."""
+    def run(code: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
+        return subprocess.run([PY, '-c', code], env=ros_env, cwd=REPO, capture_output=True,
+                              text=True, timeout=timeout)
+    return run

@@ -1,20 +1,13 @@
 """`thermal-piml predict`: good cases, and a one-line refusal for every kind of bad input."""
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 import yaml
-from core_fixtures import default_data
+from helpers import default_data, run_cli
 
 N = 830
-
-
-def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, '-m', 'thermal_piml_ros.cli', *map(str, args)],
-                          capture_output=True, text=True, cwd=cwd, timeout=300)
 
 
 def write_case(path, T0=None, Q=None, **extra):
@@ -41,7 +34,7 @@ def assert_refused(result, out_path, *words):
 
 
 @pytest.mark.parametrize('model', ['hf', 'lf', 'persistence'])
-def test_predict_models(case, tmp_path, model):
+def test_predict_writes_the_answer_of_each_physical_model(case, tmp_path, model):
     out = tmp_path / 'out.json'
     r = run_cli('predict', case, '--model', model, '--out', out)
     assert r.returncode == 0, r.stderr
@@ -58,7 +51,7 @@ def test_predict_models(case, tmp_path, model):
     assert res['nodalization'] == ([3] * 11 if model == 'lf' else [10] * 11)
 
 
-def test_predict_custom_nodes(case, tmp_path):
+def test_predict_uses_the_nodes_given_per_surface(case, tmp_path):
     out = tmp_path / 'out.json'
     r = run_cli('predict', case, '--model', 'hf', '--nodes', 'optical_bench=4,gimbal_1=2',
                 '--out', out)
@@ -68,7 +61,7 @@ def test_predict_custom_nodes(case, tmp_path):
 
 
 @pytest.mark.parametrize('kind', ['length', 'nan', 'negative'])
-def test_bad_arrays(tmp_path, kind):
+def test_bad_case_arrays_are_refused_in_one_line(tmp_path, kind):
     T0 = list(280 + np.zeros(N))
     Q = list(np.ones(N))
     if kind == 'length':
@@ -89,13 +82,13 @@ def test_bad_arrays(tmp_path, kind):
                                          ('main_1=11', ('main_1', '11')),
                                          ('main_1=1', ('main_1',)),
                                          ('3,3,3', ('11',))])
-def test_bad_nodes(case, tmp_path, nodes, words):
+def test_bad_nodes_option_is_refused_in_one_line(case, tmp_path, nodes, words):
     out = tmp_path / 'out.json'
     assert_refused(run_cli('predict', case, '--model', 'lf', '--nodes', nodes, '--out', out),
                    out, *words)
 
 
-def test_unstable_dt(tmp_path):
+def test_unstable_time_step_is_refused_in_one_line(tmp_path):
     data = default_data()
     data['solver'] = {'dt': 50.0, 'horizon': 500.0, 'sink_temperature': 2.7}
     sc_file = tmp_path / 'sc.yaml'
@@ -115,7 +108,7 @@ def test_unstable_dt(tmp_path):
     (lambda d: d['surfaces'][1].update(material='unobtainium'), ('unobtainium',)),
     (lambda d: d.update(node_limits={'dense': 10, 'min': 5, 'max': 3}), ('node_limits',)),
 ])
-def test_malformed_spacecraft(tmp_path, mutate, words):
+def test_malformed_spacecraft_file_is_refused_in_one_line(tmp_path, mutate, words):
     data = default_data()
     mutate(data)
     sc_file = tmp_path / 'sc.yaml'
@@ -125,7 +118,7 @@ def test_malformed_spacecraft(tmp_path, mutate, words):
     assert_refused(run_cli('predict', case, '--model', 'hf', '--out', out), out, *words)
 
 
-def test_not_yaml_and_missing_file(tmp_path):
+def test_invalid_yaml_and_missing_case_file_are_refused(tmp_path):
     sc_file = tmp_path / 'sc.yaml'
     sc_file.write_text('name: [unclosed\n')
     out = tmp_path / 'out.json'

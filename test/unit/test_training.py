@@ -5,7 +5,7 @@ import pathlib
 import numpy as np
 import pytest
 import torch
-from core_fixtures import modified_default
+from helpers import modified_default
 
 from thermal_piml_ros.cli.main import main as cli_main
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
@@ -16,7 +16,8 @@ from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 from thermal_piml_ros.training.dataset_format import save_dataset
 from thermal_piml_ros.training.evaluation.evaluate import evaluate
 from thermal_piml_ros.training.synthetic_samples import analytic_dataset
-from thermal_piml_ros.training.train import settings_for, train_model
+from thermal_piml_ros.training.train import train_model
+from thermal_piml_ros.training.train_settings import settings_for
 
 HORIZON_KEYS = ('mae_K', 'rmse_K', 'mae_by_surface_K', 'median_nodes', 'ms_per_sample')
 
@@ -45,7 +46,7 @@ def trained(physics, dataset, tmp_path_factory):
     return out
 
 
-def test_checkpoint_contents(physics, trained):
+def test_checkpoint_holds_the_training_state_and_loads_into_a_model(physics, trained):
     for model, path in trained.items():
         ckpt = read_checkpoint(path)
         for key in ('model_state', 'config', 'optimizer_state', 'step', 'best_val_loss',
@@ -62,7 +63,7 @@ def test_checkpoint_contents(physics, trained):
             assert all(lim.min <= n <= lim.max for n in pred.nodalization)
 
 
-def test_interrupt_and_resume(physics, dataset, tmp_path):
+def test_interrupted_training_resumes_from_its_last_checkpoint(physics, dataset, tmp_path):
     out = tmp_path / 'piml_a.pt'
     s = settings_for('piml-a', 'tiny', epochs=3)
     steps_per_epoch = None
@@ -92,7 +93,7 @@ def test_interrupt_and_resume(physics, dataset, tmp_path):
             assert torch.allclose(v, final['model_state'][k], atol=1e-6), k
 
 
-def test_evaluate_json_keys(physics, dataset, trained, tmp_path):
+def test_evaluate_writes_metrics_json_for_every_model(physics, dataset, trained, tmp_path):
     path = tmp_path / 'ds.npz'
     save_dataset(path, dataset)
     js = tmp_path / 'metrics.json'
@@ -110,7 +111,8 @@ def test_evaluate_json_keys(physics, dataset, trained, tmp_path):
     assert out['models']['lf']['median_nodes'] == 81
 
 
-def test_train_command_line(dataset, tmp_path, capsys):
+def test_train_command_writes_a_checkpoint_and_refuses_a_missing_dataset(dataset, tmp_path,
+                                                                         capsys):
     path = tmp_path / 'ds.npz'
     save_dataset(path, dataset)
     out = tmp_path / 'ann.pt'
@@ -134,7 +136,7 @@ def _one_line_refusal(fn, *words):
     return msg
 
 
-def test_refuses_bad_checkpoints(physics, trained, tmp_path):
+def test_bad_checkpoints_are_refused_in_one_line(physics, trained, tmp_path):
     src = pathlib.Path(trained['piml-a'])
     raw = src.read_bytes()
     truncated = tmp_path / 'truncated.pt'
@@ -234,7 +236,8 @@ def test_featurizer_matches_resampling(physics):
             assert np.allclose(feats[:, base + S * K + s * K + k], np.log10(rq + LOG_FLOOR))
 
 
-def test_ann_horizon_and_warm_up(physics, trained):
+def test_ann_refuses_other_horizons_and_piml_a_at_zero_horizon_is_identity(physics,
+                                                                           trained):
     m = load_learned_model('ann', physics, trained['ann'])
     m.warm_up()
     with pytest.raises(ValueError, match='50 s ahead only'):

@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 import yaml
-from test_viewfactors import cyl, make_spacecraft, rect
+from helpers import cyl, default_data, make_spacecraft, rect
 
 from thermal_piml_ros.geometry import orbit
 from thermal_piml_ros.geometry.spacecraft import SpacecraftError
@@ -18,10 +18,6 @@ from thermal_piml_ros.radiation.view_factors import compute_view_factors
 
 ROOT = DEFAULT_SPACECRAFT.parent.parent
 S = 1361.0
-
-
-def default_data():
-    return yaml.safe_load(DEFAULT_SPACECRAFT.read_text())
 
 
 def with_surface(data, name, **changes):
@@ -169,7 +165,7 @@ def test_precompute_refuses_intersecting_geometry(tmp_path):
     assert not out.exists()
 
 
-def test_plot_geometry_command(tmp_path):
+def test_plot_geometry_writes_a_png_and_needs_an_orbit_angle_with_beta(tmp_path):
     png = tmp_path / 'geometry.png'
     r = subprocess.run([sys.executable, '-m', 'thermal_piml_ros.cli', 'plot-geometry',
                         '--out', str(png), '--beta', '30', '--orbit-angle', '200'], cwd=ROOT,

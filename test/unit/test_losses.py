@@ -9,7 +9,7 @@ from thermal_piml_ros.learning.losses import (PimlLoss, cost_loss, matching_loss
                                               node_weights)
 
 
-def test_node_weights_default_spacecraft():
+def test_node_weights_are_10_on_1d_surfaces_and_1_on_2d_surfaces():
     sc = load_spacecraft()
     w = node_weights(sc)
     assert w.shape == (830,)
@@ -18,7 +18,7 @@ def test_node_weights_default_spacecraft():
         assert np.all(w[sl] == (1.0 if surface.is_2d else 10.0))
 
 
-def test_matching_loss_formula():
+def test_matching_loss_matches_the_spec_formula():
     sc = load_spacecraft()
     rng = np.random.default_rng(0)
     pred, target = rng.normal(300, 5, (4, 830)), rng.normal(300, 5, (4, 830))
@@ -28,7 +28,7 @@ def test_matching_loss_formula():
     assert math.isclose(float(got), want, rel_tol=1e-12)
 
 
-def test_cost_loss_limits_and_formula():
+def test_cost_loss_matches_the_spec_formula_at_its_limits_and_between():
     sc = load_spacecraft()
     lim = sc.node_limits
     is_2d = torch.tensor([s.is_2d for s in sc.surfaces])
@@ -56,7 +56,7 @@ def test_cost_loss_gradient_uses_relaxed_counts():
         assert math.isclose(float(n.grad[0, s]), scale * d, rel_tol=1e-10)
 
 
-def test_total_is_sum_and_ann_form():
+def test_total_loss_is_matching_plus_cost_and_the_ann_has_no_cost():
     sc = load_spacecraft()
     loss = PimlLoss(sc)
     pred = torch.full((2, 830), 300.0, dtype=torch.float64)

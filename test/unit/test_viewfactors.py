@@ -8,38 +8,14 @@ import math
 import numpy as np
 import pytest
 
+from helpers import cyl, make_spacecraft, rect
+
 from thermal_piml_ros.geometry import orbit
-from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft, parse_spacecraft
+from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
 from thermal_piml_ros.radiation.view_factors import (DEFAULT_RAYS, EARTH_AZIMUTHS, EARTH_RINGS,
                                                      compute_view_factors, surface_view_factors)
 
 TOL = 0.01          # closed-form agreement required at the default ray count
-
-
-def _floats(x):
-    return [float(c) for c in x]
-
-
-def rect(name, origin, u, v, sides=1):
-    return {'name': name, 'type': 'rectangle', 'material': 'm', 'origin': _floats(origin),
-            'u': _floats(u), 'v': _floats(v), 'sides': sides}
-
-
-def cyl(name, base, axis, radius):
-    return {'name': name, 'type': 'cylinder', 'material': 'm', 'base': _floats(base),
-            'axis': _floats(axis), 'radius': radius}
-
-
-def make_spacecraft(surfaces, dense=1, alpha=0.5, eps=0.8, **environment):
-    """A spacecraft of one material from surface dicts (``rect`` / ``cyl``)."""
-    data = {'name': 'test', 'surfaces': surfaces,
-            'materials': {'m': {'emissivity': eps, 'absorptivity': alpha, 'specific_heat': 900.0,
-                                'conductivity': 100.0, 'density': 2700.0, 'thickness': 0.002}},
-            'node_limits': {'dense': dense, 'min': 1, 'max': dense, 'kappa_lower': 1,
-                            'kappa_upper': 1000}}
-    if environment:
-        data['environment'] = environment
-    return parse_spacecraft(data)
 
 
 # ----------------------------------------------------------------------------- closed forms
@@ -87,7 +63,7 @@ def parallel_cylinders(radius, centre_distance):
 # ----------------------------------------------------------------------------- tests
 
 @pytest.mark.parametrize('a,b,c', [(1.0, 1.0, 1.0), (1.0, 1.0, 0.5), (1.0, 2.0, 1.5)])
-def test_coaxial_parallel_rectangles(a, b, c):
+def test_coaxial_parallel_rectangles_match_closed_form(a, b, c):
     sc = make_spacecraft([rect('bottom', (0, 0, 0), (a, 0, 0), (0, b, 0)),      # faces +Z
                           rect('top', (0, 0, c), (0, b, 0), (a, 0, 0))])         # faces -Z
     vf = compute_view_factors(sc)
@@ -99,7 +75,7 @@ def test_coaxial_parallel_rectangles(a, b, c):
 
 
 @pytest.mark.parametrize('l_common,w,h', [(1.0, 1.0, 1.0), (1.0, 0.5, 2.0), (2.0, 1.0, 0.5)])
-def test_perpendicular_rectangles_with_common_edge(l_common, w, h):
+def test_perpendicular_rectangles_with_common_edge_match_closed_form(l_common, w, h):
     # floor: x in [0, w], y in [0, l], facing +Z; wall at x = 0: z in [0, h], facing +X
     sc = make_spacecraft([rect('floor', (0, 0, 0), (w, 0, 0), (0, l_common, 0)),
                           rect('wall', (0, 0, 0), (0, l_common, 0), (0, 0, h))])
@@ -109,7 +85,7 @@ def test_perpendicular_rectangles_with_common_edge(l_common, w, h):
 
 
 @pytest.mark.parametrize('tilt_deg', [0.0, 30.0, 60.0, 90.0, 120.0, 150.0, 170.0])
-def test_plate_to_earth_sphere(tilt_deg):
+def test_tilted_plate_to_earth_sphere_matches_closed_form(tilt_deg):
     t = math.radians(tilt_deg)
     normal = np.array([math.sin(t), 0.0, math.cos(t)])      # nadir is +Z
     u = np.array([0.0, 0.2, 0.0])
@@ -123,14 +99,14 @@ def test_plate_to_earth_sphere(tilt_deg):
     assert abs(vf.earth_weights.sum() - vf.F_earth[0]) < 1e-12
 
 
-def test_plate_to_earth_other_altitude():
+def test_nadir_plate_earth_view_factor_follows_the_altitude():
     sc = make_spacecraft([rect('nadir_plate', (0, 0, 0), (0.2, 0, 0), (0, 0.2, 0))],
                          altitude_km=2000.0)
     big_h = (6371.0 + 2000.0) / 6371.0
     assert abs(compute_view_factors(sc).F_earth[0] - 1.0 / big_h ** 2) < TOL
 
 
-def test_parallel_cylinders_closed_form():
+def test_parallel_cylinders_match_closed_form():
     r, d, length = 0.1, 0.3, 10.0       # long: the 2D formula applies (end loss < 0.3 %)
     sc = make_spacecraft([cyl('a', (0, 0, 0), (0, length, 0), r),
                           cyl('b', (d, 0, 0), (0, length, 0), r)])
@@ -189,7 +165,7 @@ def test_summation_rule_reciprocity_and_bounds_on_the_default_geometry(tmp_path)
     assert vf.F_earth[sl[j]].mean() > 0.6
 
 
-def test_seeded_and_reproducible():
+def test_view_factors_are_reproducible_for_a_seed_and_vary_with_it():
     sc = make_spacecraft([rect('bottom', (0, 0, 0), (1, 0, 0), (0, 1, 0)),
                           rect('top', (0, 0, 1), (0, 1, 0), (1, 0, 0))])
     a = compute_view_factors(sc, n_rays=1000, seed=5)

@@ -3,7 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import torch
-from core_fixtures import plate_spacecraft
+from helpers import plate_spacecraft
 
 from thermal_piml_ros.learning.bridge import JaxFunction, _JaxVjp
 from thermal_piml_ros.learning.nodalization_relaxation import relaxed_blend, rollout_function
@@ -48,7 +48,7 @@ def test_strided_tensor_is_read_correctly():
     assert torch.allclose(mt.grad, torch.arange(3.0, dtype=torch.float64).expand(4, 3))
 
 
-def test_none_for_inputs_without_gradient():
+def test_inputs_without_requires_grad_get_no_gradient():
     calls = []
     f = JaxFunction(lambda x, y: x * y)
     x = _t(4).requires_grad_()
@@ -63,7 +63,7 @@ def test_none_for_inputs_without_gradient():
         assert not f(x, y).requires_grad
 
 
-def test_float64_kept():
+def test_float64_precision_is_kept_through_the_bridge():
     f = JaxFunction(lambda x: x + 1e-12)
     x = torch.ones(2, dtype=torch.float64)
     out = f(x)
@@ -71,7 +71,7 @@ def test_float64_kept():
     assert float(out[0] - 1.0) == pytest.approx(1e-12, rel=1e-6)
 
 
-def test_relaxed_blend_gradcheck():
+def test_relaxed_blend_passes_gradcheck():
     B, S, N = 2, 3, 7
     surface_of = jnp.asarray(np.array([0, 0, 1, 1, 1, 2, 2]))
     w = torch.rand(B, S, dtype=torch.float64).requires_grad_()

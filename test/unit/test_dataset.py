@@ -3,36 +3,23 @@ paths give the same samples as the local path; bad inputs get one line and no ou
 import json
 import pathlib
 import shutil
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 import yaml
+from helpers import TD_SPACECRAFT as FIX_SC
+from helpers import run_cli
 
 from thermal_piml_ros.training import bags
 from thermal_piml_ros.training.dataset_format import load_dataset
 from thermal_piml_ros.training.td_csv import read_td_csv, to_kelvin
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent
-FIX_SC = ROOT / 'test' / 'fixtures' / 'td' / 'spacecraft.yaml'
 CADENCE = 600
-
-
-def run_cli(*args):
-    return subprocess.run([sys.executable, '-m', 'thermal_piml_ros.cli', *map(str, args)],
-                          capture_output=True, text=True, cwd=ROOT, timeout=300)
 
 
 def ok(result):
     assert result.returncode == 0, result.stderr[-2000:]
     return result
-
-
-@pytest.fixture(scope='module')
-def sc():
-    from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
-    return load_spacecraft(FIX_SC)
 
 
 @pytest.fixture(scope='module')
@@ -47,15 +34,15 @@ def data(tmp_path_factory):
     return d
 
 
-def test_dataset_contents(data, sc):
+def test_dataset_holds_both_sources_split_by_orbit_with_metadata(data, td_sc):
     ds = load_dataset(data / 'ds.npz')
     m = ds.meta
-    assert m['spacecraft_sha256'] == sc.sha256 and m['horizon_s'] == 50.0
+    assert m['spacecraft_sha256'] == td_sc.sha256 and m['horizon_s'] == 50.0
     assert m['sources'] == ['python', 'td'] and m['synthetic_td'] is True
     assert m['created_by'].startswith('thermal-piml dataset --spacecraft')
     assert 'synthetic TD-format dataset' in m['td_note']
-    assert m['surface_names'] == sc.surface_names and m['n_dense'] == sc.n_dense
-    assert ds.T0.shape == ds.Q.shape == ds.T_target.shape == (len(ds), sc.n_dense)
+    assert m['surface_names'] == td_sc.surface_names and m['n_dense'] == td_sc.n_dense
+    assert ds.T0.shape == ds.Q.shape == ds.T_target.shape == (len(ds), td_sc.n_dense)
     assert set(ds.orbit.tolist()) == {0, 1, 2}
     np.testing.assert_allclose(np.unique(ds.beta_deg), [0.0, 45.0, 90.0])
     train, test = ds.split('train'), ds.split('test')
@@ -69,12 +56,12 @@ def test_dataset_contents(data, sc):
     assert sorted(p.name for p in data.iterdir()) == ['bags', 'ds.npz', 'td']
 
 
-def test_bag_targets_are_hf_runs(data, sc):
+def test_bag_targets_are_hf_runs(data, td_sc):
     from thermal_piml_ros.physics.embedded_model import PhysicsSolver
     ds = load_dataset(data / 'ds.npz').by_source('python')
-    hf = PhysicsSolver(sc)
+    hf = PhysicsSolver(td_sc)
     idx = [0, len(ds) // 2, len(ds) - 1]
-    want = hf.solve(ds.T0[idx], ds.Q[idx], sc.dense_nodalization, horizon_s=50.0,
+    want = hf.solve(ds.T0[idx], ds.Q[idx], td_sc.dense_nodalization, horizon_s=50.0,
                     layout='fixed')
     # float32 radiation matrix: batch size changes the summation order (~1e-8 K)
     np.testing.assert_allclose(ds.T_target[idx], want, rtol=0, atol=1e-6)
@@ -84,7 +71,7 @@ def test_bag_targets_are_hf_runs(data, sc):
     np.testing.assert_array_equal(ds.Q[first], rec.loads_w[0])
 
 
-def test_td_targets_are_the_exports_rows(data, sc):
+def test_td_targets_are_the_exports_rows(data, td_sc):
     ds = load_dataset(data / 'ds.npz').by_source('td')
     manifest = yaml.safe_load((data / 'td' / 'cases.yaml').read_text())
     assert manifest['synthetic'] is True and 'synthetic TD-format dataset' in manifest['note']
@@ -96,7 +83,7 @@ def test_td_targets_are_the_exports_rows(data, sc):
     k = sel[2]
     s = ds.time_s[k]
     row0, row1 = int(np.flatnonzero(t == s)[0]), int(np.flatnonzero(t == s + 50.0)[0])
-    col = f'{sc.surface_names[0].upper()}.T11'
+    col = f'{td_sc.surface_names[0].upper()}.T11'
     assert ds.T0[k, 0] == pytest.approx(float(to_kelvin(export.values[col][row0], 'C')),
                                         abs=1e-9)
     assert ds.T_target[k, 0] == pytest.approx(float(to_kelvin(export.values[col][row1], 'C')),
@@ -108,7 +95,7 @@ def test_td_targets_are_the_exports_rows(data, sc):
     assert 'synthetic TD-format dataset' in (data / 'td' / 'README.txt').read_text()
 
 
-def test_td_without_q_columns_uses_orbit_loads(data, sc, tmp_path):
+def test_td_without_q_columns_uses_orbit_loads(data, td_sc, tmp_path):
     td = tmp_path / 'td'
     shutil.copytree(data / 'td', td)
     from thermal_piml_ros.training.td_csv import TDExport, write_td_csv
@@ -167,7 +154,7 @@ def test_process_pool_path_gives_the_same_bags(data, tmp_path):
     same_bags(data / 'bags', tmp_path / 'bags')
 
 
-def test_unreachable_scheduler(tmp_path):
+def test_unreachable_dask_scheduler_fails_in_one_line(tmp_path):
     r = run_cli('generate', '--spacecraft', FIX_SC, '--orbits', 1, '--out', tmp_path / 'b',
                 '--dask-scheduler', 'tcp://127.0.0.1:9')
     assert r.returncode != 0
@@ -245,7 +232,7 @@ def test_bad_input_one_line_and_no_output(data, tmp_path, kind, make, words):
     assert not out.parent.exists() or not list(out.parent.iterdir())
 
 
-def test_compare_sources(data, tmp_path):
+def test_compare_sources_writes_plot_and_per_surface_errors(data, tmp_path):
     png, js = tmp_path / 'cmp.png', tmp_path / 'cmp.json'
     r = ok(run_cli('compare-sources', '--spacecraft', FIX_SC, '--dataset', data / 'ds.npz',
                    '--plot', png, '--json', js))
@@ -258,11 +245,26 @@ def test_compare_sources(data, tmp_path):
         assert row['mae_K'] < row['persistence_mae_K'] + 1.0
 
 
-def test_presets_agree_with_fallbacks():
-    from thermal_piml_ros.training.presets import FALLBACK_DEFAULTS, load_preset
-    default = load_preset('default')
-    assert default == FALLBACK_DEFAULTS
-    quick = load_preset('quick')
-    for cmd, values in quick.items():
-        assert set(values) <= set(FALLBACK_DEFAULTS[cmd]), cmd
-        assert str(values.get('out', 'data/quick/')).startswith('data/quick/')
+@pytest.mark.parametrize('command', ['generate', 'reference', 'dataset'])
+def test_default_preset_sets_every_option_of_the_data_commands(command):
+    import importlib
+
+    from thermal_piml_ros.training.presets import load_preset, preset_options
+    options = importlib.import_module(f'thermal_piml_ros.cli.{command}_cmd').OPTIONS
+    default = load_preset('default')[command]
+    assert set(default) == set(options)
+    assert all(default[k] is not None for k in options)
+    quick = load_preset('quick').get(command, {})
+    assert set(quick) <= set(options)
+    assert str(quick.get('out', 'data/quick/')).startswith('data/quick/')
+    assert preset_options(command, quick=True) == {**default, **quick}
+
+
+def test_a_broken_preset_file_is_refused_in_one_line(tmp_path, monkeypatch):
+    from thermal_piml_ros.training import presets
+    (tmp_path / 'default.yaml').write_text('generate: [unclosed')
+    monkeypatch.setattr(presets, 'PRESET_DIR', tmp_path)
+    with pytest.raises(ValueError, match='not valid YAML'):
+        presets.load_preset('default')
+    with pytest.raises(ValueError, match='preset .*missing.yaml'):
+        presets.load_preset('missing')

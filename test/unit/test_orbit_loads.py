@@ -1,11 +1,11 @@
 """Orbit geometry, eclipse, absorbed loads and the cached precompute API (issue 3)."""
 import math
-import subprocess
-import sys
+import os
 
 import numpy as np
 import pytest
-from test_viewfactors import make_spacecraft, rect
+from helpers import REPO_ROOT as ROOT
+from helpers import make_spacecraft, rect, run_cli
 
 from thermal_piml_ros.geometry import orbit
 from thermal_piml_ros.geometry.spacecraft import Environment
@@ -13,7 +13,6 @@ from thermal_piml_ros.radiation import cache as precompute
 from thermal_piml_ros.radiation.environment_loads import albedo_loads, solar_loads
 from thermal_piml_ros.radiation.view_factors import compute_view_factors
 
-ROOT = __import__('pathlib').Path(__file__).resolve().parent.parent
 S, Q_IR = 1361.0, 237.0
 A_PLATE = 0.2 * 0.2
 
@@ -41,7 +40,7 @@ def eclipse_fraction_formula(beta_deg, r=6371.0, h=500.0):
 
 # ----------------------------------------------------------------------------- geometry
 
-def test_sun_direction_conventions():
+def test_sun_direction_eclipse_and_period_follow_the_conventions():
     assert np.allclose(orbit.sun_body(0, 0), [[0, 0, -1]])             # noon: sun at zenith
     assert np.allclose(orbit.sun_body(0, 90), [[-1, 0, 0]])            # then behind (-X)
     assert np.allclose(orbit.sun_body(0, 180), [[0, 0, 1]])            # midnight: below
@@ -71,7 +70,7 @@ def test_eclipse_fraction_matches_the_cylindrical_shadow_formula(beta):
         assert abs(ecl.mean() - 180.0) < 0.05
 
 
-def test_eclipse_and_zero_solar_in_orbit_loads():
+def test_orbit_loads_have_the_eclipse_fraction_and_no_solar_load_in_eclipse():
     sc = zenith_plate()
     for beta in (0.0, 40.0, 75.0, 90.0):
         ol = precompute.orbit_loads(sc, beta, np.arange(720) * 0.5)
@@ -127,7 +126,7 @@ def test_albedo_of_a_nadir_plate_under_the_subsolar_point():
     assert 0.0 < q_terminator < q
 
 
-def test_solar_loads_of_two_sided_plates_and_cylinders():
+def test_solar_loads_of_two_sided_plates_and_cylinders_follow_projected_area():
     sc = make_spacecraft([rect('array', (0, 0, 0), (0.2, 0, 0), (0, 0.2, 0), sides=2),
                           {'name': 'rod', 'type': 'cylinder', 'material': 'm',
                            'base': [5.0, 0.0, 0.0], 'axis': [0.0, 0.0, 0.5], 'radius': 0.1}])
@@ -180,9 +179,8 @@ def test_loads_at_is_consistent_with_orbit_loads():
 
 
 def _cli(*args, env_cache):
-    env = dict(__import__('os').environ, THERMAL_PIML_CACHE=str(env_cache))
-    return subprocess.run([sys.executable, '-m', 'thermal_piml_ros.cli', *map(str, args)],
-                          cwd=ROOT, capture_output=True, text=True, env=env)
+    """The CLI with its own view-factor cache (no time limit, as before)."""
+    return run_cli(*args, env=dict(os.environ, THERMAL_PIML_CACHE=str(env_cache)), timeout=None)
 
 
 def plate_file(tmp_path, dense: int):
@@ -200,7 +198,7 @@ def plate_file(tmp_path, dense: int):
     return sc_file
 
 
-def test_precompute_command(tmp_path):
+def test_precompute_writes_every_array_and_then_hits_the_disk_cache(tmp_path):
     sc_file = plate_file(tmp_path, 3)
     out = tmp_path / 'out.npz'
     cache = tmp_path / 'cache'
@@ -228,7 +226,7 @@ def test_precompute_command(tmp_path):
     (['--rays', '0'], '--rays'),
     (['--beta', '95'], '--beta'),
 ])
-def test_precompute_bad_input(tmp_path, args, message):
+def test_precompute_refuses_bad_input_in_one_line(tmp_path, args, message):
     out = tmp_path / 'out.npz'
     r = _cli('precompute', *args, '--out', out, env_cache=tmp_path / 'cache')
     assert r.returncode == 2
@@ -247,7 +245,7 @@ def test_precompute_refuses_an_invalid_spacecraft(tmp_path):
     assert len(r.stderr.strip().splitlines()) == 1 and not out.exists()
 
 
-def test_plot_loads_command(tmp_path):
+def test_plot_loads_writes_a_png_and_refuses_bad_betas(tmp_path):
     sc_file = plate_file(tmp_path, 2)
     png = tmp_path / 'loads.png'
     r = _cli('plot-loads', '--spacecraft', sc_file, '--rays', 256, '--betas', '0,45',

@@ -9,9 +9,8 @@ L(k + 1) - L(k) obtained from two hard solves -- and, without cross-surface radi
 import numpy as np
 import pytest
 import torch
-from core_fixtures import synthetic_view_factors
+from helpers import synthetic_view_factors
 
-from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
 from thermal_piml_ros.learning.losses import PimlLoss
 from thermal_piml_ros.learning.nodalization_relaxation import RelaxedNodalization, bracket
 from thermal_piml_ros.models.piml import round_nodes
@@ -19,11 +18,6 @@ from thermal_piml_ros.physics.batch_solver import BatchSolver
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 
 HORIZON = 5.0
-
-
-@pytest.fixture(scope='module')
-def sc():
-    return load_spacecraft()
 
 
 def _case(sc, seed=0):
@@ -42,7 +36,7 @@ def _physics(sc, coupled: bool):
     return PhysicsSolver(sc, view_factors=vf, rad_dtype=np.float64)
 
 
-def test_bracket_and_round():
+def test_bracket_gives_floor_and_fraction_and_round_nodes_rounds_half_up():
     n = torch.tensor([[2.0, 2.3, 9.99, 10.0, 5.5]], dtype=torch.float64, requires_grad=True)
     lo, w = bracket(n, 2, 10)
     assert lo.tolist() == [[2, 2, 9, 9, 5]]

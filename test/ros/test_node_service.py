@@ -9,11 +9,12 @@ import json
 import math
 import signal
 import subprocess
+import sys
 import time
 
 import numpy as np
 import pytest
-from ros_fixtures import PY, REPO, domain_id_for, ros_env, run_client_script, running_node
+from helpers import REPO_ROOT as REPO
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(240)]
 
@@ -21,14 +22,12 @@ MODEL_NAMES = ('piml-a', 'piml-as', 'ann', 'hf', 'lf', 'persistence')
 CHECKPOINTS = {'piml-a': 'models/piml_a.pt', 'piml-as': 'models/piml_as.pt',
                'ann': 'models/ann_python.pt'}
 N_DENSE = 830
-
-DOMAIN = domain_id_for(__name__)
-ENV = ros_env(DOMAIN)
+PY = sys.executable
 
 
 @pytest.fixture(scope='module')
-def ros():
-    with running_node(ENV, DOMAIN) as (node, client):
+def ros(running_node):
+    with running_node() as (node, client):
         yield node, client
 
 
@@ -57,7 +56,7 @@ def example_case():
     return np.asarray(case['initial_temperatures_K']), np.asarray(case['loads_W'])
 
 
-def test_round_trip_every_model_matches_cli(ros, tmp_path):
+def test_round_trip_every_model_matches_cli(ros, tmp_path, ros_env):
     """Every model answers; the answer equals `thermal-piml predict` of the same case.
 
     A realistic state: the data-driven ANN is only meaningful inside its training data
@@ -88,7 +87,7 @@ def test_round_trip_every_model_matches_cli(ros, tmp_path):
         cmd = [PY, '-m', 'thermal_piml_ros.cli', 'predict', str(case), '--model', res.model]
         if key[1]:
             cmd += ['--checkpoint', str(REPO / key[1])]
-        procs[key] = subprocess.Popen(cmd, cwd=REPO, env=ENV, stdout=subprocess.PIPE,
+        procs[key] = subprocess.Popen(cmd, cwd=REPO, env=ros_env, stdout=subprocess.PIPE,
                                       stderr=subprocess.PIPE, text=True)
     cli = {}
     for key, p in procs.items():
@@ -106,7 +105,7 @@ def test_round_trip_every_model_matches_cli(ros, tmp_path):
     np.testing.assert_array_equal(np.asarray(answers['persistence'].temperatures_k), T0)
 
 
-def test_defaults_model_horizon_estimate_and_orbit_loads(ros):
+def test_empty_request_fields_use_default_model_horizon_estimate_and_orbit_loads(ros):
     _, client = ros
     T0, Q = case_arrays()
     full = dict(initial_temperatures_k=T0.tolist(), loads_w=Q.tolist())
@@ -172,7 +171,7 @@ def test_bad_requests_are_refused_and_node_keeps_serving(ros):
     assert node.alive()
 
 
-def test_thermal_state_rate_and_content(ros):
+def test_thermal_state_is_published_at_about_10_hz_with_the_hf_estimate(ros):
     _, client = ros
     t0 = time.monotonic()
     time.sleep(2.0)
@@ -226,9 +225,9 @@ print('DONE', flush=True)
 '''
 
 
-def test_client_killed_mid_call_does_not_affect_node(ros):
+def test_client_killed_mid_call_does_not_affect_node(ros, ros_env, run_client_script):
     node, client = ros
-    p = subprocess.Popen([PY, '-c', KILLED_CLIENT], env=ENV, cwd=REPO, stdout=subprocess.PIPE,
+    p = subprocess.Popen([PY, '-c', KILLED_CLIENT], env=ros_env, cwd=REPO, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     try:
         line = p.stdout.readline()
@@ -247,18 +246,18 @@ def test_client_killed_mid_call_does_not_affect_node(ros):
     client.wait_for(lambda: client.latest_state(after=t), 10, 'thermal_state after the kill')
     assert node.alive()
     # A separate client process also still gets answers.
-    r = run_client_script(ENV, KILLED_CLIENT.replace("horizon_s=3600.0", "horizon_s=10.0"))
+    r = run_client_script(KILLED_CLIENT.replace("horizon_s=3600.0", "horizon_s=10.0"))
     assert r.returncode == 0 and 'DONE' in r.stdout, r.stderr
 
 
-def test_load_benchmark_against_the_running_node(ros, tmp_path):
+def test_load_benchmark_answers_every_request_and_writes_its_report(ros, tmp_path, ros_env):
     """The load benchmark (short run, 2 client processes, staggered) answers every request
     and writes its JSON report."""
     out = tmp_path / 'load.json'
     r = subprocess.run([PY, '-m', 'thermal_piml_ros.node.load_test', '--no-start-node',
                         '--clients', '2', '--rate', '20', '--duration', '2', '--models', 'lf',
                         '--spawn-s', '6', '--json', str(out)],
-                       env=ENV, cwd=REPO, capture_output=True, text=True, timeout=120)
+                       env=ros_env, cwd=REPO, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
     report = json.loads(out.read_text())
     assert report['config']['phase'] == 'staggered' and report['config']['clients'] == 2

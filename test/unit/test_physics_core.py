@@ -6,8 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
-from core_fixtures import (default_spacecraft, plate_spacecraft, rod_spacecraft,
-                           synthetic_view_factors)
+from helpers import modified_default, plate_spacecraft, rod_spacecraft, synthetic_view_factors
 
 from thermal_piml_ros.common.constants import SIGMA
 from thermal_piml_ros.geometry.mesh import radiating_areas
@@ -24,7 +23,7 @@ def isolated(sc):
     return np.zeros((sc.n_dense, sc.n_dense)), np.ones(sc.n_dense)
 
 
-def test_radiative_equilibrium_isolated_plate():
+def test_isolated_plate_radiative_equilibrium_matches_closed_form():
     sc = plate_spacecraft(emissivity=0.8, horizon=400.0)
     ps = PhysicsSolver(sc, view_factors=isolated(sc), rad_dtype=np.float64)
     q = 300.0                                   # absorbed W/m^2 of radiating area
@@ -34,7 +33,7 @@ def test_radiative_equilibrium_isolated_plate():
     assert np.max(np.abs(T - expected)) < 0.1
 
 
-def test_zero_emissivity_energy_balance():
+def test_zero_emissivity_plate_warms_by_absorbed_energy_over_capacity():
     sc = plate_spacecraft(emissivity=0.0, dense=6, horizon=50.0)
     ps = PhysicsSolver(sc, view_factors=isolated(sc), rad_dtype=np.float64)
     rng = np.random.default_rng(3)
@@ -68,8 +67,7 @@ def test_conduction_transient_matches_matrix_exponential(make):
     assert np.max(np.abs(T - exact)) < 0.05
 
 
-def test_radiative_exchange_equal_and_opposite():
-    sc = default_spacecraft()
+def test_radiative_exchange_equal_and_opposite(sc):
     F, Fs = synthetic_view_factors(sc)
     A = radiating_areas(sc, sc.dense_nodalization)
     eps = np.random.default_rng(0).uniform(0.0, 1.0, sc.n_dense)
@@ -85,8 +83,7 @@ def test_radiative_exchange_equal_and_opposite():
     assert abs(net.sum()) < 1e-9 * np.abs(net).sum()
 
 
-def test_gebhart_rows_conserve_emitted_energy():
-    sc = default_spacecraft()
+def test_gebhart_rows_conserve_emitted_energy(sc):
     F, Fs = synthetic_view_factors(sc, seed=4)
     A = radiating_areas(sc, sc.dense_nodalization)
     eps = np.full(sc.n_dense, 0.6)
@@ -96,8 +93,7 @@ def test_gebhart_rows_conserve_emitted_energy():
     assert np.allclose(B.sum(axis=1) + Bs, 1.0, atol=1e-12)
 
 
-def test_flux_preserving_downsampling_every_nodalization():
-    sc = default_spacecraft()
+def test_load_downsampling_preserves_surface_totals_at_every_nodalization(sc):
     rng = np.random.default_rng(7)
     Q = rng.random(sc.n_dense) * 5.0
     dense_totals = np.array([Q[sl].sum() for sl in sc.dense_slices()])
@@ -111,15 +107,13 @@ def test_flux_preserving_downsampling_every_nodalization():
             np.testing.assert_allclose(totals, dense_totals, rtol=1e-13, atol=0)
 
 
-def test_resampling_is_identity_at_dense():
-    sc = default_spacecraft()
+def test_resampling_is_identity_at_dense(sc):
     nod = sc.dense_nodalization
     for M in (load_downsampler(sc, nod), temperature_downsampler(sc, nod), upsampler(sc, nod)):
         np.testing.assert_allclose(M, np.eye(sc.n_dense), atol=1e-12)
 
 
-def test_spline_upsampling_reproduces_smooth_fields():
-    sc = default_spacecraft()
+def test_spline_upsampling_reproduces_smooth_fields(sc):
     nod = sc.uniform_nodalization(6)
     from thermal_piml_ros.geometry.mesh import node_mesh
     for nodes in (node_mesh(sc, nod), node_mesh(sc)):
@@ -131,8 +125,7 @@ def test_spline_upsampling_reproduces_smooth_fields():
     np.testing.assert_allclose(up, field(dense_pos), atol=1e-9)   # cubic: exact
 
 
-def test_coarse_path_at_dense_equals_hf():
-    sc = default_spacecraft()
+def test_coarse_path_at_dense_equals_hf(sc):
     ps = PhysicsSolver(sc, view_factors=synthetic_view_factors(sc))
     rng = np.random.default_rng(5)
     T0 = 250.0 + 60.0 * rng.random(sc.n_dense)
@@ -143,8 +136,7 @@ def test_coarse_path_at_dense_equals_hf():
     assert np.max(np.abs(coarse - hf)) < 1e-6
 
 
-def test_batch_equals_single():
-    sc = default_spacecraft()
+def test_batch_solve_equals_single_solves(sc):
     ps = PhysicsSolver(sc, view_factors=synthetic_view_factors(sc))
     rng = np.random.default_rng(6)
     T0 = 250.0 + 60.0 * rng.random((3, sc.n_dense))
@@ -155,8 +147,7 @@ def test_batch_equals_single():
         np.testing.assert_allclose(batch[k], ps.solve(T0[k], Q[k], nod), atol=1e-9)
 
 
-def _grad_setup():
-    sc = default_spacecraft()
+def _grad_setup(sc):
     nod = sc.uniform_nodalization(3)
     vf = synthetic_view_factors(sc)
     rng = np.random.default_rng(11)
@@ -175,8 +166,8 @@ def _grad_setup():
     return loss, Q, jnp.asarray(mats.conductivity)
 
 
-def test_gradients_match_central_differences():
-    loss, Q, k = _grad_setup()
+def test_gradients_match_central_differences(sc):
+    loss, Q, k = _grad_setup(sc)
     gQ, gk = jax.jit(jax.grad(loss, argnums=(0, 1)))(Q, k)
     rng = np.random.default_rng(2)
     for idx in rng.choice(Q.shape[0], 4, replace=False):
@@ -192,8 +183,7 @@ def test_gradients_match_central_differences():
     assert abs(fd - gk[m]) <= 1e-4 * abs(fd), (fd, gk[m])
 
 
-def test_variable_nodalizations_do_not_recompile_per_call():
-    sc = default_spacecraft()
+def test_variable_nodalizations_do_not_recompile_per_call(sc):
     ps = PhysicsSolver(sc, view_factors=synthetic_view_factors(sc))
     compiles = []
     jax.monitoring.register_event_duration_secs_listener(
@@ -213,8 +203,6 @@ def test_variable_nodalizations_do_not_recompile_per_call():
 
 
 def test_unstable_time_step_is_refused():
-    from core_fixtures import modified_default
-
     from thermal_piml_ros.geometry.spacecraft import SpacecraftError
     sc = modified_default(solver={'dt': 50.0, 'horizon': 500.0})
     ps = PhysicsSolver(sc, view_factors=synthetic_view_factors(sc))
@@ -222,8 +210,7 @@ def test_unstable_time_step_is_refused():
         ps.solve(np.full(sc.n_dense, 290.0), np.zeros(sc.n_dense), sc.dense_nodalization)
 
 
-def test_every_uniform_nodalization_runs():
-    sc = default_spacecraft()
+def test_every_uniform_nodalization_gives_positive_temperatures(sc):
     ps = PhysicsSolver(sc, view_factors=synthetic_view_factors(sc))
     T0 = np.full(sc.n_dense, 290.0)
     Q = np.ones(sc.n_dense)

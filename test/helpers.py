@@ -1,19 +1,43 @@
-"""Small spacecraft files and synthetic view factors for the physics-core tests."""
+"""Plain helpers the tests call with arguments (the one helper module of the test tree).
+
+Fixtures live in ``conftest.py`` files; what is here are functions that take
+parameters (often inside ``pytest.mark.parametrize``) and the repository paths.
+``pytest.ini`` puts ``test/`` on ``sys.path`` (``pythonpath = test``), so tests in
+``test/unit`` and ``test/ros`` write ``from helpers import ...``.
+"""
 from __future__ import annotations
 
 import copy
+import pathlib
+import subprocess
+import sys
 
 import numpy as np
 import yaml
 
 from thermal_piml_ros.geometry.mesh import radiating_areas
-from thermal_piml_ros.geometry.spacecraft_parser import (DEFAULT_SPACECRAFT, load_spacecraft,
-                                                         parse_spacecraft)
+from thermal_piml_ros.geometry.spacecraft_parser import DEFAULT_SPACECRAFT, parse_spacecraft
 
+REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
+FIXTURES_DIR = REPO_ROOT / 'test' / 'fixtures'
+TD_FIXTURES = FIXTURES_DIR / 'td'                  # the small two-surface TD spacecraft
+TD_SPACECRAFT = TD_FIXTURES / 'spacecraft.yaml'
+
+
+# ----------------------------------------------------------------------------- processes
+
+def run_cli(*args, cwd=REPO_ROOT, env=None, timeout=300) -> subprocess.CompletedProcess:
+    """``python -m thermal_piml_ros.cli ARGS`` in its own process (text output captured)."""
+    return subprocess.run([sys.executable, '-m', 'thermal_piml_ros.cli', *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd, env=env, timeout=timeout)
+
+
+# ----------------------------------------------------------------------------- spacecraft
 
 def plate_spacecraft(*, emissivity=0.8, absorptivity=0.5, conductivity=50.0, density=100.0,
                      specific_heat=100.0, thickness=0.001, dense=4, dt=0.1, horizon=50.0,
                      sides=1, size=(0.5, 0.4)):
+    """One rectangular plate of one material (``dense`` x ``dense`` nodes)."""
     data = {
         'name': 'plate',
         'materials': {'m': {'emissivity': emissivity, 'absorptivity': absorptivity,
@@ -30,6 +54,7 @@ def plate_spacecraft(*, emissivity=0.8, absorptivity=0.5, conductivity=50.0, den
 
 
 def rod_spacecraft(*, dense=8, conductivity=20.0, emissivity=0.0, horizon=50.0):
+    """One cylinder (a 1D surface of ``dense`` nodes)."""
     data = {
         'name': 'rod',
         'materials': {'m': {'emissivity': emissivity, 'absorptivity': 0.3, 'specific_heat': 500.0,
@@ -45,6 +70,7 @@ def rod_spacecraft(*, dense=8, conductivity=20.0, emissivity=0.0, horizon=50.0):
 
 
 def default_data() -> dict:
+    """The default spacecraft file (``config/spacecraft.yaml``) as a fresh dict."""
     return yaml.safe_load(DEFAULT_SPACECRAFT.read_text())
 
 
@@ -59,6 +85,36 @@ def modified_default(**changes):
     return parse_spacecraft(data)
 
 
+def _floats(x):
+    return [float(c) for c in x]
+
+
+def rect(name, origin, u, v, sides=1):
+    """A rectangle surface dict (material ``m``) for :func:`make_spacecraft`."""
+    return {'name': name, 'type': 'rectangle', 'material': 'm', 'origin': _floats(origin),
+            'u': _floats(u), 'v': _floats(v), 'sides': sides}
+
+
+def cyl(name, base, axis, radius):
+    """A cylinder surface dict (material ``m``) for :func:`make_spacecraft`."""
+    return {'name': name, 'type': 'cylinder', 'material': 'm', 'base': _floats(base),
+            'axis': _floats(axis), 'radius': radius}
+
+
+def make_spacecraft(surfaces, dense=1, alpha=0.5, eps=0.8, **environment):
+    """A spacecraft of one material from surface dicts (``rect`` / ``cyl``)."""
+    data = {'name': 'test', 'surfaces': surfaces,
+            'materials': {'m': {'emissivity': eps, 'absorptivity': alpha, 'specific_heat': 900.0,
+                                'conductivity': 100.0, 'density': 2700.0, 'thickness': 0.002}},
+            'node_limits': {'dense': dense, 'min': 1, 'max': dense, 'kappa_lower': 1,
+                            'kappa_upper': 1000}}
+    if environment:
+        data['environment'] = environment
+    return parse_spacecraft(data)
+
+
+# ----------------------------------------------------------------------------- radiation
+
 def synthetic_view_factors(sc, seed=0, scale=2e-3):
     """Random reciprocal view factors between nodes of different surfaces (rows sum < 1)."""
     rng = np.random.default_rng(seed)
@@ -72,7 +128,3 @@ def synthetic_view_factors(sc, seed=0, scale=2e-3):
     F *= 0.6 / max(1.0, F.sum(axis=1).max())
     F = 0.5 * (A[:, None] * F + (A[:, None] * F).T) / A[:, None]
     return F, 1.0 - F.sum(axis=1)
-
-
-def default_spacecraft():
-    return load_spacecraft()

@@ -5,25 +5,17 @@ Fixtures (test/fixtures/td/) belong to a small two-surface spacecraft (a 3 x 3 p
 Fixture values are T = 20 + 1.5 k + 0.01 t (deg C) and Q = 0.25 + 0.05 k + 0.001 t (W) for
 dense node k at time t.
 """
-import pathlib
-
 import numpy as np
 import pytest
+from helpers import TD_FIXTURES as FIX
 
-from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
 from thermal_piml_ros.training import td_csv as td
-
-FIX = pathlib.Path(__file__).resolve().parent / 'fixtures' / 'td'
-
-
-@pytest.fixture(scope='module')
-def sc():
-    return load_spacecraft(FIX / 'spacecraft.yaml')
+from thermal_piml_ros.training import td_node_map as nm
 
 
 @pytest.fixture(scope='module')
-def node_map(sc):
-    return td.load_node_map(FIX / 'node_map.yaml', sc)
+def node_map(td_sc):
+    return nm.load_node_map(FIX / 'node_map.yaml', td_sc)
 
 
 def expected_T_C(times):
@@ -36,23 +28,23 @@ def expected_Q(times):
     return 0.25 + 0.05 * k[None, :] + 0.001 * np.asarray(times, float)[:, None]
 
 
-def test_node_map(sc, node_map):
-    assert len(node_map.keys) == sc.n_dense
-    assert sorted(node_map.dense_index.tolist()) == list(range(sc.n_dense))
+def test_node_map_covers_every_dense_node_once(td_sc, node_map):
+    assert len(node_map.keys) == td_sc.n_dense
+    assert sorted(node_map.dense_index.tolist()) == list(range(td_sc.n_dense))
     assert node_map.keys[9:] == ['BOOM.100', 'BOOM.101', 'BOOM.102']     # lower-case accepted
     assert node_map.temperature_unit == 'C'
 
 
 @pytest.mark.parametrize('name', ['basic.csv', 'awkward.csv'])
-def test_parse_values(name, node_map):
+def test_exports_parse_to_the_expected_dense_values(name, node_map):
     export = td.read_td_csv(FIX / name)
-    dense = td.export_dense(export, node_map)
+    dense = nm.export_dense(export, node_map)
     np.testing.assert_allclose(dense.temperatures_k, expected_T_C(dense.times_s) + 273.15,
                                atol=1e-9)
     np.testing.assert_allclose(dense.loads_w, expected_Q(dense.times_s), atol=1e-9)
 
 
-def test_awkward_details(node_map):
+def test_awkward_export_details_are_read_correctly(node_map):
     """BOM, CRLF, quoted headers, white space, any column order, a text column with a comma,
     sun vector, unmapped SPACE (-270.42 C) and CHAMBER submodels, a Fortran exponent,
     trailing commas, blank line, 120 s steps with a shorter last step."""
@@ -64,13 +56,13 @@ def test_awkward_details(node_map):
     assert '' not in export.columns                          # trailing comma ignored
     assert export.submodels() == ['BOOM', 'CHAMBER', 'PANEL', 'SPACE']
     np.testing.assert_allclose(export.values['SPACE.T1'], -270.42)
-    dense = td.export_dense(export, node_map)                # unmapped submodels ignored
+    dense = nm.export_dense(export, node_map)                # unmapped submodels ignored
     assert dense.temperatures_k.shape == (5, 12)
 
 
-def test_units_and_no_q(node_map):
+def test_fahrenheit_export_without_q_converts_units_and_has_no_loads(node_map):
     export = td.read_td_csv(FIX / 'fahrenheit_no_q.csv')
-    dense = td.export_dense(export, node_map, unit='F')
+    dense = nm.export_dense(export, node_map, unit='F')
     np.testing.assert_allclose(dense.temperatures_k, expected_T_C(dense.times_s) + 273.15,
                                atol=1e-3)
     assert dense.loads_w is None
@@ -90,7 +82,7 @@ def test_wrong_unit_refused(node_map):
     export.values = {k: (v - 300.0 if k.startswith('PANEL.T') else v)
                      for k, v in export.values.items()}
     with pytest.raises(td.TDFormatError, match='below 0 K'):
-        td.export_dense(export, node_map, unit='C')
+        nm.export_dense(export, node_map, unit='C')
 
 
 REFUSALS = [
@@ -105,7 +97,7 @@ REFUSALS = [
 
 
 @pytest.mark.parametrize('name,words', REFUSALS)
-def test_refusals(name, words):
+def test_malformed_csv_is_refused_naming_the_file_and_problem(name, words):
     with pytest.raises(td.TDFormatError) as info:
         td.read_td_csv(FIX / name)
     msg = str(info.value)
@@ -113,19 +105,19 @@ def test_refusals(name, words):
     assert '\n' not in msg
 
 
-def test_mapping_refusals(sc, node_map):
+def test_export_not_matching_the_node_map_is_refused(td_sc, node_map):
     with pytest.raises(td.TDFormatError) as info:
-        td.export_dense(td.read_td_csv(FIX / 'bad_missing_node.csv'), node_map)
+        nm.export_dense(td.read_td_csv(FIX / 'bad_missing_node.csv'), node_map)
     assert 'mapped node(s) missing: BOOM.T102' in str(info.value)
     with pytest.raises(td.TDFormatError, match='Q columns for 8 mapped node'):
-        td.export_dense(td.read_td_csv(FIX / 'bad_partial_q.csv'), node_map)
+        nm.export_dense(td.read_td_csv(FIX / 'bad_partial_q.csv'), node_map)
     with pytest.raises(td.TDFormatError) as info:
-        td.load_node_map(FIX / 'node_map_incomplete.yaml', sc)
+        nm.load_node_map(FIX / 'node_map_incomplete.yaml', td_sc)
     assert 'does not cover 1 of 12 dense nodes' in str(info.value)
     assert 'boom[2]' in str(info.value)
 
 
-def test_node_map_refusals(sc, tmp_path):
+def test_invalid_node_map_is_refused_naming_the_problem(td_sc, tmp_path):
     cases = {
         'nodes: {PANEL.1: [hull, 0]}': "unknown surface 'hull'",
         'nodes: {PANEL.1: [panel, 9]}': 'is not a dense node of panel (0..8)',
@@ -140,7 +132,7 @@ def test_node_map_refusals(sc, tmp_path):
         p = tmp_path / f'map{i}.yaml'
         p.write_text(text)
         with pytest.raises(td.TDFormatError) as info:
-            td.load_node_map(p, sc)
+            nm.load_node_map(p, td_sc)
         assert words in str(info.value), (text, str(info.value))
 
 
@@ -167,12 +159,12 @@ def test_export_with_formats_round_trips(node_map, tmp_path):
     td.write_td_csv(tmp_path / 'f.csv', first, float_format={'T': '%.6f', 'Q': '%.9g',
                                                              'time': None}, line_end='\r\n')
     again = td.read_td_csv(tmp_path / 'f.csv')
-    np.testing.assert_array_equal(td.export_dense(again, node_map).temperatures_k,
-                                  td.export_dense(first, node_map).temperatures_k)
+    np.testing.assert_array_equal(nm.export_dense(again, node_map).temperatures_k,
+                                  nm.export_dense(first, node_map).temperatures_k)
 
 
-def test_default_node_map_ids(sc):
-    entries = td.default_node_map(sc)
+def test_default_node_map_numbers_nodes_per_submodel(td_sc):
+    entries = nm.default_node_map(td_sc)
     assert [e[0] for e in entries[:4]] == ['PANEL.11', 'PANEL.12', 'PANEL.13', 'PANEL.21']
     assert [e[0] for e in entries[-3:]] == ['BOOM.1', 'BOOM.2', 'BOOM.3']
     assert [(e[1], e[2]) for e in entries[:2]] == [('panel', 0), ('panel', 1)]

@@ -4,22 +4,20 @@ The ROS tests share one node process started with a corrupt piml-a checkpoint
 (fallback path), the persistence model as estimator (the estimate changes only
 through the test's measurements, so levels are deterministic), 5 Hz
 diagnostics and ``use_sim_time`` with /clock published by the test. The pure
-status-building tests at the end need no ROS graph.
+status building (no ROS graph) is tested in test/unit/test_node_diagnostics_status.py.
 """
 from __future__ import annotations
 
 import signal
 import subprocess
+import sys
 import time
 
 import pytest
-from ros_fixtures import PARAMS_FILE, PY, REPO, domain_id_for, ros_env, running_node
+from helpers import REPO_ROOT
 
-from thermal_piml_ros.estimation.limits import ERROR, OK, WARN, SurfaceLimits, check_limits
-from thermal_piml_ros.node import diagnostics
+from thermal_piml_ros.estimation.limits import ERROR, OK, WARN
 
-DOMAIN = domain_id_for(__name__)
-ENV = ros_env(DOMAIN)
 SIM_START = 1000.0
 EST = 'thermal_estimator: estimator'
 
@@ -32,11 +30,11 @@ def corrupt_checkpoint(tmp_path_factory):
 
 
 @pytest.fixture(scope='module')
-def ros(corrupt_checkpoint):
+def ros(corrupt_checkpoint, running_node):
     params = {'checkpoints.piml_a': str(corrupt_checkpoint), 'default_model': 'piml-a',
               'estimator_model': 'persistence', 'diagnostics_rate_hz': 5.0,
               'use_sim_time': 'true'}
-    with running_node(ENV, DOMAIN, params, clock=True) as (node, client):
+    with running_node(params, clock=True) as (node, client):
         yield node, client
 
 
@@ -148,15 +146,15 @@ def test_runtime_parameter_updates_are_validated(ros):
 
 
 @pytest.mark.ros
-def test_sigint_exit_0(ros):
+def test_sigint_stops_the_node_with_exit_0_within_2s(ros):
     node, _ = ros
     rc, seconds = node.stop(signal.SIGINT)
     assert rc == 0 and seconds < 2.0, (rc, seconds, node.log_text()[-2000:])
 
 
 @pytest.mark.ros
-def test_invalid_params_file_exits_naming_the_parameter(tmp_path):
-    text = PARAMS_FILE.read_text()
+def test_invalid_params_file_exits_naming_the_parameter(tmp_path, ros_env, node_params_file):
+    text = node_params_file.read_text()
     cases = {
         'publish_rate_hz': text.replace('publish_rate_hz: 10.0', 'publish_rate_hz: -5.0'),
         'materials.main.emissivity': text.replace('emissivity: 0.82', 'emissivity: 1.5'),
@@ -170,9 +168,9 @@ def test_invalid_params_file_exits_naming_the_parameter(tmp_path):
         f.write_text(content)
         assert content != text
         procs[name] = subprocess.Popen(
-            [PY, '-m', 'thermal_piml_ros.node.estimator_node', '--ros-args', '--params-file',
-             str(f)], cwd=REPO, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-            text=True)
+            [sys.executable, '-m', 'thermal_piml_ros.node.estimator_node', '--ros-args',
+             '--params-file', str(f)], cwd=REPO_ROOT, env=ros_env, stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True)
     try:
         for name, p in procs.items():
             out, err = p.communicate(timeout=120)
@@ -182,51 +180,3 @@ def test_invalid_params_file_exits_naming_the_parameter(tmp_path):
         for p in procs.values():
             if p.poll() is None:
                 p.kill()
-
-
-# ---------------------------------------------------------------------------- pure (no ROS)
-
-def test_surface_statuses_levels_and_values():
-    lim = {'a': SurfaceLimits(200.0, 300.0, 10.0), 'b': SurfaceLimits(200.0, 300.0, 10.0),
-           'c': SurfaceLimits(200.0, 300.0, 10.0), 'd': SurfaceLimits(200.0, 300.0, 10.0)}
-    checks = check_limits(['a', 'b', 'c', 'd'], [250, 205, 150, 250], [260, 260, 260, 295],
-                          [255, 230, 200, 270], lim)
-    st = diagnostics.surface_statuses(checks, 'n', 'sc')
-    assert [s.level for s in st] == [OK, WARN, ERROR, WARN]
-    assert st[0].name == 'n: surface a' and st[0].hardware_id == 'sc'
-    assert st[2].value('min_K') == '150' and st[2].value('limit_min_K') == '200'
-    assert 'below min' in st[2].message and 'min limit' in st[1].message
-
-
-def test_health_status_conditions():
-    base = dict(default_model='piml-a', default_model_in_use='piml-a', estimator_model='hf',
-                estimator_model_in_use='hf', fallback_model='lf', input_age_s=0.5)
-    ok = diagnostics.health_status(diagnostics.HealthInfo(**base), 'n', 'sc')
-    assert ok.level == OK and ok.name == 'n: estimator'
-    fb = diagnostics.health_status(diagnostics.HealthInfo(
-        **{**base, 'default_model_in_use': 'lf'},
-        fallback_reasons={'piml-a': 'checkpoint x.pt: CheckpointError: truncated'}), 'n', 'sc')
-    assert fb.level == WARN and 'x.pt' in fb.message and 'piml-a' in fb.message
-    stale = diagnostics.health_status(diagnostics.HealthInfo(
-        **{**base, 'input_age_s': 60.0}), 'n', 'sc')
-    assert stale.level == WARN and 'stale' in stale.message
-    none = diagnostics.health_status(diagnostics.HealthInfo(**{**base, 'input_age_s': None}),
-                                     'n', 'sc')
-    assert none.level == WARN and none.value('input_age_s') == 'none'
-    late = diagnostics.health_status(diagnostics.HealthInfo(
-        **base, deadline_misses=4, deadline_misses_recent=2), 'n', 'sc')
-    assert late.level == WARN and 'deadline' in late.message
-    err = diagnostics.health_status(diagnostics.HealthInfo(
-        **base, error_recent=True, last_error='boom'), 'n', 'sc')
-    assert err.level == ERROR and 'boom' in err.message
-
-
-def test_to_msg_round_trip():
-    st = [diagnostics.Status('n: surface a', WARN, 'hot', 'sc', (('max_K', '301'),)),
-          diagnostics.Status('n: estimator', OK, 'fine', 'sc')]
-    from builtin_interfaces.msg import Time
-    msg = diagnostics.to_msg(st, Time(sec=5, nanosec=0))
-    assert msg.header.stamp.sec == 5 and len(msg.status) == 2
-    assert msg.status[0].level == bytes([WARN])
-    back = [diagnostics.from_msg(s) for s in msg.status]
-    assert back == st
