@@ -25,3 +25,12 @@ def test_patched_environ_sets_unsets_and_restores(monkeypatch):
             assert 'TPR_KEEP' not in os.environ and os.environ['TPR_NEW'] == 'set'
             raise KeyError('restored even on an exception')
     assert os.environ['TPR_KEEP'] == 'old' and 'TPR_NEW' not in os.environ
+
+
+def test_cache_dir_expands_a_home_relative_environment_variable(monkeypatch, tmp_path):
+    from thermal_piml_ros.common.paths import cache_dir
+    monkeypatch.setenv('HOME', str(tmp_path))
+    monkeypatch.setenv('THERMAL_PIML_CACHE', '~/thermal-cache')
+    assert cache_dir() == tmp_path / 'thermal-cache'
+    monkeypatch.delenv('THERMAL_PIML_CACHE')
+    assert cache_dir() == tmp_path / '.cache' / 'thermal_piml_ros'

@@ -34,6 +34,7 @@ def shipped(*parts: str) -> pathlib.Path:
 
 
 def cache_dir() -> pathlib.Path:
-    """On-disk cache (view factors, orbit loads): $THERMAL_PIML_CACHE or ~/.cache/<pkg>."""
+    """On-disk cache (view factors, orbit loads): $THERMAL_PIML_CACHE (``~`` expanded) or
+    ~/.cache/<pkg>."""
     env = os.environ.get('THERMAL_PIML_CACHE')
-    return pathlib.Path(env) if env else pathlib.Path.home() / '.cache' / PACKAGE
+    return pathlib.Path(env).expanduser() if env else pathlib.Path.home() / '.cache' / PACKAGE
