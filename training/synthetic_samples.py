@@ -17,6 +17,7 @@ import dataclasses
 
 import numpy as np
 
+from thermal_piml_ros.geometry.mesh import dense_mesh
 from thermal_piml_ros.geometry.orbit import orbit_period_s
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
@@ -43,7 +44,6 @@ def analytic_dataset(physics: PhysicsSolver, n_orbits: int = 4, samples_per_orbi
     solve (``python``) or the perturbed-spacecraft HF solve plus per-surface offsets
     (``td``). Orbit k has beta = 90 k / (n_orbits - 1).
     """
-    from thermal_piml_ros.geometry.mesh import dense_mesh
     sc = physics.sc
     rng = np.random.default_rng(seed)
     mesh = dense_mesh(sc)

@@ -260,6 +260,26 @@ def test_default_preset_sets_every_option_of_the_data_commands(command):
     assert preset_options(command, quick=True) == {**default, **quick}
 
 
+@pytest.mark.parametrize('command,option,key', [('generate', '--orbits', 'orbits'),
+                                                ('reference', '--refine', 'refine'),
+                                                ('dataset', '--td', 'td')])
+def test_help_shows_the_default_preset_value(command, option, key, monkeypatch, capsys):
+    from thermal_piml_ros.cli.main import build_parser
+    from thermal_piml_ros.training import presets
+    real = presets.load_preset
+
+    def changed(name):
+        data = real(name)
+        if name == 'default':
+            data[command][key] = 'PRESET-VALUE-7'
+        return data
+    monkeypatch.setattr(presets, 'load_preset', changed)
+    with pytest.raises(SystemExit):
+        build_parser(only=command).parse_args([command, '--help'])
+    text = ' '.join(capsys.readouterr().out.split())
+    assert f'{option}' in text and '(default: PRESET-VALUE-7' in text
+
+
 def test_a_broken_preset_file_is_refused_in_one_line(tmp_path, monkeypatch):
     from thermal_piml_ros.training import presets
     (tmp_path / 'default.yaml').write_text('generate: [unclosed')

@@ -8,6 +8,7 @@ import shlex
 import shutil
 import sys
 
+from thermal_piml_ros.cli.main import run_command
 from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.common.io_utils import to_jsonable, write_json_atomic
 from thermal_piml_ros.geometry.spacecraft_parser import DEFAULT_SPACECRAFT, load_spacecraft
@@ -76,18 +77,24 @@ def now_iso() -> str:
     return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')
 
 
-def add_common_arguments(p, what: str, out_default: str) -> None:
+def preset_help(command: str) -> tuple:
+    """(default, quick) preset options of ``command``: the defaults its --help shows."""
+    return preset_options(command), preset_options(command, quick=True)
+
+
+def add_common_arguments(p, command: str, what: str) -> None:
+    """Options of ``generate`` and ``reference``; the defaults shown are the presets'."""
+    d, q = preset_help(command)
     add_spacecraft_argument(p)
     p.add_argument('--orbits', type=int, default=None, metavar='N',
                    help='number of orbits; orbit k at beta = beta_max * k / (N - 1) '
-                        '(default: 47)')
+                        f'(default: {d["orbits"]})')
     p.add_argument('--beta-max', type=float, default=None, metavar='DEG',
-                   help='beta of the last orbit, 0..90 deg (default: 90)')
+                   help=f'beta of the last orbit, 0..90 deg (default: {d["beta_max"]:g})')
     p.add_argument('--out', default=None, metavar='DIR',
-                   help=f'output directory (default: {out_default}; with --quick: '
-                        f'data/quick/{pathlib.Path(out_default).name})')
+                   help=f'output directory (default: {d["out"]}; with --quick: {q["out"]})')
     p.add_argument('--cadence', type=float, default=None, metavar='S',
-                   help=f'{what} cadence, s (default: 60)')
+                   help=f'{what} cadence, s (default: {d["cadence"]:g})')
     p.add_argument('--workers', type=int, default=None, metavar='N',
                    help='local worker processes (default: one per CPU core; 1 = in this '
                         'process)')
@@ -96,7 +103,7 @@ def add_common_arguments(p, what: str, out_default: str) -> None:
                         '(e.g. tcp://10.0.0.5:8786) instead of local processes')
     p.add_argument('--tol', type=float, default=None, metavar='K',
                    help='periodic steady state criterion max |T(t0 + orbit) - T(t0)| '
-                        '(default: 0.05 K)')
+                        f'(default: {d["tol"]:g} K)')
     p.add_argument('--quick', action='store_true',
                    help='small coarse preset for tests and demos (training/presets/quick.yaml)')
 
@@ -145,7 +152,6 @@ def default_dataset(quick: bool) -> pathlib.Path:
 
 def build_dataset(path: pathlib.Path, quick: bool, spacecraft=None) -> None:
     """Run ``generate``, ``reference`` and ``dataset`` in this process to make ``path``."""
-    from thermal_piml_ros.cli.main import run_command
     extra = ['--quick'] if quick else []
     sc_arg = ['--spacecraft', str(spacecraft)] if spacecraft else []
     steps = [['generate'] + extra + sc_arg, ['reference'] + extra + sc_arg,

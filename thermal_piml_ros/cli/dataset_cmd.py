@@ -16,32 +16,32 @@ import time
 
 import numpy as np
 
-from thermal_piml_ros.cli.common import add_spacecraft_argument, command_line, now_iso, resolve
+from thermal_piml_ros.cli.common import (add_spacecraft_argument, command_line, now_iso,
+                                         preset_help, resolve)
 from thermal_piml_ros.training.task_pool import progress
 from thermal_piml_ros.training.td_csv import SYNTHETIC
-
 
 # options whose defaults come from the presets (training/presets/*.yaml, key 'dataset')
 OPTIONS = ('bags', 'td', 'out', 'cadence')
 
 
 def add_arguments(p) -> None:
+    d, q = preset_help('dataset')
     add_spacecraft_argument(p)
     p.add_argument('--bags', default=None, metavar='DIR',
-                   help='directory of rosbag2 bags from "generate" (default: data/bags)')
+                   help=f'directory of rosbag2 bags from "generate" (default: {d["bags"]})')
     p.add_argument('--td', default=None, metavar='DIR',
                    help='directory of Thermal Desktop CSV exports + node_map.yaml (+ cases.yaml) '
-                        '(default: data/td)')
+                        f'(default: {d["td"]})')
     p.add_argument('--node-map', default=None, metavar='FILE',
                    help='node-map YAML for the TD exports (default: DIR/node_map.yaml)')
     p.add_argument('--td-unit', default=None, choices=('C', 'K', 'F'),
                    help='temperature unit of the TD exports (default: the node map\'s '
                         'temperature_unit, else C)')
     p.add_argument('--out', default=None, metavar='FILE',
-                   help='sample file to write (default: data/dataset.npz; with --quick: '
-                        'data/quick/dataset.npz)')
+                   help=f'sample file to write (default: {d["out"]}; with --quick: {q["out"]})')
     p.add_argument('--cadence', type=float, default=None, metavar='S',
-                   help='seconds between samples (default: 60)')
+                   help=f'seconds between samples (default: {d["cadence"]:g})')
     p.add_argument('--quick', action='store_true',
                    help='the quick preset (training/presets/quick.yaml): data/quick/...')
 

@@ -24,7 +24,7 @@ import sys
 import time
 
 from thermal_piml_ros.cli.common import (add_common_arguments, check_common, command_line, now_iso,
-                                         remove_stale, resolve)
+                                         preset_help, remove_stale, resolve)
 from thermal_piml_ros.common.io_utils import write_json_atomic
 from thermal_piml_ros.training.orbit_tasks import bag_name, simulate_task
 from thermal_piml_ros.training.task_pool import (check_stable, default_workers,
@@ -44,9 +44,10 @@ def _our_bag(p: pathlib.Path) -> bool:
 
 
 def add_arguments(p) -> None:
-    add_common_arguments(p, 'record', 'data/bags')
+    add_common_arguments(p, 'generate', 'record')
+    storage = preset_help('generate')[0]['storage']
     p.add_argument('--storage', default=None, choices=('mcap', 'sqlite3'),
-                   help='rosbag2 storage plugin (default: mcap)')
+                   help=f'rosbag2 storage plugin (default: {storage})')
 
 
 def run(args) -> int:

@@ -30,7 +30,7 @@ import time
 import yaml
 
 from thermal_piml_ros.cli.common import (add_common_arguments, check_common, command_line, now_iso,
-                                         resolve)
+                                         preset_help, resolve)
 from thermal_piml_ros.common.io_utils import write_text_atomic
 from thermal_piml_ros.geometry.orbit import orbit_period_s
 from thermal_piml_ros.training.orbit_tasks import csv_name, export_of, reference_task
@@ -60,19 +60,20 @@ FLOAT_FORMAT = {'time': None, 'T': '%.6f', 'Q': '%.9g'}
 
 
 def add_arguments(p) -> None:
-    add_common_arguments(p, 'sample row', 'data/td')
+    add_common_arguments(p, 'reference', 'sample row')
+    d = preset_help('reference')[0]
     p.add_argument('--unit', default=None, choices=('C', 'K', 'F'),
-                   help='temperature unit of the CSV T columns (default: C)')
+                   help=f'temperature unit of the CSV T columns (default: {d["unit"]})')
     p.add_argument('--refine', type=int, default=None, metavar='R',
                    help='reference mesh: R x finer per dimension than the dense mesh '
-                        '(default: 2)')
-    p.add_argument('--rtol', type=float, default=None, help='BDF relative tolerance '
-                                                            '(default: 1e-6)')
+                        f'(default: {d["refine"]})')
+    p.add_argument('--rtol', type=float, default=None,
+                   help=f'BDF relative tolerance (default: {d["rtol"]:g})')
     p.add_argument('--atol', type=float, default=None, metavar='K',
-                   help='BDF absolute tolerance, K (default: 1e-4)')
+                   help=f'BDF absolute tolerance, K (default: {d["atol"]:g})')
     p.add_argument('--load-resolution', type=float, default=None, metavar='DEG',
                    help='orbit-angle step of the load table the loads are interpolated from '
-                        '(default: 1 deg)')
+                        f'(default: {d["load_resolution"]:g} deg)')
 
 
 def run(args) -> int:

@@ -47,6 +47,7 @@ import numpy as np
 from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
 from thermal_piml_ros.common.validation import check_beta, check_dense, check_orbit_angle
 from thermal_piml_ros.estimation.model_set import default_orbit_loads
+from thermal_piml_ros.geometry.mesh import dense_mesh
 from thermal_piml_ros.geometry.orbit import orbit_period_s
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.physics.embedded_model import surface_stats
@@ -116,7 +117,6 @@ class ThermalEstimator:
         self.orbit_loads = orbit_loads or default_orbit_loads(sc)
         self.period_s = orbit_period_s(sc.environment)
         if positions is None:
-            from thermal_piml_ros.geometry.mesh import dense_mesh
             positions = dense_mesh(sc).positions
         self.positions = np.asarray(positions, float)
         self.slices = sc.dense_slices()

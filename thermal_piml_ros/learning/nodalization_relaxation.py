@@ -59,6 +59,7 @@ import jax.numpy as jnp
 import numpy as np
 import torch
 
+from thermal_piml_ros.geometry.mesh import radiating_areas
 from thermal_piml_ros.learning.bridge import JaxFunction
 from thermal_piml_ros.models.piml import round_nodes
 from thermal_piml_ros.physics import explicit_solver as solver
@@ -95,7 +96,6 @@ def coupling_groups(physics: PhysicsSolver, n_groups: int) -> np.ndarray:
     Coupling of surfaces s, t: the radiative exchange area sum_{i in s, j in t} A_i F_ij of
     the dense mesh. Greedy local search for a maximum ``n_groups``-cut (deterministic).
     """
-    from thermal_piml_ros.geometry.mesh import radiating_areas
     sc = physics.sc
     S = len(sc.surfaces)
     if n_groups <= 1 or S <= 1:

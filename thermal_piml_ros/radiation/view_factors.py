@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from thermal_piml_ros.geometry.mesh import cylinder_frame, dense_mesh
+from thermal_piml_ros.geometry.mesh import cylinder_frame, dense_mesh, radiating_areas
 from thermal_piml_ros.geometry.orbit import earth_half_angle_rad, limb_central_angle_rad
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.radiation.raytrace import (build_scene, first_hits_grouped, node_index,
@@ -89,13 +89,6 @@ class ViewFactorData:
 def node_surface(sc: Spacecraft) -> np.ndarray:
     """(N,) surface index of every dense node."""
     return np.repeat(np.arange(len(sc.surfaces)), np.diff(sc.offsets(sc.dense_nodalization)))
-
-
-def radiating_areas(sc: Spacecraft) -> np.ndarray:
-    """(N,) A_rad of the dense nodes: area times sides (rectangles), lateral area (cylinders)."""
-    from thermal_piml_ros.geometry.mesh import \
-        radiating_areas as areas  # imported on use (see raytrace)
-    return areas(sc, sc.dense_nodalization)
 
 
 def earth_bin_normals(sc: Spacecraft, rings: int = EARTH_RINGS,
@@ -281,7 +274,7 @@ def enforce_reciprocity(f_raw: np.ndarray, a_rad: np.ndarray, iterations: int = 
 
 
 def _finish(sc, f_raw, earth, blocked, normals, n_rays, seed) -> ViewFactorData:
-    a_rad = radiating_areas(sc)
+    a_rad = radiating_areas(sc, sc.dense_nodalization)
     f, f_space = enforce_reciprocity(f_raw, a_rad)
     f_earth = earth.sum(axis=1)
     over = f_earth > f_space

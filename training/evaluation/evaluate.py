@@ -28,7 +28,8 @@ import pathlib
 import numpy as np
 
 from thermal_piml_ros.common.errors import one_line
-from thermal_piml_ros.common.io_utils import to_jsonable, write_json_atomic
+from thermal_piml_ros.common.io_utils import to_jsonable, write_json_atomic, write_text_atomic
+from thermal_piml_ros.models.registry import model_from_checkpoint
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 from thermal_piml_ros.training.dataset_format import Dataset
 from thermal_piml_ros.training.evaluation.figures import (fig_contours, fig_histograms,
@@ -64,7 +65,6 @@ def evaluate_source(physics: PhysicsSolver, ds: Dataset, source: str, checkpoint
         sc, test.T_target, test.orbit, in_range)}
     residual = residual_ann_checkpoint(source, models_dir)
     if residual.exists():
-        from thermal_piml_ros.models.registry import model_from_checkpoint
         ref['ann-residual'] = run_model(model_from_checkpoint('ann', physics, residual),
                                         test).metrics(sc, test.T_target, test.orbit, in_range)
     out = {'models': metrics, 'reference_models': ref, 'unavailable': missing,
@@ -138,7 +138,6 @@ def evaluate(physics: PhysicsSolver, ds: Dataset, dataset_path: str, sources=Non
     out = to_jsonable(out)
     if report_dir is not None:
         d = pathlib.Path(report_dir)
-        from thermal_piml_ros.common.io_utils import write_text_atomic
         write_text_atomic(d / 'report.md', markdown_report(results, dataset_path, sc))
         write_json_atomic(d / 'metrics.json', out)
     if json_path is not None:

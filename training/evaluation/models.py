@@ -6,9 +6,12 @@ import pathlib
 import numpy as np
 
 from thermal_piml_ros.common.errors import one_line
+from thermal_piml_ros.common.paths import shipped
 from thermal_piml_ros.models.base import ThermalModel
-from thermal_piml_ros.models.names import MODEL_NAMES
+from thermal_piml_ros.models.checkpoints import default_checkpoint
+from thermal_piml_ros.models.names import LEARNED_MODELS, MODEL_NAMES
 from thermal_piml_ros.models.registry import create_model
+from thermal_piml_ros.physics.batch_solver import BatchSolver
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 
 
@@ -19,16 +22,14 @@ class LfIncrementModel(ThermalModel):
 
     def __init__(self, physics: PhysicsSolver, n: int = 3):
         super().__init__(physics)
-        from thermal_piml_ros.physics.batch_solver import BatchSolver
         lim = self.sc.node_limits
         self.nod = self.sc.uniform_nodalization(min(max(n, lim.min), lim.max))
-        self._solver = BatchSolver
         self._cache = {}
 
     def predict_batch(self, T0, Q, horizon_s=None):
         steps = self.physics.n_steps(horizon_s)
         if steps not in self._cache:
-            self._cache[steps] = self._solver(self.physics, steps * self.sc.solver.dt, True)
+            self._cache[steps] = BatchSolver(self.physics, steps * self.sc.solver.dt, True)
         T0 = np.atleast_2d(T0)
         return self._cache[steps].solve(T0, np.atleast_2d(Q), [self.nod] * len(T0)), \
             [self.nod] * len(T0)
@@ -42,8 +43,6 @@ def build_models(physics: PhysicsSolver, source: str, checkpoints: dict | None =
     (in ``models_dir`` when given, see
     :func:`thermal_piml_ros.models.checkpoints.default_checkpoint`).
     """
-    from thermal_piml_ros.models.checkpoints import default_checkpoint
-    from thermal_piml_ros.models.names import LEARNED_MODELS
     checkpoints = dict(checkpoints or {})
     models, missing = {}, {}
     for name in MODEL_NAMES:
@@ -59,6 +58,5 @@ def build_models(physics: PhysicsSolver, source: str, checkpoints: dict | None =
 
 def residual_ann_checkpoint(source: str, models_dir=None) -> pathlib.Path:
     """The ANN that predicts T - T0 (a reference row beyond the paper), if shipped."""
-    from thermal_piml_ros.common.paths import shipped
     name = f'ann_residual_{source}.pt'
     return pathlib.Path(models_dir) / name if models_dir else shipped('models', name)
