@@ -1,0 +1,120 @@
+"""Physical bounds of a spacecraft's temperatures and loads: the one validator of states,
+loads and model outputs that the CLI, the service and the estimator share.
+
+Bounds (all from the spacecraft file, so a hotter or colder design moves them):
+
+* ``hot_equilibrium_k``: the radiative equilibrium of a one-sided flat plate in full sun
+  with full albedo and Earth IR, made of the spacecraft's material with the highest
+  absorptivity/emissivity ratio: ``T = ((a S (1 + albedo) + e E) / (e sigma)) ** 0.25``.
+  No node under environment loads alone can be hotter in steady state; the default
+  spacecraft gives about 382 K.
+* ``max_k = 2 * hot_equilibrium_k`` (about 764 K): the largest temperature accepted as a
+  state (initial state, measurement, estimate) or returned by a model. A state above it is
+  not a spacecraft in orbit (aluminium melts at 933 K).
+* ``min_k = 0``: temperatures are absolute; a measurement below the sink temperature
+  (``min_measurement_k``, 2.7 K by default) is not physical either.
+* ``max_loads_w``: per dense node, the power the node radiates at ``max_k``
+  (``e sigma A_rad max_k ** 4``, about 100 W for a default main-box node against 6.5 W
+  of environment load at most): a larger steady load would drive the node past ``max_k``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from thermal_piml_ros.common.constants import SIGMA
+from thermal_piml_ros.geometry.mesh import radiating_areas
+from thermal_piml_ros.geometry.spacecraft import Spacecraft
+
+HOT_MARGIN = 2.0     # max_k = HOT_MARGIN * hot_equilibrium_k
+
+
+@dataclass(frozen=True)
+class PhysicalBounds:
+    """The stated bounds of one spacecraft (see the module docstring)."""
+
+    hot_equilibrium_k: float
+    min_k: float
+    max_k: float
+    min_measurement_k: float
+    max_loads_w: np.ndarray      # (n_dense,) W
+
+    def describe(self) -> str:
+        return (f'[{self.min_k:g}, {self.max_k:.1f}] K (twice the hot-case equilibrium '
+                f'{self.hot_equilibrium_k:.1f} K)')
+
+
+def hot_equilibrium_k(sc: Spacecraft) -> float:
+    """Equilibrium of a one-sided plate in full sun + albedo + Earth IR (module docstring)."""
+    env = sc.environment
+    best = 0.0
+    for m in sc.materials.values():
+        q = m.absorptivity * env.solar_constant * (1.0 + env.albedo) + m.emissivity * env.earth_ir
+        best = max(best, (q / (m.emissivity * SIGMA)) ** 0.25)
+    return float(best)
+
+
+@lru_cache(maxsize=16)
+def physical_bounds(sc: Spacecraft) -> PhysicalBounds:
+    """The bounds of ``sc`` (cached per spacecraft)."""
+    t_hot = hot_equilibrium_k(sc)
+    t_max = HOT_MARGIN * t_hot
+    nod = sc.dense_nodalization
+    eps = np.concatenate([np.full(s.node_count(n), sc.material_of(s).emissivity)
+                          for s, n in zip(sc.surfaces, nod)])
+    q_max = eps * SIGMA * radiating_areas(sc, nod) * t_max ** 4
+    q_max.setflags(write=False)
+    return PhysicalBounds(hot_equilibrium_k=t_hot, min_k=0.0, max_k=t_max,
+                          min_measurement_k=float(sc.solver.sink_temperature),
+                          max_loads_w=q_max)
+
+
+def _first(mask: np.ndarray, n: int) -> int:
+    return int(np.flatnonzero(mask.reshape(-1, n).any(0))[0])
+
+
+def check_temperatures(name: str, T, sc: Spacecraft) -> np.ndarray:
+    """``T`` (..., n_dense) in kelvin: finite and within the bounds, else ``ValueError``
+    naming ``name``, the first offending dense node and the bounds."""
+    b = physical_bounds(sc)
+    T = np.asarray(T, dtype=float)
+    n = sc.n_dense
+    if T.ndim < 1 or T.shape[-1] != n:
+        raise ValueError(f'{name}: expected {n} values (one per dense node), '
+                         f'got {T.shape[-1] if T.ndim else "a scalar"}')
+    bad = ~np.isfinite(T)
+    if bad.any():
+        raise ValueError(f'{name}: non-finite temperature at dense node {_first(bad, n)}')
+    bad = (T < b.min_k) | (T > b.max_k)
+    if bad.any():
+        k = _first(bad, n)
+        value = T.reshape(-1, n)[:, k]
+        value = value[(value < b.min_k) | (value > b.max_k)][0]
+        raise ValueError(f'{name}: non-physical temperature {value:.6g} K at dense node {k} '
+                         f'(physical bounds {b.describe()})')
+    return T
+
+
+def check_loads(name: str, Q, sc: Spacecraft) -> np.ndarray:
+    """``Q`` (..., n_dense) in W: finite, non-negative and at most ``max_loads_w`` per node."""
+    b = physical_bounds(sc)
+    Q = np.asarray(Q, dtype=float)
+    n = sc.n_dense
+    if Q.ndim < 1 or Q.shape[-1] != n:
+        raise ValueError(f'{name}: expected {n} values (one per dense node), '
+                         f'got {Q.shape[-1] if Q.ndim else "a scalar"}')
+    bad = ~np.isfinite(Q)
+    if bad.any():
+        raise ValueError(f'{name}: non-finite load at dense node {_first(bad, n)}')
+    bad = Q < 0
+    if bad.any():
+        raise ValueError(f'{name}: negative load at dense node {_first(bad, n)}')
+    bad = Q > b.max_loads_w
+    if bad.any():
+        k = _first(bad, n)
+        raise ValueError(f'{name}: load {Q.reshape(-1, n)[:, k].max():.6g} W at dense node {k} '
+                         f'exceeds its physical bound {b.max_loads_w[k]:.3g} W (the power it '
+                         f'radiates at {b.max_k:.0f} K)')
+    return Q
