@@ -260,7 +260,7 @@ def test_parameter_table_expands_per_material_and_surface_and_checks_values(sc):
     values = {p.name: p.default for p in parameters.phase1_rows()}
     rows = parameters.expanded_rows(sc, values)
     names = [p.name for p in rows]
-    assert len(rows) == 6 * len(sc.materials) + 3 * len(sc.surfaces) + 4
+    assert len(rows) == 6 * len(sc.materials) + 3 * len(sc.surfaces) + 4 + 1
     assert 'materials.gimbal.conductivity' in names and 'limits.gimbal_1.max_k' in names
     by = {p.name: p for p in rows}
     assert by['materials.main.emissivity'].default == 0.82

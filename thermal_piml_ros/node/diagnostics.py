@@ -12,14 +12,18 @@ Published per diagnostics period:
 * one status ``<node>: estimator`` for the estimator's health: the model in use
   and any fallback (WARN, naming the reason), the age of the last input (WARN
   when stale or none yet), deadline misses in the last period (WARN),
-  propagation errors (ERROR), and counters.
+  inputs refused in the last period (WARN: readings, loads or orbit states outside
+  the physical bounds, gated readings, bad frames), an estimate clamped to the
+  physical bounds in the last period (WARN), propagation errors (ERROR: the
+  estimate was kept at the last good one), no estimator update for
+  ``stale_after_s`` (STALE, e.g. ``use_sim_time`` without ``/clock``), and counters.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
-from thermal_piml_ros.estimation.limits import ERROR, LEVEL_NAMES, OK, WARN, LimitCheck
+from thermal_piml_ros.estimation.limits import ERROR, LEVEL_NAMES, OK, STALE, WARN, LimitCheck
 
 
 @dataclass(frozen=True)
@@ -85,17 +89,48 @@ class HealthInfo:
     requests: int = 0
     failed_requests: int = 0
     publish_rate_hz: float = 0.0
+    rejected_frames: int = 0
+    rejected_bounds: int = 0                  # readings outside the physical bounds
+    rejected_gate: int = 0                    # readings refused by the innovation gate
+    reacquired: int = 0
+    rejected_loads: int = 0
+    rejected_orbit: int = 0
+    inputs_rejected_recent: int = 0           # refused inputs since the last status
+    clamps: int = 0
+    clamps_recent: int = 0
+    resets: int = 0
+    withheld_states: int = 0
+    update_age_s: float | None = None         # wall time since the last estimator update
+    stale_after_s: float = 1.0
+    use_sim_time: bool = False
+
+    @property
+    def rejected_inputs(self) -> int:
+        return self.rejected_measurements + self.rejected_loads + self.rejected_orbit
 
 
 def health_status(h: HealthInfo, prefix: str, hardware_id: str) -> Status:
     """The estimator-health :class:`Status` (worst condition sets the level)."""
     level, parts = OK, []
+    if h.update_age_s is not None and h.update_age_s > h.stale_after_s:
+        level = STALE
+        why = (': use_sim_time is true and /clock does not advance' if h.use_sim_time
+               else '')
+        parts.append(f'estimate not updated for {h.update_age_s:.1f} s{why}')
     if not h.estimate_finite:
-        level = ERROR
+        level = max(level, ERROR)
         parts.append('estimate is not finite')
     if h.error_recent:
-        level = ERROR
-        parts.append(f'propagation failed: {h.last_error}')
+        level = max(level, ERROR)
+        parts.append(f'propagation failed, estimate kept at the last good one: {h.last_error}')
+    if h.clamps_recent:
+        level = max(level, WARN)
+        parts.append('estimate clamped to the physical bounds')
+    if h.inputs_rejected_recent:
+        level = max(level, WARN)
+        parts.append(f'{h.inputs_rejected_recent} inputs refused in the last period '
+                     f'(measurements {h.rejected_measurements}, loads {h.rejected_loads}, '
+                     f'orbit {h.rejected_orbit} in all)')
     if h.fallback_reasons:
         level = max(level, WARN)
         for name, reason in h.fallback_reasons.items():
@@ -133,6 +168,17 @@ def health_status(h: HealthInfo, prefix: str, hardware_id: str) -> Status:
         ('last_error', h.last_error or 'none'),
         ('measurements_applied', str(h.measurements)),
         ('measurements_rejected', str(h.rejected_measurements)),
+        ('measurements_rejected_frame', str(h.rejected_frames)),
+        ('measurements_rejected_bounds', str(h.rejected_bounds)),
+        ('measurements_rejected_gate', str(h.rejected_gate)),
+        ('measurements_reacquired', str(h.reacquired)),
+        ('loads_rejected', str(h.rejected_loads)),
+        ('orbit_rejected', str(h.rejected_orbit)),
+        ('state_clamps', str(h.clamps)),
+        ('propagation_resets', str(h.resets)),
+        ('states_withheld', str(h.withheld_states)),
+        ('update_age_s', 'none' if h.update_age_s is None else _fmt(float(h.update_age_s))),
+        ('use_sim_time', str(h.use_sim_time).lower()),
         ('requests', str(h.requests)),
         ('failed_requests', str(h.failed_requests)),
     ]

@@ -24,6 +24,7 @@ config/thermal_estimator.yaml`` (or the console script ``thermal_estimator``).
 from __future__ import annotations
 
 import array
+import dataclasses
 import os
 import sys
 import threading
@@ -34,6 +35,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import Temperature
@@ -53,6 +55,7 @@ from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.node import diagnostics, parameters
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+from thermal_piml_ros.physics.physical_bounds import check_temperatures, physical_bounds
 
 NODE_NAME = 'thermal_estimator'
 CHECKPOINT_PARAMS = {'piml-a': 'checkpoints.piml_a', 'piml-as': 'checkpoints.piml_as',
@@ -102,10 +105,8 @@ class ThermalEstimatorNode(Node):
             self.get_logger().warning(f'{name} unavailable, falling back to '
                                       f'{self.models.fallback}: {reason}')
         self.orbit_loads = default_orbit_loads(self.sc)
-        est_model, _ = self.models.get(v['estimator_model'])
-        self.estimator = ThermalEstimator(self.sc, est_model, self._estimator_config(),
-                                          v['initial_temperature_k'],
-                                          orbit_loads=self.orbit_loads)
+        self.bounds = physical_bounds(self.sc)
+        self.estimator = self._start_estimator()
         self.limits = self._surface_limits()
         self.lock = threading.Lock()           # guards self.estimator
         self.stats_lock = threading.Lock()     # guards the request counters
@@ -114,6 +115,12 @@ class ThermalEstimatorNode(Node):
         self.deadlines = DeadlineMonitor(1.0 / v['publish_rate_hz'])
         self._misses_at_diag = 0
         self._errors_at_diag = 0
+        self._rejected_at_diag = 0
+        self._clamps_at_diag = 0
+        self._errors_logged = 0
+        self._clamps_logged = 0
+        self.withheld_states = 0
+        self._last_update_wall = time.monotonic()
 
         # ---------------------------------------------------------------- ROS entities
         self.state_group = MutuallyExclusiveCallbackGroup()
@@ -131,7 +138,8 @@ class ThermalEstimatorNode(Node):
                                               callback_group=self.state_group)
         self.diag_timer = self.create_timer(1.0 / v['diagnostics_rate_hz'],
                                             self.diagnostics_callback,
-                                            callback_group=self.state_group)
+                                            callback_group=self.state_group,
+                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.add_on_set_parameters_callback(self.validate_parameters_callback)
         self.add_post_set_parameters_callback(self.apply_parameters_callback)
         # The service comes last: once it is visible, models are warm and requests are fast.
@@ -146,6 +154,26 @@ class ThermalEstimatorNode(Node):
             f'{self.models.in_use(v["estimator_model"])}; warm-up: {warm}')
 
     # ------------------------------------------------------------------ settings
+    def _start_estimator(self) -> ThermalEstimator:
+        """The estimator, after the start-up checks: the initial temperature within the
+        physical bounds and the estimator model able to propagate by one update period
+        (else :class:`parameters.ParameterError`, naming the parameter)."""
+        v = self.values
+        est_model, _ = self.models.get(v['estimator_model'])
+        try:
+            est = ThermalEstimator(self.sc, est_model, self._estimator_config(),
+                                   v['initial_temperature_k'], orbit_loads=self.orbit_loads)
+        except ValueError as exc:
+            raise parameters.ParameterError(
+                f"parameter 'initial_temperature_k': {one_line(exc)}") from None
+        try:
+            est.check_model(1.0 / v['publish_rate_hz'])
+        except ValueError as exc:
+            raise parameters.ParameterError(
+                f"parameter 'estimator_model': {self.models.in_use(v['estimator_model'])} "
+                f"{one_line(exc)}") from None
+        return est
+
     def _estimator_config(self) -> EstimatorConfig:
         v = self.values
         return EstimatorConfig(
@@ -154,6 +182,7 @@ class ThermalEstimatorNode(Node):
             measurement_variance_k2=v['estimator.measurement_variance_k2'],
             correlation_length_m=v['estimator.correlation_length_m'],
             innovation_gate_sigma=v['estimator.innovation_gate_sigma'],
+            reacquire_count=v['estimator.reacquire_count'],
             input_timeout_s=v['input_timeout_s'],
             max_gap_s=v['estimator.max_gap_s'])
 
@@ -172,6 +201,12 @@ class ThermalEstimatorNode(Node):
         for p in params:
             row = self.rows.get(p.name)
             if row is None:
+                # rclpy lets an undeclared name through when it is falsy ('': its check
+                # is any(names)), so refuse names that are not declared here.
+                if not p.name or not self.has_parameter(p.name):
+                    return SetParametersResult(
+                        successful=False,
+                        reason=f'parameter {p.name[:80]!r}: not a parameter of {NODE_NAME}')
                 continue
             problem = parameters.value_problem(row, p.value)
             if problem:
@@ -215,52 +250,55 @@ class ThermalEstimatorNode(Node):
         return min(t, now_s)
 
     def loads_callback(self, msg: ThermalLoads) -> None:
+        """Dense loads; refused (counted in /diagnostics) outside the physical bounds."""
         now = self.clock_s()
         try:
             with self.lock:
                 self.estimator.propagate_to(now)
                 self.estimator.set_loads(np.asarray(msg.loads_w, float), now)
-        except ValueError as exc:
+        except (ValueError, TypeError) as exc:      # counted by set_loads
             self.get_logger().warning(f'~/thermal_loads ignored: {one_line(exc)}',
                                       throttle_duration_sec=5.0)
 
     def orbit_callback(self, msg: OrbitState) -> None:
         now = self.clock_s()
         try:
-            beta, angle = ThermalEstimator.check_orbit(msg.beta_deg, msg.orbit_angle_deg)
+            with self.lock:
+                beta, angle = self.estimator.check_orbit(msg.beta_deg, msg.orbit_angle_deg)
             stamp = self._stamp_s(msg.header, now)
             Q, _ = self.orbit_loads(beta, angle)          # outside the lock (slow once per beta)
             with self.lock:
                 self.estimator.propagate_to(now)
                 self.estimator.set_orbit(beta, angle, stamp, msg.orbit_number, msg.in_eclipse,
                                          loads_w=Q)
-        except ValueError as exc:
+        except (ValueError, TypeError) as exc:      # counted by check_orbit / set_orbit
             self.get_logger().warning(f'~/orbit_state ignored: {one_line(exc)}',
                                       throttle_duration_sec=5.0)
 
     def measurement_callback(self, msg: Temperature) -> None:
+        """A point reading in degrees Celsius; refusals are counted by the estimator."""
         now = self.clock_s()
         with self.lock:
             try:
                 node = self.estimator.parse_frame_id(msg.header.frame_id)
+                self.estimator.propagate_to(now)
+                self.estimator.correct(node, msg.temperature + KELVIN_OFFSET, msg.variance,
+                                       stamp_s=now)
+                return
             except ValueError as exc:
-                self.estimator.counters.rejected_measurements += 1
                 error = exc
-            else:
-                try:
-                    self.estimator.propagate_to(now)
-                    self.estimator.correct(node, msg.temperature + KELVIN_OFFSET, msg.variance,
-                                           stamp_s=now)
-                    return
-                except ValueError as exc:       # counted by correct()
-                    error = exc
         self.get_logger().warning(f'~/measured_temperatures ignored: {one_line(error)}',
                                   throttle_duration_sec=5.0)
 
     # ------------------------------------------------------------------ periodic
     def update_callback(self) -> None:
-        """Propagate the estimate to the node clock and publish ~/thermal_state."""
+        """Propagate the estimate to the node clock and publish ~/thermal_state.
+
+        A divergent propagation keeps the last good estimate (ERROR, counted); a clamped
+        one is a WARN; a state that fails the physical-bounds check is never published.
+        """
         t0 = time.perf_counter()
+        self._last_update_wall = time.monotonic()
         now = self.get_clock().now()
         now_s = now.nanoseconds * 1e-9
         with self.lock:
@@ -270,9 +308,28 @@ class ThermalEstimatorNode(Node):
             except Exception as exc:     # noqa: BLE001 -- keep publishing, report in diagnostics
                 est.counters.errors += 1
                 est.counters.last_error = one_line(exc)
-                self.get_logger().error(f'propagation failed: {one_line(exc)}',
-                                        throttle_duration_sec=5.0)
+            c = est.counters
+            errors, clamps, last_error = c.errors, c.clamps, c.last_error
             snap = est.snapshot()
+        log = self.get_logger()
+        if errors > self._errors_logged:
+            log.error(f'propagation failed ({errors - self._errors_logged} new, {errors} in '
+                      f'all), estimate kept at the last good one: {last_error}',
+                      throttle_duration_sec=5.0)
+            self._errors_logged = errors
+        if clamps > self._clamps_logged:
+            log.warning(f'estimate clamped to the physical bounds '
+                        f'{self.bounds.describe()} ({clamps} times in all)',
+                        throttle_duration_sec=5.0)
+            self._clamps_logged = clamps
+        try:
+            check_temperatures('~/thermal_state', snap['temperatures_k'], self.sc)
+        except ValueError as exc:
+            self.withheld_states += 1
+            log.error(f'~/thermal_state not published: {one_line(exc)}',
+                      throttle_duration_sec=5.0)
+            self.deadlines.record(now_s, time.perf_counter() - t0)
+            return
         msg = ThermalState()
         msg.header.stamp = now.to_msg()
         msg.header.frame_id = STATE_FRAME
@@ -287,6 +344,8 @@ class ThermalEstimatorNode(Node):
         self.deadlines.record(now_s, time.perf_counter() - t0)
 
     def diagnostics_callback(self) -> None:
+        """Publish /diagnostics (on the steady clock: it goes on when the node clock stops,
+        e.g. ``use_sim_time`` without /clock, and then reports the estimator as STALE)."""
         now = self.get_clock().now()
         now_s = now.nanoseconds * 1e-9
         with self.lock:
@@ -294,9 +353,7 @@ class ThermalEstimatorNode(Node):
             mins, maxs, means = est.stats()
             finite = bool(np.all(np.isfinite(est.T)))
             last_input = est.last_input_s()
-            c = est.counters
-            errors, last_error = c.errors, c.last_error
-            measurements, rejected = c.measurements, c.rejected_measurements
+            c = dataclasses.replace(est.counters)
             source = est.loads_source
         prefix = self.get_name()
         hw = self.sc.name
@@ -306,6 +363,8 @@ class ThermalEstimatorNode(Node):
         v = self.values
         with self.stats_lock:
             requests, failed = self.requests, self.failed_requests
+        rejected = c.rejected_measurements + c.rejected_loads + c.rejected_orbit
+        period = 1.0 / v['publish_rate_hz']
         info = diagnostics.HealthInfo(
             default_model=v['default_model'],
             default_model_in_use=self.models.in_use(v['default_model']),
@@ -317,11 +376,21 @@ class ThermalEstimatorNode(Node):
             input_timeout_s=v['input_timeout_s'], loads_source=source, clock_s=now_s,
             deadline_misses=misses, deadline_misses_recent=misses - self._misses_at_diag,
             last_tick_s=self.deadlines.last_duration_s, max_tick_s=self.deadlines.max_duration_s,
-            propagation_errors=errors, last_error=last_error,
-            error_recent=errors > self._errors_at_diag, estimate_finite=finite,
-            measurements=measurements, rejected_measurements=rejected, requests=requests,
-            failed_requests=failed, publish_rate_hz=v['publish_rate_hz'])
-        self._misses_at_diag, self._errors_at_diag = misses, errors
+            propagation_errors=c.errors, last_error=c.last_error,
+            error_recent=c.errors > self._errors_at_diag, estimate_finite=finite,
+            measurements=c.measurements, rejected_measurements=c.rejected_measurements,
+            requests=requests, failed_requests=failed, publish_rate_hz=v['publish_rate_hz'],
+            rejected_frames=c.rejected_frames, rejected_bounds=c.rejected_bounds,
+            rejected_gate=c.rejected_gate, reacquired=c.reacquired,
+            rejected_loads=c.rejected_loads, rejected_orbit=c.rejected_orbit,
+            inputs_rejected_recent=rejected - self._rejected_at_diag,
+            clamps=c.clamps, clamps_recent=c.clamps - self._clamps_at_diag, resets=c.resets,
+            withheld_states=self.withheld_states,
+            update_age_s=time.monotonic() - self._last_update_wall,
+            stale_after_s=max(3.0 * period, 1.0),
+            use_sim_time=bool(self.get_parameter('use_sim_time').value))
+        self._misses_at_diag, self._errors_at_diag = misses, c.errors
+        self._rejected_at_diag, self._clamps_at_diag = rejected, c.clamps
         statuses.append(diagnostics.health_status(info, prefix, hw))
         self.diag_pub.publish(diagnostics.to_msg(statuses, now.to_msg()))
 

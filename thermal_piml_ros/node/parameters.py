@@ -31,6 +31,7 @@ from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
 from thermal_piml_ros.geometry.spacecraft import MATERIAL_KEYS, Spacecraft
 from thermal_piml_ros.models.names import MODEL_NAMES, PHYSICS_MODELS
 from thermal_piml_ros.physics.embedded_model import MAX_HORIZON_S
+from thermal_piml_ros.physics.physical_bounds import physical_bounds
 
 
 class ParameterError(ValueError):
@@ -55,6 +56,11 @@ class Param:
     choices: tuple = ()
     read_only: bool = False
     integer: bool = False
+    range_from: Any = None      # (spacecraft) -> (lo, hi): a range the spacecraft decides
+
+    @property
+    def spacecraft_ranged(self) -> bool:
+        return self.range_from is not None
 
     @property
     def is_template(self) -> bool:
@@ -68,6 +74,12 @@ def _material_default(sc: Spacecraft, key: tuple, values: Mapping) -> float:
 
 def _node_limit_default(sc: Spacecraft, key: tuple, values: Mapping):
     return getattr(sc.node_limits, key[0])
+
+
+def _physical_range(sc: Spacecraft) -> tuple:
+    """[sink temperature, max_k] of the spacecraft's physical bounds, K."""
+    b = physical_bounds(sc)
+    return b.min_measurement_k, math.floor(10.0 * b.max_k) / 10.0
 
 
 def _surface_limit_default(sc: Spacecraft, key: tuple, values: Mapping) -> float:
@@ -109,8 +121,10 @@ PARAMETERS = (
     Param('input_timeout_s', 5.0,
           'Loads older than this give way to orbit-derived loads; no input for this long is '
           'reported as WARN (stale inputs), s.', lo=0.0, hi=86400.0, lo_open=True),
-    Param('initial_temperature_k', DEFAULT_TEMPERATURE_K, 'Uniform initial estimate, K.', lo=0.0,
-          hi=5000.0, lo_open=True, read_only=True),
+    Param('initial_temperature_k', DEFAULT_TEMPERATURE_K,
+          'Uniform initial estimate, K, within the physical bounds of the spacecraft (sink '
+          'temperature .. twice the hot-case equilibrium; 2.7 .. 764.1 K for the shipped one).',
+          lo=0.0, hi=5000.0, lo_open=True, read_only=True, range_from=_physical_range),
     # --------------------------------------------------------------- estimator tuning
     Param('estimator.process_noise_k2_per_s', 0.05,
           'Growth of the estimate variance per second, K^2/s.', lo=0.0, hi=1.0e4),
@@ -122,9 +136,12 @@ PARAMETERS = (
     Param('estimator.correlation_length_m', 0.15,
           'Length of the Gaussian kernel that spreads a correction to nodes of the same '
           'surface, m (0: the measured node only).', lo=0.0, hi=100.0),
-    Param('estimator.innovation_gate_sigma', 0.0,
+    Param('estimator.innovation_gate_sigma', 5.0,
           'Reject measurements whose innovation exceeds this many standard deviations '
           '(0: accept all).', lo=0.0, hi=1000.0),
+    Param('estimator.reacquire_count', 5,
+          'This many consecutive gated readings of one sensor that agree with each other '
+          '(within 2 gate sqrt(R)) are believed (0: never).', lo=0, hi=1000, integer=True),
     Param('estimator.max_gap_s', 600.0,
           'Clock jumps longer than this re-anchor the estimate without integrating, s.',
           lo=0.0, hi=MAX_HORIZON_S, lo_open=True),
@@ -164,6 +181,10 @@ def expanded_rows(sc: Spacecraft, values: Mapping) -> list:
     """Concrete rows (name, default) of the template rows for spacecraft ``sc``."""
     out = []
     for p in PARAMETERS:
+        if p.spacecraft_ranged:
+            lo, hi = p.range_from(sc)
+            out.append(dataclasses.replace(p, lo=lo, hi=hi, lo_open=False))
+            continue
         if not p.is_template and not p.name.startswith('node_limits.'):
             continue
         if p.name.startswith('node_limits.'):
@@ -186,7 +207,8 @@ def expanded_rows(sc: Spacecraft, values: Mapping) -> list:
 
 def phase1_rows() -> list:
     """Rows that do not depend on the spacecraft (declared first)."""
-    return [p for p in PARAMETERS if not p.is_template and not p.name.startswith('node_limits.')]
+    return [p for p in PARAMETERS if not p.is_template and not p.spacecraft_ranged
+            and not p.name.startswith('node_limits.')]
 
 
 # ============================================================================ checks
@@ -361,7 +383,10 @@ def declare_parameters(node, load_spacecraft) -> tuple:
     if unknown:
         raise ParameterError(f"parameter '{unknown[0]}': unknown parameter of thermal_estimator "
                              f'(see docs/ros_node.md for the table)')
-    return values, apply_spacecraft_overrides(sc_file, values), rows1 + rows2
+    sc = apply_spacecraft_overrides(sc_file, values)
+    if sc is not sc_file:     # materials moved the physical bounds: check those ranges again
+        check_values([p for p in expanded_rows(sc, values) if p.spacecraft_ranged], values)
+    return values, sc, rows1 + rows2
 
 
 def rows_by_name(rows) -> dict:
