@@ -22,7 +22,8 @@ thermal_estimator:
     diagnostics_rate_hz: 1.0       # /diagnostics
     default_horizon_s: 50.0        # service requests with horizon_s = 0
     input_timeout_s: 5.0           # older loads give way to orbit-derived loads; WARN when stale
-    initial_temperature_k: 290.0   # uniform initial estimate
+    initial_temperature_k: 290.0   # uniform initial estimate, within the physical bounds
+                                   # (2.7 .. 764.0 K for the shipped spacecraft)
 
     # ---------------------------------------------------------------- estimator tuning
     estimator:
@@ -30,7 +31,8 @@ thermal_estimator:
       initial_variance_k2: 25.0
       measurement_variance_k2: 0.25  # used when a Temperature message has variance 0
       correlation_length_m: 0.15     # spread of a correction over the same surface
-      innovation_gate_sigma: 0.0     # 0: accept every measurement
+      innovation_gate_sigma: 5.0     # refuse readings > 5 sigma off the estimate (0: accept all)
+      reacquire_count: 5             # ...unless this many in a row agree (0: never)
       max_gap_s: 600.0               # longer clock jumps re-anchor the estimate
 
     # ---------------------------------------------------------------- spacecraft overrides

@@ -3,7 +3,7 @@ statuses, the estimator health status, and the DiagnosticArray message round tri
 
 (The same statuses published by a running node are tested in test/ros/test_node_diagnostics.py.)
 """
-from thermal_piml_ros.estimation.limits import ERROR, OK, WARN, SurfaceLimits, check_limits
+from thermal_piml_ros.estimation.limits import ERROR, OK, STALE, WARN, SurfaceLimits, check_limits
 from thermal_piml_ros.node import diagnostics
 
 
@@ -51,3 +51,36 @@ def test_statuses_round_trip_through_a_diagnostic_array_message():
     assert msg.status[0].level == bytes([WARN])
     back = [diagnostics.from_msg(s) for s in msg.status]
     assert back == st
+
+
+def _health(**kw):
+    base = dict(default_model='piml-a', default_model_in_use='piml-a', estimator_model='hf',
+                estimator_model_in_use='hf', fallback_model='lf', input_age_s=0.5)
+    return diagnostics.health_status(diagnostics.HealthInfo(**{**base, **kw}), 'n', 'sc')
+
+
+def test_a_stopped_clock_is_stale_and_names_use_sim_time():
+    """use_sim_time set without /clock silently stopped both publishers (issue 15, item 10)."""
+    assert _health(update_age_s=0.2, stale_after_s=1.0).level == OK
+    st = _health(update_age_s=7.5, stale_after_s=1.0, use_sim_time=True)
+    assert st.level == STALE and st.level_name == 'STALE'
+    assert 'not updated for 7.5 s' in st.message and '/clock' in st.message
+    assert st.value('use_sim_time') == 'true' and st.value('update_age_s') == '7.5'
+    assert _health(update_age_s=7.5, stale_after_s=1.0).level == STALE
+
+
+def test_refused_inputs_clamps_and_resets_are_counted_and_raise_the_level():
+    """Rejected loads / orbit messages were only logged (issue 15, item 11)."""
+    st = _health(rejected_measurements=4, rejected_bounds=2, rejected_gate=1, rejected_frames=1,
+                 rejected_loads=3, rejected_orbit=2, inputs_rejected_recent=9)
+    assert st.level == WARN and '9 inputs refused' in st.message
+    assert (st.value('loads_rejected'), st.value('orbit_rejected')) == ('3', '2')
+    assert (st.value('measurements_rejected_bounds'), st.value('measurements_rejected_gate'),
+            st.value('measurements_rejected_frame')) == ('2', '1', '1')
+    quiet = _health(rejected_loads=3, inputs_rejected_recent=0)
+    assert quiet.level == OK and quiet.value('loads_rejected') == '3'
+    clamp = _health(clamps=1, clamps_recent=1)
+    assert clamp.level == WARN and 'clamped' in clamp.message
+    reset = _health(resets=2, propagation_errors=2, error_recent=True, last_error='divergent')
+    assert reset.level == ERROR and 'last good' in reset.message
+    assert reset.value('propagation_resets') == '2'

@@ -96,10 +96,11 @@ class SurfaceCovariance:
                 b += amount_k2 * r
         self._bound()
 
-    def inflate(self, node: int, amount_k2: float) -> None:
-        """Add ``amount_k2`` to the variance of one node (keeps the block PSD)."""
-        s, j = self.locate(node)
-        self.blocks[s][j, j] += float(amount_k2)
+    def inflate(self, node: int, amount_k2: float, length_m: float) -> None:
+        """Add ``amount_k2 * rho`` to the block of ``node``'s surface (that surface's
+        estimate is doubted as a whole, with the same spatial structure)."""
+        s, _ = self.locate(node)
+        self.blocks[s] = self.blocks[s] + float(amount_k2) * self.kernels(length_m)[s]
         self._bound(s)
 
     def update(self, node: int, R: float) -> tuple:

@@ -40,8 +40,9 @@ scalar Kalman update of the surface's covariance block in the Joseph form
 gate* (``innovation_gate_sigma``, default 5) refuses a reading with
 ``|z - T_k| > gate * sqrt(S)``. So that a true change larger than the gate is not
 locked out, ``reacquire_count`` consecutive gated readings of one sensor that agree
-with each other (spread at most ``2 gate sqrt(R)``) are believed: the node's variance
-grows by the innovation squared and the last one is applied (counted in ``reacquired``).
+with each other (spread at most ``2 gate sqrt(R)``) are believed: the surface's
+covariance grows by ``y^2 rho`` (``y``: the innovation) and the last one is applied, so
+the sensor node and, by ``rho``, its neighbours move to it (counted in ``reacquired``).
 """
 from __future__ import annotations
 
@@ -410,7 +411,7 @@ class ThermalEstimator:
                                    f'measurement rejected by the innovation gate: '
                                    f'|{y:.2f}| K > {gate:g} sigma ({math.sqrt(S):.2f} K)')
             self.counters.reacquired += 1
-            self.cov.inflate(k, y * y)
+            self.cov.inflate(k, y * y, cfg.correlation_length_m)
         self._gated.pop(k, None)
         sl, gain, _ = self.cov.update(k, R)
         b = self.bounds

@@ -213,25 +213,35 @@ def phase1_rows() -> list:
 
 # ============================================================================ checks
 
+def _shown(value: Any, limit: int = 60) -> str:
+    """repr of a value, cut to ``limit`` characters (a huge value is not echoed back)."""
+    text = repr(value)
+    return text if len(text) <= limit else f'{text[:limit]}... ({len(text)} characters)'
+
+
 def value_problem(p: Param, value: Any) -> str | None:
     """Why ``value`` is invalid for row ``p`` (None when valid)."""
     if isinstance(p.default, str):
         if not isinstance(value, str):
-            return f'must be a string, got {value!r}'
+            return f'must be a string, got {_shown(value)}'
         if p.choices and value not in p.choices:
-            return f'must be one of {", ".join(p.choices)}, got {value!r}'
+            return f'must be one of {", ".join(p.choices)}, got {_shown(value)}'
         return None
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return f'must be a number, got {value!r}'
+        return f'must be a number, got {_shown(value)}'
     if p.integer and not isinstance(value, int):
-        return f'must be an integer, got {value!r}'
-    x = float(value)
+        return f'must be an integer, got {_shown(value)}'
+    try:
+        x = float(value)
+    except OverflowError:
+        x = math.inf
     if not math.isfinite(x):
-        return f'must be finite, got {value!r}'
+        return f'must be finite, got {_shown(value)}'
+    why = ' (the physical bounds of the spacecraft)' if p.spacecraft_ranged else ''
     if p.lo is not None and (x <= p.lo if p.lo_open else x < p.lo):
-        return f'must be {">" if p.lo_open else ">="} {p.lo:g}, got {x:g}'
+        return f'must be {">" if p.lo_open else ">="} {p.lo:g}{why}, got {x:g}'
     if p.hi is not None and x > p.hi:
-        return f'must be <= {p.hi:g}, got {x:g}'
+        return f'must be <= {p.hi:g}{why}, got {x:g}'
     return None
 
 
