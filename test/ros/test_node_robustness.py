@@ -180,9 +180,12 @@ def test_use_sim_time_without_clock_is_reported_stale(ros, published):
 def test_parameters_the_models_cannot_serve_are_refused_at_start(ros_env):
     cases = {'estimator_model': ('estimator_model:=ann', '50 s ahead only'),
              'initial_temperature_k': ('initial_temperature_k:=5000.0', 'physical bounds')}
+    quick = ['-p', 'checkpoints.piml_a:=/nonexistent.pt', '-p',      # fallbacks start faster
+             'checkpoints.piml_as:=/nonexistent.pt']
     procs = {name: subprocess.Popen(
         [sys.executable, '-m', 'thermal_piml_ros.node.estimator_node', '--ros-args',
-         '--params-file', str(REPO_ROOT / 'config' / 'thermal_estimator.yaml'), '-p', arg],
+         '--params-file', str(REPO_ROOT / 'config' / 'thermal_estimator.yaml'), '-p', arg]
+        + quick,
         cwd=REPO_ROOT, env=ros_env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         for name, (arg, _) in cases.items()}
     try:

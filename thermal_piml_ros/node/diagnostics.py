@@ -104,10 +104,6 @@ class HealthInfo:
     stale_after_s: float = 1.0
     use_sim_time: bool = False
 
-    @property
-    def rejected_inputs(self) -> int:
-        return self.rejected_measurements + self.rejected_loads + self.rejected_orbit
-
 
 def health_status(h: HealthInfo, prefix: str, hardware_id: str) -> Status:
     """The estimator-health :class:`Status` (worst condition sets the level)."""
