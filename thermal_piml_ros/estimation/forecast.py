@@ -1,0 +1,414 @@
+"""Forecasts along the orbit: the core of ``~/forecast_temperatures`` and of
+``thermal-piml forecast`` (both call :func:`forecast`).
+
+A forecast starts from a dense state at an orbit position (beta, orbit angle) and runs
+``horizon_s`` ahead (up to :data:`MAX_ORBITS` orbits). The loads follow the orbit
+(eclipse entry and exit where they fall) plus a **schedule** of extra dissipation: each
+entry adds ``power_W`` to one surface from ``start_s`` to ``end_s`` (seconds after the
+start), spread over the surface's dense nodes by area; overlapping entries add.
+
+The horizon is cut into **pieces** (:func:`piece_bounds`), each solved with loads held
+constant at their time average over the piece:
+
+* learned models (piml-a, piml-as, ann) chain their own horizon: pieces end at every
+  multiple of the segment length (``solver.horizon``, 50 s) and at every output time
+  (the ann predicts 50 s only, so its output interval and horizon must be multiples of
+  50 s). A schedule edge or an eclipse edge inside a piece enters its time average.
+* fixed-nodalization physics models (hf, lf) also cut at every eclipse entry / exit and
+  at every schedule start / end, so their loads step exactly there; the whole chain is
+  one jitted ``lax.scan`` over the pieces on the model's coarse state.
+
+Reported per output time: per-surface min / max / mean; over every piece end (a superset
+of the output times): per-surface extremes with their times and the first WARN and ERROR
+crossing against the limits (:func:`~.limits.limit_level`). Every load vector and every
+state is checked with :mod:`~thermal_piml_ros.physics.physical_bounds` before it is
+used or returned. Bad input raises ``ValueError`` with one line naming the field.
+"""
+from __future__ import annotations
+
+import functools
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, Sequence
+
+import jax
+import numpy as np
+
+from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
+from thermal_piml_ros.common.validation import check_beta, check_orbit_angle
+from thermal_piml_ros.estimation.limits import ERROR, WARN, SurfaceLimits, limit_level
+from thermal_piml_ros.geometry.mesh import surface_node_areas
+from thermal_piml_ros.geometry.orbit import eclipse_half_angle_deg, orbit_period_s
+from thermal_piml_ros.geometry.spacecraft import Spacecraft
+from thermal_piml_ros.models.base import ThermalModel
+from thermal_piml_ros.models.physical import FixedNodalizationModel
+from thermal_piml_ros.physics import explicit_solver as solver
+from thermal_piml_ros.physics.embedded_model import PhysicsSolver, coarse_inputs, dense_output
+from thermal_piml_ros.physics.physical_bounds import check_loads, check_temperatures
+
+MAX_ORBITS = 3            # longest horizon, in orbit periods
+MAX_OUTPUTS = 2000        # most output times (t = 0 included) a forecast returns
+LEARNED_SEGMENT_MODELS = ('piml-a', 'piml-as', 'ann')
+FIXED_HORIZON_MODELS = ('ann',)     # predict exactly one segment length, nothing shorter
+PERIODIC_ORBITS = (3, 1)  # default initial state: lf orbits, then hf orbits (see periodic_state)
+
+
+@dataclass(frozen=True)
+class ScheduleEntry:
+    """Extra dissipation: ``power_w`` W on ``surface`` from ``start_s`` to ``end_s``."""
+
+    surface: str
+    start_s: float
+    end_s: float
+    power_w: float
+
+
+@dataclass
+class ForecastResult:
+    """One forecast. Arrays: T output times, S surfaces, M pieces, N dense nodes."""
+
+    model: str
+    surface_names: list
+    times_s: np.ndarray            # (T,)
+    surface_min_k: np.ndarray      # (T, S)
+    surface_max_k: np.ndarray      # (T, S)
+    surface_mean_k: np.ndarray     # (T, S)
+    extremes: dict                 # surface -> {min_K, min_at_s, max_K, max_at_s}
+    first_warn_s: dict             # surface -> seconds or None
+    first_error_s: dict            # surface -> seconds or None
+    piece_end_s: np.ndarray        # (M,)
+    nodalizations: list            # M lists of S nodes per dimension
+    compute_time_s: float
+    temperatures_k: np.ndarray | None = None     # (T, N) when asked
+    message: str = 'ok'
+    initial_state: str = 'given'   # 'given' or how the default state was made
+
+    def as_dict(self, dense: bool = False) -> dict:
+        """The JSON of ``thermal-piml forecast`` (keys as the issue lists)."""
+        out = {'model': self.model, 'times_s': [float(t) for t in self.times_s],
+               'surface_names': list(self.surface_names),
+               'surface_min_K': self.surface_min_k.tolist(),
+               'surface_max_K': self.surface_max_k.tolist(),
+               'surface_mean_K': self.surface_mean_k.tolist(),
+               'extremes': self.extremes, 'first_warn_s': self.first_warn_s,
+               'first_error_s': self.first_error_s,
+               'nodalizations': [list(map(int, n)) for n in self.nodalizations],
+               'compute_time_s': float(self.compute_time_s)}
+        if dense:
+            out['temperatures_K'] = self.temperatures_k.tolist()
+        return out
+
+
+# ---------------------------------------------------------------------------- input checks
+def max_horizon_s(sc: Spacecraft) -> float:
+    return MAX_ORBITS * orbit_period_s(sc.environment)
+
+
+def _number(name: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ValueError(f'{name} must be a number, got {value!r}')
+    x = float(value)
+    if not math.isfinite(x):
+        raise ValueError(f'{name} must be finite, got {value!r}')
+    return x
+
+
+def _steps(name: str, seconds: float, dt: float) -> int:
+    """``seconds`` as a whole number of solver steps (else ValueError naming ``name``)."""
+    n = int(round(seconds / dt))
+    if abs(n * dt - seconds) > 1e-6 * max(1.0, dt):
+        raise ValueError(f'{name} must be a multiple of the solver step {dt:g} s, got {seconds:g}')
+    return n
+
+
+def check_schedule(sc: Spacecraft, schedule, horizon_s: float) -> list:
+    """Entries (ScheduleEntry or dicts with surface/start_s/end_s/power_W) as
+    :class:`ScheduleEntry`; each inside [0, horizon_s], end after start, power finite and
+    >= 0, surface known. The message names the entry: ``schedule[1].end_s: ...``."""
+    out = []
+    for i, e in enumerate(schedule or ()):
+        where = f'schedule[{i}]'
+        if isinstance(e, ScheduleEntry):
+            vals = {'surface': e.surface, 'start_s': e.start_s, 'end_s': e.end_s,
+                    'power_W': e.power_w}
+        elif isinstance(e, Mapping):
+            vals = dict(e)
+            missing = [k for k in ('surface', 'start_s', 'end_s', 'power_W') if k not in vals]
+            if missing:
+                raise ValueError(f'{where}: missing "{missing[0]}"')
+            extra = sorted(set(vals) - {'surface', 'start_s', 'end_s', 'power_W'})
+            if extra:
+                raise ValueError(f'{where}: unknown key "{extra[0]}" (keys: surface, start_s, '
+                                 f'end_s, power_W)')
+        else:
+            raise ValueError(f'{where} must be an object with surface, start_s, end_s, power_W')
+        surface = vals['surface']
+        if not isinstance(surface, str) or surface not in sc.surface_names:
+            raise ValueError(f'{where}.surface: unknown surface {surface!r} (surfaces: '
+                             f'{", ".join(sc.surface_names)})')
+        start = _number(f'{where}.start_s', vals['start_s'])
+        end = _number(f'{where}.end_s', vals['end_s'])
+        power = _number(f'{where}.power_W', vals['power_W'])
+        if start < 0:
+            raise ValueError(f'{where}.start_s must be >= 0 s, got {start:g}')
+        if not end > start:
+            raise ValueError(f'{where}.end_s ({end:g} s) must be after start_s ({start:g} s)')
+        if end > horizon_s + 1e-9:
+            raise ValueError(f'{where}.end_s ({end:g} s) is past the horizon ({horizon_s:g} s)')
+        if power < 0:
+            raise ValueError(f'{where}.power_W must be >= 0 W, got {power:g}')
+        out.append(ScheduleEntry(surface, start, end, power))
+    return out
+
+
+def output_times(horizon_s: float, interval_s: float, dt: float) -> np.ndarray:
+    """0, interval, 2 interval, ... and the horizon itself (in whole solver steps), s."""
+    n_h, n_i = int(round(horizon_s / dt)), int(round(interval_s / dt))
+    steps = list(range(0, n_h + 1, n_i))
+    if steps[-1] != n_h:
+        steps.append(n_h)
+    return np.asarray(steps, np.int64)
+
+
+# ---------------------------------------------------------------------------- the loads
+def eclipse_edges_s(sc: Spacecraft, beta_deg: float, angle0_deg: float, horizon_s: float):
+    """Times (s after the start) of every eclipse entry and exit within (0, horizon_s)."""
+    half = eclipse_half_angle_deg(sc.environment, beta_deg)
+    if half <= 0.0:
+        return np.zeros(0)
+    period = orbit_period_s(sc.environment)
+    edges = []
+    for k in range(-1, int(horizon_s / period) + 2):
+        for a in (180.0 - half, 180.0 + half):
+            t = ((a + 360.0 * k) - angle0_deg) / 360.0 * period
+            if 0.0 < t < horizon_s:
+                edges.append(t)
+    return np.sort(np.asarray(edges))
+
+
+def surface_weights(sc: Spacecraft) -> np.ndarray:
+    """(S, N): the fraction of a surface's power that each dense node gets (by area)."""
+    W = np.zeros((len(sc.surfaces), sc.n_dense))
+    for i, (s, sl) in enumerate(zip(sc.surfaces, sc.dense_slices())):
+        a = surface_node_areas(s, sc.node_limits.dense)
+        W[i, sl] = a / a.sum()
+    return W
+
+
+def piece_loads(sc: Spacecraft, bounds_s: np.ndarray, *, beta_deg: float, angle0_deg: float,
+                schedule: Sequence[ScheduleEntry], orbit_loads: Callable) -> np.ndarray:
+    """(M, N) loads of each piece [bounds_s[k], bounds_s[k+1]]: the time average of the
+    orbit loads (the piece split at eclipse edges, each part at its midpoint) plus the
+    scheduled power times the part of the piece it covers."""
+    period = orbit_period_s(sc.environment)
+    horizon = float(bounds_s[-1])
+    edges = eclipse_edges_s(sc, beta_deg, angle0_deg, horizon)
+    M = len(bounds_s) - 1
+    Q = np.zeros((M, sc.n_dense))
+    for k in range(M):
+        a, b = float(bounds_s[k]), float(bounds_s[k + 1])
+        cuts = [a, *edges[(edges > a) & (edges < b)], b]
+        for lo, hi in zip(cuts[:-1], cuts[1:]):
+            angle = angle0_deg + 0.5 * (lo + hi) / period * 360.0
+            Q[k] += (hi - lo) / (b - a) * np.asarray(orbit_loads(beta_deg, angle % 360.0)[0],
+                                                     float)
+    if schedule:
+        W = surface_weights(sc)
+        a, b = bounds_s[:-1], bounds_s[1:]
+        for e in schedule:
+            overlap = np.clip(np.minimum(b, e.end_s) - np.maximum(a, e.start_s), 0.0, None)
+            Q += (e.power_w * overlap / (b - a))[:, None] * W[sc.surface_index(e.surface)]
+    return Q
+
+
+def piece_bounds(sc: Spacecraft, model_name: str, *, horizon_steps: int, outputs: np.ndarray,
+                 beta_deg: float, angle0_deg: float, schedule: Sequence[ScheduleEntry],
+                 fixed: bool) -> np.ndarray:
+    """Piece boundaries in solver steps (module docstring): 0, ..., horizon_steps."""
+    dt = sc.solver.dt
+    seg = int(round(sc.solver.horizon / dt))
+    cuts = set(range(0, horizon_steps + 1, seg)) | set(int(o) for o in outputs)
+    cuts.add(horizon_steps)
+    if fixed:
+        horizon_s = horizon_steps * dt
+        cuts |= {int(round(t / dt)) for t in eclipse_edges_s(sc, beta_deg, angle0_deg,
+                                                              horizon_s)}
+        for e in schedule:
+            cuts |= {int(round(e.start_s / dt)), int(round(e.end_s / dt))}
+    b = np.asarray(sorted(c for c in cuts if 0 <= c <= horizon_steps), np.int64)
+    if model_name in FIXED_HORIZON_MODELS and np.any(np.diff(b) != seg):
+        raise ValueError(f'output_interval_s and horizon_s must be multiples of '
+                         f'{sc.solver.horizon:g} s for the {model_name} model (it predicts '
+                         f'{sc.solver.horizon:g} s ahead only)')
+    return b
+
+
+# ---------------------------------------------------------------------------- the solves
+def _pow2(n: int) -> int:
+    p = 8
+    while p < n:
+        p *= 2
+    return p
+
+
+@jax.jit
+def _chain(op, T0, Q_seq, n_steps):
+    """Pieces k = 0..M-1 of ``n_steps[k]`` explicit steps with loads Q_seq[k] held; (M, P)."""
+    def piece(T, x):
+        T = solver.rollout(op, T, x[0], x[1])
+        return T, T
+    return jax.lax.scan(piece, T0, (Q_seq, n_steps))[1]
+
+
+def chain_fixed(physics: PhysicsSolver, nod: tuple, T0, Q_seq, n_steps) -> np.ndarray:
+    """Dense states (M, N) at the end of each piece, one jitted scan on the coarse state of
+    the fixed nodalization ``nod``. The piece count is padded to a power of two (padding
+    pieces have 0 steps), so few shapes compile."""
+    sc = physics.sc
+    net = physics.network(nod, 'fixed')
+    M = len(n_steps)
+    P = _pow2(M)
+    Q_pad = np.concatenate([Q_seq, np.repeat(Q_seq[-1:], P - M, axis=0)])
+    steps = np.concatenate([np.asarray(n_steps, np.int64), np.zeros(P - M, np.int64)])
+    T0c, Qc = coarse_inputs(sc, nod, T0, Q_pad)
+    physics.check_stable(net, T0)
+    out = _chain(net.op, net.to_internal(T0c, 1.0), net.to_internal(Qc), steps)
+    return dense_output(sc, nod, T0, T0c, net.to_external(np.asarray(out)[:M]))
+
+
+def _chain_model(model: ThermalModel, T0, Q_seq, dur_s):
+    """Chain ``model.predict`` over the pieces; (dense states (M, N), nodalizations)."""
+    T = np.asarray(T0, float)
+    out, nods = np.empty((len(dur_s), T.size)), []
+    for k, (Q, h) in enumerate(zip(Q_seq, dur_s)):
+        pred = model.predict(T, Q, h)
+        T = np.asarray(pred.temperatures_K, float)
+        out[k] = T
+        nods.append(list(pred.nodalization))
+    return out, nods
+
+
+def batch_surface_stats(sc: Spacecraft, T) -> np.ndarray:
+    """(M, 3, S) per-surface min / max / mean of dense states (M, N): the values of
+    :func:`~thermal_piml_ros.physics.embedded_model.surface_stats` for many states at once
+    (equal node areas within a surface: the plain mean)."""
+    off = sc.offsets(sc.dense_nodalization)
+    start, counts = off[:-1], np.diff(off)
+    return np.stack([np.minimum.reduceat(T, start, axis=1), np.maximum.reduceat(T, start, axis=1),
+                     np.add.reduceat(T, start, axis=1) / counts], axis=1)
+
+
+# ---------------------------------------------------------------------------- the forecast
+def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_angle_deg,
+             horizon_s, output_interval_s, orbit_loads: Callable,
+             limits: Mapping[str, SurfaceLimits], schedule=(), want_dense: bool = False,
+             model_name: str | None = None) -> ForecastResult:
+    """Forecast ``horizon_s`` ahead with ``model`` (see the module docstring).
+
+    Args:
+      initial_temperatures_k: (N,) dense K at the start.
+      beta_deg, orbit_angle_deg: the orbit position at the start.
+      horizon_s: in (0, MAX_ORBITS periods]; output_interval_s: in (0, horizon_s], both
+        multiples of the solver step; at most MAX_OUTPUTS output times.
+      orbit_loads: (beta_deg, orbit_angle_deg) -> ((N,) loads W, in_eclipse).
+      limits: surface -> SurfaceLimits (surfaces without limits get no crossings).
+      schedule: ScheduleEntry or dicts (see :func:`check_schedule`).
+      model_name: the name reported (default ``model.name``).
+
+    Raises ValueError with a one-line message naming the bad field.
+    """
+    t_start = time.perf_counter()
+    physics = model.physics
+    sc = physics.sc
+    dt = sc.solver.dt
+    name = model_name or model.name
+    beta = check_beta(beta_deg)
+    angle0 = check_orbit_angle(orbit_angle_deg)
+    h = _number('horizon_s', horizon_s)
+    h_max = max_horizon_s(sc)
+    if not 0 < h <= h_max + 1e-9:
+        raise ValueError(f'horizon_s must be within (0, {h_max:.1f}] s ({MAX_ORBITS} orbits), '
+                         f'got {h:g}')
+    h_steps = _steps('horizon_s', h, dt)
+    interval = _number('output_interval_s', output_interval_s)
+    if not 0 < interval <= h:
+        raise ValueError(f'output_interval_s must be within (0, horizon_s = {h:g}] s, '
+                         f'got {interval:g}')
+    i_steps = _steps('output_interval_s', interval, dt)
+    n_out = h_steps // i_steps + 1 + (1 if h_steps % i_steps else 0)
+    if n_out > MAX_OUTPUTS:
+        raise ValueError(f'output_interval_s: {interval:g} s over {h:g} s gives {n_out} output '
+                         f'times, more than the cap of {MAX_OUTPUTS}')
+    entries = check_schedule(sc, schedule, h)
+    T0 = check_temperatures('initial_temperatures_k', np.asarray(
+        initial_temperatures_k, float).reshape(-1), sc)
+    outputs = output_times(h, interval, dt)
+    fixed = isinstance(model, FixedNodalizationModel)
+    bounds = piece_bounds(sc, name, horizon_steps=h_steps, outputs=outputs, beta_deg=beta,
+                          angle0_deg=angle0, schedule=entries, fixed=fixed)
+    bounds_s = bounds * dt
+    Q = check_loads('forecast loads', piece_loads(
+        sc, bounds_s, beta_deg=beta, angle0_deg=angle0, schedule=entries,
+        orbit_loads=orbit_loads), sc)
+    if fixed:
+        states = chain_fixed(physics, model.nodalization, T0, Q, np.diff(bounds))
+        nods = [list(model.nodalization)] * (len(bounds) - 1)
+    else:
+        states, nods = _chain_model(model, T0, Q, np.diff(bounds) * dt)
+    states = check_temperatures(f'{name} forecast', states, sc)
+    all_states = np.concatenate([T0[None], states])          # at bounds (t = 0 included)
+    stats = batch_surface_stats(sc, all_states)                      # (M+1, 3, S)
+    at_out = np.searchsorted(bounds, outputs)
+    names = sc.surface_names
+    extremes, warn, error = {}, {}, {}
+    for j, s in enumerate(names):
+        lo, hi = stats[:, 0, j], stats[:, 1, j]
+        i_lo, i_hi = int(np.argmin(lo)), int(np.argmax(hi))
+        extremes[s] = {'min_K': float(lo[i_lo]), 'min_at_s': float(bounds_s[i_lo]),
+                       'max_K': float(hi[i_hi]), 'max_at_s': float(bounds_s[i_hi])}
+        warn[s] = error[s] = None
+        lim = limits.get(s)
+        if lim is None:
+            continue
+        for i in range(len(bounds)):
+            level = limit_level(float(lo[i]), float(hi[i]), lim)[0]
+            if level >= WARN and warn[s] is None:
+                warn[s] = float(bounds_s[i])
+            if level == ERROR:
+                error[s] = float(bounds_s[i])
+                break
+    return ForecastResult(
+        model=name, surface_names=list(names), times_s=outputs * dt,
+        surface_min_k=stats[at_out, 0], surface_max_k=stats[at_out, 1],
+        surface_mean_k=stats[at_out, 2], extremes=extremes, first_warn_s=warn,
+        first_error_s=error, piece_end_s=bounds_s[1:], nodalizations=nods,
+        compute_time_s=time.perf_counter() - t_start,
+        temperatures_k=all_states[at_out] if want_dense else None)
+
+
+# ---------------------------------------------------------------------------- default state
+@functools.lru_cache(maxsize=32)
+def _periodic(physics: PhysicsSolver, beta: float, angle: float, orbit_loads: Callable):
+    from thermal_piml_ros.models.registry import create_model
+    sc = physics.sc
+    period = orbit_period_s(sc.environment)
+    T = np.full(sc.n_dense, DEFAULT_TEMPERATURE_K)
+    for name, n_orbits in zip(('lf', 'hf'), PERIODIC_ORBITS):
+        model = create_model(name, physics)
+        h = round(n_orbits * period / sc.solver.dt) * sc.solver.dt
+        res = forecast(model, initial_temperatures_k=T, beta_deg=beta, orbit_angle_deg=angle,
+                       horizon_s=h, output_interval_s=h, orbit_loads=orbit_loads, limits={},
+                       want_dense=True)
+        T = res.temperatures_k[-1]
+    T.setflags(write=False)
+    return T
+
+
+def periodic_state(physics: PhysicsSolver, beta_deg: float, orbit_angle_deg: float,
+                   orbit_loads: Callable) -> np.ndarray:
+    """The orbit's (near-)periodic dense state at ``orbit_angle_deg``: from a uniform
+    DEFAULT_TEMPERATURE_K, PERIODIC_ORBITS[0] orbits of lf then PERIODIC_ORBITS[1] of hf
+    with the orbit loads (cached in memory per spacecraft, beta, angle and loads source)."""
+    return _periodic(physics, check_beta(beta_deg), check_orbit_angle(orbit_angle_deg),
+                     orbit_loads).copy()
