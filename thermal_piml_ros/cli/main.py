@@ -19,6 +19,8 @@ COMMANDS = {
     'precompute': ('thermal_piml_ros.cli.precompute_cmd',
                    'view factors and orbit loads for a spacecraft file (cached)'),
     'predict': ('thermal_piml_ros.cli.predict_cmd', 'one prediction from a JSON case file'),
+    'forecast': ('thermal_piml_ros.cli.forecast_cmd',
+                 'a forecast along the orbit with a schedule: limit crossings, extremes, PNG'),
     'plot-loads': ('thermal_piml_ros.cli.plot_loads_cmd',
                    'PNG of absorbed loads per surface against orbit angle'),
     'plot-geometry': ('thermal_piml_ros.cli.plot_geometry_cmd',

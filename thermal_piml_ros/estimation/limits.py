@@ -6,8 +6,13 @@ within ``warn_margin_k`` of a limit, OK otherwise.
 from __future__ import annotations
 
 import math
+import pathlib
 from dataclasses import dataclass
 from typing import Mapping, Sequence
+
+import yaml
+
+from thermal_piml_ros.common.errors import one_line
 
 # REP-107 / diagnostic_msgs levels.
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
@@ -80,3 +85,56 @@ def check_limits(names: Sequence[str], mins, maxs, means,
         level, msg = limit_level(float(lo), float(hi), lim)
         out.append(LimitCheck(name, level, msg, float(lo), float(hi), float(mean), lim))
     return out
+
+
+#: The node's ``default_limits.*`` defaults (node/parameters.py), for surfaces a params
+#: file does not list.
+DEFAULT_LIMITS = SurfaceLimits(173.15, 373.15, 10.0)
+
+
+def limits_from_params_file(path, surface_names: Sequence[str]) -> dict:
+    """{surface: SurfaceLimits} from a node params file (``thermal_estimator`` or a ``/**``
+    wildcard key, then ``ros__parameters``: ``default_limits`` and ``limits.<surface>``),
+    read without ROS. Bad content raises ``ValueError`` with one line naming the key."""
+    p = pathlib.Path(path)
+    try:
+        doc = yaml.safe_load(p.read_text())
+    except OSError as exc:
+        raise ValueError(f'params file {p}: {exc.strerror or exc}') from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f'params file {p}: not valid YAML ({one_line(exc)})') from None
+    params = None
+    if isinstance(doc, dict):
+        for key, value in doc.items():
+            if str(key).split('/')[-1] in ('thermal_estimator', '**') and isinstance(value, dict):
+                params = value.get('ros__parameters')
+                break
+    if not isinstance(params, dict):
+        raise ValueError(f'params file {p}: no "thermal_estimator: ros__parameters:" section')
+    fields = ('min_k', 'max_k', 'warn_margin_k')
+
+    def read(where: str, group, base: SurfaceLimits) -> SurfaceLimits:
+        if group is None:
+            return base
+        if not isinstance(group, dict):
+            raise ValueError(f'params file {p}: {where} must be a mapping')
+        values = []
+        for f in fields:
+            v = group.get(f, getattr(base, f))
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise ValueError(f'params file {p}: {where}.{f} must be a number, got {v!r}')
+            values.append(float(v))
+        lim = SurfaceLimits(*values)
+        problem = lim.problem()
+        if problem:
+            raise ValueError(f'params file {p}: {where}: {problem}')
+        return lim
+    default = read('default_limits', params.get('default_limits'), DEFAULT_LIMITS)
+    groups = params.get('limits') or {}
+    if not isinstance(groups, dict):
+        raise ValueError(f'params file {p}: limits must be a mapping')
+    unknown = sorted(set(groups) - set(surface_names))
+    if unknown:
+        raise ValueError(f'params file {p}: limits.{unknown[0]}: unknown surface')
+    return {s: read(f'limits.{s}', groups.get(s), default) for s in surface_names}
+
