@@ -10,6 +10,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ThermalLoads.msg"
   "msg/OrbitState.msg"
   "srv/PredictTemperatures.srv"
+  "srv/ForecastTemperatures.srv"
   DEPENDENCIES std_msgs
 )
 

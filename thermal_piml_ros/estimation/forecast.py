@@ -412,3 +412,30 @@ def periodic_state(physics: PhysicsSolver, beta_deg: float, orbit_angle_deg: flo
     with the orbit loads (cached in memory per spacecraft, beta, angle and loads source)."""
     return _periodic(physics, check_beta(beta_deg), check_orbit_angle(orbit_angle_deg),
                      orbit_loads).copy()
+
+
+def run_forecast(models, *, model: str, default_model: str, initial_temperatures_k,
+                 current_estimate: Callable, schedule_surface=(), schedule_start_s=(),
+                 schedule_end_s=(), schedule_power_w=(), **kwargs) -> ForecastResult:
+    """Serve one ``~/forecast_temperatures`` request with a
+    :class:`~thermal_piml_ros.estimation.model_set.ModelSet`: ``model`` '' is
+    ``default_model``, an empty ``initial_temperatures_k`` is ``current_estimate()``, the
+    schedule comes as parallel arrays; the rest goes to :func:`forecast`. The result names
+    the model that actually answered and carries the fallback note as its message."""
+    name = (model.strip() if isinstance(model, str) else model) or default_model
+    mdl, note = models.get(name)
+    n = len(schedule_surface)
+    if not len(schedule_start_s) == len(schedule_end_s) == len(schedule_power_w) == n:
+        raise ValueError(f'schedule: schedule_surface, schedule_start_s, schedule_end_s and '
+                         f'schedule_power_w must have one element per entry, got {n}, '
+                         f'{len(schedule_start_s)}, {len(schedule_end_s)}, '
+                         f'{len(schedule_power_w)}')
+    schedule = [ScheduleEntry(str(s), float(a), float(b), float(p)) for s, a, b, p in
+                zip(schedule_surface, schedule_start_s, schedule_end_s, schedule_power_w)]
+    T0 = np.asarray(initial_temperatures_k, float).reshape(-1)
+    if T0.size == 0:
+        T0 = np.asarray(current_estimate(), float)
+    res = forecast(mdl, initial_temperatures_k=T0, schedule=schedule,
+                   model_name=models.in_use(name), **kwargs)
+    res.message = note or 'ok'
+    return res

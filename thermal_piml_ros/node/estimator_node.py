@@ -38,13 +38,14 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import Temperature
 from thermal_piml_interfaces.msg import OrbitState, ThermalLoads, ThermalState
-from thermal_piml_interfaces.srv import PredictTemperatures
+from thermal_piml_interfaces.srv import ForecastTemperatures, PredictTemperatures
 
 from thermal_piml_ros.common.constants import KELVIN_OFFSET
 from thermal_piml_ros.common.cpu_threads import limit_blas_threads
 from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.common.jax_setup import configure_jax
 from thermal_piml_ros.estimation.deadline import DeadlineMonitor
+from thermal_piml_ros.estimation.forecast import run_forecast
 from thermal_piml_ros.estimation.estimator import EstimatorConfig, ThermalEstimator
 from thermal_piml_ros.estimation.limits import SurfaceLimits, check_limits
 from thermal_piml_ros.estimation.model_set import ModelSet, default_orbit_loads
@@ -138,6 +139,9 @@ class ThermalEstimatorNode(Node):
         self.service = self.create_service(PredictTemperatures, '~/predict_temperatures',
                                            self.predict_callback,
                                            callback_group=self.service_group)
+        self.forecast_service = self.create_service(
+            ForecastTemperatures, '~/forecast_temperatures', self.forecast_callback,
+            callback_group=self.service_group)
         warm = ', '.join(f'{k} {1e3 * s:.0f} ms' for k, s in self.models.warm_up_s.items())
         self.get_logger().info(
             f'ready in {time.perf_counter() - t_start:.1f} s: spacecraft {self.sc.name} '
@@ -362,6 +366,58 @@ class ThermalEstimatorNode(Node):
         response.surface_min_k = f64(res.surface_min_k)
         response.surface_max_k = f64(res.surface_max_k)
         response.surface_mean_k = f64(res.surface_mean_k)
+        response.compute_time_s = float(res.compute_time_s)
+        return response
+
+    def forecast_callback(self, request, response):
+        """~/forecast_temperatures: request -> :func:`run_forecast` -> response; every failure
+        is an answer with success = false and one line."""
+        response.surface_names = self.surface_names
+        try:
+            if request.use_current_orbit:
+                with self.lock:
+                    fix = self.estimator.orbit
+                    if fix is None:
+                        raise ValueError('use_current_orbit: no ~/orbit_state received yet')
+                    beta, angle = fix.beta_deg, self.estimator.orbit_angle_at(self.clock_s())
+            else:
+                beta, angle = request.beta_deg, request.orbit_angle_deg
+            res = run_forecast(
+                self.models, model=request.model, default_model=self.values['default_model'],
+                initial_temperatures_k=np.asarray(request.initial_temperatures_k, float),
+                current_estimate=self._current_estimate, beta_deg=beta, orbit_angle_deg=angle,
+                horizon_s=request.horizon_s, output_interval_s=request.output_interval_s,
+                schedule_surface=list(request.schedule_surface),
+                schedule_start_s=list(request.schedule_start_s),
+                schedule_end_s=list(request.schedule_end_s),
+                schedule_power_w=list(request.schedule_power_w),
+                orbit_loads=self.orbit_loads, limits=dict(self.limits),
+                want_dense=bool(request.want_dense))
+        except Exception as exc:     # noqa: BLE001 -- every failure is an answer, never a crash
+            response.success = False
+            response.message = one_line(exc)
+            response.model = request.model
+            self.get_logger().warning(f'forecast_temperatures refused: {response.message}',
+                                      throttle_duration_sec=1.0)
+            return response
+        names = res.surface_names
+        response.success = True
+        response.message = res.message
+        response.model = res.model
+        response.times_s = f64(res.times_s)
+        response.surface_min_k = f64(res.surface_min_k.reshape(-1))
+        response.surface_max_k = f64(res.surface_max_k.reshape(-1))
+        response.surface_mean_k = f64(res.surface_mean_k.reshape(-1))
+        if res.temperatures_k is not None:
+            response.temperatures_k = f64(res.temperatures_k.reshape(-1))
+        for key in ('min_K', 'min_at_s', 'max_K', 'max_at_s'):
+            setattr(response, f'extreme_{key.lower()}', f64([res.extremes[s][key] for s in names]))
+        response.first_warn_s = f64([-1.0 if res.first_warn_s[s] is None else res.first_warn_s[s]
+                                     for s in names])
+        response.first_error_s = f64([-1.0 if res.first_error_s[s] is None
+                                      else res.first_error_s[s] for s in names])
+        response.segment_end_s = f64(res.piece_end_s)
+        response.nodalizations = i32(np.asarray(res.nodalizations, int).reshape(-1))
         response.compute_time_s = float(res.compute_time_s)
         return response
 
