@@ -3,7 +3,8 @@
 #
 # Starts the thermal_estimator node on the shipped defaults
 # (config/thermal_estimator.yaml), runs a planner client (service calls for a
-# few cases and models) and a health monitor (/diagnostics and the estimate)
+# few cases and models, and a one-orbit forecast with an instrument schedule that
+# prints the first predicted limit crossing) and a health monitor (/diagnostics and the estimate)
 # as separate processes that print what they got, then stops the node with
 # SIGINT and checks that it exits with status 0.
 # DDS stays on this machine: ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a
@@ -76,7 +77,8 @@ say "health_monitor (separate process, in the background while the planner runs)
 MON_PID=$!
 
 say "planner_client (separate process)"
-"$PY" -m thermal_piml_ros.node.planner_client --models piml-a,hf,lf,persistence
+"$PY" -m thermal_piml_ros.node.planner_client --models piml-a,hf,lf,persistence \
+  --forecast-model piml-a
 PLANNER_RC=$?
 
 wait "$MON_PID"; MON_RC=$?; MON_PID=
