@@ -123,7 +123,7 @@ def test_overlapping_entries_add(setup, sc):
 def test_hf_pieces_step_at_eclipse_and_schedule_edges(setup, sc):
     res = run(setup, 'hf', horizon_s=5400.0, schedule=[
         {'surface': 'main_1', 'start_s': 123.4, 'end_s': 456.7, 'power_W': 5.0}])
-    ends = np.round(res.piece_end_s, 6)
+    ends = np.round(res.segment_end_s, 6)
     assert 123.4 in ends and 456.7 in ends
     period = orbit_period_s(sc.environment)
     half = eclipse_half_angle_deg(sc.environment, 0.0)
@@ -163,7 +163,7 @@ def test_ann_needs_whole_segments(setup):
         name = 'ann'
         physics = setup[0]
     with pytest.raises(ValueError, match='output_interval_s and horizon_s must be multiples'):
-        F.forecast(FakeAnn(), initial_temperatures_k=setup[3], beta_deg=0.0,
+        F.forecast(AnnStandIn(), initial_temperatures_k=setup[3], beta_deg=0.0,
                    orbit_angle_deg=0.0, horizon_s=600.0, output_interval_s=60.0,
                    orbit_loads=setup[1], limits={})
 

@@ -144,4 +144,3 @@ def plot_forecast(result, limits, path) -> None:
     with atomic_path(path, '.png') as tmp:
         fig.savefig(tmp, dpi=90)
     plt.close(fig)
-

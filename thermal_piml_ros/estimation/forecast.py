@@ -29,7 +29,7 @@ from __future__ import annotations
 import functools
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
 import jax
@@ -43,6 +43,7 @@ from thermal_piml_ros.geometry.orbit import eclipse_half_angle_deg, orbit_period
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.models.base import ThermalModel
 from thermal_piml_ros.models.physical import FixedNodalizationModel
+from thermal_piml_ros.models.piml import PimlModel
 from thermal_piml_ros.physics import explicit_solver as solver
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver, coarse_inputs, dense_output
 from thermal_piml_ros.physics.physical_bounds import check_loads, check_temperatures
@@ -66,7 +67,7 @@ class ScheduleEntry:
 
 @dataclass
 class ForecastResult:
-    """One forecast. Arrays: T output times, S surfaces, M pieces, N dense nodes."""
+    """One forecast. Arrays: T output times, S surfaces, M segments, N dense nodes."""
 
     model: str
     surface_names: list
@@ -77,8 +78,8 @@ class ForecastResult:
     extremes: dict                 # surface -> {min_K, min_at_s, max_K, max_at_s}
     first_warn_s: dict             # surface -> seconds or None
     first_error_s: dict            # surface -> seconds or None
-    piece_end_s: np.ndarray        # (M,)
-    nodalizations: list            # M lists of S nodes per dimension
+    segment_end_s: np.ndarray      # (M,) end of every segment (loads and nodalization held)
+    nodalizations: list            # M lists of S nodes per dimension, one per segment
     compute_time_s: float
     temperatures_k: np.ndarray | None = None     # (T, N) when asked
     message: str = 'ok'
@@ -231,9 +232,8 @@ def piece_bounds(sc: Spacecraft, model_name: str, *, horizon_steps: int, outputs
     cuts = set(range(0, horizon_steps + 1, seg)) | set(int(o) for o in outputs)
     cuts.add(horizon_steps)
     if fixed:
-        horizon_s = horizon_steps * dt
-        cuts |= {int(round(t / dt)) for t in eclipse_edges_s(sc, beta_deg, angle0_deg,
-                                                              horizon_s)}
+        edges = eclipse_edges_s(sc, beta_deg, angle0_deg, horizon_steps * dt)
+        cuts |= {int(round(t / dt)) for t in edges}
         for e in schedule:
             cuts |= {int(round(e.start_s / dt)), int(round(e.end_s / dt))}
     b = np.asarray(sorted(c for c in cuts if 0 <= c <= horizon_steps), np.int64)
@@ -277,15 +277,52 @@ def chain_fixed(physics: PhysicsSolver, nod: tuple, T0, Q_seq, n_steps) -> np.nd
     return dense_output(sc, nod, T0, T0c, net.to_external(np.asarray(out)[:M]))
 
 
-def _chain_model(model: ThermalModel, T0, Q_seq, dur_s):
-    """Chain ``model.predict`` over the pieces; (dense states (M, N), nodalizations)."""
+def _chain_model(model: ThermalModel, T0, Q_seg, bounds, seg_bounds):
+    """Chain ``model.predict`` over the pieces, each with the loads of its segment;
+    (dense states (M, N) at the piece ends, the nodalization of every segment)."""
     T = np.asarray(T0, float)
-    out, nods = np.empty((len(dur_s), T.size)), []
-    for k, (Q, h) in enumerate(zip(Q_seq, dur_s)):
-        pred = model.predict(T, Q, h)
+    out, nods = np.empty((len(bounds) - 1, T.size)), []
+    seg_of = np.searchsorted(seg_bounds, bounds[:-1], side='right') - 1
+    dt = model.sc.solver.dt
+    for k in range(len(bounds) - 1):
+        pred = model.predict(T, Q_seg[seg_of[k]], (bounds[k + 1] - bounds[k]) * dt)
         T = np.asarray(pred.temperatures_K, float)
         out[k] = T
-        nods.append(list(pred.nodalization))
+        if bounds[k] in seg_bounds:
+            nods.append(list(pred.nodalization))
+    return out, nods
+
+
+def _chain_piml(model: PimlModel, T0, Q_seg, bounds, seg_bounds):
+    """PIML-A / PIML-AS over the segments: per segment the transfer network picks the
+    nodalization (and shift) once from the state at its start and the segment's loads, and
+    one jitted scan solves it with a state at every piece end inside it (the same steps as
+    :meth:`PimlModel.predict` over the segment). A PIML-AS shift enters the states inside a
+    segment in proportion to the time elapsed in it (all of it at the segment's end)."""
+    physics, sc = model.physics, model.sc
+    T = np.asarray(T0, float)
+    out, nods, k = np.empty((len(bounds) - 1, T.size)), [], 0
+    for s in range(len(seg_bounds) - 1):
+        a, b = seg_bounds[s], seg_bounds[s + 1]
+        ends = bounds[(bounds > a) & (bounds <= b)]
+        sub = np.diff(np.concatenate([[a], ends]))
+        nod_rows, shift = model.choose(T[None], Q_seg[s][None])
+        nod = tuple(int(n) for n in nod_rows[0])
+        net = physics.padded_network(nod)
+        T0c, Qc = coarse_inputs(sc, nod, T, Q_seg[s])
+        physics.check_stable(net, T)
+        P = _pow2(len(sub))
+        steps = np.concatenate([sub, np.zeros(P - len(sub), np.int64)])
+        res = _chain(net.op, net.to_internal(T0c, fill=1.0),
+                     np.repeat(net.to_internal(Qc)[None], P, axis=0), steps)
+        dense = dense_output(sc, nod, T, T0c, net.to_external(np.asarray(res)[:len(sub)]),
+                             model.cfg.increment)
+        if shift is not None:
+            dense = dense + (np.cumsum(sub) / (b - a))[:, None] * shift[0][model.surface_of]
+        out[k:k + len(sub)] = dense
+        k += len(sub)
+        T = dense[-1]
+        nods.append(list(nod))
     return out, nods
 
 
@@ -348,14 +385,20 @@ def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_ang
     bounds = piece_bounds(sc, name, horizon_steps=h_steps, outputs=outputs, beta_deg=beta,
                           angle0_deg=angle0, schedule=entries, fixed=fixed)
     bounds_s = bounds * dt
-    Q = check_loads('forecast loads', piece_loads(
-        sc, bounds_s, beta_deg=beta, angle0_deg=angle0, schedule=entries,
-        orbit_loads=orbit_loads), sc)
+
+    def loads(b):
+        return check_loads('forecast loads', piece_loads(
+            sc, b * dt, beta_deg=beta, angle0_deg=angle0, schedule=entries,
+            orbit_loads=orbit_loads), sc)
     if fixed:
-        states = chain_fixed(physics, model.nodalization, T0, Q, np.diff(bounds))
+        seg_bounds = bounds
+        states = chain_fixed(physics, model.nodalization, T0, loads(bounds), np.diff(bounds))
         nods = [list(model.nodalization)] * (len(bounds) - 1)
     else:
-        states, nods = _chain_model(model, T0, Q, np.diff(bounds) * dt)
+        seg = int(round(sc.solver.horizon / dt))
+        seg_bounds = np.unique(np.concatenate([np.arange(0, h_steps, seg), [h_steps]]))
+        chain = _chain_piml if isinstance(model, PimlModel) else _chain_model
+        states, nods = chain(model, T0, loads(seg_bounds), bounds, seg_bounds)
     states = check_temperatures(f'{name} forecast', states, sc)
     all_states = np.concatenate([T0[None], states])          # at bounds (t = 0 included)
     stats = batch_surface_stats(sc, all_states)                      # (M+1, 3, S)
@@ -382,7 +425,7 @@ def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_ang
         model=name, surface_names=list(names), times_s=outputs * dt,
         surface_min_k=stats[at_out, 0], surface_max_k=stats[at_out, 1],
         surface_mean_k=stats[at_out, 2], extremes=extremes, first_warn_s=warn,
-        first_error_s=error, piece_end_s=bounds_s[1:], nodalizations=nods,
+        first_error_s=error, segment_end_s=seg_bounds[1:] * dt, nodalizations=nods,
         compute_time_s=time.perf_counter() - t_start,
         temperatures_k=all_states[at_out] if want_dense else None)
 

@@ -137,4 +137,3 @@ def limits_from_params_file(path, surface_names: Sequence[str]) -> dict:
     if unknown:
         raise ValueError(f'params file {p}: limits.{unknown[0]}: unknown surface')
     return {s: read(f'limits.{s}', groups.get(s), default) for s in surface_names}
-

@@ -416,7 +416,7 @@ class ThermalEstimatorNode(Node):
                                      for s in names])
         response.first_error_s = f64([-1.0 if res.first_error_s[s] is None
                                       else res.first_error_s[s] for s in names])
-        response.segment_end_s = f64(res.piece_end_s)
+        response.segment_end_s = f64(res.segment_end_s)
         response.nodalizations = i32(np.asarray(res.nodalizations, int).reshape(-1))
         response.compute_time_s = float(res.compute_time_s)
         return response
