@@ -7,6 +7,9 @@ spacecraft at beta = 30 deg and initial temperatures from an HF orbit
 rollout. Learned models that cannot be loaded are reported as null with the
 reason under ``unavailable``. ``piml_new_nodalization_ms`` is the first prediction
 at a nodalization not seen before (network assembly included; the median over 12).
+``forecast_<model>_ms``: one full-orbit forecast (:data:`FORECAST_HORIZON_S` at a
+:data:`FORECAST_INTERVAL_S` output interval, beta 30 deg, no schedule) per model, the
+loads included (``estimation/forecast.py``); hf over ``--repeats // 10`` runs.
 """
 from __future__ import annotations
 
@@ -24,6 +27,9 @@ from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 
 BATCH = 256
+FORECAST_HORIZON_S = 5400.0     # about one orbit
+FORECAST_INTERVAL_S = 60.0
+FORECAST_MODELS = ('piml-a', 'lf', 'hf', 'piml-as')
 
 
 def add_arguments(p) -> None:
@@ -34,7 +40,7 @@ def add_arguments(p) -> None:
     p.add_argument('--json', default=None, metavar='FILE', help='write the JSON here (and print)')
     p.add_argument('--only', default=None,
                    help='comma-separated subset of: hf,lf,piml-a,piml-as,ann,new-nodalization,'
-                        'batch,orbit,grad')
+                        'batch,orbit,grad,forecast')
 
 
 def _median_ms(fn, repeats: int, warm: int = 3) -> float:
@@ -136,6 +142,31 @@ def new_nodalization_ms(physics: PhysicsSolver, T0, Q, count: int = 12) -> float
     return 1e3 * statistics.median(times)
 
 
+def forecast_ms(physics: PhysicsSolver, T0, repeats: int, unavailable: dict) -> dict:
+    """{forecast_<model>_ms: median ms} of one full-orbit forecast per model."""
+    from thermal_piml_ros.estimation.forecast import forecast
+    from thermal_piml_ros.estimation.model_set import default_orbit_loads
+    loads = default_orbit_loads(physics.sc)
+    out = {'forecast_horizon_s': FORECAST_HORIZON_S, 'forecast_interval_s': FORECAST_INTERVAL_S}
+    for name in FORECAST_MODELS:
+        key = f'forecast_{name.replace("-", "_")}_ms'
+        try:
+            model = create_model(name, physics)
+        except Exception as exc:          # a learned model without a checkpoint
+            out[key] = None
+            unavailable[name] = one_line(exc)
+            continue
+        model.warm_up()
+
+        def run_one():
+            forecast(model, initial_temperatures_k=T0, beta_deg=30.0, orbit_angle_deg=0.0,
+                     horizon_s=FORECAST_HORIZON_S, output_interval_s=FORECAST_INTERVAL_S,
+                     orbit_loads=loads, limits={})
+        n = max(3, repeats // 10) if name == 'hf' else repeats
+        out[key] = _median_ms(run_one, n, warm=2)
+    return out
+
+
 def run(args) -> int:
     if args.repeats < 1 or args.batch < 1:
         raise ValueError('--repeats and --batch must be >= 1')
@@ -179,6 +210,8 @@ def run(args) -> int:
         out['orbit_rollout_simulated_s'] = period
     if want('grad'):
         out['hf_grad_ms'] = _median_ms(hf_grad_fn(physics, T0, Q), args.repeats)
+    if want('forecast'):
+        out.update(forecast_ms(physics, T0, args.repeats, unavailable))
     if unavailable:
         out['unavailable'] = unavailable
     out['machine'] = machine_info()

@@ -7,19 +7,22 @@ A forecast starts from a dense state at an orbit position (beta, orbit angle) an
 entry adds ``power_W`` to one surface from ``start_s`` to ``end_s`` (seconds after the
 start), spread over the surface's dense nodes by area; overlapping entries add.
 
-The horizon is cut into **pieces** (:func:`piece_bounds`), each solved with loads held
-constant at their time average over the piece:
+Models chain their own horizon in **segments**, loads held constant at their time
+average over a segment (:func:`piece_loads`: the orbit loads with the segment split at
+eclipse edges, plus the scheduled power times the part of the segment it covers):
 
-* learned models (piml-a, piml-as, ann) chain their own horizon: pieces end at every
-  multiple of the segment length (``solver.horizon``, 50 s) and at every output time
-  (the ann predicts 50 s only, so its output interval and horizon must be multiples of
-  50 s). A schedule edge or an eclipse edge inside a piece enters its time average.
-* fixed-nodalization physics models (hf, lf) also cut at every eclipse entry / exit and
-  at every schedule start / end, so their loads step exactly there; the whole chain is
-  one jitted ``lax.scan`` over the pieces on the model's coarse state.
+* learned models (piml-a, piml-as, ann): segments of ``solver.horizon`` (50 s) from the
+  start, the last one shorter; the transfer network picks one nodalization per segment.
+  Output times inside a segment are states of the same segment solve
+  (:func:`_chain_piml`). The ann predicts 50 s only, so its output interval and horizon
+  must be multiples of 50 s.
+* fixed-nodalization physics models (hf, lf): segments of at most 50 s that also end at
+  every eclipse entry / exit, every schedule start / end and every output time, so the
+  loads step exactly there; the whole chain is one jitted ``lax.scan`` on the model's
+  coarse state (:func:`chain_fixed`).
 
-Reported per output time: per-surface min / max / mean; over every piece end (a superset
-of the output times): per-surface extremes with their times and the first WARN and ERROR
+Reported per output time: per-surface min / max / mean; over every *piece* end (segment
+ends and output times): per-surface extremes with their times and the first WARN and ERROR
 crossing against the limits (:func:`~.limits.limit_level`). Every load vector and every
 state is checked with :mod:`~thermal_piml_ros.physics.physical_bounds` before it is
 used or returned. Bad input raises ``ValueError`` with one line naming the field.
@@ -226,7 +229,9 @@ def piece_loads(sc: Spacecraft, bounds_s: np.ndarray, *, beta_deg: float, angle0
 def piece_bounds(sc: Spacecraft, model_name: str, *, horizon_steps: int, outputs: np.ndarray,
                  beta_deg: float, angle0_deg: float, schedule: Sequence[ScheduleEntry],
                  fixed: bool) -> np.ndarray:
-    """Piece boundaries in solver steps (module docstring): 0, ..., horizon_steps."""
+    """Piece boundaries in solver steps, 0 ... horizon_steps: every multiple of the segment
+    length, every output time and, for ``fixed`` models, every eclipse and schedule edge
+    (then pieces and segments are the same)."""
     dt = sc.solver.dt
     seg = int(round(sc.solver.horizon / dt))
     cuts = set(range(0, horizon_steps + 1, seg)) | set(int(o) for o in outputs)
@@ -296,9 +301,10 @@ def _chain_model(model: ThermalModel, T0, Q_seg, bounds, seg_bounds):
 def _chain_piml(model: PimlModel, T0, Q_seg, bounds, seg_bounds):
     """PIML-A / PIML-AS over the segments: per segment the transfer network picks the
     nodalization (and shift) once from the state at its start and the segment's loads, and
-    one jitted scan solves it with a state at every piece end inside it (the same steps as
-    :meth:`PimlModel.predict` over the segment). A PIML-AS shift enters the states inside a
-    segment in proportion to the time elapsed in it (all of it at the segment's end)."""
+    the bucket's compiled rollout solves it piece by piece (the steps of
+    :meth:`PimlModel.predict` over the segment, with a state at every piece end). A PIML-AS
+    shift enters the states inside a segment in proportion to the time elapsed in it (all
+    of it at the segment's end)."""
     physics, sc = model.physics, model.sc
     T = np.asarray(T0, float)
     out, nods, k = np.empty((len(bounds) - 1, T.size)), [], 0
@@ -311,11 +317,11 @@ def _chain_piml(model: PimlModel, T0, Q_seg, bounds, seg_bounds):
         net = physics.padded_network(nod)
         T0c, Qc = coarse_inputs(sc, nod, T, Q_seg[s])
         physics.check_stable(net, T)
-        P = _pow2(len(sub))
-        steps = np.concatenate([sub, np.zeros(P - len(sub), np.int64)])
-        res = _chain(net.op, net.to_internal(T0c, fill=1.0),
-                     np.repeat(net.to_internal(Qc)[None], P, axis=0), steps)
-        dense = dense_output(sc, nod, T, T0c, net.to_external(np.asarray(res)[:len(sub)]),
+        x, q, res = net.to_internal(T0c, fill=1.0), net.to_internal(Qc), []
+        for n in sub:       # the compiled rollout of the bucket (no compile of its own)
+            x = np.asarray(solver.rollout_jit(net.op, x, q, int(n)))
+            res.append(x)
+        dense = dense_output(sc, nod, T, T0c, net.to_external(np.stack(res)),
                              model.cfg.increment)
         if shift is not None:
             dense = dense + (np.cumsum(sub) / (b - a))[:, None] * shift[0][model.surface_of]
@@ -482,3 +488,20 @@ def run_forecast(models, *, model: str, default_model: str, initial_temperatures
                    model_name=models.in_use(name), **kwargs)
     res.message = note or 'ok'
     return res
+
+
+def warm_up_forecast(models, names=('lf',), pieces=(128, 256)) -> float:
+    """Compile the chain of the fixed-nodalization models ``names`` of ``models`` (a
+    ModelSet) for the padded piece counts ``pieces`` (a one-orbit forecast at 60 s outputs
+    has 182 pieces: 256). PIML forecasts use the buckets' compiled rollouts (compiled by
+    the ModelSet). Returns the seconds taken."""
+    t = time.perf_counter()
+    physics = models.physics
+    sc = physics.sc
+    T0 = np.full(sc.n_dense, DEFAULT_TEMPERATURE_K)
+    Q = np.zeros((1, sc.n_dense))
+    for name in names:
+        model, _ = models.get(name)
+        for P in pieces:
+            chain_fixed(physics, model.nodalization, T0, np.repeat(Q, P, 0), [1] * P)
+    return time.perf_counter() - t

@@ -45,7 +45,7 @@ from thermal_piml_ros.common.cpu_threads import limit_blas_threads
 from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.common.jax_setup import configure_jax
 from thermal_piml_ros.estimation.deadline import DeadlineMonitor
-from thermal_piml_ros.estimation.forecast import run_forecast
+from thermal_piml_ros.estimation.forecast import run_forecast, warm_up_forecast
 from thermal_piml_ros.estimation.estimator import EstimatorConfig, ThermalEstimator
 from thermal_piml_ros.estimation.limits import SurfaceLimits, check_limits
 from thermal_piml_ros.estimation.model_set import ModelSet, default_orbit_loads
@@ -136,6 +136,7 @@ class ThermalEstimatorNode(Node):
         self.add_on_set_parameters_callback(self.validate_parameters_callback)
         self.add_post_set_parameters_callback(self.apply_parameters_callback)
         # The service comes last: once it is visible, models are warm and requests are fast.
+        self.models.warm_up_s['forecast'] = warm_up_forecast(self.models)
         self.service = self.create_service(PredictTemperatures, '~/predict_temperatures',
                                            self.predict_callback,
                                            callback_group=self.service_group)
