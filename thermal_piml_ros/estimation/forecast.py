@@ -55,7 +55,7 @@ MAX_ORBITS = 3            # longest horizon, in orbit periods
 MAX_OUTPUTS = 2000        # most output times (t = 0 included) a forecast returns
 LEARNED_SEGMENT_MODELS = ('piml-a', 'piml-as', 'ann')
 FIXED_HORIZON_MODELS = ('ann',)     # predict exactly one segment length, nothing shorter
-PERIODIC_ORBITS = (3, 1)  # default initial state: lf orbits, then hf orbits (see periodic_state)
+PERIODIC_ORBITS = (12, 1)  # default initial state: lf orbits, then hf orbits (periodic_state)
 
 
 @dataclass(frozen=True)
@@ -443,13 +443,14 @@ def _periodic(physics: PhysicsSolver, beta: float, angle: float, orbit_loads: Ca
     sc = physics.sc
     period = orbit_period_s(sc.environment)
     T = np.full(sc.n_dense, DEFAULT_TEMPERATURE_K)
+    h = round(period / sc.solver.dt) * sc.solver.dt
     for name, n_orbits in zip(('lf', 'hf'), PERIODIC_ORBITS):
         model = create_model(name, physics)
-        h = round(n_orbits * period / sc.solver.dt) * sc.solver.dt
-        res = forecast(model, initial_temperatures_k=T, beta_deg=beta, orbit_angle_deg=angle,
-                       horizon_s=h, output_interval_s=h, orbit_loads=orbit_loads, limits={},
-                       want_dense=True)
-        T = res.temperatures_k[-1]
+        for _ in range(n_orbits):
+            res = forecast(model, initial_temperatures_k=T, beta_deg=beta, orbit_angle_deg=angle,
+                           horizon_s=h, output_interval_s=h, orbit_loads=orbit_loads,
+                           limits={}, want_dense=True)
+            T = res.temperatures_k[-1]
     T.setflags(write=False)
     return T
 
@@ -457,8 +458,10 @@ def _periodic(physics: PhysicsSolver, beta: float, angle: float, orbit_loads: Ca
 def periodic_state(physics: PhysicsSolver, beta_deg: float, orbit_angle_deg: float,
                    orbit_loads: Callable) -> np.ndarray:
     """The orbit's (near-)periodic dense state at ``orbit_angle_deg``: from a uniform
-    DEFAULT_TEMPERATURE_K, PERIODIC_ORBITS[0] orbits of lf then PERIODIC_ORBITS[1] of hf
-    with the orbit loads (cached in memory per spacecraft, beta, angle and loads source)."""
+    DEFAULT_TEMPERATURE_K (290 K), PERIODIC_ORBITS[0] orbits of lf (the slow modes settle)
+    then PERIODIC_ORBITS[1] of hf (the fine structure), orbit loads only. A further hf orbit
+    moves it by at most 0.2 K (0.4 K after two; beta 0 and 60 deg, orbit angle 90 deg).
+    Cached in memory per spacecraft, beta, angle and loads callable."""
     return _periodic(physics, check_beta(beta_deg), check_orbit_angle(orbit_angle_deg),
                      orbit_loads).copy()
 
