@@ -126,3 +126,17 @@ def test_bad_requests_are_refused_and_the_node_keeps_serving(ros):
         assert ok.success, f'after {change}: {ok.message}'
     assert len(ok.times_s) == 11 and ok.times_s[-1] == 600.0
     assert node.alive()
+
+
+def test_use_current_orbit_starts_at_the_last_orbit_state(ros):
+    client = ros[1]
+    msg = client.OrbitState(beta_deg=20.0, orbit_angle_deg=100.0)
+    msg.header.stamp = client.node.get_clock().now().to_msg()
+    fields = dict(model='lf', use_current_orbit=True, horizon_s=300.0, output_interval_s=60.0)
+
+    def answered():            # the orbit state arrives asynchronously: publish until used
+        client.orbit_pub.publish(msg)
+        res = call(ros, **fields)
+        return res if res.success else None
+    res = client.wait_for(answered, 10.0, 'a forecast from the current orbit state')
+    assert len(res.times_s) == 6 and res.model == 'lf'

@@ -393,7 +393,8 @@ def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_ang
     bounds_s = bounds * dt
 
     def loads(b):
-        return check_loads('forecast loads', piece_loads(
+        what = 'loads (orbit + schedule)' if entries else 'orbit loads'
+        return check_loads(what, piece_loads(
             sc, b * dt, beta_deg=beta, angle0_deg=angle0, schedule=entries,
             orbit_loads=orbit_loads), sc)
     if fixed:
