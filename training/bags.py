@@ -39,6 +39,7 @@ import numpy as np
 import yaml
 
 from thermal_piml_ros.common.errors import one_line
+from thermal_piml_ros.common.io_utils import check_output_file
 
 TOPIC_LOADS = '/thermal/loads'
 TOPIC_TEMPERATURES = '/thermal/temperatures'
@@ -127,7 +128,10 @@ def _surface_stats(T: np.ndarray, offsets) -> tuple:
 @contextlib.contextmanager
 def _atomic_dir(path: pathlib.Path):
     """Yield a fresh (non-existent) path in a temporary directory next to ``path``;
-    move it onto ``path`` on success, remove everything on failure."""
+    move it onto ``path`` on success, remove everything on failure. An existing ``path``
+    must be a directory or a regular file (never a device or FIFO)."""
+    if path.exists() and not path.is_dir():
+        check_output_file(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmpdir = pathlib.Path(tempfile.mkdtemp(prefix=f'.{path.name}.', dir=path.parent))
     try:

@@ -5,6 +5,7 @@ import contextlib
 import json
 import os
 import pathlib
+import stat
 import tempfile
 
 
@@ -27,14 +28,39 @@ def patched_environ(updates: dict):
         _set_environ(saved)
 
 
+def check_output_file(path) -> pathlib.Path:
+    """``path`` as an output file: a new path or an existing regular file (a symbolic link
+    is followed), else ``ValueError``. A device (``/dev/null``), FIFO, socket or directory
+    is refused: renaming a file onto it would replace it."""
+    path = pathlib.Path(path)
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        if path.is_symlink():
+            raise ValueError(f'output {path}: a dangling symbolic link') from None
+        return path
+    except OSError as exc:
+        raise ValueError(f'output {path}: {exc.strerror or exc}') from None
+    if stat.S_ISDIR(mode):
+        raise ValueError(f'output {path}: is a directory, not a file')
+    if not stat.S_ISREG(mode):
+        raise ValueError(f'output {path}: not a regular file (a device, FIFO or socket); '
+                         f'refusing to replace it')
+    return path
+
+
 @contextlib.contextmanager
 def atomic_path(path, suffix: str | None = None):
     """Yield a temporary path next to ``path``; rename it onto ``path`` only on success.
 
     Nothing half-written is ever left at ``path``: on an exception the temporary
-    file (or directory tree) is removed and ``path`` keeps its old content.
+    file (or directory tree) is removed and ``path`` keeps its old content. ``path``
+    must be new or a regular file (:func:`check_output_file`); for a symbolic link to
+    a regular file, its target is replaced.
     """
-    path = pathlib.Path(path)
+    path = check_output_file(path)
+    if path.is_symlink():
+        path = path.resolve()
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix=suffix or path.suffix or '.tmp',
                                dir=path.parent)

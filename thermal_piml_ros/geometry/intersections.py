@@ -120,6 +120,21 @@ def _cylinder_crosses_rect(c: Surface, r: Surface, tol: float) -> bool:
     return False
 
 
+def _parallel_cylinders_overlap(c: Surface, d: Surface, ax: np.ndarray, tol: float) -> bool:
+    """True if parallel cylinders c and d share a stretch of their length and their lateral
+    surfaces cut each other (the circles cross) or coincide (same axis, same radius);
+    nested (one inside the other) or side by side is allowed."""
+    oc, od = np.asarray(c.origin, float), np.asarray(d.origin, float)
+    ends = sorted(((od - oc) @ ax, (od + np.asarray(d.axis, float) - oc) @ ax))
+    if min(ends[1], c.length) - max(ends[0], 0.0) <= tol:   # no common stretch of length
+        return False
+    w = od - oc
+    dist = float(np.linalg.norm(w - (w @ ax) * ax))        # distance between the axes
+    if dist <= tol and abs(c.radius - d.radius) <= tol:    # the same tube: coincident surfaces
+        return True
+    return abs(c.radius - d.radius) + tol < dist < c.radius + d.radius - tol
+
+
 def _cylinders_cross(c: Surface, d: Surface, tol: float) -> bool:
     """True if a generator line of c crosses the lateral surface of d (transversally,
     away from both cylinders' ends)."""
@@ -131,8 +146,8 @@ def _cylinders_cross(c: Surface, d: Surface, tol: float) -> bool:
     w = start - np.asarray(d.origin, float)
     da = float(ax @ bx)
     qa = 1.0 - da * da
-    if qa < 1e-12:                                        # parallel axes: no transversal crossing
-        return False
+    if qa < 1e-12:                                        # parallel axes
+        return _parallel_cylinders_overlap(c, d, ax, tol)
     wa = w @ bx
     qb = w @ ax - da * wa
     qc = np.einsum('ij,ij->i', w, w) - wa * wa - d.radius ** 2
@@ -152,7 +167,8 @@ def check_intersections(surfaces: Sequence[Surface]) -> None:
     """Refuse surfaces that pass through each other (touching is allowed).
 
     Raises SpacecraftError naming both surfaces. Tested: rectangle/rectangle (crossing,
-    or coplanar with overlapping areas), cylinder/rectangle, cylinder/cylinder.
+    or coplanar with overlapping areas), cylinder/rectangle, cylinder/cylinder (crossing,
+    or parallel with cutting or coincident lateral surfaces).
     """
     size = max(max(s.length_u, s.length_v) if s.is_2d else max(s.length, s.radius)
                for s in surfaces)

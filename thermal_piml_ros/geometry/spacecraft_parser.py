@@ -21,6 +21,7 @@ import numpy as np
 import yaml
 
 from thermal_piml_ros.common.paths import shipped
+from thermal_piml_ros.common.safe_read import load_yaml, read_text
 from thermal_piml_ros.geometry.intersections import check_intersections
 from thermal_piml_ros.geometry.spacecraft import (MATERIAL_KEYS, Environment, Material, NodeLimits,
                                                   SolverSettings, Spacecraft, SpacecraftError,
@@ -28,14 +29,50 @@ from thermal_piml_ros.geometry.spacecraft import (MATERIAL_KEYS, Environment, Ma
 
 DEFAULT_SPACECRAFT = shipped('config', 'spacecraft.yaml')
 
+# Documented maxima and physical ranges (docs/physics.md "Spacecraft file limits"): a file
+# outside them is refused before anything is allocated or computed.
+MAX_SURFACES = 100             # surfaces in one file
+MAX_DENSE = 16                 # node_limits.dense: nodes per dimension of the dense mesh
+MAX_DENSE_NODES = 2500         # dense nodes in all (n*n per rectangle, n per cylinder)
+MAX_NAME_CHARS = 64            # surface and material names
+MIN_DT_S = 0.01                # solver.dt: at most 2.16e6 steps for the 6 h horizon
+MAX_SOLVER_HORIZON_S = 6 * 3600.0
+LENGTH_RANGE_M = (1e-3, 1e3)   # rectangle edges, cylinder length and radius
+MAX_COORDINATE_M = 1e4         # |origin / base component|
+MATERIAL_RANGES = {            # (low, high, low excluded)
+    'emissivity': (0.0, 1.0, False),
+    'absorptivity': (0.0, 1.0, False),
+    'specific_heat': (0.0, 1e5, True),       # J/kg/K
+    'conductivity': (0.0, 1e4, False),       # W/m/K (diamond: 2,200)
+    'density': (0.0, 1e5, True),             # kg/m^3 (osmium: 22,590)
+    'thickness': (1e-6, 1.0, False),         # m
+}
+SINK_RANGE_K = (0.0, 300.0)    # deep space 2.7 K; a test chamber shroud at most room temperature
+ENVIRONMENT_RANGES = {         # (low, high, low excluded)
+    'altitude_km': (0.0, 4e5, True),
+    'earth_radius_km': (0.0, 1e5, True),
+    'solar_constant': (0.0, 1e5, False),     # W/m^2 (Mercury: 9,100)
+    'albedo': (0.0, 1.0, False),
+    'earth_ir': (0.0, 1e4, False),           # W/m^2
+}
+
+
+def _show(value: Any, limit: int = 40) -> str:
+    """``repr(value)`` cut to ``limit`` characters (a bad value is echoed, never 10 kB of it)."""
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit] + f'... ({len(text)} characters)'
+
 
 def _num(value: Any, key: str, *, lo: float | None = None, hi: float | None = None,
          lo_open: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SpacecraftError(f'{key}: must be a number, got {value!r}')
-    x = float(value)
+        raise SpacecraftError(f'{key}: must be a number, got {_show(value)}')
+    try:
+        x = float(value)
+    except OverflowError:
+        x = math.inf
     if not math.isfinite(x):
-        raise SpacecraftError(f'{key}: must be finite, got {value!r}')
+        raise SpacecraftError(f'{key}: must be finite, got {_show(value)}')
     if lo is not None and (x <= lo if lo_open else x < lo):
         raise SpacecraftError(f'{key}: must be {">" if lo_open else ">="} {lo:g}, got {x:g}')
     if hi is not None and x > hi:
@@ -45,8 +82,16 @@ def _num(value: Any, key: str, *, lo: float | None = None, hi: float | None = No
 
 def _vec3(value: Any, key: str) -> tuple:
     if not isinstance(value, (list, tuple)) or len(value) != 3:
-        raise SpacecraftError(f'{key}: must be a list of 3 numbers, got {value!r}')
-    return tuple(_num(x, f'{key}[{i}]') for i, x in enumerate(value))
+        raise SpacecraftError(f'{key}: must be a list of 3 numbers, got {_show(value)}')
+    return tuple(_num(x, f'{key}[{i}]', lo=-MAX_COORDINATE_M, hi=MAX_COORDINATE_M)
+                 for i, x in enumerate(value))
+
+
+def _length(x: float, key: str) -> float:
+    lo, hi = LENGTH_RANGE_M
+    if not lo <= x <= hi:
+        raise SpacecraftError(f'{key}: {x:g} m is outside the physical range [{lo:g}, {hi:g}] m')
+    return x
 
 
 def _mapping(value: Any, key: str) -> Mapping:
@@ -58,7 +103,8 @@ def _mapping(value: Any, key: str) -> Mapping:
 def _check_keys(data: Mapping, allowed: Sequence[str], key: str) -> None:
     for k in data:
         if k not in allowed:
-            raise SpacecraftError(f'{key}.{k}: unknown key (allowed: {", ".join(allowed)})')
+            raise SpacecraftError(f'{key}.{_show(k) if not isinstance(k, str) or len(k) > 40 else k}'
+                                  f': unknown key (allowed: {", ".join(allowed)})')
 
 
 def _material(name: str, data: Any) -> Material:
@@ -68,14 +114,8 @@ def _material(name: str, data: Any) -> Material:
     for k in MATERIAL_KEYS:
         if k not in data:
             raise SpacecraftError(f'{key}.{k}: missing')
-    return Material(
-        emissivity=_num(data['emissivity'], f'{key}.emissivity', lo=0.0, hi=1.0),
-        absorptivity=_num(data['absorptivity'], f'{key}.absorptivity', lo=0.0, hi=1.0),
-        specific_heat=_num(data['specific_heat'], f'{key}.specific_heat', lo=0.0, lo_open=True),
-        conductivity=_num(data['conductivity'], f'{key}.conductivity', lo=0.0),
-        density=_num(data['density'], f'{key}.density', lo=0.0, lo_open=True),
-        thickness=_num(data['thickness'], f'{key}.thickness', lo=0.0, lo_open=True),
-    )
+    return Material(**{k: _num(data[k], f'{key}.{k}', lo=lo, hi=hi, lo_open=lo_open)
+                       for k, (lo, hi, lo_open) in MATERIAL_RANGES.items()})
 
 
 _RECT_KEYS = ('name', 'type', 'material', 'origin', 'u', 'v', 'sides')
@@ -88,16 +128,20 @@ def _surface(i: int, data: Any, materials: Mapping[str, Material]) -> Surface:
     name = data.get('name')
     if not isinstance(name, str) or not name.strip():
         raise SpacecraftError(f'{key}.name: must be a non-empty string')
+    if len(name) > MAX_NAME_CHARS:
+        raise SpacecraftError(f'{key}.name: longer than {MAX_NAME_CHARS} characters '
+                              f'({len(name)})')
     if '/' in name or any(c.isspace() for c in name):
         raise SpacecraftError(f'{key}.name: {name!r} may not contain "/" or white space')
     key = f'surfaces[{i}] ({name})'
     kind = data.get('type')
     if kind not in ('rectangle', 'cylinder'):
-        raise SpacecraftError(f'{key}.type: must be "rectangle" or "cylinder", got {kind!r}')
+        raise SpacecraftError(f'{key}.type: must be "rectangle" or "cylinder", '
+                              f'got {_show(kind)}')
     _check_keys(data, _RECT_KEYS if kind == 'rectangle' else _CYL_KEYS, key)
     mat = data.get('material')
-    if mat not in materials:
-        raise SpacecraftError(f'{key}.material: unknown material {mat!r} '
+    if not isinstance(mat, str) or mat not in materials:
+        raise SpacecraftError(f'{key}.material: unknown material {_show(mat)} '
                               f'(defined: {", ".join(materials)})')
     if kind == 'rectangle':
         for k in ('origin', 'u', 'v'):
@@ -106,7 +150,7 @@ def _surface(i: int, data: Any, materials: Mapping[str, Material]) -> Surface:
         origin, u, v = (_vec3(data[k], f'{key}.{k}') for k in ('origin', 'u', 'v'))
         sides = data.get('sides', 1)
         if sides not in (1, 2) or isinstance(sides, bool):
-            raise SpacecraftError(f'{key}.sides: must be 1 or 2, got {sides!r}')
+            raise SpacecraftError(f'{key}.sides: must be 1 or 2, got {_show(sides)}')
         lu, lv = np.linalg.norm(u), np.linalg.norm(v)
         if lu < 1e-9 or lv < 1e-9:
             raise SpacecraftError(f'{key}.{"u" if lu < 1e-9 else "v"}: zero-length edge vector '
@@ -118,6 +162,8 @@ def _surface(i: int, data: Any, materials: Mapping[str, Material]) -> Surface:
         if cos > 1e-6:
             raise SpacecraftError(f'{key}: edge vectors u and v must be perpendicular '
                                   f'(cos angle = {cos:.3g})')
+        _length(float(lu), f'{key}.u (edge length)')
+        _length(float(lv), f'{key}.v (edge length)')
         return Surface(name=name, kind=kind, material=mat, origin=origin, u=u, v=v, sides=sides)
     for k in ('base', 'axis', 'radius'):
         if k not in data:
@@ -128,6 +174,8 @@ def _surface(i: int, data: Any, materials: Mapping[str, Material]) -> Surface:
     radius = _num(data['radius'], f'{key}.radius')
     if radius <= 0.0:
         raise SpacecraftError(f'{key}.radius: must be > 0 (degenerate surface), got {radius:g}')
+    _length(float(np.linalg.norm(axis)), f'{key}.axis (cylinder length)')
+    _length(radius, f'{key}.radius')
     return Surface(name=name, kind=kind, material=mat, origin=base, axis=axis, radius=radius)
 
 
@@ -141,7 +189,7 @@ def _section(cls, data: Any, key: str, ints: Sequence[str] = ()):
     for k, v in data.items():
         if k in ints:
             if isinstance(v, bool) or not isinstance(v, int):
-                raise SpacecraftError(f'{key}.{k}: must be an integer, got {v!r}')
+                raise SpacecraftError(f'{key}.{k}: must be an integer, got {_show(v)}')
             values[k] = v
         else:
             values[k] = _num(v, f'{key}.{k}')
@@ -154,17 +202,25 @@ def parse_spacecraft(data: Any, *, source: str = '<dict>', text: str | None = No
     _check_keys(data, ('name', 'materials', 'surfaces', 'node_limits', 'solver', 'environment'),
                 'spacecraft')
     name = data.get('name', 'spacecraft')
-    if not isinstance(name, str):
-        raise SpacecraftError(f'name: must be a string, got {name!r}')
+    if not isinstance(name, str) or len(name) > 2 * MAX_NAME_CHARS:
+        raise SpacecraftError(f'name: must be a string of at most {2 * MAX_NAME_CHARS} '
+                              f'characters, got {_show(name)}')
     if 'materials' not in data:
         raise SpacecraftError('materials: missing')
     mats_data = _mapping(data['materials'], 'materials')
     if not mats_data:
         raise SpacecraftError('materials: must define at least one material')
-    materials = {str(k): _material(str(k), v) for k, v in mats_data.items()}
+    for k in mats_data:
+        if not isinstance(k, str) or not k or len(k) > MAX_NAME_CHARS:
+            raise SpacecraftError(f'materials: names must be strings of 1 to {MAX_NAME_CHARS} '
+                                  f'characters, got {_show(k)}')
+    materials = {k: _material(k, v) for k, v in mats_data.items()}
     surf_data = data.get('surfaces')
     if not isinstance(surf_data, list) or not surf_data:
         raise SpacecraftError('surfaces: must be a non-empty list')
+    if len(surf_data) > MAX_SURFACES:
+        raise SpacecraftError(f'surfaces: {len(surf_data)} surfaces, more than the maximum '
+                              f'{MAX_SURFACES}')
     surfaces = tuple(_surface(i, s, materials) for i, s in enumerate(surf_data))
     seen = set()
     for i, s in enumerate(surfaces):
@@ -173,30 +229,38 @@ def parse_spacecraft(data: Any, *, source: str = '<dict>', text: str | None = No
         seen.add(s.name)
     limits = _section(NodeLimits, data.get('node_limits'), 'node_limits',
                       ints=('dense', 'min', 'max'))
+    if not 1 <= limits.dense <= MAX_DENSE:
+        raise SpacecraftError(f'node_limits.dense: must be within [1, {MAX_DENSE}] nodes per '
+                              f'dimension, got {_show(limits.dense)}')
     if not 1 <= limits.min <= limits.max <= limits.dense:
-        raise SpacecraftError(f'node_limits: need 1 <= min <= max <= dense, got min={limits.min}, '
-                              f'max={limits.max}, dense={limits.dense}')
+        raise SpacecraftError(f'node_limits: need 1 <= min <= max <= dense, got '
+                              f'min={_show(limits.min)}, max={_show(limits.max)}, '
+                              f'dense={limits.dense}')
+    n_dense = sum(s.node_count(limits.dense) for s in surfaces)
+    if n_dense > MAX_DENSE_NODES:
+        raise SpacecraftError(f'node_limits.dense: {limits.dense} gives {n_dense} dense nodes, '
+                              f'more than the maximum {MAX_DENSE_NODES}')
     if not limits.kappa_upper > limits.kappa_lower:
         raise SpacecraftError('node_limits.kappa_upper: must be > kappa_lower')
     solver = _section(SolverSettings, data.get('solver'), 'solver')
     if solver.dt <= 0:
         raise SpacecraftError(f'solver.dt: must be > 0, got {solver.dt:g}')
-    if solver.horizon <= 0:
-        raise SpacecraftError(f'solver.horizon: must be > 0, got {solver.horizon:g}')
+    if solver.dt < MIN_DT_S:
+        raise SpacecraftError(f'solver.dt: {solver.dt:g} s is below the minimum {MIN_DT_S:g} s '
+                              f'(too many steps per prediction)')
+    if not 0 < solver.horizon <= MAX_SOLVER_HORIZON_S:
+        raise SpacecraftError(f'solver.horizon: must be within (0, {MAX_SOLVER_HORIZON_S:g}] s, '
+                              f'got {solver.horizon:g}')
     if abs(solver.horizon / solver.dt - round(solver.horizon / solver.dt)) > 1e-6:
         raise SpacecraftError(f'solver.horizon: {solver.horizon:g} s is not a whole number of '
                               f'dt = {solver.dt:g} s steps')
-    if solver.sink_temperature < 0:
-        raise SpacecraftError('solver.sink_temperature: must be >= 0 K')
+    lo, hi = SINK_RANGE_K
+    if not lo <= solver.sink_temperature <= hi:
+        raise SpacecraftError(f'solver.sink_temperature: {solver.sink_temperature:g} K is outside '
+                              f'the physical range [{lo:g}, {hi:g}] K')
     env = _section(Environment, data.get('environment'), 'environment')
-    for k in ('altitude_km', 'earth_radius_km'):
-        if getattr(env, k) <= 0:
-            raise SpacecraftError(f'environment.{k}: must be > 0')
-    for k in ('solar_constant', 'earth_ir'):
-        if getattr(env, k) < 0:
-            raise SpacecraftError(f'environment.{k}: must be >= 0')
-    if not 0.0 <= env.albedo <= 1.0:
-        raise SpacecraftError('environment.albedo: must be within [0, 1]')
+    for k, (lo, hi, lo_open) in ENVIRONMENT_RANGES.items():
+        _num(getattr(env, k), f'environment.{k}', lo=lo, hi=hi, lo_open=lo_open)
     if text is None:
         text = yaml.safe_dump(data, sort_keys=True)
     sha = hashlib.sha256(text.encode()).hexdigest()
@@ -209,21 +273,17 @@ _CACHE: dict = {}
 
 
 def load_spacecraft(path: str | pathlib.Path | None = None) -> Spacecraft:
-    """Load and validate a spacecraft YAML file (default: ``config/spacecraft.yaml``)."""
+    """Load and validate a spacecraft YAML file (default: ``config/spacecraft.yaml``).
+
+    The file is read with the limits of :mod:`thermal_piml_ros.common.safe_read` (a regular
+    file of at most 4 MiB of UTF-8, nesting and aliases bounded)."""
     path = pathlib.Path(path) if path else DEFAULT_SPACECRAFT
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise SpacecraftError(f'spacecraft file {path}: {exc.strerror or exc}') from None
+    what = 'spacecraft file'
+    text = read_text(path, what, error=SpacecraftError)
     key = (str(path.resolve()), hashlib.sha256(text.encode()).hexdigest())
     if key in _CACHE:
         return _CACHE[key]
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, 'problem_mark', None)
-        where = f' (line {mark.line + 1})' if mark else ''
-        raise SpacecraftError(f'spacecraft file {path}: not valid YAML{where}') from None
+    data = load_yaml(text, f'{what} {path}', error=SpacecraftError)
     try:
         sc = parse_spacecraft(data, source=str(path), text=text)
     except SpacecraftError as exc:
