@@ -11,6 +11,7 @@ import sys
 from thermal_piml_ros.cli.main import run_command
 from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.common.io_utils import to_jsonable, write_json_atomic
+from thermal_piml_ros.common.safe_read import load_json, read_text
 from thermal_piml_ros.geometry.spacecraft_parser import DEFAULT_SPACECRAFT, load_spacecraft
 from thermal_piml_ros.training.presets import preset_options
 
@@ -36,15 +37,10 @@ def emit_json(obj, out: str | None) -> None:
 
 
 def read_json(path, what: str) -> dict:
+    """A JSON object from ``path``, read with the limits of :mod:`~thermal_piml_ros.common.
+    safe_read` (regular file, size, UTF-8, nesting)."""
     p = pathlib.Path(path)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise ValueError(f'{what} {p}: {exc.strerror or exc}') from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ValueError(f'{what} {p}: not valid JSON ({exc.msg} at line {exc.lineno})') from None
+    data = load_json(read_text(p, what), f'{what} {p}')
     if not isinstance(data, dict):
         raise ValueError(f'{what} {p}: must be a JSON object')
     return data

@@ -6,10 +6,13 @@ import pathlib
 import numpy as np
 
 from thermal_piml_ros.cli.common import emit_json, read_json
+from thermal_piml_ros.common.io_utils import check_output_file
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
 from thermal_piml_ros.models.names import MODEL_NAMES
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+from thermal_piml_ros.physics.physical_bounds import (check_prediction_inputs,
+                                                      check_prediction_output)
 
 
 def add_arguments(p) -> None:
@@ -31,7 +34,10 @@ def _number_list(case: dict, key: str) -> np.ndarray:
     if not isinstance(value, list) or not all(isinstance(v, (int, float)) and
                                               not isinstance(v, bool) for v in value):
         raise ValueError(f'case file: "{key}" must be a list of numbers')
-    return np.asarray(value, float)
+    try:
+        return np.asarray(value, float)
+    except OverflowError:            # an integer beyond the float range
+        raise ValueError(f'case file: "{key}" holds a number beyond the float range') from None
 
 
 def load_case(path):
@@ -51,18 +57,23 @@ def load_case(path):
     T0 = _number_list(case, 'initial_temperatures_K')
     Q = _number_list(case, 'loads_W')
     horizon = case.get('horizon_s', sc.solver.horizon)
-    if isinstance(horizon, bool) or not isinstance(horizon, (int, float)):
-        raise ValueError('case file: "horizon_s" must be a number')
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, float)) or \
+            not -1e300 < horizon < 1e300:
+        raise ValueError('case file: "horizon_s" must be a number (seconds)')
     return sc, T0, Q, float(horizon)
 
 
 def run(args) -> int:
+    if args.out:
+        check_output_file(args.out)
     sc, T0, Q, horizon = load_case(args.case)
+    T0, Q = check_prediction_inputs(T0, Q, sc, names=('initial temperatures', 'loads'))
     physics = PhysicsSolver(sc)
     model = create_model(args.model, physics, checkpoint=args.checkpoint, nodes=args.nodes)
     # The first call compiles (and validates the input); compute_time_s is then the
     # prediction itself, as a long-running process (the node) would see it.
     model.predict(T0, Q, horizon)
     pred = model.predict(T0, Q, horizon)
+    check_prediction_output(pred.model, pred.temperatures_K, sc)
     emit_json(pred.as_dict(sc), args.out)
     return 0

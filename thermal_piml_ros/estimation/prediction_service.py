@@ -1,7 +1,9 @@
 """The core of ``~/predict_temperatures`` (the node's service callback calls
 :func:`run_prediction`): validate one request, fill in the defaults (the node's default
 model and horizon, the current estimate, orbit-derived loads) and predict. Bad input
-raises ``ValueError`` with a one-line message that names the field.
+raises ``ValueError`` with a one-line message that names the field; inputs and the
+model's output are checked against the spacecraft's physical bounds
+(:mod:`thermal_piml_ros.physics.physical_bounds`, the same check as ``thermal-piml predict``).
 """
 from __future__ import annotations
 
@@ -14,6 +16,8 @@ import numpy as np
 from thermal_piml_ros.common.validation import check_beta, check_orbit_angle
 from thermal_piml_ros.estimation.model_set import ModelSet
 from thermal_piml_ros.physics.embedded_model import MAX_HORIZON_S, PhysicsSolver, surface_stats
+from thermal_piml_ros.physics.physical_bounds import (check_prediction_inputs,
+                                                      check_prediction_output)
 
 
 @dataclass
@@ -33,6 +37,31 @@ def _dense(physics: PhysicsSolver, name: str, values, *, kelvin: bool) -> np.nda
     return physics.check_dense(name, x, kelvin=kelvin)
 
 
+MAX_MODEL_NAME_CHARS = 32
+
+
+def _model_name(model, default_model: str) -> str:
+    """The requested model name (stripped; '' = the default); a long one is refused
+    without being echoed."""
+    name = model.strip() if isinstance(model, str) else model
+    if isinstance(name, str) and len(name) > MAX_MODEL_NAME_CHARS:
+        raise ValueError(f'model: a name of {len(name)} characters is not a model name '
+                         f'(longer than {MAX_MODEL_NAME_CHARS})')
+    return name or default_model
+
+
+def _check_inputs(physics: PhysicsSolver, T0, Q, T0_given: bool, Q_given: bool) -> tuple:
+    """The one validator of the CLI and the node (physics.physical_bounds) on the inputs."""
+    return check_prediction_inputs(T0, Q, physics.sc, names=(
+        'initial_temperatures_k' if T0_given else 'current estimate',
+        'loads_w' if Q_given else 'orbit loads'))
+
+
+def _check_output(models: ModelSet, name: str, T) -> np.ndarray:
+    """The model's output checked (finite, within the physical bounds) before it is returned."""
+    return check_prediction_output(models.in_use(name), np.asarray(T, float), models.physics.sc)
+
+
 def run_prediction(models: ModelSet, *, model: str, horizon_s: float, initial_temperatures_k,
                    loads_w, beta_deg: float, orbit_angle_deg: float,
                    default_model: str, default_horizon_s: float,
@@ -50,8 +79,7 @@ def run_prediction(models: ModelSet, *, model: str, horizon_s: float, initial_te
     Raises ValueError with a one-line message naming the bad field.
     """
     physics = models.physics
-    name = model.strip() if isinstance(model, str) else model
-    name = name or default_model
+    name = _model_name(model, default_model)
     mdl, note = models.get(name)
     h = float(horizon_s)
     if not math.isfinite(h) or h < 0 or h > MAX_HORIZON_S:
@@ -67,10 +95,9 @@ def run_prediction(models: ModelSet, *, model: str, horizon_s: float, initial_te
                        float)
     else:
         Q = _dense(physics, 'loads_w', loads_w, kelvin=False)
+    T0, Q = _check_inputs(physics, T0, Q, len(initial_temperatures_k) > 0, len(loads_w) > 0)
     pred = mdl.predict(T0, Q, h)
-    T = np.asarray(pred.temperatures_K, float)
-    if not np.all(np.isfinite(T)):
-        raise ValueError(f'model {models.in_use(name)} produced non-finite temperatures')
+    T = _check_output(models, name, pred.temperatures_K)
     mins, maxs, means = surface_stats(physics.sc, T)
     return PredictionResult(model=models.in_use(name), temperatures_k=T,
                             nodalization=tuple(int(n) for n in pred.nodalization),

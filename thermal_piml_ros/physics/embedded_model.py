@@ -165,11 +165,18 @@ def dense_output(sc: Spacecraft, nod: tuple, T0, T0c, Tc_end, increment: bool = 
     ``T0 + U (Tc_end - T0c)`` -- only the coarse model's *change* is up-sampled, so the
     fine structure of the initial field is kept instead of being smoothed away.
     Both are the identity at the dense mesh.
+
+    The cubic spline of :func:`~thermal_piml_ros.physics.resampling.upsampler` overshoots
+    between and beyond the coarse centres where the field is peaked (one corner heated:
+    up to about 1 K at 3 nodes per dimension); from a field near 0 K that undershoot went
+    below absolute zero (LF from 0 K gave down to -1.1 K). Values below 0 K are only that artefact,
+    so the dense output is floored at 0 K.
     """
     if nod == sc.dense_nodalization:
         return Tc_end
     U = upsampler(sc, nod)
-    return T0 + (Tc_end - T0c) @ U.T if increment else Tc_end @ U.T
+    out = T0 + (Tc_end - T0c) @ U.T if increment else Tc_end @ U.T
+    return np.maximum(out, 0.0)
 
 
 def surface_stats(sc: Spacecraft, T_dense) -> tuple:

@@ -16,6 +16,9 @@ Bounds (all from the spacecraft file, so a hotter or colder design moves them):
 * ``max_loads_w``: per dense node, the power the node radiates at ``max_k``
   (``e sigma A_rad max_k ** 4``, about 100 W for a default main-box node against 6.5 W
   of environment load at most): a larger steady load would drive the node past ``max_k``.
+
+:func:`check_prediction_inputs` and :func:`check_prediction_output` apply these to one
+prediction: ``thermal-piml predict`` and the node's ``~/predict_temperatures`` both call them.
 """
 from __future__ import annotations
 
@@ -92,6 +95,9 @@ def check_temperatures(name: str, T, sc: Spacecraft) -> np.ndarray:
         k = _first(bad, n)
         value = T.reshape(-1, n)[:, k]
         value = value[(value < b.min_k) | (value > b.max_k)][0]
+        if value < 0:
+            raise ValueError(f'{name}: negative kelvin temperature {value:.6g} K at dense node '
+                             f'{k}')
         raise ValueError(f'{name}: non-physical temperature {value:.6g} K at dense node {k} '
                          f'(physical bounds {b.describe()})')
     return T
@@ -118,3 +124,19 @@ def check_loads(name: str, Q, sc: Spacecraft) -> np.ndarray:
                          f'exceeds its physical bound {b.max_loads_w[k]:.3g} W (the power it '
                          f'radiates at {b.max_k:.0f} K)')
     return Q
+
+
+def check_prediction_inputs(T0, Q, sc: Spacecraft, *,
+                            names=('initial_temperatures_k', 'loads_w')) -> tuple:
+    """(T0, Q) of one prediction, checked: T0 by :func:`check_temperatures`, Q by
+    :func:`check_loads` (the same rule for the CLI's ``predict`` and the node's service)."""
+    return check_temperatures(names[0], T0, sc), check_loads(names[1], Q, sc)
+
+
+def check_prediction_output(model: str, T, sc: Spacecraft) -> np.ndarray:
+    """A model's dense output checked by :func:`check_temperatures` before the CLI or the
+    service reports it: a non-finite or non-physical prediction is an error, never a result."""
+    try:
+        return check_temperatures(f'model {model} output', T, sc)
+    except ValueError as exc:
+        raise ValueError(f'{exc}; prediction refused') from None
