@@ -24,12 +24,15 @@ periodicity residual of the recording.
 Bags are written atomically: into a hidden temporary directory next to the
 target, renamed onto the target name only when complete. Reading checks that
 the bag is complete and consistent and raises :class:`BagError` (a ValueError)
-with a one-line message otherwise.
+with a one-line message otherwise: a missing or corrupt metadata.yaml, storage files that
+do not match the SHA-256 recorded in its ``custom_data`` at writing (a flipped byte),
+mcap chunk CRCs where a recorder wrote them (checked by the rosbags reader).
 """
 from __future__ import annotations
 
 import contextlib
 import functools
+import hashlib
 import pathlib
 import shutil
 import tempfile
@@ -40,6 +43,7 @@ import yaml
 
 from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.common.io_utils import check_output_file
+from thermal_piml_ros.common.safe_read import load_yaml, read_text
 
 TOPIC_LOADS = '/thermal/loads'
 TOPIC_TEMPERATURES = '/thermal/temperatures'
@@ -54,6 +58,8 @@ EPOCH_S = 1_700_000_000          # stamp of the first record of every bag (2023-
 EPOCH_NS = EPOCH_S * 1_000_000_000
 FRAME_ID = 'spacecraft'
 CUSTOM_PREFIX = 'thermal_piml.'
+CHECKSUM_KEY = CUSTOM_PREFIX + 'storage_sha256'   # "file:sha256 ..." of the storage files
+MAX_METADATA_BYTES = 1024 * 1024
 
 _MSG_DIRS = (
     pathlib.Path(__file__).resolve().parent.parent / 'interfaces' / PKG / 'msg',
@@ -184,16 +190,69 @@ def write_orbit_bag(path, rec: OrbitRecording, storage: str = 'mcap', offsets=No
                     writer.write(conns[topic], ns, store.serialize_cdr(msg, TOPICS[topic]))
             for key, value in rec.custom.items():
                 writer.set_custom_data(CUSTOM_PREFIX + str(key), str(value))
+        _record_checksums(tmp)
 
 
-def _custom_data(path: pathlib.Path) -> dict:
-    try:
-        meta = yaml.safe_load((path / 'metadata.yaml').read_text())
-        custom = meta['rosbag2_bagfile_information'].get('custom_data') or {}
-    except Exception:
-        return {}
+def _sha256(path: pathlib.Path) -> str:
+    h = hashlib.sha256()
+    with open(path, 'rb') as fh:
+        for block in iter(lambda: fh.read(1 << 20), b''):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _record_checksums(bag: pathlib.Path) -> None:
+    """Add the SHA-256 of every storage file to ``custom_data`` of the closed bag's
+    metadata.yaml (the rosbags mcap writer leaves the chunk CRCs at 0 and sqlite3 has
+    none, so a flipped payload byte is otherwise not detected)."""
+    meta_path = bag / 'metadata.yaml'
+    meta = yaml.safe_load(meta_path.read_text())
+    info = meta['rosbag2_bagfile_information']
+    files = info.get('relative_file_paths') or []
+    info.setdefault('custom_data', {})
+    if info['custom_data'] is None:
+        info['custom_data'] = {}
+    info['custom_data'][CHECKSUM_KEY] = ' '.join(f'{f}:{_sha256(bag / f)}' for f in files)
+    meta_path.write_text(yaml.safe_dump(meta, sort_keys=False))
+
+
+def _read_metadata(path: pathlib.Path) -> dict:
+    """``rosbag2_bagfile_information`` of a bag's metadata.yaml (read bounded), else
+    :class:`BagError`: missing, not YAML, or not a rosbag2 metadata mapping."""
+    meta_path = path / 'metadata.yaml'
+    if not path.is_dir() or not meta_path.is_file():
+        raise BagError(f'bag {path}: not a rosbag2 bag directory (no metadata.yaml)')
+    meta = load_yaml(read_text(meta_path, 'bag metadata', MAX_METADATA_BYTES, error=BagError),
+                     f'bag {path}: metadata.yaml is corrupt or truncated', error=BagError)
+    info = meta.get('rosbag2_bagfile_information') if isinstance(meta, dict) else None
+    if not isinstance(info, dict) or not isinstance(info.get('relative_file_paths'), list):
+        raise BagError(f'bag {path}: metadata.yaml is corrupt or truncated (no rosbag2_bagfile_information '
+                       f'with relative_file_paths)')
+    if not isinstance(info.get('custom_data') or {}, dict):
+        raise BagError(f'bag {path}: metadata.yaml is corrupt or truncated (custom_data is not a mapping)')
+    return info
+
+
+def _verify_checksums(path: pathlib.Path, info: dict) -> None:
+    """Compare the storage files with the SHA-256 recorded at writing (when recorded;
+    mcap chunk CRCs, where a recorder wrote them, are checked by the rosbags reader)."""
+    recorded = (info.get('custom_data') or {}).get(CHECKSUM_KEY)
+    if recorded is None:
+        return
+    for item in str(recorded).split():
+        name, _, digest = item.rpartition(':')
+        f = path / name
+        if not name or '/' in name or not f.is_file():
+            raise BagError(f'bag {path}: metadata.yaml is corrupt or truncated (checksum entry {item[:60]!r})')
+        if _sha256(f) != digest:
+            raise BagError(f'bag {path}: {name} is corrupt or truncated (does not match the '
+                           f'SHA-256 recorded at writing)')
+
+
+def _custom_data(info: dict) -> dict:
+    custom = info.get('custom_data') or {}
     return {k[len(CUSTOM_PREFIX):]: v for k, v in custom.items()
-            if isinstance(k, str) and k.startswith(CUSTOM_PREFIX)}
+            if isinstance(k, str) and k.startswith(CUSTOM_PREFIX) and k != CHECKSUM_KEY}
 
 
 def read_orbit_bag(path, n_dense: int | None = None) -> OrbitRecording:
@@ -205,8 +264,8 @@ def read_orbit_bag(path, n_dense: int | None = None) -> OrbitRecording:
     """
     from rosbags.highlevel import AnyReader
     path = pathlib.Path(path)
-    if not path.is_dir() or not (path / 'metadata.yaml').is_file():
-        raise BagError(f'bag {path}: not a rosbag2 bag directory (no metadata.yaml)')
+    info = _read_metadata(path)
+    _verify_checksums(path, info)
     data = {topic: [] for topic in TOPICS}
     try:
         with AnyReader([path], default_typestore=typestore()) as reader:
@@ -266,7 +325,7 @@ def read_orbit_bag(path, n_dense: int | None = None) -> OrbitRecording:
         orbit_number=numbers.pop(), beta_deg=betas.pop(),
         surface_names=list(states[0].surface_names),
         nodalization=[int(n) for n in states[0].nodalization],
-        model=str(states[0].model), custom=_custom_data(path))
+        model=str(states[0].model), custom=_custom_data(info))
 
 
 def _ns(stamp) -> int:
@@ -286,11 +345,17 @@ def _stack(path, topic, arrays, n_dense) -> np.ndarray:
 
 
 def list_bags(directory) -> list:
-    """Bag directories (those holding a metadata.yaml) directly under ``directory``, sorted."""
+    """Bag directories directly under ``directory`` (or ``directory`` itself when it holds a
+    metadata.yaml), sorted. Every visible subdirectory must be a bag: one without
+    metadata.yaml is an error, not skipped (its samples would be lost silently)."""
     d = pathlib.Path(directory)
     if not d.is_dir():
         raise BagError(f'bag directory {d}: does not exist')
     if (d / 'metadata.yaml').is_file():
         return [d]
-    return sorted(p for p in d.iterdir()
-                  if p.is_dir() and not p.name.startswith('.') and (p / 'metadata.yaml').exists())
+    subdirs = sorted(p for p in d.iterdir() if p.is_dir() and not p.name.startswith('.'))
+    for p in subdirs:
+        if not (p / 'metadata.yaml').is_file():
+            raise BagError(f'bag {p}: not a rosbag2 bag directory (no metadata.yaml); '
+                           f'remove it or restore its metadata')
+    return subdirs

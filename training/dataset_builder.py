@@ -27,9 +27,11 @@ import re
 from dataclasses import dataclass
 
 import numpy as np
-import yaml
 
+from thermal_piml_ros.common.safe_read import load_yaml, read_text
+from thermal_piml_ros.common.validation import check_beta
 from thermal_piml_ros.geometry.orbit import orbit_period_s
+from thermal_piml_ros.physics.physical_bounds import check_loads, check_temperatures, physical_bounds
 from thermal_piml_ros.training.dataset_format import Dataset
 
 BATCH = 256
@@ -81,6 +83,7 @@ def read_bags(bag_dir, sc) -> list:
                                f'match the spacecraft\'s')
         if len(rec) < 1:
             raise DatasetError(f'bag {p}: no records')
+        check_recording_ranges(rec, sc, f'bag {p}')
         recs.append((rec.orbit_number, str(p), rec))
     seen = {}
     for number, p, _ in recs:
@@ -88,6 +91,25 @@ def read_bags(bag_dir, sc) -> list:
             raise DatasetError(f'bags {seen[number]} and {p} both hold orbit {number}')
         seen[number] = p
     return [r for _, _, r in sorted(recs, key=lambda x: (x[0], x[1]))]
+
+
+TOPIC_T, TOPIC_Q = '/thermal/temperatures', '/thermal/loads'     # as in training.bags
+
+
+def check_recording_ranges(rec, sc, where: str) -> None:
+    """A bag's temperatures and loads within the spacecraft's physical bounds and its beta
+    within [-90, 90] deg, else :class:`DatasetError` naming the bag, the record and the node."""
+    try:
+        check_beta(rec.beta_deg, 'beta_deg')
+    except ValueError as exc:
+        raise DatasetError(f'{where}: {exc}') from None
+    for arr, check, what in ((rec.temperatures_k, check_temperatures, TOPIC_T),
+                             (rec.loads_w, check_loads, TOPIC_Q)):
+        for r, row in enumerate(np.asarray(arr, float)):
+            try:
+                check(what, row, sc)
+            except ValueError as exc:
+                raise DatasetError(f'{where}: record {r + 1}: {exc}') from None
 
 
 def bag_samples(recordings: list, cadence_s: float, n_dense: int) -> Samples:
@@ -152,6 +174,15 @@ def _num(value, what: str) -> float:
     return float(value)
 
 
+def _beta(value, what: str) -> float:
+    try:
+        return check_beta(_num(value, what), what)
+    except DatasetError:
+        raise
+    except ValueError as exc:
+        raise DatasetError(str(exc)) from None
+
+
 def td_source(td_dir, node_map=None) -> TDSource:
     """The exports of a directory: from its ``cases.yaml`` manifest, else from the names."""
     d = pathlib.Path(td_dir)
@@ -161,10 +192,8 @@ def td_source(td_dir, node_map=None) -> TDSource:
     manifest = {}
     cases = []
     if manifest_path.is_file():
-        try:
-            manifest = yaml.safe_load(manifest_path.read_text()) or {}
-        except yaml.YAMLError:
-            raise DatasetError(f'{manifest_path}: not valid YAML') from None
+        manifest = load_yaml(read_text(manifest_path, 'TD manifest', error=DatasetError),
+                             str(manifest_path), error=DatasetError) or {}
         if not isinstance(manifest, dict) or not isinstance(manifest.get('cases'), list):
             raise DatasetError(f'{manifest_path}: needs a "cases" list')
         for i, c in enumerate(manifest['cases']):
@@ -180,7 +209,7 @@ def td_source(td_dir, node_map=None) -> TDSource:
             if not p.is_file():
                 raise DatasetError(f'{where}: file {p} does not exist')
             cases.append(TDCase(
-                path=p, orbit=int(c['orbit']), beta_deg=_num(c['beta_deg'], f'{where}.beta_deg'),
+                path=p, orbit=int(c['orbit']), beta_deg=_beta(c['beta_deg'], f'{where}.beta_deg'),
                 orbit_start_time_s=(None if c.get('orbit_start_time_s') is None
                                     else _num(c['orbit_start_time_s'], where)),
                 orbit_angle_at_start_deg=_num(c.get('orbit_angle_at_start_deg', 0.0), where),
@@ -191,7 +220,8 @@ def td_source(td_dir, node_map=None) -> TDSource:
             if not (mo and mb):
                 raise DatasetError(f'TD export {p}: cannot tell its orbit and beta (name it like '
                                    f'orbit_003_beta_6.00.csv or add a {CASE_FILE})')
-            cases.append(TDCase(path=p, orbit=int(mo.group(1)), beta_deg=float(mb.group(1))))
+            cases.append(TDCase(path=p, orbit=int(mo.group(1)),
+                                beta_deg=_beta(float(mb.group(1)), f'TD export {p}: beta')))
     if not cases:
         raise DatasetError(f'TD directory {d}: no CSV exports in it')
     seen = {}
@@ -232,6 +262,33 @@ def _at_times(times: np.ndarray, values: np.ndarray, t: np.ndarray, kind: str) -
     return out
 
 
+def check_export_ranges(export, dense, node_map, unit: str, sc) -> None:
+    """An export's mapped temperatures and heat rates within the spacecraft's physical
+    bounds (:mod:`thermal_piml_ros.physics.physical_bounds`), else :class:`DatasetError`
+    naming the file, the row and the column (a cell of 1e6 C is not a spacecraft)."""
+    b = physical_bounds(sc)
+    name = export.path or 'export'
+    checks = [('T', dense.temperatures_k, (dense.temperatures_k < b.min_k)
+               | (dense.temperatures_k > b.max_k),
+               f'outside the physical bounds {b.describe()}')]
+    if dense.loads_w is not None:
+        checks.append(('Q', dense.loads_w, (dense.loads_w < 0) | (dense.loads_w > b.max_loads_w),
+                       'outside [0, the power the node radiates at '
+                       f'{b.max_k:.0f} K]'))
+    for kind, values, bad, why in checks:
+        if not bad.any():
+            continue
+        r, g = (int(x) for x in np.argwhere(bad)[0])
+        key = node_map.keys[int(np.flatnonzero(node_map.dense_index == g)[0])]
+        column = export.node_columns(kind)[key]
+        raw = float(export.values[column][r])
+        shown = (f'{raw:g} {unit} ({values[r, g]:.6g} K)' if kind == 'T' and unit != 'K'
+                 else f'{raw:g} {"K" if kind == "T" else "W"}')
+        limit = f' (bound {b.max_loads_w[g]:.3g} W)' if kind == 'Q' else ''
+        raise DatasetError(f'{name}: row {r + 1}, column {column!r} (dense node {g}): {shown} '
+                           f'is {why}{limit}')
+
+
 def td_samples(src: TDSource, sc, cadence_s: float, horizon_s: float, unit: str | None = None,
                progress=None) -> Samples:
     from thermal_piml_ros.radiation import cache as precompute
@@ -247,7 +304,9 @@ def td_samples(src: TDSource, sc, cadence_s: float, horizon_s: float, unit: str 
     period_default = orbit_period_s(sc.environment)
     parts = []
     for case in src.cases:
-        dense = export_dense(read_td_csv(case.path), node_map, unit)
+        export = read_td_csv(case.path)
+        dense = export_dense(export, node_map, unit)
+        check_export_ranges(export, dense, node_map, unit, sc)
         t = dense.times_s
         if t[-1] - t[0] < horizon_s - 1e-9:
             raise DatasetError(f'TD export {case.path}: covers {t[-1] - t[0]:g} s, less than '

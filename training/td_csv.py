@@ -17,7 +17,8 @@ CSV layout (as written from a Thermal Desktop save file, OpenTD / pyopentd style
   and headers, CRLF line ends, blank lines, Fortran ``D`` exponents (``1.5D+02``).
 
 Refused with a one-line :class:`TDFormatError` (a ValueError) naming the file and
-the problem: an empty file or one without data rows, duplicate column names, a
+the problem: not a regular file, larger than :data:`MAX_CSV_BYTES` (from its size,
+before reading), an empty file or one without data rows, duplicate column names, a
 non-numeric or non-finite cell in a ``Times``/``T``/``Q`` column (row, line and
 column named), a row with too few cells (a truncated last row says so) or too
 many, times that do not increase, missing ``Times``.
@@ -39,6 +40,9 @@ import numpy as np
 
 from thermal_piml_ros.common.constants import KELVIN_OFFSET
 from thermal_piml_ros.common.io_utils import atomic_path
+from thermal_piml_ros.common.safe_read import read_bytes
+
+MAX_CSV_BYTES = 32 * 1024 * 1024      # one export; refused from its size before it is read
 
 SYNTHETIC = 'synthetic TD-format dataset'   # the name of every file the reference solver writes
 UNITS = ('C', 'K', 'F')
@@ -150,10 +154,7 @@ def read_td_csv(path) -> TDExport:
     """Parse one export; see the module docstring for what is accepted and refused."""
     path = pathlib.Path(path)
     name = str(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise TDFormatError(f'{name}: cannot read ({exc.strerror or exc})') from None
+    raw = read_bytes(path, 'TD export', MAX_CSV_BYTES, error=TDFormatError)
     try:
         text = raw.decode('utf-8-sig')
     except UnicodeDecodeError:
