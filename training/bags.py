@@ -226,10 +226,11 @@ def _read_metadata(path: pathlib.Path) -> dict:
                      f'bag {path}: metadata.yaml is corrupt or truncated', error=BagError)
     info = meta.get('rosbag2_bagfile_information') if isinstance(meta, dict) else None
     if not isinstance(info, dict) or not isinstance(info.get('relative_file_paths'), list):
-        raise BagError(f'bag {path}: metadata.yaml is corrupt or truncated (no rosbag2_bagfile_information '
-                       f'with relative_file_paths)')
+        raise BagError(f'bag {path}: metadata.yaml is corrupt or truncated (no '
+                       f'rosbag2_bagfile_information with relative_file_paths)')
     if not isinstance(info.get('custom_data') or {}, dict):
-        raise BagError(f'bag {path}: metadata.yaml is corrupt or truncated (custom_data is not a mapping)')
+        raise BagError(f'bag {path}: metadata.yaml is corrupt or truncated (custom_data is '
+                       f'not a mapping)')
     return info
 
 
@@ -243,7 +244,8 @@ def _verify_checksums(path: pathlib.Path, info: dict) -> None:
         name, _, digest = item.rpartition(':')
         f = path / name
         if not name or '/' in name or not f.is_file():
-            raise BagError(f'bag {path}: metadata.yaml is corrupt or truncated (checksum entry {item[:60]!r})')
+            raise BagError(f'bag {path}: metadata.yaml is corrupt or truncated (checksum '
+                           f'entry {item[:60]!r})')
         if _sha256(f) != digest:
             raise BagError(f'bag {path}: {name} is corrupt or truncated (does not match the '
                            f'SHA-256 recorded at writing)')

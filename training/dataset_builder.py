@@ -31,7 +31,8 @@ import numpy as np
 from thermal_piml_ros.common.safe_read import load_yaml, read_text
 from thermal_piml_ros.common.validation import check_beta
 from thermal_piml_ros.geometry.orbit import orbit_period_s
-from thermal_piml_ros.physics.physical_bounds import check_loads, check_temperatures, physical_bounds
+from thermal_piml_ros.physics.physical_bounds import (check_loads, check_temperatures,
+                                                      physical_bounds)
 from thermal_piml_ros.training.dataset_format import Dataset
 
 BATCH = 256

@@ -2,7 +2,8 @@
 embedded solver, per surface.
 
 For every TD sample of a dataset (the synthetic TD-format dataset written by
-``reference``) the embedded HF solver is run from the sample's initial
+``reference``, or a real Thermal Desktop export: the title says which, from the dataset's
+``synthetic_td`` metadata) the embedded HF solver is run from the sample's initial
 temperatures with its loads held for the horizon, and compared with the sample's
 target (the reference solver's own temperatures one horizon later)::
 
@@ -21,10 +22,18 @@ import time
 import numpy as np
 
 from thermal_piml_ros.cli.common import add_spacecraft_argument
-from thermal_piml_ros.common.io_utils import atomic_path, write_json_atomic, write_text_atomic
+from thermal_piml_ros.common.io_utils import (atomic_path, check_output_file, write_json_atomic,
+                                              write_text_atomic)
 from thermal_piml_ros.training.task_pool import progress
 
 TITLE = ('Reference solver (synthetic TD-format dataset) minus embedded HF solver')
+TITLE_TD = 'Thermal Desktop export minus embedded HF solver'
+
+
+def title(meta: dict) -> str:
+    """The title for a dataset: its TD samples come from the reference solver (metadata
+    ``synthetic_td``) or from a real Thermal Desktop export."""
+    return TITLE if meta.get('synthetic_td') else TITLE_TD
 
 
 def add_arguments(p) -> None:
@@ -61,7 +70,8 @@ def compare(ds, sc, hf, bar=None) -> dict:
 
 
 def table(result: dict, horizon: float) -> str:
-    lines = [f'{TITLE}, horizon {horizon:g} s, {result["samples"]} samples', '',
+    head = f'{result.get("title", TITLE)}, horizon {horizon:g} s, {result["samples"]} samples'
+    lines = [head, '',
              '| surface | mean offset (K) | MAE (K) | max abs (K) | persistence MAE (K) |',
              '| --- | ---: | ---: | ---: | ---: |']
     for name, r in list(result['surfaces'].items()) + [('**all**', result['all'])]:
@@ -92,7 +102,7 @@ def plot(result: dict, path, horizon: float) -> None:
     b.set_xlabel('orbit angle (deg)')
     b.set_ylabel('sample MAE (K)')
     b.set_title('per sample')
-    fig.suptitle(f'{TITLE} ({result["samples"]} samples)', fontsize=10)
+    fig.suptitle(f'{result.get("title", TITLE)} ({result["samples"]} samples)', fontsize=10)
     fig.tight_layout()
     with atomic_path(path, suffix='.png') as tmp:
         fig.savefig(tmp, dpi=110, format='png')
@@ -104,6 +114,9 @@ def run(args) -> int:
     from thermal_piml_ros.physics.embedded_model import PhysicsSolver
     from thermal_piml_ros.training.dataset_format import load_dataset
     t0 = time.perf_counter()
+    for out in (args.plot, args.table, args.json):
+        if out:
+            check_output_file(out)
     ds = load_dataset(args.dataset)
     sc = load_spacecraft(args.spacecraft)
     sha = ds.meta.get('spacecraft_sha256')
@@ -125,6 +138,7 @@ def run(args) -> int:
         result = compare(ds, sc, PhysicsSolver(sc), bar)
     finally:
         bar.close()
+    result['title'] = title(ds.meta)
     text = table(result, horizon)
     plot_path = pathlib.Path(args.plot) if args.plot else \
         pathlib.Path(args.dataset).with_name(pathlib.Path(args.dataset).stem
@@ -133,7 +147,7 @@ def run(args) -> int:
     if args.table:
         write_text_atomic(args.table, text)
     if args.json:
-        write_json_atomic(args.json, {'title': TITLE, 'dataset': str(args.dataset),
+        write_json_atomic(args.json, {'dataset': str(args.dataset),
                                       'horizon_s': horizon, 'split': args.split,
                                       **{k: v for k, v in result.items()
                                          if not k.startswith('_')}})

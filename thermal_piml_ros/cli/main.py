@@ -2,8 +2,9 @@
 
 Each subcommand lives in its own module, which defines ``add_arguments(parser)``
 and ``run(args) -> int``; this file only lists them (SPEC section 9). Any
-``ValueError`` or ``OSError`` (bad input: a file, an option, a value) becomes a
-one-line ``thermal-piml <cmd>: error: ...`` on stderr and exit status 2.
+``ValueError``, ``OSError`` or ``ArithmeticError`` (bad input: a file, an option, a
+value, a number out of range) becomes a one-line ``thermal-piml <cmd>: error: ...``
+on stderr and exit status 2.
 """
 from __future__ import annotations
 
@@ -74,7 +75,7 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f'thermal-piml {args.command}: interrupted', file=sys.stderr)
         return 130
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, ArithmeticError) as exc:
         print(f'thermal-piml {args.command}: error: {one_line(exc)}', file=sys.stderr)
         return 2
 

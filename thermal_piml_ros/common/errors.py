@@ -3,6 +3,18 @@ from __future__ import annotations
 
 
 def one_line(exc: BaseException) -> str:
-    """First line of ``str(exc)``, or the exception's type name when it has no text."""
-    text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__
+    """First line of ``str(exc)``, or the exception's type name when it has no text.
+
+    An ``(errno, text)`` pair (``OverflowError: (34, 'Numerical result out of range')``)
+    gives its text; an arithmetic error says so (``numerical overflow: ...``)."""
+    args = getattr(exc, 'args', ())
+    if len(args) == 2 and isinstance(args[0], int) and isinstance(args[1], str):
+        text = args[1].strip()
+    else:
+        text = str(exc).strip()
+    text = text.splitlines()[0] if text else type(exc).__name__
+    if isinstance(exc, OverflowError):
+        return f'numerical overflow: {text}'
+    if isinstance(exc, ArithmeticError):
+        return f'arithmetic error ({type(exc).__name__}): {text}'
+    return text

@@ -103,8 +103,8 @@ def _mapping(value: Any, key: str) -> Mapping:
 def _check_keys(data: Mapping, allowed: Sequence[str], key: str) -> None:
     for k in data:
         if k not in allowed:
-            raise SpacecraftError(f'{key}.{_show(k) if not isinstance(k, str) or len(k) > 40 else k}'
-                                  f': unknown key (allowed: {", ".join(allowed)})')
+            shown = k if isinstance(k, str) and len(k) <= 40 else _show(k)
+            raise SpacecraftError(f'{key}.{shown}: unknown key (allowed: {", ".join(allowed)})')
 
 
 def _material(name: str, data: Any) -> Material:
