@@ -12,7 +12,10 @@ import numpy as np
 
 def check_dense(name: str, x, n_dense: int, *, kelvin: bool) -> np.ndarray:
     """``x`` as a float array (..., n_dense): finite, and non-negative when ``kelvin``."""
-    x = np.asarray(x, dtype=float)
+    try:
+        x = np.asarray(x, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f'{name}: must be an array of numbers') from None
     if x.ndim < 1 or x.shape[-1] != n_dense:
         raise ValueError(f'{name}: expected {n_dense} values (one per dense node), '
                          f'got {x.shape[-1] if x.ndim else "a scalar"}')
@@ -25,17 +28,28 @@ def check_dense(name: str, x, n_dense: int, *, kelvin: bool) -> np.ndarray:
     return x
 
 
+def _float(value, name: str) -> float:
+    """``float(value)`` (a huge integer becomes inf), else ValueError naming ``name``."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf
+    except (TypeError, ValueError):
+        raise ValueError(f'{name} must be a number, got {type(value).__name__}') from None
+
+
 def check_beta(beta_deg, name: str = 'beta_deg') -> float:
     """The beta angle, deg: finite and within [-90, 90]."""
-    b = float(beta_deg)
+    b = _float(beta_deg, name)
     if not math.isfinite(b) or abs(b) > 90.0:
-        raise ValueError(f'{name} must be within [-90, 90] deg, got {beta_deg!r}')
+        raise ValueError(f'{name} must be within [-90, 90] deg, got {b:g}')
     return b
 
 
 def check_orbit_angle(orbit_angle_deg, name: str = 'orbit_angle_deg') -> float:
     """The orbit angle, deg: finite; returned in [0, 360)."""
-    a = float(orbit_angle_deg)
+    a = _float(orbit_angle_deg, name)
     if not math.isfinite(a):
-        raise ValueError(f'{name} must be finite, got {orbit_angle_deg!r}')
-    return a % 360.0
+        raise ValueError(f'{name} must be finite, got {a:g}')
+    a %= 360.0
+    return 0.0 if a >= 360.0 else a      # -1e-200 % 360 rounds to 360.0

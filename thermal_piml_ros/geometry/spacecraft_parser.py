@@ -103,7 +103,7 @@ def _mapping(value: Any, key: str) -> Mapping:
 def _check_keys(data: Mapping, allowed: Sequence[str], key: str) -> None:
     for k in data:
         if k not in allowed:
-            shown = k if isinstance(k, str) and len(k) <= 40 else _show(k)
+            shown = k if isinstance(k, str) and len(k) <= 40 and k.isprintable() else _show(k)
             raise SpacecraftError(f'{key}.{shown}: unknown key (allowed: {", ".join(allowed)})')
 
 
@@ -211,9 +211,9 @@ def parse_spacecraft(data: Any, *, source: str = '<dict>', text: str | None = No
     if not mats_data:
         raise SpacecraftError('materials: must define at least one material')
     for k in mats_data:
-        if not isinstance(k, str) or not k or len(k) > MAX_NAME_CHARS:
+        if not isinstance(k, str) or not k or len(k) > MAX_NAME_CHARS or not k.isprintable():
             raise SpacecraftError(f'materials: names must be strings of 1 to {MAX_NAME_CHARS} '
-                                  f'characters, got {_show(k)}')
+                                  f'printable characters, got {_show(k)}')
     materials = {k: _material(k, v) for k, v in mats_data.items()}
     surf_data = data.get('surfaces')
     if not isinstance(surf_data, list) or not surf_data:
