@@ -193,6 +193,14 @@ def test_model_outputs_are_checked_before_they_are_reported():
                 'dense node 3', 'refused')
 
 
+def test_bounds_of_a_zero_emissivity_surface_are_finite():
+    from thermal_piml_ros.physics.physical_bounds import check_loads
+    sc = plate_spacecraft(emissivity=0.0)                    # used to divide by zero
+    b = physical_bounds(sc)
+    assert np.isfinite(b.max_k) and np.all(np.isfinite(b.max_loads_w) & (b.max_loads_w > 0))
+    check_loads('loads', np.full(sc.n_dense, 0.1), sc)
+
+
 class _FakeModel:
     def __init__(self, value):
         self.value = value
@@ -242,6 +250,7 @@ def test_the_service_uses_the_same_input_and_output_checks():
                            initial_temperatures_k=[]), 'current estimate')
     msg = refused(lambda: _serve(_FakeModels(sc, 281.0), model='m' * 10000), 'model')
     assert len(msg) < 200
+    refused(lambda: _serve(_FakeModels(sc, 281.0), horizon_s=10 ** 400), 'horizon_s')
 
 
 def test_lf_from_absolute_zero_does_not_undershoot():

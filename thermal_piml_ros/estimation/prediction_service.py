@@ -50,6 +50,15 @@ def _model_name(model, default_model: str) -> str:
     return name or default_model
 
 
+def _horizon(horizon_s) -> float:
+    try:
+        return float(horizon_s)
+    except OverflowError:                  # an integer beyond the float range
+        return math.inf
+    except (TypeError, ValueError):
+        raise ValueError(f'horizon_s must be a number, got {type(horizon_s).__name__}') from None
+
+
 def _check_inputs(physics: PhysicsSolver, T0, Q, T0_given: bool, Q_given: bool) -> tuple:
     """The one validator of the CLI and the node (physics.physical_bounds) on the inputs."""
     return check_prediction_inputs(T0, Q, physics.sc, names=(
@@ -81,7 +90,7 @@ def run_prediction(models: ModelSet, *, model: str, horizon_s: float, initial_te
     physics = models.physics
     name = _model_name(model, default_model)
     mdl, note = models.get(name)
-    h = float(horizon_s)
+    h = _horizon(horizon_s)
     if not math.isfinite(h) or h < 0 or h > MAX_HORIZON_S:
         raise ValueError(f'horizon_s must be within (0, {MAX_HORIZON_S:g}] s '
                          f'(0 = node default {default_horizon_s:g} s), got {horizon_s!r}')

@@ -5,7 +5,9 @@ Bounds (all from the spacecraft file, so a hotter or colder design moves them):
 
 * ``hot_equilibrium_k``: the radiative equilibrium of a one-sided flat plate in full sun
   with full albedo and Earth IR, made of the spacecraft's material with the highest
-  absorptivity/emissivity ratio: ``T = ((a S (1 + albedo) + e E) / (e sigma)) ** 0.25``.
+  absorptivity/emissivity ratio: ``T = ((a S (1 + albedo) + e E) / (e sigma)) ** 0.25``
+  (emissivities below ``EMISSIVITY_FLOOR`` = 0.05 count as 0.05: such a surface is held
+  by conduction, and the bound stays finite).
   No node under environment loads alone can be hotter in steady state; the default
   spacecraft gives about 382 K.
 * ``max_k = 2 * hot_equilibrium_k`` (about 764 K): the largest temperature accepted as a
@@ -32,6 +34,7 @@ from thermal_piml_ros.geometry.mesh import radiating_areas
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 
 HOT_MARGIN = 2.0     # max_k = HOT_MARGIN * hot_equilibrium_k
+EMISSIVITY_FLOOR = 0.05   # a polished metal; below it a surface sheds heat by conduction
 
 
 @dataclass(frozen=True)
@@ -54,8 +57,9 @@ def hot_equilibrium_k(sc: Spacecraft) -> float:
     env = sc.environment
     best = 0.0
     for m in sc.materials.values():
-        q = m.absorptivity * env.solar_constant * (1.0 + env.albedo) + m.emissivity * env.earth_ir
-        best = max(best, (q / (m.emissivity * SIGMA)) ** 0.25)
+        e = max(m.emissivity, EMISSIVITY_FLOOR)
+        q = m.absorptivity * env.solar_constant * (1.0 + env.albedo) + e * env.earth_ir
+        best = max(best, (q / (e * SIGMA)) ** 0.25)
     return float(best)
 
 
@@ -65,7 +69,8 @@ def physical_bounds(sc: Spacecraft) -> PhysicalBounds:
     t_hot = hot_equilibrium_k(sc)
     t_max = HOT_MARGIN * t_hot
     nod = sc.dense_nodalization
-    eps = np.concatenate([np.full(s.node_count(n), sc.material_of(s).emissivity)
+    eps = np.concatenate([np.full(s.node_count(n), max(sc.material_of(s).emissivity,
+                                                       EMISSIVITY_FLOOR))
                           for s, n in zip(sc.surfaces, nod)])
     q_max = eps * SIGMA * radiating_areas(sc, nod) * t_max ** 4
     q_max.setflags(write=False)
