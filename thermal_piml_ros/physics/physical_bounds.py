@@ -5,7 +5,9 @@ Bounds (all from the spacecraft file, so a hotter or colder design moves them):
 
 * ``hot_equilibrium_k``: the radiative equilibrium of a one-sided flat plate in full sun
   with full albedo and Earth IR, made of the spacecraft's material with the highest
-  absorptivity/emissivity ratio: ``T = ((a S (1 + albedo) + e E) / (e sigma)) ** 0.25``.
+  absorptivity/emissivity ratio: ``T = ((a S (1 + albedo) + e E) / (e sigma)) ** 0.25``
+  (emissivities below ``EMISSIVITY_FLOOR`` = 0.05 count as 0.05: such a surface is held
+  by conduction, and the bound stays finite).
   No node under environment loads alone can be hotter in steady state; the default
   spacecraft gives about 382 K.
 * ``max_k = 2 * hot_equilibrium_k`` (about 764 K): the largest temperature accepted as a
@@ -16,6 +18,9 @@ Bounds (all from the spacecraft file, so a hotter or colder design moves them):
 * ``max_loads_w``: per dense node, the power the node radiates at ``max_k``
   (``e sigma A_rad max_k ** 4``, about 100 W for a default main-box node against 6.5 W
   of environment load at most): a larger steady load would drive the node past ``max_k``.
+
+:func:`check_prediction_inputs` and :func:`check_prediction_output` apply these to one
+prediction: ``thermal-piml predict`` and the node's ``~/predict_temperatures`` both call them.
 """
 from __future__ import annotations
 
@@ -29,6 +34,7 @@ from thermal_piml_ros.geometry.mesh import radiating_areas
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 
 HOT_MARGIN = 2.0     # max_k = HOT_MARGIN * hot_equilibrium_k
+EMISSIVITY_FLOOR = 0.05   # a polished metal; below it a surface sheds heat by conduction
 
 
 @dataclass(frozen=True)
@@ -51,8 +57,9 @@ def hot_equilibrium_k(sc: Spacecraft) -> float:
     env = sc.environment
     best = 0.0
     for m in sc.materials.values():
-        q = m.absorptivity * env.solar_constant * (1.0 + env.albedo) + m.emissivity * env.earth_ir
-        best = max(best, (q / (m.emissivity * SIGMA)) ** 0.25)
+        e = max(m.emissivity, EMISSIVITY_FLOOR)
+        q = m.absorptivity * env.solar_constant * (1.0 + env.albedo) + e * env.earth_ir
+        best = max(best, (q / (e * SIGMA)) ** 0.25)
     return float(best)
 
 
@@ -62,7 +69,8 @@ def physical_bounds(sc: Spacecraft) -> PhysicalBounds:
     t_hot = hot_equilibrium_k(sc)
     t_max = HOT_MARGIN * t_hot
     nod = sc.dense_nodalization
-    eps = np.concatenate([np.full(s.node_count(n), sc.material_of(s).emissivity)
+    eps = np.concatenate([np.full(s.node_count(n), max(sc.material_of(s).emissivity,
+                                                       EMISSIVITY_FLOOR))
                           for s, n in zip(sc.surfaces, nod)])
     q_max = eps * SIGMA * radiating_areas(sc, nod) * t_max ** 4
     q_max.setflags(write=False)
@@ -92,6 +100,9 @@ def check_temperatures(name: str, T, sc: Spacecraft) -> np.ndarray:
         k = _first(bad, n)
         value = T.reshape(-1, n)[:, k]
         value = value[(value < b.min_k) | (value > b.max_k)][0]
+        if value < 0:
+            raise ValueError(f'{name}: negative kelvin temperature {value:.6g} K at dense node '
+                             f'{k}')
         raise ValueError(f'{name}: non-physical temperature {value:.6g} K at dense node {k} '
                          f'(physical bounds {b.describe()})')
     return T
@@ -118,3 +129,19 @@ def check_loads(name: str, Q, sc: Spacecraft) -> np.ndarray:
                          f'exceeds its physical bound {b.max_loads_w[k]:.3g} W (the power it '
                          f'radiates at {b.max_k:.0f} K)')
     return Q
+
+
+def check_prediction_inputs(T0, Q, sc: Spacecraft, *,
+                            names=('initial_temperatures_k', 'loads_w')) -> tuple:
+    """(T0, Q) of one prediction, checked: T0 by :func:`check_temperatures`, Q by
+    :func:`check_loads` (the same rule for the CLI's ``predict`` and the node's service)."""
+    return check_temperatures(names[0], T0, sc), check_loads(names[1], Q, sc)
+
+
+def check_prediction_output(model: str, T, sc: Spacecraft) -> np.ndarray:
+    """A model's dense output checked by :func:`check_temperatures` before the CLI or the
+    service reports it: a non-finite or non-physical prediction is an error, never a result."""
+    try:
+        return check_temperatures(f'model {model} output', T, sc)
+    except ValueError as exc:
+        raise ValueError(f'{exc}; prediction refused') from None
