@@ -21,6 +21,7 @@ import numpy as np
 import yaml
 
 from thermal_piml_ros.common.io_utils import atomic_path
+from thermal_piml_ros.common.safe_read import load_yaml, read_text
 from thermal_piml_ros.training.td_csv import (TDExport, TDFormatError, check_unit, node_key,
                                               to_kelvin)
 
@@ -45,14 +46,8 @@ def load_node_map(path, sc) -> NodeMap:
     """Read and check a node-map YAML against spacecraft ``sc``."""
     path = pathlib.Path(path)
     name = str(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise TDFormatError(f'node map {name}: cannot read ({exc.strerror or exc})') from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, 'problem_mark', None)
-        where = f' (line {mark.line + 1})' if mark else ''
-        raise TDFormatError(f'node map {name}: not valid YAML{where}') from None
+    data = load_yaml(read_text(path, 'node map', error=TDFormatError), f'node map {name}',
+                     error=TDFormatError)
     if not isinstance(data, dict) or not isinstance(data.get('nodes'), dict) or \
             not data['nodes']:
         raise TDFormatError(f'node map {name}: needs a non-empty "nodes" mapping '

@@ -10,9 +10,7 @@ import pathlib
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
-import yaml
-
-from thermal_piml_ros.common.errors import one_line
+from thermal_piml_ros.common.safe_read import load_yaml, read_text
 
 # REP-107 / diagnostic_msgs levels.
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
@@ -97,12 +95,7 @@ def limits_from_params_file(path, surface_names: Sequence[str]) -> dict:
     wildcard key, then ``ros__parameters``: ``default_limits`` and ``limits.<surface>``),
     read without ROS. Bad content raises ``ValueError`` with one line naming the key."""
     p = pathlib.Path(path)
-    try:
-        doc = yaml.safe_load(p.read_text())
-    except OSError as exc:
-        raise ValueError(f'params file {p}: {exc.strerror or exc}') from None
-    except yaml.YAMLError as exc:
-        raise ValueError(f'params file {p}: not valid YAML ({one_line(exc)})') from None
+    doc = load_yaml(read_text(p, 'params file'), f'params file {p}')
     params = None
     if isinstance(doc, dict):
         for key, value in doc.items():
