@@ -6,6 +6,8 @@
   (:mod:`thermal_piml_ros.radiation.environment_loads`), :class:`OrbitLoads`.
 * :func:`loads_at` -- the loads at one orbit position, fast after the first call
   for a given beta (a ROS node calls it per request).
+* :func:`exact_table`, :func:`table_on_disk`, :func:`set_table_provider`,
+  :func:`set_memory_limit`, :func:`memory_usage` -- what :mod:`.beta_grid` builds on.
 * :func:`orbit_period_s` -- the Keplerian period of the circular orbit.
 
 Loads come from a per-beta table at ``TABLE_STEP_DEG`` (1 deg) resolution of
@@ -14,6 +16,12 @@ angle), interpolated linearly in angle; the eclipse is evaluated exactly at the
 requested angle and switches the direct solar off. :func:`orbit_loads` and
 :func:`loads_at` share that table, so a ROS node and the training data see the
 same loads; at whole degrees the values are the table's own (no interpolation).
+
+Loads tables are kept in memory in a least-recently-used cache capped in bytes
+(:func:`set_memory_limit`, default ``MEMORY_BYTES``); every miss (disk load,
+computation) is logged (``logging``, logger ``thermal_piml_ros.radiation.cache``) with
+its cost. A *table provider* (:func:`set_table_provider`; the beta grid of
+:mod:`.beta_grid`) may serve the betas it covers instead of a per-beta computation.
 
 Everything is cached in memory and on disk, in ``$THERMAL_PIML_CACHE``
 (default ``~/.cache/thermal_piml_ros``), as ``.npz`` files written atomically.
@@ -29,9 +37,11 @@ import collections
 import dataclasses
 import hashlib
 import json
+import logging
 import math
 import pathlib
 import threading
+import time
 import warnings
 from dataclasses import dataclass
 
@@ -48,11 +58,16 @@ from thermal_piml_ros.radiation.view_factors import DEFAULT_RAYS, ViewFactorData
 CACHE_ENV = 'THERMAL_PIML_CACHE'
 CACHE_VERSION = 2
 TABLE_STEP_DEG = 1.0
-MEMORY_TABLES = 32               # per-beta load tables kept in memory (about 5 MB each)
+MEMORY_BYTES = 256 << 20         # default cap of the in-memory loads tables (4.8 MB each)
 
-_LOCK = threading.RLock()        # one computation at a time; cache hits do not wait
+log = logging.getLogger(__name__)
+_LOCK = threading.RLock()        # view factors: one computation at a time
+_MEM_LOCK = threading.Lock()     # guards _TABLES, _PENDING, _MEMORY (held for microseconds)
 _VF: dict = {}
-_TABLES: collections.OrderedDict = collections.OrderedDict()
+_TABLES: collections.OrderedDict = collections.OrderedDict()   # LRU: oldest first
+_PENDING: dict = {}              # table key -> threading.Event while one thread builds it
+_PROVIDERS: dict = {}            # (sc, n_rays, seed) -> provider(beta) -> table or None
+_MEMORY = {'limit': MEMORY_BYTES, 'bytes': 0}
 last_status: dict = {}           # 'view_factors' / 'loads': 'memory' | 'disk' | 'computed'
 
 
@@ -200,7 +215,12 @@ class _Table:
     env: Environment
     beta: float
 
+    @property
+    def nbytes(self) -> int:
+        return sum(getattr(self, k).nbytes for k in _TABLE_FIELDS)
+
     def interpolate(self, angles: np.ndarray):
+        """(sunlit solar (M, N), albedo (M, N)) at the orbit angles (M,), deg."""
         pos = np.mod(angles, 360.0) / TABLE_STEP_DEG
         i = np.clip(np.floor(pos).astype(int), 0, len(self.albedo) - 2)
         w = (pos - i)[:, None]
@@ -212,37 +232,137 @@ class _Table:
 _TABLE_FIELDS = ('solar_sunlit', 'albedo', 'earth_ir', 'f_earth')
 
 
-def _table(sc: Spacecraft, beta: float, n_rays: int, seed: int, progress: bool) -> _Table:
-    mem = (sc, beta, n_rays, seed)
-    if mem in _TABLES:
-        last_status['loads'] = 'memory'
-        return _TABLES[mem]
-    with _LOCK:
-        if mem in _TABLES:
-            return _TABLES[mem]
-        key = _table_key(sc, beta, n_rays, seed)
-        path = cache_dir() / f'loads-{key[:40]}.npz'
-        z = _load(path)
-        n = int(round(360.0 / TABLE_STEP_DEG))
-        if z is not None and all(k in z for k in _TABLE_FIELDS) and \
-                z['albedo'].shape == z['solar_sunlit'].shape == (n + 1, sc.n_dense):
-            last_status['loads'] = 'disk'
-        else:
-            from thermal_piml_ros.radiation.environment_loads import load_components
-            vf = view_factors(sc, n_rays, seed, progress)
-            c = load_components(sc, vf, beta, np.arange(n) * TABLE_STEP_DEG)
-            z = {'solar_sunlit': np.concatenate([c.solar_sunlit, c.solar_sunlit[:1]]),
-                 'albedo': np.concatenate([c.albedo, c.albedo[:1]]),
-                 'earth_ir': c.earth_ir, 'f_earth': vf.F_earth}
-            _save(path, z)
-            last_status['loads'] = 'computed'
-        table = _Table(solar_sunlit=z['solar_sunlit'], albedo=z['albedo'],
-                       earth_ir=z['earth_ir'], f_earth=z['f_earth'], env=sc.environment,
-                       beta=beta)
-        _TABLES[mem] = table
-        while len(_TABLES) > MEMORY_TABLES:
-            _TABLES.popitem(last=False)
+def _table_bytes(table) -> int:
+    return int(getattr(table, 'nbytes', 0))
+
+
+def set_memory_limit(max_bytes: int) -> None:
+    """Cap the in-memory loads tables at ``max_bytes`` (least recently used go first)."""
+    max_bytes = int(max_bytes)
+    if max_bytes < 0:
+        raise ValueError(f'the loads cache limit must be >= 0 bytes, got {max_bytes}')
+    with _MEM_LOCK:
+        _MEMORY['limit'] = max_bytes
+        _evict()
+
+
+def memory_usage() -> tuple:
+    """(tables, bytes) held in memory by the loads cache."""
+    with _MEM_LOCK:
+        return len(_TABLES), _MEMORY['bytes']
+
+
+def _evict() -> None:
+    while _TABLES and _MEMORY['bytes'] > _MEMORY['limit']:
+        _, old = _TABLES.popitem(last=False)
+        _MEMORY['bytes'] -= _table_bytes(old)
+
+
+def _remember(mem, table) -> None:
+    with _MEM_LOCK:
+        if mem not in _TABLES:
+            _TABLES[mem] = table
+            _MEMORY['bytes'] += _table_bytes(table)
+        _TABLES.move_to_end(mem)
+        _evict()
+
+
+def _cached(mem):
+    with _MEM_LOCK:
+        table = _TABLES.get(mem)
+        if table is not None:
+            _TABLES.move_to_end(mem)
         return table
+
+
+def set_table_provider(sc: Spacecraft, provider, n_rays: int | None = None,
+                       seed: int = 0) -> None:
+    """Serve the loads tables of ``sc`` through ``provider(beta) -> table | None`` (None:
+    the exact per-beta table). ``provider=None`` removes it."""
+    key = (sc, *_check_settings(n_rays, seed))
+    if provider is None:
+        _PROVIDERS.pop(key, None)
+    else:
+        _PROVIDERS[key] = provider
+
+
+def exact_table(sc: Spacecraft, beta: float, n_rays: int | None = None, seed: int = 0,
+                progress: bool = False) -> _Table:
+    """The per-beta table of ``beta`` itself (memory, disk or computed; no provider)."""
+    return _table(sc, _check_beta(beta), *_check_settings(n_rays, seed), progress,
+                  use_provider=False)
+
+
+def table_on_disk(sc: Spacecraft, beta: float, n_rays: int | None = None,
+                  seed: int = 0) -> bool:
+    """Whether the per-beta table of ``beta`` is in the disk cache (or in memory)."""
+    n_rays, seed = _check_settings(n_rays, seed)
+    beta = _check_beta(beta)
+    if (sc, beta, n_rays, seed) in _TABLES:
+        return True
+    return (cache_dir() / f'loads-{_table_key(sc, beta, n_rays, seed)[:40]}.npz').is_file()
+
+
+def _table(sc: Spacecraft, beta: float, n_rays: int, seed: int, progress: bool,
+           use_provider: bool = True):
+    if use_provider:
+        provider = _PROVIDERS.get((sc, n_rays, seed))
+        if provider is not None:
+            table = provider(beta)
+            if table is not None:
+                last_status['loads'] = 'provider'
+                return table
+    mem = (sc, beta, n_rays, seed)
+    while True:
+        table = _cached(mem)
+        if table is not None:
+            last_status['loads'] = 'memory'
+            return table
+        with _MEM_LOCK:
+            event = _PENDING.get(mem)
+            owner = event is None
+            if owner:
+                event = _PENDING[mem] = threading.Event()
+        if owner:
+            break
+        event.wait()             # another thread builds this table; others do not wait
+    try:
+        t0 = time.perf_counter()
+        table, how = _build_table(sc, beta, n_rays, seed, progress)
+        _remember(mem, table)
+        last_status['loads'] = how
+        n, used = memory_usage()
+        log.info('orbit loads of %s at beta %g deg: %s in %.0f ms (%.1f MB; cache %d tables, '
+                 '%.0f of %.0f MB)', sc.name, beta, how, 1e3 * (time.perf_counter() - t0),
+                 _table_bytes(table) / 1e6, n, used / 1e6, _MEMORY['limit'] / 1e6)
+        return table
+    finally:
+        with _MEM_LOCK:
+            _PENDING.pop(mem, None)
+        event.set()
+
+
+def _build_table(sc: Spacecraft, beta: float, n_rays: int, seed: int, progress: bool):
+    """(table, 'disk' | 'computed') of one beta, from the disk cache or computed and saved."""
+    key = _table_key(sc, beta, n_rays, seed)
+    path = cache_dir() / f'loads-{key[:40]}.npz'
+    z = _load(path)
+    n = int(round(360.0 / TABLE_STEP_DEG))
+    if z is not None and all(k in z for k in _TABLE_FIELDS) and \
+            z['albedo'].shape == z['solar_sunlit'].shape == (n + 1, sc.n_dense):
+        how = 'disk'
+    else:
+        from thermal_piml_ros.radiation.environment_loads import load_components
+        vf = view_factors(sc, n_rays, seed, progress)
+        c = load_components(sc, vf, beta, np.arange(n) * TABLE_STEP_DEG)
+        z = {'solar_sunlit': np.concatenate([c.solar_sunlit, c.solar_sunlit[:1]]),
+             'albedo': np.concatenate([c.albedo, c.albedo[:1]]),
+             'earth_ir': c.earth_ir, 'f_earth': vf.F_earth}
+        _save(path, z)
+        how = 'computed'
+    table = _Table(solar_sunlit=z['solar_sunlit'], albedo=z['albedo'], earth_ir=z['earth_ir'],
+                   f_earth=z['f_earth'], env=sc.environment, beta=beta)
+    return table, how
 
 
 def _angles(orbit_angle_deg) -> np.ndarray:
@@ -272,30 +392,27 @@ def orbit_loads(sc: Spacecraft, beta_deg: float, orbit_angle_deg, n_rays: int | 
 
 def loads_at(sc: Spacecraft, beta_deg: float, orbit_angle_deg: float,
              n_rays: int | None = None, seed: int = 0):
-    """(loads_W (N,), in_eclipse) at one orbit position; microseconds after the first
-    call for a given beta (which loads or builds the table)."""
+    """(loads_W (N,), in_eclipse) at one orbit position; microseconds once the table of
+    this beta (or the provider's tables covering it) is in memory."""
     beta = _check_beta(beta_deg)
-    mem = (sc, beta, DEFAULT_RAYS if n_rays is None else int(n_rays), int(seed))
-    table = _TABLES.get(mem)
-    if table is None:
-        table = _table(sc, beta, *_check_settings(n_rays, seed), False)
     angle = float(orbit_angle_deg)
     if not math.isfinite(angle):
         raise ValueError(f'orbit angle must be finite, got {orbit_angle_deg!r}')
+    table = _table(sc, beta, *_check_settings(n_rays, seed), False)
     theta = angle % 360.0
-    pos = theta / TABLE_STEP_DEG
-    i = min(int(pos), len(table.albedo) - 2)
-    w = pos - i
     eclipse = bool(orbit.in_eclipse(sc.environment, beta, theta)[0])
-    loads = (1.0 - w) * table.albedo[i] + w * table.albedo[i + 1] + table.earth_ir
+    solar, albedo = table.interpolate(np.array([theta]))
+    loads = albedo[0] + table.earth_ir
     if not eclipse:
-        loads += (1.0 - w) * table.solar_sunlit[i] + w * table.solar_sunlit[i + 1]
+        loads = loads + solar[0]
     return loads, eclipse
 
 
 def clear_memory_cache() -> None:
     """Forget the in-memory caches (the disk cache stays)."""
-    with _LOCK:
+    with _LOCK, _MEM_LOCK:
         _VF.clear()
         _TABLES.clear()
+        _MEMORY['bytes'] = 0
+        _PROVIDERS.clear()
         last_status.clear()
