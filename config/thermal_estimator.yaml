@@ -33,6 +33,17 @@ thermal_estimator:
       innovation_gate_sigma: 0.0     # 0: accept every measurement
       max_gap_s: 600.0               # longer clock jumps re-anchor the estimate
 
+    # ---------------------------------------------------------------- serving (docs/ros_node.md)
+    service:
+      workers: 0                   # request-pool threads; 0: cores - 1 (at least 1)
+      max_pending: 64              # queued requests beyond this are refused as busy
+      max_batch: 4                 # piml requests of one padding bucket solved together
+      batch_gather_s: 0.0          # wait this long for more requests of a batch, s
+      max_compute_s: 1.0           # refuse requests estimated to cost more, s (0: no budget)
+    orbit_loads:
+      beta_step_deg: 2.0           # beta grid of orbit loads (interpolated in between)
+      cache_mb: 256.0              # memory cap of the loads tables
+
     # ---------------------------------------------------------------- spacecraft overrides
     # Material properties (the paper's table) and node limits; they override the
     # spacecraft file. Values equal to the file's leave the spacecraft unchanged.

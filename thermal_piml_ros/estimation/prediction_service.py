@@ -33,22 +33,22 @@ def _dense(physics: PhysicsSolver, name: str, values, *, kelvin: bool) -> np.nda
     return physics.check_dense(name, x, kelvin=kelvin)
 
 
-def run_prediction(models: ModelSet, *, model: str, horizon_s: float, initial_temperatures_k,
-                   loads_w, beta_deg: float, orbit_angle_deg: float,
-                   default_model: str, default_horizon_s: float,
-                   current_estimate: Callable, orbit_loads: Callable) -> PredictionResult:
-    """Serve one prediction request (SPEC section 8 semantics).
+@dataclass
+class PreparedPrediction:
+    """A validated request with its defaults filled in, ready to be solved."""
+    name: str                        # the requested model (after the default)
+    model: object                    # the ThermalModel that answers (fallback if any)
+    note: str                        # '' or the fallback note
+    T0: np.ndarray                   # (N,) K
+    Q: np.ndarray                    # (N,) W
+    horizon_s: float
 
-    Args:
-      model: a name of MODEL_NAMES, or '' for ``default_model``.
-      horizon_s: seconds ahead, 0 for ``default_horizon_s``.
-      initial_temperatures_k: (N,) dense K, or empty for ``current_estimate()``.
-      loads_w: (N,) dense W, or empty for ``orbit_loads(beta_deg, orbit_angle_deg)[0]``.
-      current_estimate: () -> (N,) the estimator's current dense temperatures.
-      orbit_loads: (beta_deg, orbit_angle_deg) -> ((N,) loads W, in_eclipse).
 
-    Raises ValueError with a one-line message naming the bad field.
-    """
+def prepare_prediction(models: ModelSet, *, model: str, horizon_s: float,
+                       initial_temperatures_k, loads_w, beta_deg: float,
+                       orbit_angle_deg: float, default_model: str, default_horizon_s: float,
+                       current_estimate: Callable, orbit_loads: Callable) -> PreparedPrediction:
+    """Validate one request and fill in its defaults (see :func:`run_prediction`)."""
     physics = models.physics
     name = model.strip() if isinstance(model, str) else model
     name = name or default_model
@@ -67,12 +67,40 @@ def run_prediction(models: ModelSet, *, model: str, horizon_s: float, initial_te
                        float)
     else:
         Q = _dense(physics, 'loads_w', loads_w, kelvin=False)
-    pred = mdl.predict(T0, Q, h)
-    T = np.asarray(pred.temperatures_K, float)
+    return PreparedPrediction(name, mdl, note, T0, Q, h)
+
+
+def finish_prediction(models: ModelSet, prep: PreparedPrediction, temperatures_k,
+                      nodalization, compute_time_s: float) -> PredictionResult:
+    """Check a solved request and build its result."""
+    T = np.asarray(temperatures_k, float)
     if not np.all(np.isfinite(T)):
-        raise ValueError(f'model {models.in_use(name)} produced non-finite temperatures')
-    mins, maxs, means = surface_stats(physics.sc, T)
-    return PredictionResult(model=models.in_use(name), temperatures_k=T,
-                            nodalization=tuple(int(n) for n in pred.nodalization),
+        raise ValueError(f'model {models.in_use(prep.name)} produced non-finite temperatures')
+    mins, maxs, means = surface_stats(models.physics.sc, T)
+    return PredictionResult(model=models.in_use(prep.name), temperatures_k=T,
+                            nodalization=tuple(int(n) for n in nodalization),
                             surface_min_k=mins, surface_max_k=maxs, surface_mean_k=means,
-                            compute_time_s=float(pred.compute_time_s), message=note or 'ok')
+                            compute_time_s=float(compute_time_s), message=prep.note or 'ok')
+
+
+def solve_prepared(models: ModelSet, prep: PreparedPrediction) -> PredictionResult:
+    """Solve one prepared request."""
+    pred = prep.model.predict(prep.T0, prep.Q, prep.horizon_s)
+    return finish_prediction(models, prep, pred.temperatures_K, pred.nodalization,
+                             pred.compute_time_s)
+
+
+def run_prediction(models: ModelSet, **request) -> PredictionResult:
+    """Serve one prediction request (SPEC section 8 semantics).
+
+    Keyword arguments (those of :func:`prepare_prediction`):
+      model: a name of MODEL_NAMES, or '' for ``default_model``.
+      horizon_s: seconds ahead, 0 for ``default_horizon_s``.
+      initial_temperatures_k: (N,) dense K, or empty for ``current_estimate()``.
+      loads_w: (N,) dense W, or empty for ``orbit_loads(beta_deg, orbit_angle_deg)[0]``.
+      current_estimate: () -> (N,) the estimator's current dense temperatures.
+      orbit_loads: (beta_deg, orbit_angle_deg) -> ((N,) loads W, in_eclipse).
+
+    Raises ValueError with a one-line message naming the bad field.
+    """
+    return solve_prepared(models, prepare_prediction(models, **request))

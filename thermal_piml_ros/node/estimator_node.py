@@ -13,10 +13,15 @@ The node is a thin shell: the estimator, the request handling and the limit
 checks live in :mod:`thermal_piml_ros.estimation.estimator`, the parameter table in
 :mod:`.parameters`, the status building in :mod:`.diagnostics`.
 
-Threading: a MultiThreadedExecutor; the periodic update and the inputs run in
-one mutually exclusive callback group, the service in a reentrant group, so
-requests are answered while the estimate is being propagated. The estimator
-state is guarded by a lock that is never held during a service prediction.
+Threading (docs/ros_node.md, "Serving"): a MultiThreadedExecutor; the periodic update
+and the inputs run in one mutually exclusive callback group, the service in a reentrant
+group. The service callback is a coroutine: it validates the request and hands the
+computation to a bounded compute pool (:mod:`thermal_piml_ros.estimation.request_pool`,
+threads sized for the cores, requests that arrive together batched), then awaits it,
+so no request holds an executor thread while it is computed and the estimator's timer
+and inputs are never starved. The estimator state is guarded by a lock that is never
+held during a service prediction. Orbit loads come from a beta grid
+(:mod:`thermal_piml_ros.radiation.beta_grid`): no ray tracing during a request.
 
 Run: ``python -m thermal_piml_ros.node.estimator_node --ros-args --params-file
 config/thermal_estimator.yaml`` (or the console script ``thermal_estimator``).
@@ -24,6 +29,7 @@ config/thermal_estimator.yaml`` (or the console script ``thermal_estimator``).
 from __future__ import annotations
 
 import array
+import logging
 import os
 import sys
 import threading
@@ -36,6 +42,8 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 from sensor_msgs.msg import Temperature
 from thermal_piml_interfaces.msg import OrbitState, ThermalLoads, ThermalState
 from thermal_piml_interfaces.srv import PredictTemperatures
@@ -44,20 +52,28 @@ from thermal_piml_ros.common.constants import KELVIN_OFFSET
 from thermal_piml_ros.common.cpu_threads import limit_blas_threads
 from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.common.jax_setup import configure_jax
+from thermal_piml_ros.estimation.batched_prediction import ComputeBudget, PredictionBatcher
 from thermal_piml_ros.estimation.deadline import DeadlineMonitor
 from thermal_piml_ros.estimation.estimator import EstimatorConfig, ThermalEstimator
 from thermal_piml_ros.estimation.limits import SurfaceLimits, check_limits
 from thermal_piml_ros.estimation.model_set import ModelSet, default_orbit_loads
-from thermal_piml_ros.estimation.prediction_service import run_prediction
+from thermal_piml_ros.estimation.prediction_service import prepare_prediction, solve_prepared
+from thermal_piml_ros.estimation.request_pool import RequestPool
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.node import diagnostics, parameters
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+from thermal_piml_ros.radiation import cache as loads_cache
+from thermal_piml_ros.radiation.beta_grid import BetaGrid
 
 NODE_NAME = 'thermal_estimator'
 CHECKPOINT_PARAMS = {'piml-a': 'checkpoints.piml_a', 'piml-as': 'checkpoints.piml_as',
                      'ann': 'checkpoints.ann'}
 STATE_FRAME = 'body'
+# Service QoS: the default history of 10 lets Fast DDS drop responses under bursts from
+# several clients (all responses go through one writer; docs/ros_node.md, "Serving").
+SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                         reliability=ReliabilityPolicy.RELIABLE)
 
 
 def f64(x) -> array.array:
@@ -67,6 +83,27 @@ def f64(x) -> array.array:
 
 def i32(x) -> array.array:
     return array.array('i', [int(v) for v in x])
+
+
+class RosLogHandler(logging.Handler):
+    """Forwards the core's ``logging`` records (cache misses, grid progress) to the node's
+    logger."""
+
+    def __init__(self, logger):
+        super().__init__(logging.INFO)
+        self.ros_logger = logger
+
+    def emit(self, record) -> None:
+        try:
+            text = f'{record.name.rsplit(".", 1)[-1]}: {record.getMessage()}'
+            if record.levelno >= logging.ERROR:
+                self.ros_logger.error(text)
+            elif record.levelno >= logging.WARNING:
+                self.ros_logger.warning(text)
+            else:
+                self.ros_logger.info(text)
+        except Exception:     # noqa: BLE001 -- logging must never raise
+            pass
 
 
 def checkpoint_factory(resolved: dict):
@@ -101,6 +138,13 @@ class ThermalEstimatorNode(Node):
         for name, reason in self.models.fallback_reasons.items():
             self.get_logger().warning(f'{name} unavailable, falling back to '
                                       f'{self.models.fallback}: {reason}')
+        core_log = logging.getLogger('thermal_piml_ros')
+        core_log.setLevel(logging.INFO)
+        core_log.propagate = False
+        self._log_handler = RosLogHandler(self.get_logger())
+        core_log.addHandler(self._log_handler)
+        loads_cache.set_memory_limit(int(v['orbit_loads.cache_mb'] * (1 << 20)))
+        self.loads_grid = BetaGrid(self.sc, v['orbit_loads.beta_step_deg']).install()
         self.orbit_loads = default_orbit_loads(self.sc)
         est_model, _ = self.models.get(v['estimator_model'])
         self.estimator = ThermalEstimator(self.sc, est_model, self._estimator_config(),
@@ -114,6 +158,17 @@ class ThermalEstimatorNode(Node):
         self.deadlines = DeadlineMonitor(1.0 / v['publish_rate_hz'])
         self._misses_at_diag = 0
         self._errors_at_diag = 0
+        self.batcher = PredictionBatcher(self.models, v['service.max_batch'])
+        self.pool = RequestPool(workers=v['service.workers'] or None,
+                                max_pending=v['service.max_pending'],
+                                max_batch=v['service.max_batch'],
+                                gather_s=v['service.batch_gather_s'], name='predict')
+        self.pool.register_batcher('predict', self.batcher)
+        self.budget = ComputeBudget(self.models, v['service.max_compute_s'])
+        self.budget.calibrate()
+        self._stop = threading.Event()
+        self._background = threading.Thread(target=self._prepare_in_background, daemon=True,
+                                            name='serving-warm-up')
 
         # ---------------------------------------------------------------- ROS entities
         self.state_group = MutuallyExclusiveCallbackGroup()
@@ -136,14 +191,44 @@ class ThermalEstimatorNode(Node):
         self.add_post_set_parameters_callback(self.apply_parameters_callback)
         # The service comes last: once it is visible, models are warm and requests are fast.
         self.service = self.create_service(PredictTemperatures, '~/predict_temperatures',
-                                           self.predict_callback,
+                                           self.predict_callback, qos_profile=SERVICE_QOS,
                                            callback_group=self.service_group)
+        self._background.start()
         warm = ', '.join(f'{k} {1e3 * s:.0f} ms' for k, s in self.models.warm_up_s.items())
         self.get_logger().info(
             f'ready in {time.perf_counter() - t_start:.1f} s: spacecraft {self.sc.name} '
             f'({self.sc.n_dense} dense nodes), default model {v["default_model"]} '
             f'(in use: {self.models.in_use(v["default_model"])}), estimator '
-            f'{self.models.in_use(v["estimator_model"])}; warm-up: {warm}')
+            f'{self.models.in_use(v["estimator_model"])}; warm-up: {warm}; request pool '
+            f'{self.pool.workers} thread(s), budget {v["service.max_compute_s"]:g} s '
+            f'(calibrated {1e9 * self.budget.seconds_per_node_step:.1f} ns per node-step)')
+
+    def _prepare_in_background(self) -> None:
+        """The beta grid (computed once into the disk cache, then loaded as far as the cache
+        cap allows) and the batch shapes of the default horizon, at low CPU priority."""
+        try:
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 10)
+        except (AttributeError, OSError):
+            pass
+        try:
+            missing = self.loads_grid.missing()
+            if missing:
+                self.get_logger().warning(
+                    f'beta grid: {len(missing)} of {len(self.loads_grid.betas)} loads tables '
+                    f'not in the disk cache; computing them now (about 1.5 s each); until '
+                    f'then a request at a beta they cover waits for them')
+            self.loads_grid.fill(stop=self._stop)
+            self.batcher.warm_up(self.models.physics.n_steps(self.values['default_horizon_s']))
+            self.batcher.start()
+        except Exception as exc:     # noqa: BLE001 -- serving still works, only slower
+            self.get_logger().error(f'serving warm-up failed: {one_line(exc)}')
+
+    def close(self) -> None:
+        """Stop the background work and the request pool (queued requests are refused)."""
+        self._stop.set()
+        self.batcher.stop()
+        self.pool.shutdown(timeout_s=0.5)
+        logging.getLogger('thermal_piml_ros').removeHandler(self._log_handler)
 
     # ------------------------------------------------------------------ settings
     def _estimator_config(self) -> EstimatorConfig:
@@ -330,18 +415,40 @@ class ThermalEstimatorNode(Node):
         with self.lock:
             return self.estimator.T.copy()
 
-    def predict_callback(self, request, response):
+    def _solve(self, prep):
+        return solve_prepared(self.models, prep)
+
+    async def _awaited(self, cfuture):
+        """Await a concurrent.futures.Future of the pool without holding an executor thread
+        (the done callback wakes the executor)."""
+        fut = Future(executor=self.executor)
+        fut.add_done_callback(lambda _: None)
+
+        def done(cf):
+            exc = cf.exception()
+            if exc is not None:
+                fut.set_exception(exc)
+            else:
+                fut.set_result(cf.result())
+        cfuture.add_done_callback(done)
+        return await fut
+
+    async def predict_callback(self, request, response):
         """~/predict_temperatures: a bad request gets success = false and says why."""
         v = self.values
         response.surface_names = self.surface_names
         try:
-            res = run_prediction(
+            prep = prepare_prediction(
                 self.models, model=request.model, horizon_s=request.horizon_s,
                 initial_temperatures_k=np.asarray(request.initial_temperatures_k, float),
                 loads_w=np.asarray(request.loads_w, float), beta_deg=request.beta_deg,
                 orbit_angle_deg=request.orbit_angle_deg, default_model=v['default_model'],
                 default_horizon_s=v['default_horizon_s'],
                 current_estimate=self._current_estimate, orbit_loads=self.orbit_loads)
+            self.budget.max_compute_s = v['service.max_compute_s']
+            self.budget.check(prep)
+            res = await self._awaited(self.pool.submit('predict', self._solve, prep,
+                                                       batch_key=self.batcher.batch_key(prep)))
         except Exception as exc:     # noqa: BLE001 -- every failure is an answer, never a crash
             with self.stats_lock:
                 self.requests += 1
@@ -391,6 +498,8 @@ def main(args=None) -> int:
         print(f'{NODE_NAME}: error: {one_line(exc)}', file=sys.stderr)
         rc = 1
     finally:
+        if node is not None:
+            node.close()
         if executor is not None:
             executor.shutdown(timeout_sec=0.5)
         if node is not None:

@@ -82,3 +82,8 @@ def solve_one(physics: PhysicsSolver, nod: tuple, T0: np.ndarray, Q: np.ndarray,
               increment: bool = True) -> np.ndarray:
     """One dense sample (N_d,) at ``nod`` in the padded layout (the inference fast path)."""
     return physics.solve_network(physics.padded_network(nod), T0, Q, n_steps, increment)
+
+
+def batch_shape(n: int) -> int:
+    """The padded group size :class:`BatchSolver` compiles for a group of ``n`` samples."""
+    return _pow2(n)

@@ -11,12 +11,12 @@ table's own. :meth:`BetaGrid.install` makes :func:`.cache.orbit_loads` and
 
 Interpolation error (``DEFAULT_STEP_DEG`` = 2 deg, the shipped spacecraft, measured with
 :func:`interpolation_error` at betas 1, 3, 5, 41, 43, 45 against the direct
-computation): per dense node at most 0.43 W, 9 % of the largest node load (rms 0.014 W, 99th
-percentile 0.025 W; the largest errors sit at moving shadow edges), the spacecraft total at most 1.9 W of
-about 1,900 W (0.1 %). That is the size of the error the 1-deg orbit-angle table already
-has between whole degrees (0.34 W max, 0.011 W rms at beta 40). For a surface without
-shadows (solar ``~ cos`` of the sun angle) the error is below ``step^2 / 8`` (radians) of
-the node's peak load.
+computation): per dense node at most 0.43 W, 9 % of the largest node load (rms 0.014 W,
+99th percentile 0.025 W; the largest errors sit at moving shadow edges); the spacecraft
+total at most 1.9 W of about 1,900 W (0.1 %). That is the size of the error the 1-deg
+orbit-angle table already has between whole degrees (0.34 W max, 0.011 W rms at beta
+40). For a surface without shadows (solar ``~ cos`` of the sun angle) the error is below
+``step^2 / 8`` (radians) of the node's peak load.
 """
 from __future__ import annotations
 

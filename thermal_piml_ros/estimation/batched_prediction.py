@@ -1,0 +1,244 @@
+"""Predictions that arrive together, served together: the ``predict`` batcher of the
+node's :class:`~.request_pool.RequestPool`, and the compute budget of a request.
+
+:meth:`PredictionBatcher.batch_key` groups prepared requests by the model that answers
+and the step count. :meth:`PredictionBatcher.__call__` serves one group:
+
+* PIML models: the requests whose chosen nodalizations fall in one padding bucket are
+  solved as one batch (:class:`~thermal_piml_ros.physics.batch_solver.BatchSolver`,
+  one compiled rollout per bucket and batch size; the answers are those of single
+  requests, bit for bit on this CPU, tested to 1e-9 K). Only shapes compiled
+  beforehand are batched (:meth:`warm_up`, in the background at node start); a group of
+  a shape not compiled yet is served request by request and its shape compiled in the
+  background, so that no request waits for a compilation.
+* HF / LF / persistence / ANN: one after another within the one dispatch. A stacked
+  (B, N) rollout of the HF/LF operator is no faster on the CPU than B single ones and
+  differs from them by up to 8e-7 K (float32 radiation term), so it is not used.
+
+:class:`ComputeBudget` estimates a request's cost (steps x nodes x the measured seconds
+per node-step) and refuses one above ``max_compute_s`` with a message that says so.
+"""
+from __future__ import annotations
+
+import logging
+import threading
+import time
+
+import numpy as np
+
+from thermal_piml_ros.estimation.model_set import ModelSet, bucket_nodalizations
+from thermal_piml_ros.estimation.prediction_service import (PreparedPrediction,
+                                                            finish_prediction, solve_prepared)
+from thermal_piml_ros.models.names import PIML_MODELS
+from thermal_piml_ros.physics.batch_solver import BatchSolver, batch_shape
+from thermal_piml_ros.physics.explicit_solver import bucket_size
+
+log = logging.getLogger(__name__)
+
+
+class PredictionBatcher:
+    """The ``predict`` batcher (see the module docstring)."""
+
+    def __init__(self, models: ModelSet, max_batch: int = 4):
+        self.models = models
+        self.sc = models.physics.sc
+        self.max_batch = int(max_batch)
+        self._warm: set = set()          # (model name, bucket, padded size, steps) compiled
+        self._wanted: list = []
+        self._lock = threading.Lock()
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._thread = None
+
+    def batch_key(self, prep: PreparedPrediction):
+        """Requests with the same key may be solved together (None: never batched)."""
+        name = self.models.in_use(prep.name)
+        if name not in PIML_MODELS:
+            return ('serial', name)
+        return (name, self.models.physics.n_steps(prep.horizon_s))
+
+    # ------------------------------------------------------------------ serving
+    def __call__(self, preps: list) -> list:
+        name = self.models.in_use(preps[0].name)
+        if name not in PIML_MODELS or len(preps) == 1:
+            return [_solve_one(self.models, p) for p in preps]
+        mdl = preps[0].model
+        steps = self.models.physics.n_steps(preps[0].horizon_s)
+        results: list = [None] * len(preps)
+        try:
+            nod, _ = mdl.choose(np.stack([p.T0 for p in preps]), np.stack([p.Q for p in preps]))
+        except Exception as exc:     # noqa: BLE001 -- served one by one, each with its error
+            log.debug('batch choose failed (%s); serving one by one', exc)
+            return [_solve_one(self.models, p) for p in preps]
+        groups: dict = {}
+        for i, row in enumerate(nod):
+            groups.setdefault(bucket_size(self.sc.node_total(tuple(int(n) for n in row))),
+                              []).append(i)
+        for bucket, idx in groups.items():
+            shape = (name, bucket, batch_shape(len(idx)), steps)
+            if len(idx) > 1 and shape in self._warm:
+                t = time.perf_counter()
+                try:
+                    T, nods = mdl.predict_batch(np.stack([preps[i].T0 for i in idx]),
+                                                np.stack([preps[i].Q for i in idx]),
+                                                preps[idx[0]].horizon_s)
+                except Exception:   # noqa: BLE001 -- then each request gets its own answer
+                    for i in idx:
+                        results[i] = _solve_one(self.models, preps[i])
+                    continue
+                dt = time.perf_counter() - t
+                for k, i in enumerate(idx):
+                    try:
+                        results[i] = finish_prediction(self.models, preps[i], T[k], nods[k], dt)
+                    except Exception as exc:     # noqa: BLE001
+                        results[i] = exc
+            else:
+                if len(idx) > 1:
+                    self.want(shape)
+                for i in idx:
+                    results[i] = _solve_one(self.models, preps[i])
+        return results
+
+    # ------------------------------------------------------------------ compiling
+    def want(self, shape: tuple) -> None:
+        """Compile ``shape`` = (model, bucket, padded size, steps) in the background."""
+        with self._lock:
+            if shape in self._warm or shape in self._wanted:
+                return
+            self._wanted.append(shape)
+        self._wake.set()
+
+    def warm_up(self, steps: int, models=PIML_MODELS, buckets=None) -> None:
+        """Queue the batch shapes of ``steps`` for the buckets the PIML models' checkpoints
+        use most (or ``buckets``), at the batch sizes up to ``max_batch``."""
+        for name in models:
+            if name in self.models.fallback_reasons or name not in self.models.models:
+                continue
+            mdl = self.models.models[name]
+            use = buckets
+            if use is None:
+                nods = getattr(mdl, 'nodalizations', [])[:32]
+                use = sorted({bucket_size(self.sc.node_total(n)) for n in nods})
+            for b in use:
+                for size in sorted({batch_shape(k) for k in range(2, self.max_batch + 1)}):
+                    self.want((name, b, size, int(steps)))
+
+    def start(self) -> None:
+        """Start the background compile thread (low CPU priority)."""
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._compile_loop, daemon=True,
+                                            name='batch-warm-up')
+            self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._wake.set()
+
+    def warm_shapes(self) -> set:
+        with self._lock:
+            return set(self._warm)
+
+    def _compile_loop(self) -> None:
+        _lower_priority()
+        nods_of_bucket = {bucket_size(self.sc.node_total(n)): n
+                          for n in bucket_nodalizations(self.sc)}
+        while not self._stop.is_set():
+            self._wake.wait()
+            self._wake.clear()
+            while not self._stop.is_set():
+                with self._lock:
+                    if not self._wanted:
+                        break
+                    shape = self._wanted.pop(0)
+                self.compile(shape, nods_of_bucket)
+
+    def compile(self, shape: tuple, nods_of_bucket: dict | None = None) -> None:
+        """Compile one batch shape now (in the calling thread)."""
+        name, bucket, size, steps = shape
+        if nods_of_bucket is None:
+            nods_of_bucket = {bucket_size(self.sc.node_total(n)): n
+                              for n in bucket_nodalizations(self.sc)}
+        nod = nods_of_bucket.get(bucket)
+        mdl = self.models.models[name]
+        if nod is not None:
+            t = time.perf_counter()
+            N = self.sc.n_dense
+            solver = BatchSolver(self.models.physics, steps * self.sc.solver.dt,
+                                 getattr(getattr(mdl, 'cfg', None), 'increment', True))
+            solver.solve(np.full((size, N), 290.0), np.zeros((size, N)), [nod] * size)
+            log.info('batch shape %s bucket %d x %d, %d steps compiled in %.1f s', name,
+                     bucket, size, steps, time.perf_counter() - t)
+        with self._lock:
+            self._warm.add(shape)
+
+
+def _solve_one(models: ModelSet, prep: PreparedPrediction):
+    try:
+        return solve_prepared(models, prep)
+    except Exception as exc:     # noqa: BLE001 -- the request's own answer
+        return exc
+
+
+def _lower_priority() -> None:
+    """Nice this thread (Linux: per thread) so that compiling yields to requests."""
+    import os
+    try:
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 10)
+    except (AttributeError, OSError):
+        pass
+
+
+class ComputeBudget:
+    """Refuses requests whose estimated compute time exceeds ``max_compute_s``.
+
+    Estimate: steps x nodes of the model x ``seconds_per_node_step`` (measured once with
+    :meth:`calibrate`); learned models count at their largest nodalization.
+    """
+
+    def __init__(self, models: ModelSet, max_compute_s: float,
+                 seconds_per_node_step: float = 2e-8):
+        self.models = models
+        self.max_compute_s = float(max_compute_s)
+        self.seconds_per_node_step = float(seconds_per_node_step)
+
+    def calibrate(self, horizon_s: float = 100.0) -> float:
+        """Time one hf solve of ``horizon_s`` and set the seconds per node-step."""
+        sc = self.models.physics.sc
+        mdl, _ = self.models.get('hf')
+        T0 = np.full(sc.n_dense, 290.0)
+        Q = np.zeros(sc.n_dense)
+        mdl.predict(T0, Q, horizon_s)
+        t = time.perf_counter()
+        mdl.predict(T0, Q, horizon_s)
+        steps = self.models.physics.n_steps(horizon_s)
+        self.seconds_per_node_step = (time.perf_counter() - t) / (steps * sc.n_dense)
+        return self.seconds_per_node_step
+
+    def nodes(self, name: str) -> int:
+        sc = self.models.physics.sc
+        in_use = self.models.in_use(name)
+        if in_use == 'persistence':
+            return 0
+        mdl = self.models.models[in_use]
+        nod = getattr(mdl, 'nodalization', None)
+        if nod is not None:
+            return int(sc.node_total(nod))
+        return int(sc.node_total([sc.node_limits.max] * len(sc.surfaces)))
+
+    def estimate_s(self, prep: PreparedPrediction) -> float:
+        steps = self.models.physics.n_steps(prep.horizon_s)
+        return steps * self.nodes(prep.name) * self.seconds_per_node_step
+
+    def check(self, prep: PreparedPrediction) -> None:
+        """Raise ValueError (one line) when the request would cost more than the budget."""
+        if self.max_compute_s <= 0:
+            return
+        cost = self.estimate_s(prep)
+        if cost > self.max_compute_s:
+            name = self.models.in_use(prep.name)
+            per_s = cost / prep.horizon_s
+            raise ValueError(
+                f'request refused: model {name} over horizon_s {prep.horizon_s:g} s would take '
+                f'about {cost:.1f} s of compute, more than the node allows '
+                f'(service.max_compute_s = {self.max_compute_s:g} s); ask a horizon up to '
+                f'{self.max_compute_s / per_s:.0f} s or a cheaper model (lf, piml-a)')

@@ -1,0 +1,183 @@
+"""A bounded compute pool for service requests, with batching of requests that arrive
+together.
+
+The node's service callbacks only validate a request and hand it over with
+:meth:`RequestPool.submit` ``(kind, fn, request, batch_key)``; they return to the executor
+at once, so no request computation can occupy the executor threads that the estimator's
+timer and inputs need. ``workers`` threads (sized for the cores, leaving one to the
+estimator) take the queued requests in order. When a *batcher* is registered for a kind,
+a worker takes every queued request of that kind with the same ``batch_key`` (up to
+``max_batch``, waiting ``gather_s`` for more to arrive) and serves them with one
+``batcher(requests)`` call; each result (or exception) goes to its own future. The queue
+is bounded: beyond ``max_pending`` waiting requests, :meth:`submit` refuses with
+:class:`PoolBusy` (a ValueError, one line). Any service may be routed through it (the
+forecast service as ``kind='forecast'``).
+"""
+from __future__ import annotations
+
+import collections
+import concurrent.futures
+import os
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+
+class PoolBusy(ValueError):
+    """The pool's queue is full: the request is refused (try again later)."""
+
+
+def default_workers() -> int:
+    """Compute threads for the cores of this machine, one core left to the estimator."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else \
+        (os.cpu_count() or 1)
+    return max(1, cores - 1)
+
+
+@dataclass
+class _Item:
+    kind: str
+    fn: Callable
+    request: object
+    batch_key: object
+    future: concurrent.futures.Future
+    queued_at: float = field(default_factory=time.perf_counter)
+
+
+@dataclass
+class PoolStats:
+    submitted: int = 0
+    refused: int = 0
+    completed: int = 0
+    batches: int = 0              # batcher calls with more than one request
+    batched_requests: int = 0     # requests served in those calls
+    largest_batch: int = 0
+
+
+class RequestPool:
+    """``workers`` threads serving queued requests; see the module docstring."""
+
+    def __init__(self, workers: int | None = None, max_pending: int = 64, max_batch: int = 4,
+                 gather_s: float = 0.0, name: str = 'request-pool'):
+        self.workers = default_workers() if workers is None else int(workers)
+        if self.workers < 1 or max_pending < 1 or max_batch < 1 or not gather_s >= 0:
+            raise ValueError('request pool: workers, max_pending and max_batch must be >= 1, '
+                             'gather_s >= 0')
+        self.max_pending = int(max_pending)
+        self.max_batch = int(max_batch)
+        self.gather_s = float(gather_s)
+        self.stats = PoolStats()
+        self._batchers: dict = {}
+        self._queue: collections.deque = collections.deque()
+        self._cond = threading.Condition()
+        self._closed = False
+        self._threads = [threading.Thread(target=self._run, name=f'{name}-{i}', daemon=True)
+                         for i in range(self.workers)]
+        for t in self._threads:
+            t.start()
+
+    # ------------------------------------------------------------------ API
+    def register_batcher(self, kind: str, batcher: Callable) -> None:
+        """``batcher(requests) -> results`` (one per request; an Exception instance fails
+        only its own request) for the requests of ``kind`` that share a batch key."""
+        self._batchers[kind] = batcher
+
+    def submit(self, kind: str, fn: Callable, request, batch_key=None
+               ) -> concurrent.futures.Future:
+        """Queue ``fn(request)`` (or a batch of ``kind``/``batch_key``); a Future of its
+        result. Raises PoolBusy when ``max_pending`` requests are already waiting."""
+        future: concurrent.futures.Future = concurrent.futures.Future()
+        with self._cond:
+            if self._closed:
+                raise PoolBusy('the node is shutting down')
+            if len(self._queue) >= self.max_pending:
+                self.stats.refused += 1
+                raise PoolBusy(f'server busy: {len(self._queue)} requests already queued '
+                               f'(limit {self.max_pending}); try again later')
+            self._queue.append(_Item(kind, fn, request, batch_key, future))
+            self.stats.submitted += 1
+            self._cond.notify()
+        return future
+
+    def pending(self) -> int:
+        with self._cond:
+            return len(self._queue)
+
+    def shutdown(self, timeout_s: float = 1.0) -> None:
+        """Refuse new work, fail what is still queued, let running work finish."""
+        with self._cond:
+            self._closed = True
+            left = list(self._queue)
+            self._queue.clear()
+            self._cond.notify_all()
+        for item in left:
+            item.future.set_exception(PoolBusy('the node is shutting down'))
+        end = time.monotonic() + timeout_s
+        for t in self._threads:
+            t.join(max(0.0, end - time.monotonic()))
+
+    # ------------------------------------------------------------------ workers
+    def _take(self) -> list | None:
+        """The next item and, for a batchable kind, the queued items batched with it."""
+        with self._cond:
+            while not self._queue and not self._closed:
+                self._cond.wait()
+            if self._closed:
+                return None
+            first = self._queue.popleft()
+            if first.kind not in self._batchers or first.batch_key is None:
+                return [first]
+            batch = [first]
+            end = time.perf_counter() + self.gather_s
+            while True:
+                for item in list(self._queue):
+                    if len(batch) >= self.max_batch:
+                        break
+                    if item.kind == first.kind and item.batch_key == first.batch_key:
+                        self._queue.remove(item)
+                        batch.append(item)
+                left = end - time.perf_counter()
+                if len(batch) >= self.max_batch or left <= 0 or self._closed:
+                    return batch
+                self._cond.wait(left)
+
+    def _run(self) -> None:
+        while True:
+            batch = self._take()
+            if batch is None:
+                return
+            live = [it for it in batch if it.future.set_running_or_notify_cancel()]
+            if not live:
+                continue
+            try:
+                first = live[0]
+                if first.kind in self._batchers and first.batch_key is not None:
+                    results = _call(self._batchers[first.kind], [it.request for it in live])
+                    if isinstance(results, BaseException):
+                        results = [results] * len(live)
+                    elif len(results) != len(live):
+                        results = [RuntimeError('batcher returned the wrong number of results')
+                                   ] * len(live)
+                else:
+                    results = [_call(first.fn, first.request)]
+            except BaseException as exc:     # noqa: BLE001 -- a worker never dies
+                results = [exc] * len(live)
+            with self._cond:
+                self.stats.completed += len(live)
+                if len(live) > 1:
+                    self.stats.batches += 1
+                    self.stats.batched_requests += len(live)
+                    self.stats.largest_batch = max(self.stats.largest_batch, len(live))
+            for item, res in zip(live, results):
+                if isinstance(res, BaseException):
+                    item.future.set_exception(res)
+                else:
+                    item.future.set_result(res)
+
+
+def _call(fn, arg):
+    try:
+        return fn(arg)
+    except Exception as exc:     # noqa: BLE001 -- the exception is the request's answer
+        return exc
