@@ -10,10 +10,15 @@ the default, offsets client i by ``i / rate`` so that the node sees one request
 every ``1 / rate`` s; ``--phase aligned`` sends from all clients at the same
 instants), while the node publishes its estimate at ``--publish-rate`` Hz.
 Reported per model: requests, failures (refused, errors, or no answer within
-``--request-timeout``), round-trip latency p50/p90/p99/max (ms, measured in the
+``--request-timeout``), of them ``lost`` (never answered at all, although the node
+counted them: the node's ``requests`` counter from ``/diagnostics`` is reported
+next to it), round-trip latency p50/p90/p99/max (ms, measured in the
 client from the call to the answer), the node's compute time p50/p99, the model
 that answered, and the measured rate of ``~/thermal_state`` during the phase
-(counted by this process).
+(counted by this process). ``--unseen-betas K`` adds a phase of K requests, one at
+a time, each at a beta the node has not served before (the first-request latency).
+Clients use the same service QoS as the node (history depth 1000: with the default
+10, Fast DDS may drop responses under bursts; docs/ros_node.md, "Serving").
 
 By default the benchmark starts its own node (``--params`` file, plus
 ``publish_rate_hz``), stops it with SIGINT at the end and reports its exit
@@ -39,6 +44,7 @@ import threading
 import time
 
 BETAS = (0.0, 30.0, 60.0)
+QOS_DEPTH = 1000          # the node's SERVICE_QOS depth
 
 
 def percentile(values, q: float) -> float:
@@ -50,6 +56,12 @@ def percentile(values, q: float) -> float:
     lo = int(math.floor(pos))
     hi = min(lo + 1, len(xs) - 1)
     return xs[lo] + (xs[hi] - xs[lo]) * (pos - lo)
+
+
+def service_qos():
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QOS_DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE)
 
 
 def make_request(model: str, k: int, mode: str, n_dense: int):
@@ -73,7 +85,8 @@ def worker(args) -> int:
 
     rclpy.init(args=[])
     node = rclpy.create_node(f'load_client_{os.getpid()}')
-    client = node.create_client(PredictTemperatures, f'{args.node}/predict_temperatures')
+    client = node.create_client(PredictTemperatures, f'{args.node}/predict_temperatures',
+                                qos_profile=service_qos())
     lat, compute, answered_by, failures, messages = [], [], {}, 0, {}
     lock = threading.Lock()
     executor = SingleThreadedExecutor()
@@ -149,15 +162,19 @@ class TopicCounter:
 
     def __init__(self, node_name: str):
         import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.executors import SingleThreadedExecutor
         from thermal_piml_interfaces.msg import ThermalState
         from thermal_piml_interfaces.srv import PredictTemperatures
         self.node = rclpy.create_node('load_test')
         self.count = 0
         self.n_dense = 0
+        self.node_requests = None
         self.node.create_subscription(ThermalState, f'{node_name}/thermal_state', self._cb, 10)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diag_cb, 10)
         self.client = self.node.create_client(PredictTemperatures,
-                                              f'{node_name}/predict_temperatures')
+                                              f'{node_name}/predict_temperatures',
+                                              qos_profile=service_qos())
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
@@ -166,6 +183,15 @@ class TopicCounter:
     def _cb(self, msg) -> None:
         self.count += 1
         self.n_dense = len(msg.temperatures_k)
+
+    def _diag_cb(self, msg) -> None:
+        for status in msg.status:
+            for kv in status.values:
+                if kv.key == 'requests':
+                    try:
+                        self.node_requests = int(kv.value)
+                    except ValueError:
+                        pass
 
     def call(self, req, timeout: float = 30.0):
         f = self.client.call_async(req)
@@ -205,6 +231,7 @@ def run_phase(args, model: str, mode: str, n_dense: int, counter: TopicCounter, 
                                       stderr=subprocess.PIPE, text=True))
     while time.time() < start_at:
         time.sleep(0.01)
+    counted0 = counter.node_requests
     c0, t0 = counter.count, time.monotonic()
     time.sleep(args.duration)
     c1, t1 = counter.count, time.monotonic()
@@ -220,8 +247,11 @@ def run_phase(args, model: str, mode: str, n_dense: int, counter: TopicCounter, 
             results.append(json.loads(line))
         except json.JSONDecodeError:
             results.append({'error': (err or 'no output').strip()[-300:]})
+    time.sleep(1.5)                  # one more /diagnostics with the node's request count
+    counted1 = counter.node_requests
     lat = [x for r in results for x in r.get('latency_s', [])]
     comp = [x for r in results for x in r.get('compute_s', [])]
+    lost = sum(r.get('timeouts', 0) for r in results)
     sent = sum(r.get('sent', 0) for r in results)
     fails = sum(r.get('failures', 0) + r.get('timeouts', 0) for r in results)
     errors = [r['error'] for r in results if 'error' in r]
@@ -236,6 +266,9 @@ def run_phase(args, model: str, mode: str, n_dense: int, counter: TopicCounter, 
         'requests': sent + len(errors) * round(args.duration * per_client),
         'answered': len(lat),
         'failures': fails + len(errors) * round(args.duration * per_client),
+        'lost': lost,
+        'node_counted': (None if counted0 is None or counted1 is None
+                         else counted1 - counted0),
         'client_errors': errors, 'failure_messages': messages, 'answered_by': answered,
         'achieved_rate_hz': sent / span if span > 0 else 0.0,
         'latency_ms': {'p50': 1e3 * percentile(lat, 50), 'p90': 1e3 * percentile(lat, 90),
@@ -244,6 +277,27 @@ def run_phase(args, model: str, mode: str, n_dense: int, counter: TopicCounter, 
         'compute_ms': {'p50': 1e3 * percentile(comp, 50), 'p99': 1e3 * percentile(comp, 99)},
         'topic_rate_hz': (c1 - c0) / (t1 - t0),
     }
+
+
+def unseen_beta_phase(counter: TopicCounter, k: int, model: str) -> dict:
+    """``k`` requests one at a time, each at a beta not served before (nor on the grid)."""
+    from thermal_piml_interfaces.srv import PredictTemperatures
+    lat, fails = [], 0
+    for i in range(k):
+        beta = -89.0 + (178.0 * (i + 0.5) / k) + 0.123457     # never a grid beta
+        req = PredictTemperatures.Request(model=model, beta_deg=beta,
+                                          orbit_angle_deg=float((53 * i) % 360))
+        t = time.perf_counter()
+        res = counter.call(req)
+        dt = time.perf_counter() - t
+        if res is None or not res.success:
+            fails += 1
+        else:
+            lat.append(dt)
+        time.sleep(0.05)
+    return {'requests': k, 'failures': fails, 'model': model,
+            'latency_ms': {'p50': 1e3 * percentile(lat, 50), 'p99': 1e3 * percentile(lat, 99),
+                           'max': 1e3 * max(lat, default=math.nan)}}
 
 
 def parent(args) -> int:
@@ -296,7 +350,18 @@ def parent(args) -> int:
                   f'{res["requests"]} requests, {res["failures"]} failures, '
                   f'p50 {lat["p50"]:.2f} ms, p99 {lat["p99"]:.2f} ms, max {lat["max"]:.2f} ms; '
                   f'thermal_state {res["topic_rate_hz"]:.2f} Hz', file=sys.stderr, flush=True)
+            print(f'load_test: {model}: {res["lost"]} lost responses (node counted '
+                  f'{res["node_counted"]})', file=sys.stderr, flush=True)
             if res['failures'] or res['client_errors']:
+                rc = 1
+        if args.unseen_betas and mode == 'orbit':
+            res = unseen_beta_phase(counter, args.unseen_betas, models[0])
+            report['unseen_beta'] = res
+            print(f'load_test: first request at {res["requests"]} unseen betas ({res["model"]}): '
+                  f'p50 {res["latency_ms"]["p50"]:.2f} ms, p99 {res["latency_ms"]["p99"]:.2f} '
+                  f'ms, max {res["latency_ms"]["max"]:.2f} ms, {res["failures"]} failures',
+                  file=sys.stderr, flush=True)
+            if res['failures']:
                 rc = 1
     finally:
         counter.close()
@@ -345,6 +410,8 @@ def main(argv=None) -> int:
                    help='staggered (default): the clients take turns, so the node sees one '
                         'request every 1/rate s; aligned: all clients send at the same '
                         'instants, bursts of --clients requests (worst case)')
+    p.add_argument('--unseen-betas', type=int, default=0, metavar='K',
+                   help='after the phases: K requests, each at a beta not served before')
     p.add_argument('--json', default=None, help='also write the JSON report here')
     # worker-only options
     p.add_argument('--worker', action='store_true', help=argparse.SUPPRESS)
