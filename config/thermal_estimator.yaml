@@ -39,10 +39,10 @@ thermal_estimator:
       max_pending: 64              # queued requests beyond this are refused as busy
       max_batch: 4                 # piml requests of one padding bucket solved together
       batch_gather_s: 0.0          # wait this long for more requests of a batch, s
-      max_compute_s: 1.0           # refuse requests estimated to cost more, s (0: no budget)
+      max_compute_s: 2.0           # refuse requests estimated to cost more, s (0: no budget)
     orbit_loads:
       beta_step_deg: 2.0           # beta grid of orbit loads (interpolated in between)
-      cache_mb: 256.0              # memory cap of the loads tables
+      cache_mb: 512.0              # memory cap of the loads tables (the 2-deg grid: 437 MB)
 
     # ---------------------------------------------------------------- spacecraft overrides
     # Material properties (the paper's table) and node limits; they override the

@@ -133,6 +133,8 @@ def test_budget_refuses_requests_that_cost_too_much_and_says_what_is_allowed(mod
     budget.check(preps(models, 'hf', 1, horizon=allowed * 0.99)[0])
     budget.check(preps(models, 'persistence', 1, horizon=6 * 3600.0)[0])     # free
     budget.check(preps(models, 'lf', 1, horizon=6 * 3600.0)[0])       # 81 nodes: 0.35 s
+    piml = preps(models, 'piml-a', 1, horizon=6 * 3600.0)[0]           # its chosen bucket
+    assert 0 < budget.estimate_s(piml) < budget.estimate_s(long_hf)
     budget.max_compute_s = 0.0                                           # no budget
     budget.check(long_hf)
     assert budget.calibrate(horizon_s=5.0) > 0

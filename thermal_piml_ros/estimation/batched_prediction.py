@@ -201,33 +201,42 @@ class ComputeBudget:
         self.max_compute_s = float(max_compute_s)
         self.seconds_per_node_step = float(seconds_per_node_step)
 
-    def calibrate(self, horizon_s: float = 100.0) -> float:
-        """Time one hf solve of ``horizon_s`` and set the seconds per node-step."""
+    def calibrate(self, horizon_s: float = 100.0, repeats: int = 3) -> float:
+        """Time hf solves of ``horizon_s`` (the fastest of ``repeats``) and set the seconds
+        per node-step."""
         sc = self.models.physics.sc
         mdl, _ = self.models.get('hf')
         T0 = np.full(sc.n_dense, 290.0)
         Q = np.zeros(sc.n_dense)
         mdl.predict(T0, Q, horizon_s)
-        t = time.perf_counter()
-        mdl.predict(T0, Q, horizon_s)
+        best = float('inf')
+        for _ in range(max(1, repeats)):
+            t = time.perf_counter()
+            mdl.predict(T0, Q, horizon_s)
+            best = min(best, time.perf_counter() - t)
         steps = self.models.physics.n_steps(horizon_s)
-        self.seconds_per_node_step = (time.perf_counter() - t) / (steps * sc.n_dense)
+        self.seconds_per_node_step = best / (steps * sc.n_dense)
         return self.seconds_per_node_step
 
-    def nodes(self, name: str) -> int:
+    def nodes(self, prep: PreparedPrediction) -> int:
+        """Nodes the request's solve runs on: the model's fixed nodalization, or for a PIML
+        model the padding bucket of the nodalization it chooses for this request."""
         sc = self.models.physics.sc
-        in_use = self.models.in_use(name)
+        in_use = self.models.in_use(prep.name)
         if in_use == 'persistence':
             return 0
         mdl = self.models.models[in_use]
         nod = getattr(mdl, 'nodalization', None)
         if nod is not None:
             return int(sc.node_total(nod))
+        if in_use in PIML_MODELS:
+            chosen, _ = mdl.choose(prep.T0[None], prep.Q[None])
+            return bucket_size(sc.node_total(tuple(int(n) for n in chosen[0])))
         return int(sc.node_total([sc.node_limits.max] * len(sc.surfaces)))
 
     def estimate_s(self, prep: PreparedPrediction) -> float:
         steps = self.models.physics.n_steps(prep.horizon_s)
-        return steps * self.nodes(prep.name) * self.seconds_per_node_step
+        return steps * self.nodes(prep) * self.seconds_per_node_step
 
     def check(self, prep: PreparedPrediction) -> None:
         """Raise ValueError (one line) when the request would cost more than the budget."""

@@ -143,7 +143,7 @@ class ThermalEstimatorNode(Node):
         core_log.propagate = False
         self._log_handler = RosLogHandler(self.get_logger())
         core_log.addHandler(self._log_handler)
-        loads_cache.set_memory_limit(int(v['orbit_loads.cache_mb'] * (1 << 20)))
+        loads_cache.set_memory_limit(int(v['orbit_loads.cache_mb'] * 1e6))
         self.loads_grid = BetaGrid(self.sc, v['orbit_loads.beta_step_deg']).install()
         self.orbit_loads = default_orbit_loads(self.sc)
         est_model, _ = self.models.get(v['estimator_model'])

@@ -140,14 +140,15 @@ PARAMETERS = (
     Param('service.batch_gather_s', 0.0,
           'How long a worker waits for more requests of a batch before solving, s.', lo=0.0,
           hi=0.1, read_only=True),
-    Param('service.max_compute_s', 1.0,
+    Param('service.max_compute_s', 2.0,
           'Requests whose estimated compute time exceeds this are refused (the message says '
           'so and names the longest horizon allowed), s (0: no budget).', lo=0.0, hi=3600.0),
     Param('orbit_loads.beta_step_deg', 2.0,
           'Spacing of the beta grid of orbit loads (must divide 180), deg.', lo=0.0, hi=90.0,
           lo_open=True, read_only=True),
-    Param('orbit_loads.cache_mb', 256.0,
-          'Memory cap of the orbit-loads tables (least recently used go first), MB.', lo=16.0,
+    Param('orbit_loads.cache_mb', 512.0,
+          'Memory cap of the orbit-loads tables (least recently used go first; the 2-deg grid '
+          'of the shipped spacecraft takes 437 MB), MB.', lo=16.0,
           hi=65536.0, read_only=True),
     # --------------------------------------------------------------- surface limits
     Param('default_limits.min_k', 173.15, 'Default lower operating limit of a surface, K.',
