@@ -35,7 +35,7 @@ thermal_estimator:
 
     # ---------------------------------------------------------------- serving (docs/ros_node.md)
     service:
-      workers: 0                   # request-pool threads; 0: cores - 1 (at least 1)
+      workers: 0                   # request-pool threads; 0: one per core
       max_pending: 64              # queued requests beyond this are refused as busy
       max_batch: 4                 # piml requests of one padding bucket solved together
       batch_gather_s: 0.0          # wait this long for more requests of a batch, s

@@ -4,8 +4,8 @@ together.
 The node's service callbacks only validate a request and hand it over with
 :meth:`RequestPool.submit` ``(kind, fn, request, batch_key)``; they return to the executor
 at once, so no request computation can occupy the executor threads that the estimator's
-timer and inputs need. ``workers`` threads (sized for the cores, leaving one to the
-estimator) take the queued requests in order. When a *batcher* is registered for a kind,
+timer and inputs need. ``workers`` threads (one per core) take the queued requests in
+order. When a *batcher* is registered for a kind,
 a worker takes every queued request of that kind with the same ``batch_key`` (up to
 ``max_batch``, waiting ``gather_s`` for more to arrive) and serves them with one
 ``batcher(requests)`` call; each result (or exception) goes to its own future. The queue
@@ -29,10 +29,13 @@ class PoolBusy(ValueError):
 
 
 def default_workers() -> int:
-    """Compute threads for the cores of this machine, one core left to the estimator."""
+    """Compute threads: one per core of this process (the solves run in XLA, outside the
+    GIL). The estimator does not need a core of its own, only a free executor thread: its
+    propagation takes a few ms per tick, which the OS scheduler grants it among the
+    workers (measured: ~/thermal_state at its rate under six longest requests)."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else \
         (os.cpu_count() or 1)
-    return max(1, cores - 1)
+    return max(1, cores)
 
 
 @dataclass

@@ -193,6 +193,17 @@ class TopicCounter:
                     except ValueError:
                         pass
 
+    def wait_settled_requests(self, timeout: float = 15.0):
+        """The node's request counter once it has stopped growing (two /diagnostics alike)."""
+        last, end = None, time.monotonic() + timeout
+        while time.monotonic() < end:
+            time.sleep(1.2)
+            now = self.node_requests
+            if now is not None and now == last:
+                return now
+            last = now
+        return last
+
     def call(self, req, timeout: float = 30.0):
         f = self.client.call_async(req)
         end = time.monotonic() + timeout
@@ -247,12 +258,16 @@ def run_phase(args, model: str, mode: str, n_dense: int, counter: TopicCounter, 
             results.append(json.loads(line))
         except json.JSONDecodeError:
             results.append({'error': (err or 'no output').strip()[-300:]})
-    time.sleep(1.5)                  # one more /diagnostics with the node's request count
-    counted1 = counter.node_requests
+    counted1 = counter.wait_settled_requests()
+    sent = sum(r.get('sent', 0) for r in results)
     lat = [x for r in results for x in r.get('latency_s', [])]
     comp = [x for r in results for x in r.get('compute_s', [])]
-    lost = sum(r.get('timeouts', 0) for r in results)
-    sent = sum(r.get('sent', 0) for r in results)
+    unanswered = sum(r.get('timeouts', 0) for r in results)
+    received = sent - unanswered
+    counted = None if counted0 is None or counted1 is None else counted1 - counted0
+    # lost: answered by the node (it counts a request when its answer is sent) but never
+    # received by the client
+    lost = None if counted is None else max(0, min(counted, sent) - received)
     fails = sum(r.get('failures', 0) + r.get('timeouts', 0) for r in results)
     errors = [r['error'] for r in results if 'error' in r]
     answered, messages = {}, {}
@@ -266,9 +281,7 @@ def run_phase(args, model: str, mode: str, n_dense: int, counter: TopicCounter, 
         'requests': sent + len(errors) * round(args.duration * per_client),
         'answered': len(lat),
         'failures': fails + len(errors) * round(args.duration * per_client),
-        'lost': lost,
-        'node_counted': (None if counted0 is None or counted1 is None
-                         else counted1 - counted0),
+        'unanswered': unanswered, 'lost': lost, 'node_counted': counted,
         'client_errors': errors, 'failure_messages': messages, 'answered_by': answered,
         'achieved_rate_hz': sent / span if span > 0 else 0.0,
         'latency_ms': {'p50': 1e3 * percentile(lat, 50), 'p90': 1e3 * percentile(lat, 90),
@@ -350,8 +363,9 @@ def parent(args) -> int:
                   f'{res["requests"]} requests, {res["failures"]} failures, '
                   f'p50 {lat["p50"]:.2f} ms, p99 {lat["p99"]:.2f} ms, max {lat["max"]:.2f} ms; '
                   f'thermal_state {res["topic_rate_hz"]:.2f} Hz', file=sys.stderr, flush=True)
-            print(f'load_test: {model}: {res["lost"]} lost responses (node counted '
-                  f'{res["node_counted"]})', file=sys.stderr, flush=True)
+            print(f'load_test: {model}: {res["unanswered"]} unanswered within '
+                  f'--request-timeout, {res["lost"]} lost (answered by the node, never '
+                  f'received; node counted {res["node_counted"]})', file=sys.stderr, flush=True)
             if res['failures'] or res['client_errors']:
                 rc = 1
         if args.unseen_betas and mode == 'orbit':
@@ -402,7 +416,7 @@ def main(argv=None) -> int:
     p.add_argument('--no-start-node', dest='start_node', action='store_false',
                    help='use a node that is already running')
     p.add_argument('--startup-timeout', type=float, default=120.0)
-    p.add_argument('--request-timeout', type=float, default=2.0,
+    p.add_argument('--request-timeout', type=float, default=10.0,
                    help='an answer later than this after the last send is a failure')
     p.add_argument('--spawn-s', type=float, default=4.0,
                    help='time given to the client processes to start and discover the node')

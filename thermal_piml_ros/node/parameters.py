@@ -130,7 +130,7 @@ PARAMETERS = (
           lo=0.0, hi=MAX_HORIZON_S, lo_open=True),
     # --------------------------------------------------------------- serving
     Param('service.workers', 0,
-          'Compute threads of the request pool (0: the cores less one, at least 1).',
+          'Compute threads of the request pool (0: one per core).',
           lo=0, hi=64, integer=True, read_only=True),
     Param('service.max_pending', 64,
           'Requests that may wait in the pool; more are refused as busy.', lo=1, hi=10000,
