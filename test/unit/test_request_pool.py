@@ -101,6 +101,7 @@ def test_batched_answers_are_those_of_single_requests(models, name):
             del mdl.predict_batch
         assert sizes and max(sizes) >= 2                  # solved together, not one by one
     else:
+        assert batcher.batch_key(reqs[0]) is None             # spread over the workers
         batched = batcher(reqs)
     for p, b in zip(reqs, batched):
         single = solve_prepared(models, p)

@@ -11,9 +11,10 @@ and the step count. :meth:`PredictionBatcher.__call__` serves one group:
   beforehand are batched (:meth:`warm_up`, in the background at node start); a group of
   a shape not compiled yet is served request by request and its shape compiled in the
   background, so that no request waits for a compilation.
-* HF / LF / persistence / ANN: one after another within the one dispatch. A stacked
-  (B, N) rollout of the HF/LF operator is no faster on the CPU than B single ones and
-  differs from them by up to 8e-7 K (float32 radiation term), so it is not used.
+* HF / LF / persistence / ANN: not batched (key None), each request goes to the next
+  free worker, so they run in parallel. A stacked (B, N) rollout of the one HF/LF
+  operator is no faster on this CPU than B single ones (4 x hf 50 s: 32 ms either way)
+  and differs from them by up to 8e-7 K (float32 radiation term), so it is not used.
 
 :class:`ComputeBudget` estimates a request's cost (steps x nodes x the measured seconds
 per node-step) and refuses one above ``max_compute_s`` with a message that says so.
@@ -54,7 +55,7 @@ class PredictionBatcher:
         """Requests with the same key may be solved together (None: never batched)."""
         name = self.models.in_use(prep.name)
         if name not in PIML_MODELS:
-            return ('serial', name)
+            return None          # served by whichever worker is free, in parallel
         return (name, self.models.physics.n_steps(prep.horizon_s))
 
     # ------------------------------------------------------------------ serving
