@@ -8,9 +8,10 @@ and the step count. :meth:`PredictionBatcher.__call__` serves one group:
   solved as one batch (:class:`~thermal_piml_ros.physics.batch_solver.BatchSolver`,
   one compiled rollout per bucket and batch size; the answers are those of single
   requests, bit for bit on this CPU, tested to 1e-9 K). Only shapes compiled
-  beforehand are batched (:meth:`warm_up`, in the background at node start); a group of
-  a shape not compiled yet is served request by request and its shape compiled in the
-  background, so that no request waits for a compilation.
+  beforehand are batched (:meth:`warm_up` + :meth:`compile_wanted`, at node start
+  before the service appears); a group of a shape not compiled yet is served request
+  by request and its shape compiled in the background (:meth:`start`), so that no
+  request waits for a compilation.
 * HF / LF / persistence / ANN: not batched (key None), each request goes to the next
   free worker, so they run in parallel. A stacked (B, N) rollout of the one HF/LF
   operator is no faster on this CPU than B single ones (4 x hf 50 s: 32 ms either way)
@@ -123,6 +124,19 @@ class PredictionBatcher:
             for b in use:
                 for size in sorted({batch_shape(k) for k in range(2, self.max_batch + 1)}):
                     self.want((name, b, size, int(steps)))
+
+    def compile_wanted(self) -> float:
+        """Compile every queued shape now, in the calling thread; returns seconds taken."""
+        t = time.perf_counter()
+        nods_of_bucket = {bucket_size(self.sc.node_total(n)): n
+                          for n in bucket_nodalizations(self.sc)}
+        while True:
+            with self._lock:
+                if not self._wanted:
+                    break
+                shape = self._wanted.pop(0)
+            self.compile(shape, nods_of_bucket)
+        return time.perf_counter() - t
 
     def start(self) -> None:
         """Start the background compile thread (low CPU priority)."""

@@ -15,11 +15,12 @@ checks live in :mod:`thermal_piml_ros.estimation.estimator`, the parameter table
 
 Threading (docs/ros_node.md, "Serving"): a MultiThreadedExecutor; the periodic update
 and the inputs run in one mutually exclusive callback group, the service in a reentrant
-group. The service callback is a coroutine: it validates the request and hands the
-computation to a bounded compute pool (:mod:`thermal_piml_ros.estimation.request_pool`,
-threads sized for the cores, requests that arrive together batched), then awaits it,
-so no request holds an executor thread while it is computed and the estimator's timer
-and inputs are never starved. The estimator state is guarded by a lock that is never
+group. The service callback validates the request and hands the computation to a
+bounded compute pool (:mod:`thermal_piml_ros.estimation.request_pool`, threads sized
+for the cores, requests that arrive together batched) and waits for its answer. The
+executor has more threads than the pool can hold requests (the pool refuses beyond
+its queue), so waiting requests never take the last threads from the estimator's
+timer and inputs. The estimator state is guarded by a lock that is never
 held during a service prediction. Orbit loads come from a beta grid
 (:mod:`thermal_piml_ros.radiation.beta_grid`): no ray tracing during a request.
 
@@ -43,7 +44,6 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallb
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.task import Future
 from sensor_msgs.msg import Temperature
 from thermal_piml_interfaces.msg import OrbitState, ThermalLoads, ThermalState
 from thermal_piml_interfaces.srv import PredictTemperatures
@@ -167,8 +167,18 @@ class ThermalEstimatorNode(Node):
         self.budget = ComputeBudget(self.models, v['service.max_compute_s'])
         self.budget.calibrate()
         self._stop = threading.Event()
-        self._background = threading.Thread(target=self._prepare_in_background, daemon=True,
-                                            name='serving-warm-up')
+        # Before the service appears: the beta grid into memory (when it is on disk; else
+        # it is computed in the background) and the batch shapes of the default horizon.
+        t = time.perf_counter()
+        self._grid_missing = self.loads_grid.missing()
+        if not self._grid_missing:
+            self.loads_grid.fill()
+        self.models.warm_up_s['beta grid'] = time.perf_counter() - t
+        self.batcher.warm_up(self.models.physics.n_steps(v['default_horizon_s']))
+        self.models.warm_up_s['batch shapes'] = self.batcher.compile_wanted()
+        self.batcher.start()
+        self._background = threading.Thread(target=self._compute_grid_in_background,
+                                            daemon=True, name='beta-grid')
 
         # ---------------------------------------------------------------- ROS entities
         self.state_group = MutuallyExclusiveCallbackGroup()
@@ -203,31 +213,34 @@ class ThermalEstimatorNode(Node):
             f'{self.pool.workers} thread(s), budget {v["service.max_compute_s"]:g} s '
             f'(calibrated {1e9 * self.budget.seconds_per_node_step:.1f} ns per node-step)')
 
-    def _prepare_in_background(self) -> None:
-        """The beta grid (computed once into the disk cache, then loaded as far as the cache
-        cap allows) and the batch shapes of the default horizon, at low CPU priority."""
+    def _compute_grid_in_background(self) -> None:
+        """The beta-grid tables missing from the disk cache, computed once at low CPU
+        priority (then loaded as far as the cache cap allows)."""
+        missing = self._grid_missing
+        if not missing:
+            return
         try:
             os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), 10)
         except (AttributeError, OSError):
             pass
+        self.get_logger().warning(
+            f'beta grid: {len(missing)} of {len(self.loads_grid.betas)} loads tables not in '
+            f'the disk cache; computing them in the background (about 1.5 s each, once); '
+            f'until then a request at a beta they cover waits for them')
         try:
-            missing = self.loads_grid.missing()
-            if missing:
-                self.get_logger().warning(
-                    f'beta grid: {len(missing)} of {len(self.loads_grid.betas)} loads tables '
-                    f'not in the disk cache; computing them now (about 1.5 s each); until '
-                    f'then a request at a beta they cover waits for them')
             self.loads_grid.fill(stop=self._stop)
-            self.batcher.warm_up(self.models.physics.n_steps(self.values['default_horizon_s']))
-            self.batcher.start()
         except Exception as exc:     # noqa: BLE001 -- serving still works, only slower
-            self.get_logger().error(f'serving warm-up failed: {one_line(exc)}')
+            self.get_logger().error(f'beta grid: {one_line(exc)}')
 
     def close(self) -> None:
         """Stop the background work and the request pool (queued requests are refused)."""
         self._stop.set()
         self.batcher.stop()
         self.pool.shutdown(timeout_s=0.5)
+        st = self.pool.stats
+        self.get_logger().info(
+            f'request pool: {st.submitted} requests, {st.refused} refused as busy, '
+            f'{st.batches} batches of {st.batched_requests} requests (largest {st.largest_batch})')
         logging.getLogger('thermal_piml_ros').removeHandler(self._log_handler)
 
     # ------------------------------------------------------------------ settings
@@ -418,22 +431,13 @@ class ThermalEstimatorNode(Node):
     def _solve(self, prep):
         return solve_prepared(self.models, prep)
 
-    async def _awaited(self, cfuture):
-        """Await a concurrent.futures.Future of the pool without holding an executor thread
-        (the done callback wakes the executor)."""
-        fut = Future(executor=self.executor)
-        fut.add_done_callback(lambda _: None)
+    def executor_threads(self) -> int:
+        """Executor threads: every request the pool may hold (queued or running) can block
+        one while it waits for its answer, and the estimator's callbacks still find free
+        ones (the pool refuses beyond ``service.max_pending``)."""
+        return self.pool.max_pending + self.pool.workers + 4
 
-        def done(cf):
-            exc = cf.exception()
-            if exc is not None:
-                fut.set_exception(exc)
-            else:
-                fut.set_result(cf.result())
-        cfuture.add_done_callback(done)
-        return await fut
-
-    async def predict_callback(self, request, response):
+    def predict_callback(self, request, response):
         """~/predict_temperatures: a bad request gets success = false and says why."""
         v = self.values
         response.surface_names = self.surface_names
@@ -447,8 +451,8 @@ class ThermalEstimatorNode(Node):
                 current_estimate=self._current_estimate, orbit_loads=self.orbit_loads)
             self.budget.max_compute_s = v['service.max_compute_s']
             self.budget.check(prep)
-            res = await self._awaited(self.pool.submit('predict', self._solve, prep,
-                                                       batch_key=self.batcher.batch_key(prep)))
+            res = self.pool.submit('predict', self._solve, prep,
+                                   batch_key=self.batcher.batch_key(prep)).result()
         except Exception as exc:     # noqa: BLE001 -- every failure is an answer, never a crash
             with self.stats_lock:
                 self.requests += 1
@@ -487,7 +491,7 @@ def main(args=None) -> int:
     rc = 0
     try:
         node = ThermalEstimatorNode()
-        executor = MultiThreadedExecutor(num_threads=4)
+        executor = MultiThreadedExecutor(num_threads=node.executor_threads())
         rclpy.spin(node, executor=executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
