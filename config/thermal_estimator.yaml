@@ -37,7 +37,7 @@ thermal_estimator:
     service:
       workers: 0                   # request-pool threads; 0: one per core
       max_pending: 64              # queued requests beyond this are refused as busy
-      max_batch: 4                 # piml requests of one padding bucket solved together
+      max_batch: 1                 # >1: piml requests of one padding bucket solved together
       batch_gather_s: 0.0          # wait this long for more requests of a batch, s
       max_compute_s: 2.0           # refuse requests estimated to cost more, s (0: no budget)
     orbit_loads:

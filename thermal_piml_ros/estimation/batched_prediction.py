@@ -10,8 +10,9 @@ and the step count. :meth:`PredictionBatcher.__call__` serves one group:
   requests, bit for bit on this CPU, tested to 1e-9 K). Only shapes compiled
   beforehand are batched (:meth:`warm_up` + :meth:`compile_wanted`, at node start
   before the service appears); a group of a shape not compiled yet is served request
-  by request and its shape compiled in the background (:meth:`start`), so that no
-  request waits for a compilation.
+  by request, so that no request waits for a compilation (``compile_on_demand``: and
+  its shape is compiled in the background, :meth:`start`; off by default: compiling
+  while serving slowed a loaded 2-core node).
 * HF / LF / persistence / ANN: not batched (key None), each request goes to the next
   free worker, so they run in parallel. A stacked (B, N) rollout of the one HF/LF
   operator is no faster on this CPU than B single ones (4 x hf 50 s: 32 ms either way)
@@ -41,8 +42,9 @@ log = logging.getLogger(__name__)
 class PredictionBatcher:
     """The ``predict`` batcher (see the module docstring)."""
 
-    def __init__(self, models: ModelSet, max_batch: int = 4):
+    def __init__(self, models: ModelSet, max_batch: int = 4, compile_on_demand: bool = False):
         self.models = models
+        self.compile_on_demand = compile_on_demand
         self.sc = models.physics.sc
         self.max_batch = int(max_batch)
         self._warm: set = set()          # (model name, bucket, padded size, steps) compiled
@@ -95,7 +97,7 @@ class PredictionBatcher:
                     except Exception as exc:     # noqa: BLE001
                         results[i] = exc
             else:
-                if len(idx) > 1:
+                if len(idx) > 1 and self.compile_on_demand:
                     self.want(shape)
                 for i in idx:
                     results[i] = _solve_one(self.models, preps[i])
@@ -233,9 +235,10 @@ class ComputeBudget:
         self.seconds_per_node_step = best / (steps * sc.n_dense)
         return self.seconds_per_node_step
 
-    def nodes(self, prep: PreparedPrediction) -> int:
+    def nodes(self, prep: PreparedPrediction, chosen: bool = True) -> int:
         """Nodes the request's solve runs on: the model's fixed nodalization, or for a PIML
-        model the padding bucket of the nodalization it chooses for this request."""
+        model the padding bucket of the nodalization it chooses for this request
+        (``chosen=False``: its largest possible one, no network evaluation)."""
         sc = self.models.physics.sc
         in_use = self.models.in_use(prep.name)
         if in_use == 'persistence':
@@ -244,19 +247,20 @@ class ComputeBudget:
         nod = getattr(mdl, 'nodalization', None)
         if nod is not None:
             return int(sc.node_total(nod))
-        if in_use in PIML_MODELS:
-            chosen, _ = mdl.choose(prep.T0[None], prep.Q[None])
-            return bucket_size(sc.node_total(tuple(int(n) for n in chosen[0])))
+        if chosen and in_use in PIML_MODELS:
+            pick, _ = mdl.choose(prep.T0[None], prep.Q[None])
+            return bucket_size(sc.node_total(tuple(int(n) for n in pick[0])))
         return int(sc.node_total([sc.node_limits.max] * len(sc.surfaces)))
 
-    def estimate_s(self, prep: PreparedPrediction) -> float:
+    def estimate_s(self, prep: PreparedPrediction, chosen: bool = True) -> float:
         steps = self.models.physics.n_steps(prep.horizon_s)
-        return steps * self.nodes(prep) * self.seconds_per_node_step
+        return steps * self.nodes(prep, chosen) * self.seconds_per_node_step
 
     def check(self, prep: PreparedPrediction) -> None:
         """Raise ValueError (one line) when the request would cost more than the budget."""
-        if self.max_compute_s <= 0:
-            return
+        if self.max_compute_s <= 0 or \
+                self.estimate_s(prep, chosen=False) <= self.max_compute_s:
+            return               # within the budget even at the largest nodalization
         cost = self.estimate_s(prep)
         if cost > self.max_compute_s:
             name = self.models.in_use(prep.name)

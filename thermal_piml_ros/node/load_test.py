@@ -206,9 +206,9 @@ class TopicCounter:
 
     def call(self, req, timeout: float = 30.0):
         f = self.client.call_async(req)
-        end = time.monotonic() + timeout
-        while not f.done() and time.monotonic() < end:
-            time.sleep(0.005)
+        done = threading.Event()
+        f.add_done_callback(lambda _: done.set())
+        done.wait(timeout)
         return f.result() if f.done() else None
 
     def close(self) -> None:

@@ -135,7 +135,9 @@ PARAMETERS = (
     Param('service.max_pending', 64,
           'Requests that may wait in the pool; more are refused as busy.', lo=1, hi=10000,
           integer=True, read_only=True),
-    Param('service.max_batch', 4, 'Most requests of one model solved as one batch.', lo=1,
+    Param('service.max_batch', 1,
+          'Most piml requests of one padding bucket solved as one batch (1: no batching; '
+          'batching measured slower on the 2-core machine, docs/ros_node.md).', lo=1,
           hi=64, integer=True, read_only=True),
     Param('service.batch_gather_s', 0.0,
           'How long a worker waits for more requests of a batch before solving, s.', lo=0.0,
