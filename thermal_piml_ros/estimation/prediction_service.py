@@ -71,22 +71,22 @@ def _check_output(models: ModelSet, name: str, T) -> np.ndarray:
     return check_prediction_output(models.in_use(name), np.asarray(T, float), models.physics.sc)
 
 
-def run_prediction(models: ModelSet, *, model: str, horizon_s: float, initial_temperatures_k,
-                   loads_w, beta_deg: float, orbit_angle_deg: float,
-                   default_model: str, default_horizon_s: float,
-                   current_estimate: Callable, orbit_loads: Callable) -> PredictionResult:
-    """Serve one prediction request (SPEC section 8 semantics).
+@dataclass
+class PreparedPrediction:
+    """A validated request with its defaults filled in, ready to be solved."""
+    name: str                        # the requested model (after the default)
+    model: object                    # the ThermalModel that answers (fallback if any)
+    note: str                        # '' or the fallback note
+    T0: np.ndarray                   # (N,) K
+    Q: np.ndarray                    # (N,) W
+    horizon_s: float
 
-    Args:
-      model: a name of MODEL_NAMES, or '' for ``default_model``.
-      horizon_s: seconds ahead, 0 for ``default_horizon_s``.
-      initial_temperatures_k: (N,) dense K, or empty for ``current_estimate()``.
-      loads_w: (N,) dense W, or empty for ``orbit_loads(beta_deg, orbit_angle_deg)[0]``.
-      current_estimate: () -> (N,) the estimator's current dense temperatures.
-      orbit_loads: (beta_deg, orbit_angle_deg) -> ((N,) loads W, in_eclipse).
 
-    Raises ValueError with a one-line message naming the bad field.
-    """
+def prepare_prediction(models: ModelSet, *, model: str, horizon_s: float,
+                       initial_temperatures_k, loads_w, beta_deg: float,
+                       orbit_angle_deg: float, default_model: str, default_horizon_s: float,
+                       current_estimate: Callable, orbit_loads: Callable) -> PreparedPrediction:
+    """Validate one request and fill in its defaults (see :func:`run_prediction`)."""
     physics = models.physics
     name = _model_name(model, default_model)
     mdl, note = models.get(name)
@@ -105,10 +105,38 @@ def run_prediction(models: ModelSet, *, model: str, horizon_s: float, initial_te
     else:
         Q = _dense(physics, 'loads_w', loads_w, kelvin=False)
     T0, Q = _check_inputs(physics, T0, Q, len(initial_temperatures_k) > 0, len(loads_w) > 0)
-    pred = mdl.predict(T0, Q, h)
-    T = _check_output(models, name, pred.temperatures_K)
-    mins, maxs, means = surface_stats(physics.sc, T)
-    return PredictionResult(model=models.in_use(name), temperatures_k=T,
-                            nodalization=tuple(int(n) for n in pred.nodalization),
+    return PreparedPrediction(name, mdl, note, T0, Q, h)
+
+
+def finish_prediction(models: ModelSet, prep: PreparedPrediction, temperatures_k,
+                      nodalization, compute_time_s: float) -> PredictionResult:
+    """Check a solved request and build its result."""
+    T = _check_output(models, prep.name, temperatures_k)
+    mins, maxs, means = surface_stats(models.physics.sc, T)
+    return PredictionResult(model=models.in_use(prep.name), temperatures_k=T,
+                            nodalization=tuple(int(n) for n in nodalization),
                             surface_min_k=mins, surface_max_k=maxs, surface_mean_k=means,
-                            compute_time_s=float(pred.compute_time_s), message=note or 'ok')
+                            compute_time_s=float(compute_time_s), message=prep.note or 'ok')
+
+
+def solve_prepared(models: ModelSet, prep: PreparedPrediction) -> PredictionResult:
+    """Solve one prepared request."""
+    pred = prep.model.predict(prep.T0, prep.Q, prep.horizon_s)
+    return finish_prediction(models, prep, pred.temperatures_K, pred.nodalization,
+                             pred.compute_time_s)
+
+
+def run_prediction(models: ModelSet, **request) -> PredictionResult:
+    """Serve one prediction request (SPEC section 8 semantics).
+
+    Keyword arguments (those of :func:`prepare_prediction`):
+      model: a name of MODEL_NAMES, or '' for ``default_model``.
+      horizon_s: seconds ahead, 0 for ``default_horizon_s``.
+      initial_temperatures_k: (N,) dense K, or empty for ``current_estimate()``.
+      loads_w: (N,) dense W, or empty for ``orbit_loads(beta_deg, orbit_angle_deg)[0]``.
+      current_estimate: () -> (N,) the estimator's current dense temperatures.
+      orbit_loads: (beta_deg, orbit_angle_deg) -> ((N,) loads W, in_eclipse).
+
+    Raises ValueError with a one-line message naming the bad field.
+    """
+    return solve_prepared(models, prepare_prediction(models, **request))
