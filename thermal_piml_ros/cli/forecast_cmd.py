@@ -17,6 +17,7 @@ from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
 from thermal_piml_ros.models.names import MODEL_NAMES
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+from thermal_piml_ros.radiation.beta_grid import BetaGrid
 
 CASE_KEYS = ('spacecraft', 'initial_temperatures_K', 'beta_deg', 'orbit_angle_deg',
              'horizon_s', 'output_interval_s', 'schedule')
@@ -92,6 +93,7 @@ def run(args) -> int:
                                      sc.surface_names)
     physics = PhysicsSolver(sc)
     model = create_model(args.model, physics, checkpoint=args.checkpoint)
+    BetaGrid(sc).install()      # the node's loads (radiation.beta_grid): the same answers
     orbit_loads = default_orbit_loads(sc)
     if case['initial_temperatures_k'] is None:
         case['initial_temperatures_k'] = periodic_state(physics, case['beta_deg'],
