@@ -22,7 +22,9 @@ something:
   nodes for the default spacecraft), reported as the area-weighted mean over every
   dense cell (the TD node).
 * **conduction**: assembled here independently (scipy sparse; the same
-  finite-volume formula k t w / d, on the fine cells).
+  finite-volume formula k t w / d, on the fine cells); the file's conductors between
+  surfaces are laid onto the fine cells (:func:`~thermal_piml_ros.geometry.mesh.conductor_links`
+  at the fine resolution) and a surface's constant dissipation is spread over its cells.
 * **radiation**: Gebhart factors (every diffuse reflection between the
   spacecraft's surfaces, gray bodies) from the ray-traced dense view factors; a
   fine node exchanges with its parent's partners in proportion to its area and
@@ -52,6 +54,7 @@ from scipy.integrate import solve_ivp
 
 from thermal_piml_ros.common.constants import SIGMA
 from thermal_piml_ros.geometry import orbit
+from thermal_piml_ros.geometry.mesh import conductor_links
 from thermal_piml_ros.geometry.orbit import orbit_period_s
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.radiation.gebhart import gebhart_conductances
@@ -90,8 +93,11 @@ class ReferenceModel:
     R_space: np.ndarray       # (N_d,)
     T_sink: float
     coupled: np.ndarray = None   # (N_c,) dense nodes that exchange with other nodes
+    dissipation: np.ndarray = None   # (N_d,) constant internal power per dense node, W
 
     def __post_init__(self):
+        if self.dissipation is None:
+            object.__setattr__(self, 'dissipation', np.zeros(len(self.n_children)))
         if self.coupled is None:
             c = np.flatnonzero(np.abs(self.R).sum(axis=1) > 0)
             object.__setattr__(self, 'coupled', c)
@@ -124,7 +130,8 @@ class ReferenceModel:
         T4 = np.clip(T, 0.0, T_CLIP_K) ** 2      # trial Newton iterates may overshoot:
         T4 *= T4                                  # no overflow to inf / nan
         U = (self.E @ T4) / c                                   # mean T^4 of every parent
-        absorbed = SIGMA * (self.exchange(U) + self.R_space * self.T_sink ** 4) + Q_dense
+        absorbed = (SIGMA * (self.exchange(U) + self.R_space * self.T_sink ** 4) + Q_dense
+                    + self.dissipation)
         power = (absorbed[p] - SIGMA * self.R_out[p] * T4) / c[p] - self.K @ T
         return power / self.capacity
 
@@ -185,6 +192,12 @@ def build_model(sc: Spacecraft, view_factors, refine: int = 2, gebhart=None) -> 
         off_f += len(parent)
         off_d += n_d
     parent = np.concatenate(parents)
+    if sc.conductors:       # conductor links on the fine cells (fine order = SPEC order at nd*r)
+        links = conductor_links(sc, tuple(nd * refine for _ in sc.surfaces))
+        values = np.array([c.conductance for c in sc.conductors])
+        ei.append(links.i)
+        ej.append(links.j)
+        ge.append(values[links.conductor] * links.geom)
     ei, ej, ge = np.concatenate(ei), np.concatenate(ej), np.concatenate(ge)
     n_f = len(parent)
     K = sp.coo_matrix((np.concatenate([-ge, -ge, ge, ge]),
@@ -197,7 +210,9 @@ def build_model(sc: Spacecraft, view_factors, refine: int = 2, gebhart=None) -> 
     if gebhart is None:
         gebhart = gebhart_conductances(F, F_space, np.concatenate(a_rad), np.concatenate(eps_d))
     R, R_space = gebhart
-    return ReferenceModel(refine=refine, parent=parent,
+    counts = np.array([s.node_count(nd) for s in sc.surfaces])
+    dissipation = np.repeat(sc.dissipation_w() / counts, counts)
+    return ReferenceModel(refine=refine, parent=parent, dissipation=dissipation,
                           n_children=np.bincount(parent, minlength=off_d).astype(float),
                           capacity=np.concatenate(caps), K=K, E=E, R=R,
                           R_out=R.sum(axis=1) + R_space, R_space=R_space,
@@ -342,7 +357,7 @@ def equilibrium(model: ReferenceModel, Q_dense: np.ndarray, T_guess: float = 280
     T = np.full(model.n_dense, float(T_guess))
     for _ in range(iters):
         T4 = T ** 4
-        P = (Q_dense + SIGMA * (model.R @ T4 + model.R_space * model.T_sink ** 4
+        P = (Q_dense + model.dissipation + SIGMA * (model.R @ T4 + model.R_space * model.T_sink ** 4
                                 - model.R_out * T4) - K @ T)
         T3 = 4.0 * T ** 3
         J = SIGMA * model.R * T3[None, :] - K

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from thermal_piml_ros.geometry.spacecraft import Spacecraft, Surface
+from thermal_piml_ros.geometry.spacecraft import Spacecraft, SpacecraftError, Surface
 
 
 def surface_edges(surface, n: int):
@@ -153,3 +153,180 @@ def radiating_areas(sc: Spacecraft, nodalization) -> np.ndarray:
         sides = surface.sides if surface.is_2d else 1
         out.append(np.full(tau, surface.area * sides / tau))
     return np.concatenate(out)
+
+
+# ----------------------------------------------------------------------------- conductors
+#
+# Conductors between surfaces (Spacecraft.conductors) become *links*: node pairs (i, j)
+# with a conductance per unit of the conductor's value, at any nodalization. A contact
+# line is sampled at CONTACT_SAMPLES points per edge; each sample's length goes to the
+# pair (cell of a holding the point, cell of b holding its projection), so the total
+# h * L is the same at every nodalization and lands on the edge nodes of both surfaces.
+
+CONTACT_SAMPLES = 240       # samples per rectangle edge / cylinder end circle
+
+
+def surface_params(surface: Surface, points: np.ndarray):
+    """(params (M, 2) in [0, 1] (v column 0 for 1D), distance (M,)) of points to a surface.
+
+    The params are those of the nearest point of the surface (a rectangle: along u, v;
+    a cylinder's lateral surface: along the axis).
+    """
+    p = np.asarray(points, float) - np.asarray(surface.origin, float)
+    if surface.is_2d:
+        u, v = np.asarray(surface.u, float), np.asarray(surface.v, float)
+        s = np.clip(p @ u / (u @ u), 0.0, 1.0)
+        t = np.clip(p @ v / (v @ v), 0.0, 1.0)
+        near = s[:, None] * u + t[:, None] * v
+        return np.stack([s, t], axis=1), np.linalg.norm(p - near, axis=1)
+    a = np.asarray(surface.axis, float)
+    t_raw = p @ a / (a @ a)
+    t = np.clip(t_raw, 0.0, 1.0)
+    radial = np.linalg.norm(p - t_raw[:, None] * a, axis=1)
+    dist = np.hypot((t_raw - t) * np.linalg.norm(a), radial - surface.radius)
+    return np.stack([t, np.zeros_like(t)], axis=1), dist
+
+
+def cell_of(surface: Surface, n: int, params: np.ndarray) -> np.ndarray:
+    """Local node index (SPEC section 4 order) of the cell holding each params row."""
+    k = np.clip(np.floor(np.asarray(params) * n), 0, n - 1).astype(int)
+    return k[:, 0] * n + k[:, 1] if surface.is_2d else k[:, 0]
+
+
+def boundary_samples(surface: Surface):
+    """(edges (E, K, 3) sample points, lengths (E, K) m) along a surface's boundary.
+
+    A rectangle's four edges, a cylinder's two end circles; K = CONTACT_SAMPLES.
+    """
+    c = (np.arange(CONTACT_SAMPLES) + 0.5) / CONTACT_SAMPLES
+    o = np.asarray(surface.origin, float)
+    if surface.is_2d:
+        u, v = np.asarray(surface.u, float), np.asarray(surface.v, float)
+        edges = [o + c[:, None] * u, o + v + c[:, None] * u,
+                 o + c[:, None] * v, o + u + c[:, None] * v]
+        lengths = [surface.length_u] * 2 + [surface.length_v] * 2
+    else:
+        a, e1, e2 = cylinder_frame(surface)
+        ang = 2.0 * math.pi * c
+        ring = surface.radius * (np.cos(ang)[:, None] * e1 + np.sin(ang)[:, None] * e2)
+        edges = [o + ring, o + np.asarray(surface.axis, float) + ring]
+        lengths = [2.0 * math.pi * surface.radius] * 2
+    dl = np.array(lengths)[:, None] / CONTACT_SAMPLES * np.ones((1, CONTACT_SAMPLES))
+    return np.stack(edges), dl
+
+
+def contact_samples(sc: Spacecraft, conductor):
+    """(first, second, points (M, 3), lengths (M,)) of a contact: points on the boundary
+    of ``first`` lying within ``max_gap`` of ``second``; an edge counts when at least half
+    of it lies that close (so a neighbouring edge does not leak in at a corner)."""
+    for first, second in ((conductor.a, conductor.b), (conductor.b, conductor.a)):
+        sa, sb = (sc.surfaces[sc.surface_index(x)] for x in (first, second))
+        edges, dl = boundary_samples(sa)
+        pts, lens = [], []
+        for e in range(len(edges)):
+            dist = surface_params(sb, edges[e])[1]
+            if np.median(dist) <= conductor.max_gap:
+                keep = dist <= conductor.max_gap
+                pts.append(edges[e][keep])
+                lens.append(dl[e][keep])
+        if pts:
+            return first, second, np.concatenate(pts), np.concatenate(lens)
+    return None
+
+
+def check_contacts(sc: Spacecraft) -> None:
+    """Every contact conductor touches: else SpacecraftError naming it."""
+    for i, c in enumerate(sc.conductors):
+        if c.kind == 'contact' and contact_samples(sc, c) is None:
+            raise SpacecraftError(
+                f'conductors[{i}] ({c.name}): surfaces {c.a} and {c.b} share no edge within '
+                f'max_gap = {c.max_gap:g} m (no edge of one lies on the other)')
+
+
+def _dense_params(surface: Surface, nd: int, index: int) -> np.ndarray:
+    """(1, 2) params of dense node ``index`` of a surface (its cell centre)."""
+    if surface.is_2d:
+        return (np.array([[index // nd, index % nd]]) + 0.5) / nd
+    return np.array([[(index + 0.5) / nd, 0.0]])
+
+
+@dataclass(frozen=True, eq=False)
+class Links:
+    """Conductor links at one nodalization (SPEC order): conductance = value[conductor] * geom.
+
+    i, j: (L,) node indices; geom: (L,) conductance per unit conductor value (m for a
+    contact, 1 for W/K conductors); conductor: (L,) index into ``Spacecraft.conductors``.
+    """
+
+    i: np.ndarray
+    j: np.ndarray
+    geom: np.ndarray
+    conductor: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.i)
+
+
+@functools.lru_cache(maxsize=4096)
+def _links(sc: Spacecraft, nodalization: tuple) -> Links:
+    offsets = sc.offsets(nodalization)
+    nd = sc.node_limits.dense
+    ii, jj, gg, cc = [], [], [], []
+    for k, c in enumerate(sc.conductors):
+        if c.kind == 'contact':
+            first, second, pts, lens = contact_samples(sc, c)
+            sa, sb = sc.surface_index(first), sc.surface_index(second)
+            A, B = sc.surfaces[sa], sc.surfaces[sb]
+            na, nb = nodalization[sa], nodalization[sb]
+            i = cell_of(A, na, surface_params(A, pts)[0]) + offsets[sa]
+            j = cell_of(B, nb, surface_params(B, pts)[0]) + offsets[sb]
+            g = lens
+        elif c.kind == 'surface':
+            sa, sb = sc.surface_index(c.a), sc.surface_index(c.b)
+            ta = sc.surfaces[sa].node_count(nodalization[sa])
+            tb = sc.surfaces[sb].node_count(nodalization[sb])
+            i = np.repeat(np.arange(ta), tb) + offsets[sa]
+            j = np.tile(np.arange(tb), ta) + offsets[sb]
+            g = np.full(ta * tb, 1.0 / (ta * tb))       # equal node areas within a surface
+        else:
+            sa, sb = sc.surface_index(c.a), sc.surface_index(c.b)
+            A, B = sc.surfaces[sa], sc.surfaces[sb]
+            i = cell_of(A, nodalization[sa], _dense_params(A, nd, c.index_a)) + offsets[sa]
+            j = cell_of(B, nodalization[sb], _dense_params(B, nd, c.index_b)) + offsets[sb]
+            g = np.ones(1)
+        # merge repeated pairs (many contact samples fall on one pair of cells)
+        pair, inv = np.unique(np.stack([i, j], axis=1), axis=0, return_inverse=True)
+        inv = np.ravel(inv)
+        same = pair[:, 0] == pair[:, 1]
+        geom = np.bincount(inv, weights=g, minlength=len(pair))
+        ii.append(pair[~same, 0])
+        jj.append(pair[~same, 1])
+        gg.append(geom[~same])
+        cc.append(np.full(int((~same).sum()), k))
+    if not ii:
+        empty = np.zeros(0, int)
+        return Links(empty, empty, np.zeros(0), empty)
+    return Links(i=np.concatenate(ii).astype(int), j=np.concatenate(jj).astype(int),
+                 geom=np.concatenate(gg).astype(float),
+                 conductor=np.concatenate(cc).astype(int))
+
+
+def conductor_links(sc: Spacecraft, nodalization=None) -> Links:
+    """The conductor links of ``sc`` at ``nodalization`` (default dense; any n). Cached."""
+    nod = sc.dense_nodalization if nodalization is None else tuple(int(n) for n in nodalization)
+    return _links(sc, nod)
+
+
+def max_links(sc: Spacecraft) -> int:
+    """An upper bound of ``len(conductor_links(sc, nod))`` over nodalizations up to dense
+    (the padded layout pads its links to it, so one bucket keeps one shape)."""
+    total = 0
+    for c in sc.conductors:
+        if c.kind == 'contact':
+            total += 4 * CONTACT_SAMPLES
+        elif c.kind == 'surface':
+            total += (sc.surfaces[sc.surface_index(c.a)].node_count(sc.node_limits.dense)
+                      * sc.surfaces[sc.surface_index(c.b)].node_count(sc.node_limits.dense))
+        else:
+            total += 1
+    return total

@@ -81,6 +81,32 @@ class Surface:
         return c / np.linalg.norm(c)
 
 
+CONDUCTOR_KINDS = ('contact', 'surface', 'node')
+CONTACT_MAX_GAP_M = 0.01    # default largest distance of a contact edge from the other surface
+
+
+@dataclass(frozen=True)
+class Conductor:
+    """A conductor between surfaces (SPEC section 3, ``conductors``).
+
+    kind 'contact': along the edge of ``a`` that lies on (within ``max_gap`` of) ``b``,
+    or the other way round; ``conductance`` in W/m/K per metre of contact line.
+    kind 'surface': ``conductance`` W/K between surfaces ``a`` and ``b``, spread over
+    every node pair by area (node i of a, j of b: ``G w_i w_j``).
+    kind 'node': ``conductance`` W/K between dense node ``index_a`` of ``a`` and
+    ``index_b`` of ``b`` (on a coarse mesh: the nodes whose cells hold those centres).
+    """
+
+    name: str
+    kind: str
+    a: str
+    b: str
+    conductance: float
+    index_a: int = 0
+    index_b: int = 0
+    max_gap: float = CONTACT_MAX_GAP_M
+
+
 @dataclass(frozen=True)
 class NodeLimits:
     dense: int = 10
@@ -118,6 +144,8 @@ class Spacecraft:
     node_limits: NodeLimits = field(default_factory=NodeLimits)
     solver: SolverSettings = field(default_factory=SolverSettings)
     environment: Environment = field(default_factory=Environment)
+    conductors: tuple = ()                                  # of Conductor
+    dissipation: Mapping[str, float] = field(default_factory=dict)   # surface -> W
     sha256: str = ''
     source: str = ''
 
@@ -173,6 +201,16 @@ class Spacecraft:
                 raise SpacecraftError(f'nodes for surface {s.name!r} = {n} is outside '
                                       f'node_limits [{lo}, {hi}]')
         return nod
+
+    def conductor_index(self, name: str) -> int:
+        for i, c in enumerate(self.conductors):
+            if c.name == name:
+                return i
+        raise SpacecraftError(f'unknown conductor {name!r}')
+
+    def dissipation_w(self) -> np.ndarray:
+        """(S,) constant internal dissipation of every surface, W (0 where none)."""
+        return np.array([float(self.dissipation.get(s.name, 0.0)) for s in self.surfaces])
 
     def with_materials(self, **updates: Material) -> 'Spacecraft':
         mats = dict(self.materials)

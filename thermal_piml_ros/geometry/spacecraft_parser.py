@@ -22,9 +22,11 @@ import yaml
 
 from thermal_piml_ros.common.paths import shipped
 from thermal_piml_ros.geometry.intersections import check_intersections
-from thermal_piml_ros.geometry.spacecraft import (MATERIAL_KEYS, Environment, Material, NodeLimits,
-                                                  SolverSettings, Spacecraft, SpacecraftError,
-                                                  Surface)
+from thermal_piml_ros.geometry.mesh import check_contacts
+from thermal_piml_ros.geometry.spacecraft import (CONDUCTOR_KINDS, CONTACT_MAX_GAP_M,
+                                                  MATERIAL_KEYS, Conductor, Environment, Material,
+                                                  NodeLimits, SolverSettings, Spacecraft,
+                                                  SpacecraftError, Surface)
 
 DEFAULT_SPACECRAFT = shipped('config', 'spacecraft.yaml')
 
@@ -148,11 +150,104 @@ def _section(cls, data: Any, key: str, ints: Sequence[str] = ()):
     return cls(**values)
 
 
+_CONDUCTOR_KEYS = ('name', 'type', 'surfaces', 'nodes', 'conductance', 'max_gap')
+
+
+def _conductor(i: int, data: Any, surfaces: tuple, nd: int) -> Conductor:
+    key = f'conductors[{i}]'
+    data = _mapping(data, key)
+    name = data.get('name')
+    if not isinstance(name, str) or not name.strip() or '.' in name or \
+            any(c.isspace() for c in name):
+        raise SpacecraftError(f'{key}.name: must be a non-empty string without "." or white '
+                              f'space, got {name!r}')
+    key = f'conductors[{i}] ({name})'
+    _check_keys(data, _CONDUCTOR_KEYS, key)
+    kind = data.get('type')
+    if kind not in CONDUCTOR_KINDS:
+        raise SpacecraftError(f'{key}.type: must be one of {", ".join(CONDUCTOR_KINDS)}, '
+                              f'got {kind!r}')
+    if 'conductance' not in data:
+        raise SpacecraftError(f'{key}.conductance: missing')
+    g = _num(data['conductance'], f'{key}.conductance', lo=0.0)
+    by_name = {s.name: s for s in surfaces}
+    gap = CONTACT_MAX_GAP_M
+    if 'max_gap' in data:
+        if kind != 'contact':
+            raise SpacecraftError(f'{key}.max_gap: only for type contact')
+        gap = _num(data['max_gap'], f'{key}.max_gap', lo=0.0)
+    if kind == 'node':
+        if 'surfaces' in data:
+            raise SpacecraftError(f'{key}.surfaces: type node names nodes: '
+                                  f'[[surface, index], [surface, index]]')
+        nodes = data.get('nodes')
+        if not isinstance(nodes, list) or len(nodes) != 2:
+            raise SpacecraftError(f'{key}.nodes: must be [[surface, index], [surface, index]]')
+        ends = []
+        for k, end in enumerate(nodes):
+            if not isinstance(end, list) or len(end) != 2:
+                raise SpacecraftError(f'{key}.nodes[{k}]: must be [surface, index]')
+            sname, idx = end
+            if sname not in by_name:
+                raise SpacecraftError(f'{key}.nodes[{k}]: unknown surface {sname!r}')
+            count = by_name[sname].node_count(nd)
+            if isinstance(idx, bool) or not isinstance(idx, int) or not 0 <= idx < count:
+                raise SpacecraftError(f'{key}.nodes[{k}]: index {idx!r} is not a dense node of '
+                                      f'{sname} (0..{count - 1})')
+            ends.append((sname, idx))
+        if ends[0] == ends[1]:
+            raise SpacecraftError(f'{key}.nodes: joins a node to itself')
+        return Conductor(name=name, kind=kind, a=ends[0][0], b=ends[1][0], conductance=g,
+                         index_a=ends[0][1], index_b=ends[1][1])
+    if 'nodes' in data:
+        raise SpacecraftError(f'{key}.nodes: only for type node')
+    pair = data.get('surfaces')
+    if not isinstance(pair, list) or len(pair) != 2:
+        raise SpacecraftError(f'{key}.surfaces: must be a list of two surface names')
+    for k, sname in enumerate(pair):
+        if sname not in by_name:
+            raise SpacecraftError(f'{key}.surfaces[{k}]: unknown surface {sname!r} '
+                                  f'(surfaces: {", ".join(by_name)})')
+    if pair[0] == pair[1]:
+        raise SpacecraftError(f'{key}.surfaces: joins {pair[0]!r} to itself')
+    return Conductor(name=name, kind=kind, a=pair[0], b=pair[1], conductance=g, max_gap=gap)
+
+
+def _conductors(data: Any, surfaces: tuple, nd: int) -> tuple:
+    """The ``conductors`` list (optional): validated, unique names, contacts that touch."""
+    if data is None:
+        return ()
+    if not isinstance(data, list):
+        raise SpacecraftError('conductors: must be a list')
+    out = tuple(_conductor(i, c, surfaces, nd) for i, c in enumerate(data))
+    seen = set()
+    for i, c in enumerate(out):
+        if c.name in seen:
+            raise SpacecraftError(f'conductors[{i}].name: duplicate conductor name {c.name!r}')
+        seen.add(c.name)
+    return out
+
+
+def _dissipation(data: Any, surfaces: tuple) -> dict:
+    """The ``dissipation`` mapping (optional): surface name -> constant internal power, W."""
+    if data is None:
+        return {}
+    data = _mapping(data, 'dissipation')
+    names = [s.name for s in surfaces]
+    out = {}
+    for k, v in data.items():
+        if k not in names:
+            raise SpacecraftError(f'dissipation.{k}: unknown surface (surfaces: '
+                                  f'{", ".join(names)})')
+        out[str(k)] = _num(v, f'dissipation.{k}', lo=0.0)
+    return out
+
+
 def parse_spacecraft(data: Any, *, source: str = '<dict>', text: str | None = None) -> Spacecraft:
     """Validate a parsed YAML document and build a :class:`Spacecraft`."""
     data = _mapping(data, 'spacecraft file')
-    _check_keys(data, ('name', 'materials', 'surfaces', 'node_limits', 'solver', 'environment'),
-                'spacecraft')
+    _check_keys(data, ('name', 'materials', 'surfaces', 'node_limits', 'solver', 'environment',
+                       'conductors', 'dissipation'), 'spacecraft')
     name = data.get('name', 'spacecraft')
     if not isinstance(name, str):
         raise SpacecraftError(f'name: must be a string, got {name!r}')
@@ -201,8 +296,14 @@ def parse_spacecraft(data: Any, *, source: str = '<dict>', text: str | None = No
         text = yaml.safe_dump(data, sort_keys=True)
     sha = hashlib.sha256(text.encode()).hexdigest()
     check_intersections(surfaces)
-    return Spacecraft(name=name, materials=materials, surfaces=surfaces, node_limits=limits,
-                      solver=solver, environment=env, sha256=sha, source=source)
+    conductors = _conductors(data.get('conductors'), surfaces, limits.dense)
+    dissipation = _dissipation(data.get('dissipation'), surfaces)
+    sc = Spacecraft(name=name, materials=materials, surfaces=surfaces, node_limits=limits,
+                    solver=solver, environment=env, conductors=conductors,
+                    dissipation=dissipation, sha256=sha, source=source)
+    if conductors:
+        check_contacts(sc)
+    return sc
 
 
 _CACHE: dict = {}

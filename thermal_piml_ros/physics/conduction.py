@@ -4,7 +4,10 @@
 cell grid; the conductance between neighbouring cells is
 ``k t (shared edge length) / (centre distance)``. 1D surfaces (cylinders): a
 3-point stencil with ``k (2 pi r t) / dl``. Edges of a surface are insulated and
-surfaces do not conduct to each other (the paper's assumption).
+surfaces do not conduct to each other (the paper's assumption), unless the spacecraft
+file declares conductors: those become *links* (node pairs with a conductance, see
+:func:`~thermal_piml_ros.geometry.mesh.conductor_links`) added on top of the stencil by
+:class:`LinkedStencil`.
 
 Two storage forms evaluate the same stencil: a neighbour table (one gather, any
 node order; padded entries point at the node itself with conductance 0) and,
@@ -108,6 +111,48 @@ class ShiftStencil:
         return total
 
 
+@jax.tree_util.register_pytree_node_class
+class LinkedStencil:
+    """A stencil plus conductor links: edges (i[l], j[l]) with conductance g[l] W/K.
+
+    Links join nodes of different surfaces (any index distance), so they are kept as a
+    short list beside the in-surface stencil; padded entries are (0, 0) with g = 0.
+    """
+
+    def __init__(self, base, i, j, g):
+        self.base, self.i, self.j, self.g = base, i, j, g
+
+    def tree_flatten(self):
+        return (self.base, self.i, self.j, self.g), None
+
+    @classmethod
+    def tree_unflatten(cls, aux, children):
+        return cls(*children)
+
+    def power(self, T):
+        extra = (None,) * (T.ndim - 1)
+        flux = self.g[(Ellipsis,) + extra] * (T[self.j] - T[self.i])     # into node i
+        return self.base.power(T) + jnp.zeros_like(T).at[self.i].add(flux).at[self.j].add(-flux)
+
+    def row_sum(self):
+        g = np.asarray(self.g, float)
+        n = len(np.asarray(self.base.row_sum()))
+        i, j = np.asarray(self.i), np.asarray(self.j)
+        return (self.base.row_sum() + np.bincount(i, weights=g, minlength=n)
+                + np.bincount(j, weights=g, minlength=n))
+
+
+def link_stencil(base, n_links: int, link_i, link_j, g_link, xp=np):
+    """``base`` plus links, padded to ``n_links`` entries (one shape per padding bucket)."""
+    pad = n_links - len(link_i)
+    if pad < 0:
+        raise ValueError(f'{len(link_i)} links > n_links {n_links}')
+    i = np.concatenate([np.asarray(link_i, int), np.zeros(pad, int)]).astype(np.int32)
+    j = np.concatenate([np.asarray(link_j, int), np.zeros(pad, int)]).astype(np.int32)
+    g = xp.concatenate([g_link, xp.zeros(pad)])
+    return LinkedStencil(base, i, j, g)
+
+
 MAX_SHIFT_OFFSETS = 3
 
 
@@ -138,7 +183,10 @@ def build_stencil(n_pad: int, edge_i, edge_j, g_edge, xp=np, allow_shift: bool =
 
 
 def laplacian_matrix(n_nodes: int, edge_i, edge_j, g_edge) -> np.ndarray:
-    """Dense conduction matrix K (N, N) with power = -K @ T (for tests and the stability check)."""
+    """Dense conduction matrix K (N, N) with power = -K @ T (for tests and the stability check).
+
+    Repeated edges add up (so stencil edges and conductor links may be passed together).
+    """
     K = np.zeros((n_nodes, n_nodes))
     np.add.at(K, (edge_i, edge_j), -g_edge)
     np.add.at(K, (edge_j, edge_i), -g_edge)

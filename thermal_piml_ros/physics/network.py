@@ -14,8 +14,12 @@ Two layouts of the same operator exist:
 * **padded** (variable nodalizations): the node vector is padded to a bucket
   size so that every nodalization in a bucket shares one compiled solver.
 
-Material properties may be passed as JAX arrays, which makes the operator (and
-so the prediction) differentiable with respect to them.
+Material properties, conductor values and dissipations (a :class:`Couplings`) may be
+passed as JAX arrays, which makes the operator (and so the prediction) differentiable
+with respect to them. Conductors between surfaces enter as links on top of the
+conduction stencil (:class:`~.conduction.LinkedStencil`) at every nodalization; a
+surface's constant dissipation is spread over its nodes by area and added to
+``Operator.source``. A spacecraft without either gets exactly the operator it had.
 """
 from __future__ import annotations
 
@@ -24,9 +28,10 @@ from typing import NamedTuple
 import numpy as np
 
 from thermal_piml_ros.common.constants import SIGMA
-from thermal_piml_ros.geometry.mesh import node_mesh, radiating_areas
+from thermal_piml_ros.geometry.mesh import (conductor_links, max_links, node_mesh,
+                                            radiating_areas)
 from thermal_piml_ros.geometry.spacecraft import Spacecraft, SpacecraftError
-from thermal_piml_ros.physics.conduction import build_stencil, laplacian_matrix
+from thermal_piml_ros.physics.conduction import build_stencil, laplacian_matrix, link_stencil
 from thermal_piml_ros.physics.resampling import coarse_view_factors
 from thermal_piml_ros.radiation.gebhart import gebhart_conductances
 
@@ -49,6 +54,32 @@ def material_table(sc: Spacecraft) -> MaterialTable:
     mats = list(sc.materials.values())
     return MaterialTable(*(np.array([getattr(m, f) for m in mats], float)
                            for f in MATERIAL_FIELDS))
+
+
+class Couplings(NamedTuple):
+    """Conductor values (C,) in file order (W/m/K contact, W/K others) and the dissipation
+    (S,) W of every surface (a pytree)."""
+
+    conductance: object
+    dissipation: object
+
+
+def couplings_table(sc: Spacecraft) -> Couplings:
+    return Couplings(np.array([c.conductance for c in sc.conductors], float),
+                     sc.dissipation_w())
+
+
+def node_dissipation(sc: Spacecraft, nodalization, dissipation, xp=np):
+    """(N,) dissipated power of every node, W: a surface's power spread over its nodes."""
+    counts = np.array([s.node_count(int(n)) for s, n in zip(sc.surfaces, nodalization)])
+    owner = np.repeat(np.arange(len(counts)), counts)
+    return (xp.asarray(dissipation) / counts)[owner]
+
+
+def link_conductances(sc: Spacecraft, nodalization, couplings: Couplings):
+    """(links, g (L,) W/K) of the conductors at ``nodalization`` (g JAX when couplings are)."""
+    links = conductor_links(sc, nodalization)
+    return links, couplings.conductance[links.conductor] * links.geom
 
 
 class Operator(NamedTuple):
@@ -94,13 +125,14 @@ class Network(NamedTuple):
 
 
 def build_network(sc: Spacecraft, nodalization, view_factors, *, materials: MaterialTable = None,
-                  n_pad: int | None = None, compress: bool = True, rad_dtype=np.float32,
-                  xp=np) -> Network:
+                  couplings: Couplings = None, n_pad: int | None = None, compress: bool = True,
+                  rad_dtype=np.float32, xp=np) -> Network:
     """Assemble the operator of ``sc`` at ``nodalization``.
 
     Args:
       view_factors: (F_dense (N_d, N_d), F_space_dense (N_d,)) on the dense mesh.
       materials: a :class:`MaterialTable`; numpy (default: the file's) or JAX arrays.
+      couplings: a :class:`Couplings` (conductors, dissipation); default: the file's.
       n_pad: pad the node vector to this length (padded layout, implies compress=False).
       compress: order radiatively coupled nodes first and keep the radiation
         matrix to those (fixed layouts only).
@@ -158,6 +190,14 @@ def build_network(sc: Spacecraft, nodalization, view_factors, *, materials: Mate
 
     stencil = build_stencil(P, inv_perm[mesh.edge_i], inv_perm[mesh.edge_j], g_edge, xp=xp,
                             allow_shift=n_pad is None)
+    cpl = couplings_table(sc) if couplings is None else couplings
+    source = SIGMA * R_space * T_sink4
+    if sc.conductors:
+        links, g_link = link_conductances(sc, nod, cpl)
+        stencil = link_stencil(stencil, max_links(sc) if n_pad is not None else len(links),
+                               inv_perm[links.i], inv_perm[links.j], g_link, xp=xp)
+    if sc.dissipation:
+        source = source + node_dissipation(sc, nod, cpl.dissipation, xp=xp)
 
     rad_diag = SIGMA * (R.sum(axis=1) + R_space)
     R_int = R[perm][:, perm][:n_coupled, :n_coupled]
@@ -169,7 +209,7 @@ def build_network(sc: Spacecraft, nodalization, view_factors, *, materials: Mate
         cond=stencil,
         rad_diag=internal(rad_diag, 0.0),
         rad=(SIGMA * R_int).astype(rad_dtype),
-        source=internal(SIGMA * R_space * T_sink4, 0.0),
+        source=internal(source, 0.0),
         dt=xp.asarray(sc.solver.dt, dtype=float),
     )
     return Network(op=op, nodalization=nod, n_nodes=N, n_pad=P, perm=perm, inv_perm=inv_perm)
@@ -206,9 +246,11 @@ def check_stability(sc: Spacecraft, net: Network, T_max: float, rows=None) -> No
 
 
 def conduction_matrix(sc: Spacecraft, nodalization) -> np.ndarray:
-    """Dense conduction matrix K (N, N), external order, power = -K @ T (for tests)."""
+    """Dense conduction matrix K (N, N), external order, power = -K @ T, conductors included."""
     mats = material_table(sc)
     mesh = node_mesh(sc, nodalization)
     em = mesh.edge_material
     g = mats.conductivity[em] * mats.thickness[em] * mesh.edge_geom
-    return laplacian_matrix(mesh.n_nodes, mesh.edge_i, mesh.edge_j, g)
+    links, g_link = link_conductances(sc, tuple(nodalization), couplings_table(sc))
+    return laplacian_matrix(mesh.n_nodes, np.concatenate([mesh.edge_i, links.i]),
+                            np.concatenate([mesh.edge_j, links.j]), np.concatenate([g, g_link]))
