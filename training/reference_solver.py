@@ -357,8 +357,9 @@ def equilibrium(model: ReferenceModel, Q_dense: np.ndarray, T_guess: float = 280
     T = np.full(model.n_dense, float(T_guess))
     for _ in range(iters):
         T4 = T ** 4
-        P = (Q_dense + model.dissipation + SIGMA * (model.R @ T4 + model.R_space * model.T_sink ** 4
-                                - model.R_out * T4) - K @ T)
+        P = (Q_dense + model.dissipation
+             + SIGMA * (model.R @ T4 + model.R_space * model.T_sink ** 4 - model.R_out * T4)
+             - K @ T)
         T3 = 4.0 * T ** 3
         J = SIGMA * model.R * T3[None, :] - K
         J[np.diag_indices_from(J)] -= SIGMA * model.R_out * T3 + 1e-12
