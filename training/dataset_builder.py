@@ -62,8 +62,9 @@ def _empty(n: int, source: str) -> Samples:
 
 # ----------------------------------------------------------------------------- bags
 
-def read_bags(bag_dir, sc) -> list:
-    """Every bag under ``bag_dir``, checked against ``sc``; sorted by orbit number."""
+def read_bags(bag_dir, sc, calibration: bool = False) -> list:
+    """Every bag under ``bag_dir``, checked against ``sc``; sorted by orbit number
+    (``calibration``: the spacecraft hash may differ, the surfaces may not)."""
     from thermal_piml_ros.training.bags import list_bags, read_orbit_bag
     paths = list_bags(bag_dir)
     if not paths:
@@ -72,7 +73,7 @@ def read_bags(bag_dir, sc) -> list:
     for p in paths:
         rec = read_orbit_bag(p, n_dense=sc.n_dense)
         sha = rec.custom.get('spacecraft_sha256')
-        if sha and sha != sc.sha256:
+        if sha and sha != sc.sha256 and not calibration:
             raise DatasetError(f'bag {p}: recorded for spacecraft '
                                f'{rec.custom.get("spacecraft_name", "?")} ({sha[:12]}), not '
                                f'{sc.name} ({sc.sha256[:12]}); pass the matching --spacecraft')
@@ -233,16 +234,23 @@ def _at_times(times: np.ndarray, values: np.ndarray, t: np.ndarray, kind: str) -
 
 
 def td_samples(src: TDSource, sc, cadence_s: float, horizon_s: float, unit: str | None = None,
-               progress=None) -> Samples:
+               progress=None, calibration: bool = False) -> Samples:
+    """Samples of every export at ``cadence_s``, targets one horizon later.
+
+    ``calibration=True`` (``thermal-piml calibrate``): the exports may come from another
+    version of the same geometry (their spacecraft hash is not compared; the node map
+    still is), the node map may cover only some nodes (their values are NaN elsewhere)
+    and loads missing from the export come from the spacecraft file.
+    """
     from thermal_piml_ros.radiation import cache as precompute
     from thermal_piml_ros.training.td_csv import read_td_csv
     from thermal_piml_ros.training.td_node_map import export_dense, load_node_map
     sha = src.manifest.get('spacecraft_sha256')
-    if sha and sha != sc.sha256:
+    if sha and sha != sc.sha256 and not calibration:
         raise DatasetError(f'TD exports {src.cases[0].path.parent}: made for spacecraft '
                            f'{src.manifest.get("spacecraft_name", "?")} ({str(sha)[:12]}), not '
                            f'{sc.name} ({sc.sha256[:12]}); pass the matching --spacecraft')
-    node_map = load_node_map(src.node_map_path, sc)
+    node_map = load_node_map(src.node_map_path, sc, partial=calibration)
     unit = unit or node_map.temperature_unit or src.unit or 'C'
     period_default = orbit_period_s(sc.environment)
     parts = []
@@ -263,6 +271,9 @@ def td_samples(src: TDSource, sc, cadence_s: float, horizon_s: float, unit: str 
             Q = _at_times(t, dense.loads_w, s, 'linear')
         else:
             Q = np.asarray(precompute.orbit_loads(sc, case.beta_deg, angles).loads_W, float)
+        if calibration and np.isnan(Q).any():
+            Q = np.where(np.isnan(Q), np.asarray(
+                precompute.orbit_loads(sc, case.beta_deg, angles).loads_W, float), Q)
         parts.append((T0, Q, Tt, np.full(n, case.orbit), np.full(n, case.beta_deg), angles,
                       s - t_start))
         if progress is not None:

@@ -9,7 +9,9 @@ Node map (YAML)::
       MAIN_1.102: [main_1, 1]    # short form
 
 A node map must cover every dense node of the spacecraft exactly once (the
-uncovered nodes are listed otherwise). Submodel names compare case-insensitively.
+uncovered nodes are listed otherwise), except for calibration (``partial=True``): there
+a map of a few thermistor nodes is imported as it is, and the unmapped nodes are NaN in
+:func:`export_dense`. Submodel names compare case-insensitively.
 """
 from __future__ import annotations
 
@@ -36,13 +38,15 @@ class NodeMap:
     temperature_unit: str | None = None
     path: str = ''
     meta: dict = field(default_factory=dict)
+    n_dense: int | None = None      # dense nodes of the spacecraft (None: len(keys))
 
     def column_names(self, kind: str) -> list:
         return [f'{k.split(".")[0]}.{kind}{k.split(".")[1]}' for k in self.keys]
 
 
-def load_node_map(path, sc) -> NodeMap:
-    """Read and check a node-map YAML against spacecraft ``sc``."""
+def load_node_map(path, sc, partial: bool = False) -> NodeMap:
+    """Read and check a node-map YAML against spacecraft ``sc`` (``partial``: it may cover
+    only some dense nodes; ``NodeMap.dense_index`` says which)."""
     path = pathlib.Path(path)
     name = str(path)
     try:
@@ -92,14 +96,14 @@ def load_node_map(path, sc) -> NodeMap:
         keys.append(key)
         dense.append(g)
     missing = sorted(set(range(sc.n_dense)) - set(owner))
-    if missing:
+    if missing and not partial:
         shown = ', '.join(_dense_name(sc, g) for g in missing[:5])
         more = f' and {len(missing) - 5} more' if len(missing) > 5 else ''
         raise TDFormatError(f'node map {name}: does not cover {len(missing)} of {sc.n_dense} '
                             f'dense nodes of spacecraft {sc.name!r}: {shown}{more}')
     meta = {k: v for k, v in data.items() if k != 'nodes'}
     return NodeMap(keys=keys, dense_index=np.array(dense), temperature_unit=unit, path=name,
-                   meta=meta)
+                   meta=meta, n_dense=sc.n_dense)
 
 
 def _dense_name(sc, g: int) -> str:
@@ -176,13 +180,13 @@ def export_dense(export: TDExport, node_map: NodeMap, unit: str | None = None) -
         shown = ', '.join(f'{k.split(".")[0]}.T{k.split(".")[1]}' for k in missing[:6])
         more = f' and {len(missing) - 6} more' if len(missing) > 6 else ''
         raise TDFormatError(f'{name}: {len(missing)} mapped node(s) missing: {shown}{more}')
-    n = len(node_map.keys)
+    n = len(node_map.keys) if node_map.n_dense is None else node_map.n_dense
     R = export.n_rows
-    T = np.empty((R, n))
+    T = np.full((R, n), np.nan)          # a partial map (calibration) leaves the rest NaN
     for k, key in enumerate(node_map.keys):
         T[:, node_map.dense_index[k]] = export.values[tcols[key]]
     T = to_kelvin(T, unit)
-    if np.any(T < 0):
+    if np.any(np.nan_to_num(T, nan=0.0) < 0):
         r, g = np.argwhere(T < 0)[0]
         key = node_map.keys[int(np.flatnonzero(node_map.dense_index == g)[0])]
         raise TDFormatError(f'{name}: {key} is below 0 K at row {r + 1} with the stated unit '
@@ -196,7 +200,7 @@ def export_dense(export: TDExport, node_map: NodeMap, unit: str | None = None) -
             shown = ', '.join(f'{k.split(".")[0]}.Q{k.split(".")[1]}' for k in lacking[:6])
             raise TDFormatError(f'{name}: Q columns for {len(lacking)} mapped node(s) missing '
                                 f'(either all or none): {shown}')
-        Q = np.empty((R, n))
+        Q = np.full((R, n), np.nan)
         for k, key in enumerate(node_map.keys):
             Q[:, node_map.dense_index[k]] = export.values[qcols[key]]
     return DenseExport(times_s=np.asarray(export.times_s, float), temperatures_k=T, loads_w=Q)

@@ -13,7 +13,7 @@ from thermal_piml_ros.geometry.spacecraft_parser import parse_spacecraft
 from thermal_piml_ros.physics.conduction import LinkedStencil
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 from thermal_piml_ros.physics.network import build_network, conduction_matrix
-from training.reference_solver import build_model
+from thermal_piml_ros.training.reference_solver import build_model
 
 
 def two_plates(conductors, dissipation=None, *, dense=4, conductivity=2000.0, dt=0.05,

@@ -35,6 +35,8 @@ COMMANDS = {
     'evaluate': ('thermal_piml_ros.cli.evaluate_cmd',
                  'all models on the held-out orbits: report + plots'),
     'bench': ('thermal_piml_ros.cli.bench_cmd', 'timing of every model (JSON)'),
+    'calibrate': ('thermal_piml_ros.cli.calibrate_cmd',
+                  'fit the spacecraft file\'s physical parameters to data (calibrated YAML)'),
 }
 
 

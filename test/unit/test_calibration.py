@@ -1,0 +1,220 @@
+"""thermal-piml calibrate: parameter selection, recovery through the solver, sparse data,
+the calibrated file, and bad input (one line, nothing written)."""
+import json
+
+import numpy as np
+import pytest
+import yaml
+from helpers import TD_FIXTURES, TD_SPACECRAFT, synthetic_view_factors
+
+from thermal_piml_ros.cli.main import main
+from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft, parse_spacecraft
+from thermal_piml_ros.learning import calibration as cal
+from thermal_piml_ros.models.registry import create_model
+from thermal_piml_ros.physics.embedded_model import PhysicsSolver, default_view_factors
+from thermal_piml_ros.training.dataset_format import Dataset, save_dataset
+from thermal_piml_ros.training.td_node_map import export_dense, load_node_map
+from thermal_piml_ros.training.td_csv import TDFormatError, read_td_csv
+
+
+def plates(eps=0.8, thickness=0.002, h=30.0):
+    """Two plates at a right angle joined along their shared edge (4 x 4 nodes each)."""
+    return parse_spacecraft({
+        'name': 'plates',
+        'materials': {'m': {'emissivity': eps, 'absorptivity': 0.5, 'specific_heat': 900.0,
+                            'conductivity': 100.0, 'density': 2700.0, 'thickness': thickness}},
+        'surfaces': [{'name': 'a', 'type': 'rectangle', 'material': 'm', 'origin': [0, 0, 0],
+                      'u': [0.4, 0, 0], 'v': [0, 0.4, 0]},
+                     {'name': 'b', 'type': 'rectangle', 'material': 'm', 'origin': [0.4, 0, 0],
+                      'u': [0, 0, 0.4], 'v': [0, 0.4, 0]}],
+        'node_limits': {'dense': 4, 'min': 2, 'max': 4, 'kappa_lower': 1, 'kappa_upper': 100},
+        'solver': {'dt': 0.1, 'horizon': 50.0, 'sink_temperature': 2.7},
+        'conductors': [{'name': 'j', 'type': 'contact', 'surfaces': ['a', 'b'],
+                        'conductance': h}]})
+
+
+def hf_data(truth, vf, n=12, seed=0):
+    rng = np.random.default_rng(seed)
+    T0 = 250.0 + 60.0 * rng.random((n, truth.n_dense))
+    Q = 3.0 * rng.random((n, truth.n_dense))
+    T = PhysicsSolver(truth, view_factors=vf).solve(T0, Q, truth.dense_nodalization,
+                                                    layout='fixed')
+    return T0, Q, T
+
+
+# ----------------------------------------------------------------------------- parameters
+
+def test_globs_expand_to_the_numeric_parameters_with_schema_bounds(sc):
+    ps = cal.select_parameters(sc, 'materials.*.emissivity,materials.main.thickness')
+    names = [p.name for p in ps]
+    assert names == [f'materials.{m}.emissivity' for m in sc.materials] + \
+        ['materials.main.thickness']
+    assert (ps[0].lo, ps[0].hi) == (0.0, 1.0)
+    assert ps[-1].lo == pytest.approx(1e-3 * 0.01) and ps[-1].hi == np.inf
+    given = cal.select_parameters(sc, 'materials.main.thickness=0.005:0.02')[0]
+    assert (given.lo, given.hi, given.start) == (0.005, 0.02, 0.01)
+
+
+@pytest.mark.parametrize('spec, text', [
+    ('materials.*.emisivity', 'matches no numeric parameter'),
+    ('name', 'matches no numeric parameter'),
+    ('surfaces.main_1.material', 'matches no numeric parameter'),
+    ('materials.main.absorptivity', 'absorptivity scales the loads'),
+    ('materials.main.thickness=0.02:0.05', 'exclude the start value'),
+    ('materials.main.thickness=a:0.05', "bound 'a' is not a number"),
+    ('materials.main.emissivity=0.5:1.5', 'leave the schema range'),
+    ('', 'name at least one parameter'),
+])
+def test_bad_free_list_is_refused_in_one_line(sc, spec, text):
+    with pytest.raises(cal.CalibrationError) as err:
+        cal.select_parameters(sc, spec)
+    assert text in str(err.value) and '\n' not in str(err.value)
+
+
+# ----------------------------------------------------------------------------- recovery
+
+def test_small_recovery_of_emissivity_thickness_and_contact_conductance():
+    start, truth = plates(), plates(eps=0.8 * 1.15, thickness=0.002 * 0.8, h=45.0)
+    vf = synthetic_view_factors(start, scale=5e-2)
+    T0, Q, T = hf_data(truth, vf)
+    data = cal.FitData(T0, Q, T, np.ones_like(T0, bool))
+    params = cal.select_parameters(start, 'materials.m.emissivity,materials.m.thickness,'
+                                          'conductors.*')
+    done = []
+    res = cal.calibrate(start, params, vf, data, progress=done.append)
+    fitted = res.values()
+    assert fitted['materials.m.emissivity'] == pytest.approx(0.92, rel=1e-6)
+    assert fitted['materials.m.thickness'] == pytest.approx(0.0016, rel=1e-6)
+    assert fitted['conductors.j'] == pytest.approx(45.0, rel=1e-6)
+    assert res.fit_after['mae_K'] < 1e-6 < res.fit_before['mae_K']
+    assert done == list(range(1, res.iterations + 1))
+    assert np.allclose(res.correlation, res.correlation.T)
+    assert np.allclose(np.diag(res.correlation), 1.0)
+    # the calibrated file is the truth again
+    doc = cal.calibrated_document(yaml.safe_dump({
+        'name': 'plates', 'materials': {'m': dict(vars(start.materials['m']))},
+        'surfaces': [], 'conductors': [{'name': 'j', 'conductance': 30.0}]}), fitted)
+    assert doc['materials']['m']['emissivity'] == pytest.approx(0.92, rel=1e-6)
+    assert doc['conductors'][0]['conductance'] == pytest.approx(45.0, rel=1e-6)
+
+
+def test_recovery_from_a_few_sensor_nodes_only():
+    start, truth = plates(), plates(eps=0.7, h=20.0)
+    vf = synthetic_view_factors(start, scale=5e-2)
+    T0, Q, T = hf_data(truth, vf, seed=1)
+    observed = np.zeros_like(T0, bool)
+    observed[:, [1, 6, 17, 30]] = True                  # 4 of 32 nodes
+    data = cal.FitData(T0, Q, np.where(observed, T, 0.0), observed)
+    params = cal.select_parameters(start, 'materials.m.emissivity,conductors.j')
+    res = cal.calibrate(start, params, vf, data)
+    assert res.values()['materials.m.emissivity'] == pytest.approx(0.7, rel=1e-5)
+    assert res.values()['conductors.j'] == pytest.approx(20.0, rel=1e-4)
+    assert res.fit_after['by_surface'].keys() == {'a', 'b'}
+
+
+def test_a_fit_that_ends_worse_than_it_started_is_refused(monkeypatch):
+    start = plates()
+    vf = synthetic_view_factors(start, scale=5e-2)
+    T0, Q, T = hf_data(plates(eps=0.7), vf)
+
+    class Worse:
+        def __init__(self, x0):
+            self.x, self.message = x0 * 0.5, 'forced'
+            self.jac, self.fun = np.ones((3, 1)), np.ones(3)
+
+    monkeypatch.setattr(cal, 'least_squares', lambda f, x0, **kw: Worse(x0))
+    with pytest.raises(cal.CalibrationError, match='divergent fit'):
+        cal.calibrate(start, cal.select_parameters(start, 'materials.m.emissivity'), vf,
+                      cal.FitData(T0, Q, T, np.ones_like(T0, bool)))
+
+
+def test_unobserved_initial_nodes_take_the_nearest_observed_node_of_their_surface():
+    sc = plates()
+    T = np.arange(32, dtype=float)[None, :] + 200.0
+    obs = np.zeros((1, 32), bool)
+    obs[0, [0, 15, 16]] = True
+    filled = cal.fill_unobserved(sc, T, obs)
+    assert set(filled[0, :16]) <= {200.0, 215.0} and set(filled[0, 16:]) == {216.0}
+    assert filled[0, 1] == 200.0 and filled[0, 14] == 215.0
+
+
+# ----------------------------------------------------------------------------- the command
+
+@pytest.fixture(scope='module')
+def td_dataset(tmp_path_factory):
+    """HF samples of the TD fixture spacecraft with a panel emissivity of 0.9 (file: 0.8)."""
+    sc = load_spacecraft(TD_SPACECRAFT)
+    data = yaml.safe_load(TD_SPACECRAFT.read_text())
+    data['materials']['panel']['emissivity'] = 0.9
+    truth = parse_spacecraft(data)
+    vf = default_view_factors(sc)
+    T0, Q, T = hf_data(truth, vf, n=16, seed=2)
+    n = len(T0)
+    ds = Dataset(T0=T0, Q=Q, T_target=T, orbit=np.arange(n) % 2, beta_deg=np.zeros(n),
+                 orbit_angle_deg=np.zeros(n), time_s=60.0 * np.arange(n),
+                 source=np.full(n, 'td'),
+                 meta={'n_dense': sc.n_dense, 'surface_names': sc.surface_names,
+                       'horizon_s': 50.0})
+    path = tmp_path_factory.mktemp('cal') / 'samples.npz'
+    save_dataset(path, ds)
+    return path
+
+
+def test_calibrate_writes_the_fitted_file_and_the_report(td_dataset, tmp_path, capsys):
+    out, js = tmp_path / 'calibrated.yaml', tmp_path / 'report.json'
+    rc = main(['calibrate', '--spacecraft', str(TD_SPACECRAFT), '--dataset', str(td_dataset),
+               '--free', 'materials.panel.emissivity', '--out', str(out), '--json', str(js)])
+    assert rc == 0
+    report = json.loads(js.read_text())
+    assert set(report) == {'parameters', 'fit', 'heldout', 'iterations', 'seconds'}
+    p = report['parameters']['materials.panel.emissivity']
+    assert set(p) == {'start', 'fitted', 'stderr'} and p['start'] == 0.8
+    assert p['fitted'] == pytest.approx(0.9, rel=1e-5)
+    for part in ('fit', 'heldout'):
+        for when in ('before', 'after'):
+            assert set(report[part][when]) == {'mae_K', 'rmse_K', 'by_surface'}
+        assert report[part]['after']['mae_K'] < 1e-4 < report[part]['before']['mae_K']
+    text = out.read_text()
+    assert text.startswith('# Calibrated by: thermal-piml calibrate')
+    assert 'Fitted: materials.panel.emissivity 0.8 -> 0.9' in text
+    assert 'Fit error (50 s samples): MAE' in text
+    calibrated = load_spacecraft(out)
+    assert calibrated.materials['panel'].emissivity == pytest.approx(0.9, rel=1e-5)
+    # the physics models run on the calibrated file
+    ps = PhysicsSolver(calibrated)
+    T0 = np.full(calibrated.n_dense, 290.0)
+    for name in ('hf', 'lf', 'persistence'):
+        pred = create_model(name, ps).predict(T0, np.zeros(calibrated.n_dense))
+        assert np.all(np.isfinite(pred.temperatures_K))
+
+
+@pytest.mark.parametrize('extra, text', [
+    (['--free', 'materials.panel.emisivity'], 'matches no numeric parameter'),
+    (['--free', 'materials.panel.emissivity=0.85:0.95'], 'exclude the start value'),
+    (['--free', 'materials.main.emissivity', '--spacecraft', 'config/spacecraft.yaml'],
+     'data for another spacecraft'),
+    (['--free', 'materials.panel.emissivity', '--sensors', '99'], '--sensors 99'),
+])
+def test_bad_input_is_one_line_and_writes_nothing(td_dataset, tmp_path, capsys, extra, text):
+    out, js = tmp_path / 'calibrated.yaml', tmp_path / 'report.json'
+    args = ['calibrate', '--dataset', str(td_dataset), '--out', str(out), '--json', str(js)]
+    if '--spacecraft' not in extra:
+        args += ['--spacecraft', str(TD_SPACECRAFT)]
+    rc = main(args + extra)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and text in err[0], err
+    assert not out.exists() and not js.exists()
+
+
+# ----------------------------------------------------------------------------- partial maps
+
+def test_a_partial_node_map_is_imported_for_calibration_only(td_sc):
+    path = TD_FIXTURES / 'node_map_incomplete.yaml'
+    with pytest.raises(TDFormatError, match='does not cover'):
+        load_node_map(path, td_sc)
+    nm = load_node_map(path, td_sc, partial=True)
+    dense = export_dense(read_td_csv(TD_FIXTURES / 'basic.csv'), nm)
+    assert dense.temperatures_k.shape[1] == td_sc.n_dense
+    seen = np.isfinite(dense.temperatures_k).all(axis=0)
+    assert sorted(np.flatnonzero(seen)) == sorted(nm.dense_index)
+    assert (~seen).sum() == td_sc.n_dense - len(nm.keys) > 0

@@ -1,0 +1,416 @@
+"""Calibrating a spacecraft file from data: fit physical parameters through the solver.
+
+The free parameters are named like the file's keys (``materials.main.emissivity``,
+``conductors.bench_joint``, ``dissipation.optical_bench``); :func:`select_parameters`
+expands globs and checks bounds. The objective is the 50 s sample error of the HF
+model (the dense explicit solver, :mod:`thermal_piml_ros.physics`): for every sample
+(T0, Q, T_target) and every observed node, ``HF(T0, Q; p)[node] - T_target[node]``.
+:func:`calibrate` minimises its sum of squares with a trust-region Levenberg-Marquardt
+(scipy ``least_squares``, ``method='trf'``) whose Jacobian is JAX forward-mode through
+the whole rollout; standard errors and their correlation come from ``J^T J`` at the
+optimum (Gauss-Newton approximation of the Hessian). See docs/calibration.md.
+
+Absorptivity is not a free parameter: it scales the absorbed loads, which are data here
+(the samples' Q), not something the solver computes.
+"""
+from __future__ import annotations
+
+import dataclasses
+import fnmatch
+import math
+import time
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.optimize import least_squares
+
+from thermal_piml_ros.common.jax_setup import configure_jax
+from thermal_piml_ros.geometry.mesh import dense_mesh
+from thermal_piml_ros.geometry.spacecraft import Spacecraft
+from thermal_piml_ros.physics import explicit_solver as solver
+from thermal_piml_ros.physics.network import (Couplings, MaterialTable, build_network,
+                                              couplings_table, material_table, max_stable_dt,
+                                              stability_rows)
+
+FIT_MATERIAL_KEYS = ('emissivity', 'specific_heat', 'conductivity', 'density', 'thickness')
+POSITIVE_KEYS = ('specific_heat', 'density', 'thickness')   # schema: > 0
+MIN_FRACTION = 1e-3        # a strictly positive parameter's schema bound: >= 1e-3 x start
+CHUNK = 64                 # samples per compiled residual / Jacobian evaluation
+T_STABLE_K = 400.0         # stability of the explicit step is checked up to this
+PENALTY_K = 1e3            # residual returned where a trial point is unstable
+
+
+class CalibrationError(ValueError):
+    """Bad calibration input or a fit that cannot be trusted (one line)."""
+
+
+@dataclass(frozen=True)
+class Parameter:
+    name: str
+    start: float
+    lo: float
+    hi: float
+
+
+def parameter_values(sc: Spacecraft) -> dict:
+    """Every fittable parameter of ``sc`` with its value, in a fixed order."""
+    out = {}
+    for m, mat in sc.materials.items():
+        for k in FIT_MATERIAL_KEYS:
+            out[f'materials.{m}.{k}'] = float(getattr(mat, k))
+    for c in sc.conductors:
+        out[f'conductors.{c.name}'] = float(c.conductance)
+    for s in sc.surfaces:
+        out[f'dissipation.{s.name}'] = float(sc.dissipation.get(s.name, 0.0))
+    return out
+
+
+def schema_bounds(name: str, start: float) -> tuple:
+    key = name.rsplit('.', 1)[-1]
+    if name.startswith('materials.') and key == 'emissivity':
+        return 0.0, 1.0
+    if name.startswith('materials.') and key in POSITIVE_KEYS:
+        return MIN_FRACTION * start, math.inf
+    return 0.0, math.inf
+
+
+def _bound(text: str, item: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise CalibrationError(f'--free {item}: bound {text!r} is not a number') from None
+    if math.isnan(x):
+        raise CalibrationError(f'--free {item}: bound {text!r} is not a number')
+    return x
+
+
+def select_parameters(sc: Spacecraft, spec: str) -> list:
+    """Parameters named by ``spec``: comma-separated globs, each optionally ``=LO:HI``.
+
+    ``materials.*.emissivity,materials.main.thickness=0.005:0.02,conductors.*``. Bounds
+    default to the schema's range; a given bound must hold the start value.
+    """
+    values = parameter_values(sc)
+    items = [s.strip() for s in str(spec).split(',') if s.strip()]
+    if not items:
+        raise CalibrationError('--free: name at least one parameter')
+    chosen = {}
+    for item in items:
+        pattern, _, rng = item.partition('=')
+        pattern = pattern.strip()
+        names = [n for n in values if fnmatch.fnmatchcase(n, pattern)]
+        if not names:
+            hint = ''
+            if pattern.endswith('.absorptivity'):
+                hint = ' (absorptivity scales the loads, which are data: not fitted)'
+            raise CalibrationError(
+                f'--free {pattern}: matches no numeric parameter{hint} (parameters: '
+                f'materials.<material>.{{{",".join(FIT_MATERIAL_KEYS)}}}, '
+                f'conductors.<name>, dissipation.<surface>)')
+        for n in names:
+            lo, hi = schema_bounds(n, values[n])
+            if rng:
+                parts = rng.split(':')
+                if len(parts) != 2:
+                    raise CalibrationError(f'--free {item}: bounds must be LO:HI')
+                lo = _bound(parts[0], item) if parts[0].strip() else lo
+                hi = _bound(parts[1], item) if parts[1].strip() else hi
+                s_lo, s_hi = schema_bounds(n, values[n])
+                if lo < s_lo or hi > s_hi:
+                    raise CalibrationError(f'--free {item}: bounds [{lo:g}, {hi:g}] leave the '
+                                           f'schema range of {n} [{s_lo:g}, {s_hi:g}]')
+            if not lo < hi:
+                raise CalibrationError(f'--free {item}: empty bounds [{lo:g}, {hi:g}]')
+            if not lo <= values[n] <= hi:
+                raise CalibrationError(f'--free {item}: bounds [{lo:g}, {hi:g}] exclude the '
+                                       f'start value {n} = {values[n]:g}')
+            chosen[n] = Parameter(n, values[n], lo, hi)
+    return list(chosen.values())
+
+
+def with_parameters(sc: Spacecraft, values: dict) -> Spacecraft:
+    """``sc`` with parameter values replaced (names as :func:`parameter_values`)."""
+    mats = {m: dict(dataclasses.asdict(mat)) for m, mat in sc.materials.items()}
+    conductors = {c.name: c for c in sc.conductors}
+    dissipation = dict(sc.dissipation)
+    for name, v in values.items():
+        kind, _, rest = name.partition('.')
+        if kind == 'materials':
+            m, k = rest.rsplit('.', 1)
+            mats[m][k] = float(v)
+        elif kind == 'conductors':
+            conductors[rest] = dataclasses.replace(conductors[rest], conductance=float(v))
+        else:
+            dissipation[rest] = float(v)
+    materials = {m: type(sc.materials[m])(**d) for m, d in mats.items()}
+    return dataclasses.replace(sc, materials=materials,
+                               conductors=tuple(conductors[c.name] for c in sc.conductors),
+                               dissipation=dissipation)
+
+
+# ----------------------------------------------------------------------------- data
+
+@dataclass
+class FitData:
+    """Samples for the fit: T0, Q (S, N_d) and T_target (S, N_d) with ``observed`` (S, N_d)
+    True where a target value was measured (all True for full-field data)."""
+
+    T0: np.ndarray
+    Q: np.ndarray
+    T_target: np.ndarray
+    observed: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.T0)
+
+    def subset(self, idx) -> 'FitData':
+        return FitData(self.T0[idx], self.Q[idx], self.T_target[idx], self.observed[idx])
+
+
+def fill_unobserved(sc: Spacecraft, T: np.ndarray, observed: np.ndarray) -> np.ndarray:
+    """(S, N) temperatures with unobserved nodes set to their nearest observed node (same
+    surface first), so a sparse recording still gives the solver a whole initial field."""
+    mesh = dense_mesh(sc)
+    out = np.array(T, float)
+    obs = np.asarray(observed, bool)
+    for k in range(len(out)):
+        have = np.flatnonzero(obs[k])
+        if len(have) == 0:
+            raise CalibrationError('a sample observes no node')
+        miss = np.flatnonzero(~obs[k])
+        if not len(miss):
+            continue
+        d = np.linalg.norm(mesh.positions[miss, None, :] - mesh.positions[None, have, :],
+                           axis=2)
+        d += 1e3 * (mesh.surface_of[miss, None] != mesh.surface_of[None, have])
+        out[k, miss] = out[k, have[np.argmin(d, axis=1)]]
+    return out
+
+
+# ----------------------------------------------------------------------------- the model
+
+class Objective:
+    """Residuals r(x) (HF minus data at observed nodes, K) of scaled parameters
+    x = value / scale, with a JAX forward-mode Jacobian."""
+
+    def __init__(self, sc: Spacecraft, params: list, view_factors, data: FitData,
+                 n_steps: int | None = None):
+        configure_jax()
+        self.sc, self.params, self.data = sc, params, data
+        self.view_factors = tuple(np.asarray(v, float) for v in view_factors)
+        self.scale = np.array([p.start if p.start != 0 else 1.0 for p in params])
+        self.n_steps = sc.solver.n_steps if n_steps is None else int(n_steps)
+        self.mats0 = material_table(sc)
+        self.cpl0 = couplings_table(sc)
+        mat_names = list(sc.materials)
+        surf_names = sc.surface_names
+        self._slots = []
+        for p in params:
+            kind, _, rest = p.name.partition('.')
+            if kind == 'materials':
+                m, k = rest.rsplit('.', 1)
+                self._slots.append(('m', k, mat_names.index(m)))
+            elif kind == 'conductors':
+                self._slots.append(('c', 'conductance', sc.conductor_index(rest)))
+            else:
+                self._slots.append(('d', 'dissipation', surf_names.index(rest)))
+        net = build_network(sc, sc.dense_nodalization, self.view_factors, compress=True)
+        self.perm, self.inv_perm = net.perm, net.inv_perm
+        self._res = jax.jit(self._chunk_residual)
+        self._jac = jax.jit(jax.jacfwd(self._chunk_residual))
+        self.evaluations = 0
+
+    # parameters -> tables
+    def tables(self, x, xp):
+        values = xp.asarray(x) * self.scale
+        mats = {f: xp.asarray(getattr(self.mats0, f)) for f in MaterialTable._fields}
+        cpl = {f: xp.asarray(getattr(self.cpl0, f)) for f in Couplings._fields}
+        for k, (kind, field, idx) in enumerate(self._slots):
+            target = mats if kind == 'm' else cpl
+            arr = target[field]
+            target[field] = arr.at[idx].set(values[k]) if xp is jnp else \
+                np.where(np.arange(len(arr)) == idx, values[k], arr)
+        return MaterialTable(**mats), Couplings(**cpl)
+
+    def network(self, x, xp=np):
+        mats, cpl = self.tables(x, xp)
+        return build_network(self.sc, self.sc.dense_nodalization, self.view_factors,
+                             materials=mats, couplings=cpl, compress=True, xp=xp)
+
+    def stable(self, x) -> bool:
+        net = self.network(np.asarray(x, float))
+        return self.sc.solver.dt <= max_stable_dt(stability_rows(net.op), T_STABLE_K)
+
+    def _chunk_residual(self, x, T0, Q, T_target, weight):
+        op = self.network(x, jnp).op
+        T = solver.rollout(op, T0[:, self.perm], Q[:, self.perm], self.n_steps)
+        return ((T[:, self.inv_perm] - T_target) * weight).ravel()
+
+    def _chunks(self, data: FitData):
+        for a in range(0, len(data), CHUNK):
+            b = min(len(data), a + CHUNK)
+            pad = CHUNK - (b - a)
+            sl = [np.concatenate([x[a:b], np.repeat(x[b - 1:b], pad, axis=0)])
+                  for x in (data.T0, data.Q, data.T_target)]
+            w = np.concatenate([data.observed[a:b], np.zeros((pad,) + data.observed.shape[1:],
+                                                             bool)]).astype(float)
+            yield b - a, (*sl, w)
+
+    @staticmethod
+    def _keep(n_real: int, w):
+        return np.flatnonzero(w[:n_real].ravel() > 0)
+
+    def predict(self, x, data: FitData | None = None) -> np.ndarray:
+        """(S, N) HF predictions at parameters x (all nodes)."""
+        data = self.data if data is None else data
+        full = FitData(data.T0, data.Q, data.T0, np.ones_like(data.observed))
+        out = []
+        for n, (T0, Q, Tt, w) in self._chunks(full):
+            r = np.asarray(self._res(jnp.asarray(x, float), T0, Q, T0, np.ones_like(w)))
+            out.append(r.reshape(CHUNK, -1)[:n] + T0[:n])
+        return np.concatenate(out)
+
+    def residuals(self, x) -> np.ndarray:
+        self.evaluations += 1
+        if not self.stable(x):
+            return np.full(int(self.data.observed.sum()), PENALTY_K)
+        out = []
+        for n, (T0, Q, Tt, w) in self._chunks(self.data):
+            r = np.asarray(self._res(jnp.asarray(x, float), T0, Q, Tt, w))
+            out.append(r[self._keep(n, w)])
+        r = np.concatenate(out)
+        return np.where(np.isfinite(r), r, PENALTY_K)
+
+    def jacobian(self, x) -> np.ndarray:
+        out = []
+        for n, (T0, Q, Tt, w) in self._chunks(self.data):
+            J = np.asarray(self._jac(jnp.asarray(x, float), T0, Q, Tt, w))
+            out.append(J[self._keep(n, w)])
+        return np.concatenate(out)
+
+
+# ----------------------------------------------------------------------------- errors
+
+def errors(sc: Spacecraft, pred: np.ndarray, data: FitData) -> dict:
+    """MAE and RMSE (K) over the observed values, overall and per surface."""
+    err = np.where(data.observed, pred - data.T_target, np.nan)
+    out = {'mae_K': float(np.nanmean(np.abs(err))),
+           'rmse_K': float(np.sqrt(np.nanmean(err ** 2))), 'by_surface': {}}
+    for s, sl in zip(sc.surfaces, sc.dense_slices()):
+        e = err[:, sl]
+        if np.isfinite(e).any():
+            out['by_surface'][s.name] = {'mae_K': float(np.nanmean(np.abs(e))),
+                                         'rmse_K': float(np.sqrt(np.nanmean(e ** 2)))}
+    return out
+
+
+# ----------------------------------------------------------------------------- the fit
+
+@dataclass
+class CalibrationResult:
+    params: list
+    fitted: np.ndarray
+    stderr: np.ndarray
+    correlation: np.ndarray
+    iterations: int
+    seconds: float
+    status: str
+    fit_before: dict
+    fit_after: dict
+    heldout_before: dict | None
+    heldout_after: dict | None
+
+    def values(self) -> dict:
+        return {p.name: float(v) for p, v in zip(self.params, self.fitted)}
+
+    def report(self) -> dict:
+        """The JSON report (keys as the issue lists them)."""
+        return {
+            'parameters': {p.name: {'start': p.start, 'fitted': float(v), 'stderr': float(e)}
+                           for p, v, e in zip(self.params, self.fitted, self.stderr)},
+            'fit': {'before': self.fit_before, 'after': self.fit_after},
+            'heldout': {'before': self.heldout_before, 'after': self.heldout_after},
+            'iterations': int(self.iterations), 'seconds': round(float(self.seconds), 3)}
+
+
+def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
+              heldout: FitData | None = None, *, max_iterations: int = 30,
+              tolerance: float = 1e-8, progress=None) -> CalibrationResult:
+    """Fit ``params`` to ``fit`` (see the module docstring); errors on ``heldout`` too.
+
+    Stops when the relative change of the cost, of the parameters or the gradient falls
+    below ``tolerance`` (scipy's ftol / xtol / gtol), or after ``max_iterations``
+    Jacobian evaluations. Raises :class:`CalibrationError` when the fit diverges (the
+    error after the fit is not finite or larger than before).
+    """
+    t0 = time.perf_counter()
+    obj = Objective(sc, params, view_factors, fit)
+    x0 = np.ones(len(params))
+    if not obj.stable(x0):
+        raise CalibrationError('the start values give an unstable explicit step (solver.dt)')
+    lo = np.array([p.lo for p in params]) / obj.scale
+    hi = np.array([p.hi for p in params]) / obj.scale
+    state = {'iterations': 0}
+
+    def jac(x):
+        state['iterations'] += 1
+        J = obj.jacobian(x)
+        if progress is not None:
+            progress(state['iterations'])
+        return J
+
+    pred0 = obj.predict(x0)
+    before = errors(sc, pred0, fit)
+    if not math.isfinite(before['mae_K']):
+        raise CalibrationError('the model is not finite at the start values')
+    try:
+        res = least_squares(obj.residuals, x0, jac=jac, bounds=(lo, hi), method='trf',
+                            x_scale='jac', ftol=tolerance, xtol=tolerance, gtol=tolerance,
+                            max_nfev=max_iterations)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise CalibrationError(f'divergent fit: {exc}') from None
+    x = res.x
+    if not obj.stable(x):
+        raise CalibrationError('divergent fit: the fitted values give an unstable step')
+    after = errors(sc, obj.predict(x), fit)
+    if not math.isfinite(after['mae_K']) or after['rmse_K'] > before['rmse_K'] * (1 + 1e-9):
+        raise CalibrationError(f'divergent fit: RMSE {before["rmse_K"]:.4g} K -> '
+                               f'{after["rmse_K"]:.4g} K ({res.message})')
+    J = res.jac
+    m, p = J.shape
+    sigma2 = float(res.fun @ res.fun) / max(1, m - p)
+    cov = sigma2 * np.linalg.pinv(J.T @ J)
+    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    corr = cov / np.where(sd[:, None] * sd[None, :] > 0, sd[:, None] * sd[None, :], 1.0)
+    hb = ha = None
+    if heldout is not None and len(heldout):
+        hb = errors(sc, obj.predict(x0, heldout), heldout)
+        ha = errors(sc, obj.predict(x, heldout), heldout)
+    return CalibrationResult(params=params, fitted=x * obj.scale, stderr=sd * obj.scale,
+                             correlation=corr, iterations=state['iterations'],
+                             seconds=time.perf_counter() - t0, status=res.message,
+                             fit_before=before, fit_after=after, heldout_before=hb,
+                             heldout_after=ha)
+
+
+# ----------------------------------------------------------------------------- the file
+
+def calibrated_document(text: str, values: dict) -> dict:
+    """The spacecraft file's YAML document (``text``) with fitted ``values`` set."""
+    import yaml
+    data = yaml.safe_load(text)
+    for name, v in values.items():
+        kind, _, rest = name.partition('.')
+        if kind == 'materials':
+            m, k = rest.rsplit('.', 1)
+            data['materials'][m][k] = float(v)
+        elif kind == 'conductors':
+            entry = next(c for c in data['conductors'] if c.get('name') == rest)
+            entry['conductance'] = float(v)
+        else:
+            data.setdefault('dissipation', {})
+            data['dissipation'] = dict(data['dissipation'] or {})
+            data['dissipation'][rest] = float(v)
+    return data
