@@ -194,10 +194,13 @@ def build_model(sc: Spacecraft, view_factors, refine: int = 2, gebhart=None) -> 
     parent = np.concatenate(parents)
     if sc.conductors:       # conductor links on the fine cells (fine order = SPEC order at nd*r)
         links = conductor_links(sc, tuple(nd * refine for _ in sc.surfaces))
-        values = np.array([c.conductance for c in sc.conductors])
+        mat_of = np.concatenate([np.full(len(p), list(sc.materials).index(s.material))
+                                 for p, s in zip(parents, sc.surfaces)])
+        kt = np.array([m.conductivity * m.thickness for m in sc.materials.values()]) + 1e-30
         ei.append(links.i)
         ej.append(links.j)
-        ge.append(values[links.conductor] * links.geom)
+        ge.append(links.conductances(np.array([c.conductance for c in sc.conductors]),
+                                     kt[mat_of[links.i]], kt[mat_of[links.j]]))
     ei, ej, ge = np.concatenate(ei), np.concatenate(ej), np.concatenate(ge)
     n_f = len(parent)
     K = sp.coo_matrix((np.concatenate([-ge, -ge, ge, ge]),

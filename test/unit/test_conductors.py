@@ -123,10 +123,11 @@ def test_bad_conductor_or_dissipation_is_one_line_naming_the_key(change, key):
 
 # ----------------------------------------------------------------------------- links
 
-def test_contact_lies_on_the_shared_edge_nodes_with_the_same_total_at_every_nodalization():
-    h = 30.0
+def test_contact_lies_on_the_shared_edge_nodes_in_series_with_both_half_cells():
+    h, kt = 30.0, 2000.0 * 0.002
     sc = two_plates([{'name': 'j', 'type': 'contact', 'surfaces': ['a', 'b'],
                       'conductance': h}], dense=8)
+    totals = []
     for n in range(2, 9):
         links = conductor_links(sc, (n, n))
         assert links.geom.sum() == pytest.approx(0.4)           # contact length, m
@@ -134,8 +135,12 @@ def test_contact_lies_on_the_shared_edge_nodes_with_the_same_total_at_every_noda
         assert set(i_local // n) == {n - 1}                      # a's edge at u = 1
         assert set(j_local // n) == {0}                          # b's edge at u = 0
         assert sorted(i_local % n) == list(range(n))             # every cell along the edge
+        half = 0.4 / n / 2                                       # cell centre to the edge
+        assert np.allclose(links.half_i, half) and np.allclose(links.half_j, half)
         K = conduction_matrix(sc, (n, n))
-        assert -K[:n * n, n * n:].sum() == pytest.approx(h * 0.4)
+        totals.append(-K[:n * n, n * n:].sum())
+        assert totals[-1] == pytest.approx(0.4 / (1 / h + 2 * half / kt))
+    assert np.all(np.diff(totals) > 0) and totals[-1] < h * 0.4    # refining tends to h L
 
 
 def test_contact_between_cylinder_end_and_face_finds_the_footprint(sc):
@@ -150,6 +155,8 @@ def test_contact_between_cylinder_end_and_face_finds_the_footprint(sc):
     assert set(links.i) == {off[p]}                 # the base node of the protrusion
     assert set(links.j) <= set(range(off[b], off[b + 1]))
     assert links.geom.sum() == pytest.approx(2 * np.pi * 0.1)
+    assert np.allclose(links.half_i, 0.4 / 10 / 2)      # half a protrusion cell along its axis
+    assert np.allclose(links.half_j, 0.0)               # the foot stands inside the bench
 
 
 def test_nearby_edge_within_max_gap_counts_and_a_wider_gap_is_refused():
@@ -182,7 +189,7 @@ def test_two_plates_joined_by_a_conductor_relax_with_the_analytic_time_constant(
         assert (C * T).sum() == pytest.approx((C * T0).sum(), rel=1e-13)
 
 
-def test_contact_conducts_h_times_length_and_relaxes_between_the_lumped_bounds():
+def test_contact_conducts_through_the_edge_and_relaxes_between_the_lumped_bounds():
     h, kt = 20.0, 5e4 * 0.002
     sc = two_plates([{'name': 'j', 'type': 'contact', 'surfaces': ['a', 'b'],
                       'conductance': h}], dense=6, conductivity=5e4, dt=0.002, horizon=60.0)
@@ -191,10 +198,11 @@ def test_contact_conducts_h_times_length_and_relaxes_between_the_lumped_bounds()
     n_a = 36
     Ca, Cb = C[:n_a].sum(), C[n_a:].sum()
     T0, Q = split_start(sc), np.zeros(sc.n_dense)
-    # first step from uniform plates: exactly h L dT flows across the contact
+    # first step from uniform plates: the contact in series with both edge half cells
     T = ps.solve(T0, Q, sc.dense_nodalization, sc.solver.dt, layout='fixed')
+    g = 0.4 / (1 / h + 2 * (0.4 / 6 / 2) / kt)
     assert (C[:n_a] * (T[:n_a] - 300.0)).sum() == pytest.approx(
-        -h * 0.4 * 40.0 * sc.solver.dt, rel=1e-10)
+        -g * 40.0 * sc.solver.dt, rel=1e-10)
     # later: slower than the lumped h L alone, faster than h L in series with both
     # plates' in-plane resistance from centre to edge (1 / (2 k t) each)
     T = ps.solve(T0, Q, sc.dense_nodalization, 60.0, layout='fixed')

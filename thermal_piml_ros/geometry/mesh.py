@@ -158,12 +158,20 @@ def radiating_areas(sc: Spacecraft, nodalization) -> np.ndarray:
 # ----------------------------------------------------------------------------- conductors
 #
 # Conductors between surfaces (Spacecraft.conductors) become *links*: node pairs (i, j)
-# with a conductance per unit of the conductor's value, at any nodalization. A contact
-# line is sampled at CONTACT_SAMPLES points per edge; each sample's length goes to the
-# pair (cell of a holding the point, cell of b holding its projection), so the total
-# h * L is the same at every nodalization and lands on the edge nodes of both surfaces.
+# at any nodalization. A contact line is sampled at CONTACT_SAMPLES points per edge; each
+# sample's length goes to the pair (cell of a holding the point, cell of b holding its
+# projection), so the links lie on the edge nodes of both surfaces and the contact
+# length is the same at every nodalization. A contact link is the contact conductance
+# in series with the in-plane conduction of the half cell on each side (cell centre to
+# the edge), so it converges as the mesh is refined:
+#
+#     g = length / (1/h + half_i / (k t)_i + half_j / (k t)_j)
+#
+# (half = 0 on a side where the contact lies inside the surface, e.g. a cylinder's foot
+# on a face). W/K conductors (surface, node) have half = 0: g = value * geom.
 
 CONTACT_SAMPLES = 240       # samples per rectangle edge / cylinder end circle
+_EDGE_TOL = 1e-9
 
 
 def surface_params(surface: Surface, points: np.ndarray):
@@ -191,6 +199,17 @@ def cell_of(surface: Surface, n: int, params: np.ndarray) -> np.ndarray:
     """Local node index (SPEC section 4 order) of the cell holding each params row."""
     k = np.clip(np.floor(np.asarray(params) * n), 0, n - 1).astype(int)
     return k[:, 0] * n + k[:, 1] if surface.is_2d else k[:, 0]
+
+
+def half_cell(surface: Surface, n: int, params: np.ndarray) -> np.ndarray:
+    """(M,) distance, m, from the centre of the cell holding each point to the boundary
+    the point lies on (half a cell across that boundary); 0 for points inside the surface."""
+    prm = np.asarray(params, float)
+    on = (prm <= _EDGE_TOL) | (prm >= 1.0 - _EDGE_TOL)
+    if surface.is_2d:
+        return np.where(on[:, 0], surface.length_u / n / 2,
+                        np.where(on[:, 1], surface.length_v / n / 2, 0.0))
+    return np.where(on[:, 0], surface.length / n / 2, 0.0)
 
 
 def boundary_samples(surface: Surface):
@@ -252,35 +271,45 @@ def _dense_params(surface: Surface, nd: int, index: int) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class Links:
-    """Conductor links at one nodalization (SPEC order): conductance = value[conductor] * geom.
+    """Conductor links at one nodalization (SPEC order), see the section comment.
 
-    i, j: (L,) node indices; geom: (L,) conductance per unit conductor value (m for a
-    contact, 1 for W/K conductors); conductor: (L,) index into ``Spacecraft.conductors``.
+    i, j: (L,) node indices; geom: (L,) contact length, m (contacts) or the share of the
+    conductor's W/K (others); half_i, half_j: (L,) half-cell distance, m, on each side
+    (0 for W/K conductors); conductor: (L,) index into ``Spacecraft.conductors``.
     """
 
     i: np.ndarray
     j: np.ndarray
     geom: np.ndarray
+    half_i: np.ndarray
+    half_j: np.ndarray
     conductor: np.ndarray
 
     def __len__(self) -> int:
         return len(self.i)
+
+    def conductances(self, values, kt_i, kt_j):
+        """(L,) W/K from the conductor values (C,) and (k t) of both ends' materials (L,);
+        numpy or JAX arrays."""
+        v = values[self.conductor]
+        return self.geom * v / (1.0 + v * (self.half_i / kt_i + self.half_j / kt_j))
 
 
 @functools.lru_cache(maxsize=4096)
 def _links(sc: Spacecraft, nodalization: tuple) -> Links:
     offsets = sc.offsets(nodalization)
     nd = sc.node_limits.dense
-    ii, jj, gg, cc = [], [], [], []
+    cols = {k: [] for k in ('i', 'j', 'geom', 'half_i', 'half_j', 'conductor')}
     for k, c in enumerate(sc.conductors):
         if c.kind == 'contact':
             first, second, pts, lens = contact_samples(sc, c)
             sa, sb = sc.surface_index(first), sc.surface_index(second)
             A, B = sc.surfaces[sa], sc.surfaces[sb]
             na, nb = nodalization[sa], nodalization[sb]
-            i = cell_of(A, na, surface_params(A, pts)[0]) + offsets[sa]
-            j = cell_of(B, nb, surface_params(B, pts)[0]) + offsets[sb]
-            g = lens
+            pa, pb = surface_params(A, pts)[0], surface_params(B, pts)[0]
+            i = cell_of(A, na, pa) + offsets[sa]
+            j = cell_of(B, nb, pb) + offsets[sb]
+            g, hi, hj = lens, half_cell(A, na, pa), half_cell(B, nb, pb)
         elif c.kind == 'surface':
             sa, sb = sc.surface_index(c.a), sc.surface_index(c.b)
             ta = sc.surfaces[sa].node_count(nodalization[sa])
@@ -288,27 +317,30 @@ def _links(sc: Spacecraft, nodalization: tuple) -> Links:
             i = np.repeat(np.arange(ta), tb) + offsets[sa]
             j = np.tile(np.arange(tb), ta) + offsets[sb]
             g = np.full(ta * tb, 1.0 / (ta * tb))       # equal node areas within a surface
+            hi = hj = np.zeros(ta * tb)
         else:
             sa, sb = sc.surface_index(c.a), sc.surface_index(c.b)
             A, B = sc.surfaces[sa], sc.surfaces[sb]
             i = cell_of(A, nodalization[sa], _dense_params(A, nd, c.index_a)) + offsets[sa]
             j = cell_of(B, nodalization[sb], _dense_params(B, nd, c.index_b)) + offsets[sb]
-            g = np.ones(1)
-        # merge repeated pairs (many contact samples fall on one pair of cells)
+            g, hi, hj = np.ones(1), np.zeros(1), np.zeros(1)
+        # merge repeated pairs (many contact samples fall on one pair of cells; the half
+        # distances of one pair agree, so their length-weighted mean is that value)
         pair, inv = np.unique(np.stack([i, j], axis=1), axis=0, return_inverse=True)
         inv = np.ravel(inv)
-        same = pair[:, 0] == pair[:, 1]
+        keep = pair[:, 0] != pair[:, 1]
         geom = np.bincount(inv, weights=g, minlength=len(pair))
-        ii.append(pair[~same, 0])
-        jj.append(pair[~same, 1])
-        gg.append(geom[~same])
-        cc.append(np.full(int((~same).sum()), k))
-    if not ii:
-        empty = np.zeros(0, int)
-        return Links(empty, empty, np.zeros(0), empty)
-    return Links(i=np.concatenate(ii).astype(int), j=np.concatenate(jj).astype(int),
-                 geom=np.concatenate(gg).astype(float),
-                 conductor=np.concatenate(cc).astype(int))
+        w = np.where(geom > 0, geom, 1.0)
+        cols['i'].append(pair[keep, 0])
+        cols['j'].append(pair[keep, 1])
+        cols['geom'].append(geom[keep])
+        cols['half_i'].append((np.bincount(inv, weights=g * hi, minlength=len(pair)) / w)[keep])
+        cols['half_j'].append((np.bincount(inv, weights=g * hj, minlength=len(pair)) / w)[keep])
+        cols['conductor'].append(np.full(int(keep.sum()), k))
+    out = {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in cols.items()}
+    for k in ('i', 'j', 'conductor'):
+        out[k] = out[k].astype(int)
+    return Links(**out)
 
 
 def conductor_links(sc: Spacecraft, nodalization=None) -> Links:

@@ -76,10 +76,16 @@ def node_dissipation(sc: Spacecraft, nodalization, dissipation, xp=np):
     return (xp.asarray(dissipation) / counts)[owner]
 
 
-def link_conductances(sc: Spacecraft, nodalization, couplings: Couplings):
-    """(links, g (L,) W/K) of the conductors at ``nodalization`` (g JAX when couplings are)."""
+def link_conductances(sc: Spacecraft, nodalization, couplings: Couplings,
+                      materials: MaterialTable):
+    """(links, g (L,) W/K) of the conductors at ``nodalization`` (g is JAX when the
+    couplings or materials are): contacts in series with both half cells (geometry/mesh)."""
     links = conductor_links(sc, nodalization)
-    return links, couplings.conductance[links.conductor] * links.geom
+    m = node_mesh(sc, nodalization).material_of
+    kt = materials.conductivity * materials.thickness
+    kt_i, kt_j = kt[m[links.i]], kt[m[links.j]]
+    safe = 1e-30          # a material with k = 0 makes its half cell a perfect insulator
+    return links, links.conductances(couplings.conductance, kt_i + safe, kt_j + safe)
 
 
 class Operator(NamedTuple):
@@ -193,7 +199,7 @@ def build_network(sc: Spacecraft, nodalization, view_factors, *, materials: Mate
     cpl = couplings_table(sc) if couplings is None else couplings
     source = SIGMA * R_space * T_sink4
     if sc.conductors:
-        links, g_link = link_conductances(sc, nod, cpl)
+        links, g_link = link_conductances(sc, nod, cpl, mats)
         stencil = link_stencil(stencil, max_links(sc) if n_pad is not None else len(links),
                                inv_perm[links.i], inv_perm[links.j], g_link, xp=xp)
     if sc.dissipation:
@@ -251,6 +257,6 @@ def conduction_matrix(sc: Spacecraft, nodalization) -> np.ndarray:
     mesh = node_mesh(sc, nodalization)
     em = mesh.edge_material
     g = mats.conductivity[em] * mats.thickness[em] * mesh.edge_geom
-    links, g_link = link_conductances(sc, tuple(nodalization), couplings_table(sc))
+    links, g_link = link_conductances(sc, tuple(nodalization), couplings_table(sc), mats)
     return laplacian_matrix(mesh.n_nodes, np.concatenate([mesh.edge_i, links.i]),
                             np.concatenate([mesh.edge_j, links.j]), np.concatenate([g, g_link]))
