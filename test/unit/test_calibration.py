@@ -218,3 +218,39 @@ def test_a_partial_node_map_is_imported_for_calibration_only(td_sc):
     seen = np.isfinite(dense.temperatures_k).all(axis=0)
     assert sorted(np.flatnonzero(seen)) == sorted(nm.dense_index)
     assert (~seen).sum() == td_sc.n_dense - len(nm.keys) > 0
+
+
+# ----------------------------------------------------------------------------- data helpers
+
+def test_recordings_give_samples_whose_target_is_the_recording_one_horizon_later():
+    from thermal_piml_ros.cli.calibrate_cmd import recording_samples
+    from thermal_piml_ros.training.bags import OrbitRecording
+    t = 60.0 * np.arange(20)
+    T = 280.0 + 0.01 * t[:, None] + np.arange(3)[None, :]       # linear in time
+    rec = OrbitRecording(time_s=t, temperatures_k=T, loads_w=np.ones((20, 3)),
+                         orbit_angle_deg=np.zeros(20), eclipse=np.zeros(20, bool),
+                         orbit_number=3, beta_deg=0.0)
+    s = recording_samples([rec], 60.0, 50.0)
+    assert len(s['T0']) == 19 and np.all(s['orbit'] == 3)
+    assert np.allclose(s['T_target'] - s['T0'], 0.5)            # 0.01 K/s over 50 s
+
+
+def test_held_out_part_is_the_odd_orbits_else_the_end_of_every_orbit():
+    from thermal_piml_ros.cli.calibrate_cmd import split
+    t = np.tile(np.arange(8.0), 2)
+    fit, held, how = split({'orbit': np.repeat([0, 1], 8), 'time_s': t}, 100)
+    assert set(fit) == set(range(8)) and set(held) == set(range(8, 16)) and 'odd' in how
+    fit, held, how = split({'orbit': np.repeat([2, 4], 8), 'time_s': t}, 100)
+    assert sorted(t[held]) == [6.0, 6.0, 7.0, 7.0] and 'last' in how
+    fit, held, _ = split({'orbit': np.repeat([0, 1], 8), 'time_s': t}, 3)
+    assert list(fit) == [0, 4, 7] and len(held) == 3
+
+
+def test_sensors_are_seeded_and_spread_over_every_surface(sc):
+    from thermal_piml_ros.cli.calibrate_cmd import choose_sensors
+    observed = np.ones((2, sc.n_dense), bool)
+    a = choose_sensors(sc, observed, 22, seed=5)
+    assert np.array_equal(a, choose_sensors(sc, observed, 22, seed=5))
+    assert not np.array_equal(a, choose_sensors(sc, observed, 22, seed=6))
+    owner = np.searchsorted(sc.offsets(sc.dense_nodalization), a, side='right') - 1
+    assert np.bincount(owner, minlength=len(sc.surfaces)).tolist() == [2] * len(sc.surfaces)
