@@ -19,7 +19,11 @@ from thermal_piml_ros.training.td_csv import TDFormatError, read_td_csv
 
 def plates(eps=0.8, thickness=0.002, h=30.0):
     """Two plates at a right angle joined along their shared edge (4 x 4 nodes each)."""
-    return parse_spacecraft({
+    return parse_spacecraft(_plates_dict(eps, thickness, h))
+
+
+def _plates_dict(eps=0.8, thickness=0.002, h=30.0):
+    return {
         'name': 'plates',
         'materials': {'m': {'emissivity': eps, 'absorptivity': 0.5, 'specific_heat': 900.0,
                             'conductivity': 100.0, 'density': 2700.0, 'thickness': thickness}},
@@ -30,7 +34,7 @@ def plates(eps=0.8, thickness=0.002, h=30.0):
         'node_limits': {'dense': 4, 'min': 2, 'max': 4, 'kappa_lower': 1, 'kappa_upper': 100},
         'solver': {'dt': 0.1, 'horizon': 50.0, 'sink_temperature': 2.7},
         'conductors': [{'name': 'j', 'type': 'contact', 'surfaces': ['a', 'b'],
-                        'conductance': h}]})
+                        'conductance': h}]}
 
 
 def hf_data(truth, vf, n=12, seed=0):
@@ -254,3 +258,14 @@ def test_sensors_are_seeded_and_spread_over_every_surface(sc):
     assert not np.array_equal(a, choose_sensors(sc, observed, 22, seed=6))
     owner = np.searchsorted(sc.offsets(sc.dense_nodalization), a, side='right') - 1
     assert np.bincount(owner, minlength=len(sc.surfaces)).tolist() == [2] * len(sc.surfaces)
+
+
+def test_a_dissipation_missing_from_the_file_is_recovered_from_zero():
+    start = plates()
+    truth = parse_spacecraft({**yaml.safe_load(yaml.safe_dump(_plates_dict())),
+                              'dissipation': {'b': 4.0}})
+    vf = synthetic_view_factors(start, scale=5e-2)
+    T0, Q, T = hf_data(truth, vf, n=6)
+    res = cal.calibrate(start, cal.select_parameters(start, 'dissipation.b'), vf,
+                        cal.FitData(T0, Q, T, np.ones_like(T0, bool)))
+    assert res.values()['dissipation.b'] == pytest.approx(4.0, rel=1e-6)

@@ -198,6 +198,9 @@ class Objective:
     def __init__(self, sc: Spacecraft, params: list, view_factors, data: FitData,
                  n_steps: int | None = None):
         configure_jax()
+        free_dissipation = {p.name: p.start for p in params if p.name.startswith('dissipation.')}
+        if free_dissipation:     # a surface without dissipation in the file gets an explicit 0
+            sc = with_parameters(sc, free_dissipation)
         self.sc, self.params, self.data = sc, params, data
         self.view_factors = tuple(np.asarray(v, float) for v in view_factors)
         self.scale = np.array([p.start if p.start != 0 else 1.0 for p in params])
