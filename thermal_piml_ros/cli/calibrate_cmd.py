@@ -49,6 +49,9 @@ def add_arguments(p) -> None:
     p.add_argument('--tolerance', type=float, default=1e-8,
                    help='stop when the relative change of cost, parameters or gradient is '
                         'below this (default: 1e-8)')
+    p.add_argument('--loss', default='linear', choices=('linear', 'soft_l1'),
+                   help='linear: least squares of the sample error; soft_l1: robust (about '
+                        'the absolute error above the start MAE) (default: linear)')
     p.add_argument('--seed', type=int, default=0, help='seed of the sensor choice (default 0)')
     p.add_argument('--out', default=None, metavar='FILE', help='calibrated spacecraft YAML')
     p.add_argument('--json', default=None, metavar='FILE',
@@ -217,7 +220,7 @@ def run(args) -> int:
     try:
         res = cal.calibrate(sc, params, default_view_factors(sc), fit, held,
                             max_iterations=args.max_iterations, tolerance=args.tolerance,
-                            progress=lambda k: bar.update(1))
+                            loss=args.loss, progress=lambda k: bar.update(1))
     finally:
         bar.close()
 

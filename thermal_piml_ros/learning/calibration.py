@@ -338,16 +338,31 @@ class CalibrationResult:
             'iterations': int(self.iterations), 'seconds': round(float(self.seconds), 3)}
 
 
+LOSSES = ('linear', 'soft_l1')
+
+
+def loss_cost(r: np.ndarray, loss: str, f_scale: float) -> float:
+    """scipy least_squares' cost of residuals r: 0.5 sum rho((r / f)^2) f^2."""
+    z = (np.asarray(r, float) / f_scale) ** 2
+    rho = z if loss == 'linear' else 2.0 * (np.sqrt(1.0 + z) - 1.0)
+    return float(0.5 * f_scale ** 2 * rho.sum())
+
+
 def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
               heldout: FitData | None = None, *, max_iterations: int = 30,
-              tolerance: float = 1e-8, progress=None) -> CalibrationResult:
+              tolerance: float = 1e-8, loss: str = 'linear',
+              progress=None) -> CalibrationResult:
     """Fit ``params`` to ``fit`` (see the module docstring); errors on ``heldout`` too.
 
-    Stops when the relative change of the cost, of the parameters or the gradient falls
-    below ``tolerance`` (scipy's ftol / xtol / gtol), or after ``max_iterations``
-    Jacobian evaluations. Raises :class:`CalibrationError` when the fit diverges (the
-    error after the fit is not finite or larger than before).
+    ``loss``: 'linear' (least squares) or 'soft_l1' (robust, about the absolute error for
+    residuals above the start MAE; it weighs the bulk of the nodes over a few large
+    model-form differences). Stops when the relative change of the cost, of the
+    parameters or the gradient falls below ``tolerance`` (scipy's ftol / xtol / gtol), or
+    after ``max_iterations`` Jacobian evaluations. Raises :class:`CalibrationError` when
+    the fit diverges (its cost after the fit is not finite or larger than before).
     """
+    if loss not in LOSSES:
+        raise CalibrationError(f'loss must be one of {", ".join(LOSSES)}, got {loss!r}')
     t0 = time.perf_counter()
     obj = Objective(sc, params, view_factors, fit)
     x0 = np.ones(len(params))
@@ -368,19 +383,25 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
     before = errors(sc, pred0, fit)
     if not math.isfinite(before['mae_K']):
         raise CalibrationError('the model is not finite at the start values')
+    f_scale = max(before['mae_K'], 1e-6)
+    r0 = np.where(fit.observed, pred0 - fit.T_target, 0.0)[fit.observed]
     try:
         res = least_squares(obj.residuals, x0, jac=jac, bounds=(lo, hi), method='trf',
                             x_scale='jac', ftol=tolerance, xtol=tolerance, gtol=tolerance,
-                            max_nfev=max_iterations)
+                            max_nfev=max_iterations, loss=loss, f_scale=f_scale)
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise CalibrationError(f'divergent fit: {exc}') from None
     x = res.x
     if not obj.stable(x):
         raise CalibrationError('divergent fit: the fitted values give an unstable step')
-    after = errors(sc, obj.predict(x), fit)
-    if not math.isfinite(after['mae_K']) or after['rmse_K'] > before['rmse_K'] * (1 + 1e-9):
-        raise CalibrationError(f'divergent fit: RMSE {before["rmse_K"]:.4g} K -> '
-                               f'{after["rmse_K"]:.4g} K ({res.message})')
+    pred = obj.predict(x)
+    after = errors(sc, pred, fit)
+    r1 = np.where(fit.observed, pred - fit.T_target, 0.0)[fit.observed]
+    c0, c1 = loss_cost(r0, loss, f_scale), loss_cost(r1, loss, f_scale)
+    if not (math.isfinite(after['mae_K']) and math.isfinite(c1)) or c1 > c0 * (1 + 1e-9):
+        raise CalibrationError(f'divergent fit: cost {c0:.4g} -> {c1:.4g}, RMSE '
+                               f'{before["rmse_K"]:.4g} K -> {after["rmse_K"]:.4g} K '
+                               f'({res.message})')
     J = res.jac
     m, p = J.shape
     sigma2 = float(res.fun @ res.fun) / max(1, m - p)
