@@ -36,6 +36,6 @@ T $CLI calibrate --spacecraft "$W/start.yaml" --td "$W/td_truth" --free "$FREE" 
   --max-samples 300 --sensors 20 --json "$W/sparse.json" > "$W/sparse.log" 2>&1
 # the default spacecraft against the existing synthetic TD-format dataset
 TD=${TD:-data/td}
-T $CLI calibrate --td "$TD" --max-samples 300 \
+T $CLI calibrate --td "$TD" --max-samples 200 --loss soft_l1 \
   --free 'materials.*.emissivity,materials.main.thickness,materials.main.conductivity,materials.optical_bench.conductivity' \
   --out "$W/default_calibrated.yaml" --json "$W/default.json" > "$W/default.log" 2>&1
