@@ -225,7 +225,6 @@ def run(args) -> int:
         bar.close()
 
     report = res.report()
-    report_file = dict(report)
     doc = cal.calibrated_document(text, res.values())
     try:
         parse_spacecraft(doc)
@@ -249,7 +248,7 @@ def run(args) -> int:
         body = yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=99)
         write_text_atomic(out, ''.join(f'# {h}\n' for h in header) + body)
     if js is not None or out is None:
-        emit_json(report_file, str(js) if js else None)
+        emit_json(report, str(js) if js else None)
     pairs = [(res.params[i].name, res.params[j].name, res.correlation[i, j])
              for i in range(len(params)) for j in range(i + 1, len(params))
              if abs(res.correlation[i, j]) > 0.9]

@@ -223,7 +223,6 @@ class Objective:
         self.perm, self.inv_perm = net.perm, net.inv_perm
         self._res = jax.jit(self._chunk_residual)
         self._jac = jax.jit(jax.jacfwd(self._chunk_residual))
-        self.evaluations = 0
 
     # parameters -> tables
     def tables(self, x, xp):
@@ -276,7 +275,6 @@ class Objective:
         return np.concatenate(out)
 
     def residuals(self, x) -> np.ndarray:
-        self.evaluations += 1
         if not self.stable(x):
             return np.full(int(self.data.observed.sum()), PENALTY_K)
         out = []
