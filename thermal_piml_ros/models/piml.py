@@ -10,11 +10,14 @@ import torch
 
 from thermal_piml_ros.common.cpu_threads import single_threaded_torch
 from thermal_piml_ros.models.base import ThermalModel
-from thermal_piml_ros.models.transfer_net import Featurizer, TransferNet
+from thermal_piml_ros.models.transfer_net import Featurizer, TransferInference, TransferNet
 from thermal_piml_ros.physics.batch_solver import BatchSolver, solve_one
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 
 WARM_NODALIZATIONS = 256    # networks built by PimlModel.warm_up (most frequent first)
+# PimlModel.choose rounds the fast path's node counts only when every count is at least this
+# far from a half-integer (the fast path differs from torch by < 1e-5 nodes); else torch.
+ROUND_MARGIN = 1e-3
 
 
 @torch.no_grad()
@@ -41,13 +44,27 @@ class PimlModel(ThermalModel):
         self.cfg = net.cfg
         self.checkpoint = checkpoint
         self.featurizer = Featurizer(self.sc, self.cfg)
+        self.fast = None if self.cfg.shift else TransferInference(self.featurizer, self.net)
         off = self.sc.offsets(self.sc.dense_nodalization)
         self.surface_of = np.repeat(np.arange(len(self.sc.surfaces)), np.diff(off))
         self.last_nodes = None
         self._batch = {}
 
     def choose(self, T0, Q):
-        """(nodalizations (B, S) int, shifts (B, S) K or None) for dense T0, Q (B, N)."""
+        """(nodalizations (B, S) int, shifts (B, S) K or None) for dense T0, Q (B, N).
+
+        PIML-A takes the one-call fast path (:class:`~.transfer_net.TransferInference`)
+        unless a count lies within :data:`ROUND_MARGIN` of a half-integer (or is not
+        finite); then, and for PIML-AS, the torch network decides.
+        """
+        if self.fast is not None:
+            nodes = self.fast(T0, Q)
+            if np.all(np.abs(nodes - np.floor(nodes) - 0.5) >= ROUND_MARGIN):
+                return round_nodes(nodes, self.cfg.n_min, self.cfg.n_max), None
+        return self.choose_reference(T0, Q)
+
+    def choose_reference(self, T0, Q):
+        """:meth:`choose` through the torch network (the reference path)."""
         feats = torch.from_numpy(self.featurizer(T0, Q))
         with torch.inference_mode():
             nodes, shift = self.net(feats)

@@ -148,9 +148,9 @@ class Featurizer:
         S = len(sc.surfaces)
         self.n_features = (cfg.n_dense if cfg.dense_loads else 0) + 4 * S + 2 * S * len(cand)
         trips = np.stack(round_trips(nd, cand)) if cand else None      # (2, K, nd, nd)
-        self._features = jax.jit(functools.partial(
-            _features, idx2=self.idx2, idx1=self.idx1, trips=trips, nd=nd,
-            inverse=self.inverse, dense_loads=cfg.dense_loads))
+        self.body = functools.partial(_features, idx2=self.idx2, idx1=self.idx1, trips=trips,
+                                      nd=nd, inverse=self.inverse, dense_loads=cfg.dense_loads)
+        self._features = jax.jit(self.body)
 
     def __call__(self, T0, Q) -> np.ndarray:
         """T0, Q: (B, N_d) K and W. Returns (B, n_features) float64."""
@@ -231,6 +231,61 @@ class TransferNet(nn.Module):
             bound = self.cfg.shift_max_K
             shift = bound * torch.tanh(self.cfg.shift_scale_K * z[:, S:] / bound)
         return nodes, shift
+
+
+class TransferInference:
+    """The inference path of a node-count-only network (PIML-A) in one XLA call: the
+    :class:`Featurizer` body followed by a JAX copy of the network's float32 weights.
+
+    Returns the continuous node counts (B, S) float32. They equal the torch forward pass
+    up to float32 reassociation (measured below 1e-5 nodes; ``test/unit/test_fast_paths.py``),
+    so the caller rounds them only where no count lies within a margin of a half-integer
+    and otherwise asks the torch network (:meth:`PimlModel.choose
+    <thermal_piml_ros.models.piml.PimlModel.choose>`). The weights are copied again
+    whenever a parameter of ``net`` changed in place (torch's version counters).
+    """
+
+    def __init__(self, featurizer: Featurizer, net: TransferNet):
+        if net.cfg.shift:
+            raise ValueError('TransferInference serves node-count-only (PIML-A) networks')
+        self.net = net
+        cfg = net.cfg
+        self._fn = jax.jit(functools.partial(_infer_nodes, body=featurizer.body,
+                                             n_min=cfg.n_min, span=cfg.n_max - cfg.n_min,
+                                             n_surfaces=cfg.n_surfaces))
+        self._version = None
+        self._params = None
+
+    def _tensors(self):
+        return [self.net.feat_mean, self.net.feat_std] + list(self.net.parameters())
+
+    def params(self):
+        version = tuple(t._version for t in self._tensors())
+        if version != self._version:
+            lin = [m for m in self.net.body if isinstance(m, nn.Linear)] + [self.net.head]
+            with torch.no_grad():
+                self._params = jax.device_put({
+                    'mean': self.net.feat_mean.numpy().copy(),
+                    'std': self.net.feat_std.numpy().copy(),
+                    'layers': [(m.weight.numpy().T.copy(), m.bias.numpy().copy())
+                               for m in lin]})
+            self._version = version
+        return self._params
+
+    def __call__(self, T0, Q) -> np.ndarray:
+        """T0, Q: (B, N_d) K and W (float64). Returns continuous nodes (B, S) float32."""
+        return np.asarray(self._fn(self.params(), np.asarray(T0, np.float64),
+                                   np.asarray(Q, np.float64)))
+
+
+def _infer_nodes(params, T0, Q, *, body, n_min, span, n_surfaces):
+    """JAX body of :class:`TransferInference`: :meth:`TransferNet.forward` in float32."""
+    x = (body(T0, Q).astype(params['mean'].dtype) - params['mean']) / params['std']
+    *hidden, (w_head, b_head) = params['layers']
+    for w, b in hidden:
+        x = jax.nn.silu(x @ w + b)
+    z = x @ w_head + b_head
+    return n_min + span * jax.nn.sigmoid(z[:, :n_surfaces])
 
 
 def n_parameters(module: nn.Module) -> int:

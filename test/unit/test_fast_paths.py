@@ -1,0 +1,155 @@
+"""The fast inference paths equal the reference paths (float reassociation only).
+
+* PIML-A's one-call node choice (:class:`~thermal_piml_ros.models.transfer_net.TransferInference`)
+  picks exactly the nodalization of the torch network, and falls back to torch near a
+  rounding edge or after the weights changed;
+* so a whole PIML-A prediction, and a PIML-A forecast, equal the reference composition
+  (torch choice + padded solve, piece by piece) to 1e-9 relative, on a few hundred states.
+"""
+import numpy as np
+import pytest
+import torch
+
+from thermal_piml_ros.estimation import forecast as F
+from thermal_piml_ros.estimation.model_set import default_orbit_loads
+from thermal_piml_ros.models import piml
+from thermal_piml_ros.models.registry import create_model
+from thermal_piml_ros.physics import explicit_solver as solver
+from thermal_piml_ros.physics.embedded_model import (PhysicsSolver, _on_device, coarse_inputs,
+                                                     dense_output)
+from thermal_piml_ros.physics.network import build_network
+
+REL = 1e-9
+N_STATES = 240
+
+
+@pytest.fixture(scope='module')
+def setup(sc):
+    physics = PhysicsSolver(sc)
+    model = create_model('piml-a', physics)
+    loads = default_orbit_loads(sc)
+    return physics, model, loads
+
+
+@pytest.fixture(scope='module')
+def states(setup, sc):
+    """(T0, Q) (N_STATES, N_d): orbit loads at random positions, some with an extra local
+    load, and smooth random fields (per-surface level, gradient, noise) from 150 to 380 K."""
+    physics, _, loads = setup
+    rng = np.random.default_rng(7)
+    off = sc.offsets(sc.dense_nodalization)
+    Q_orbit = [loads(beta, a)[0] for beta in (0.0, 45.0) for a in np.linspace(0, 350, 12)]
+    T0, Q = [], []
+    for k in range(N_STATES):
+        q = Q_orbit[rng.integers(len(Q_orbit))].copy()
+        if k % 3 == 0:          # an instrument / heater: extra power on a few nodes
+            s = rng.integers(len(sc.surfaces))
+            nodes = rng.integers(off[s], off[s + 1], size=rng.integers(1, 6))
+            q[nodes] += rng.uniform(1.0, 20.0)
+        t = np.empty(sc.n_dense)
+        for s in range(len(sc.surfaces)):
+            n = off[s + 1] - off[s]
+            t[off[s]:off[s + 1]] = (rng.uniform(150.0, 380.0) + rng.normal(0, 5) *
+                                    np.linspace(-1, 1, n) + rng.normal(0, rng.uniform(0, 3), n))
+        T0.append(np.clip(t, 150.0, 380.0))
+        Q.append(q)
+    return np.array(T0), np.array(Q)
+
+
+_REFERENCE_NETS = {}
+
+
+def reference_network(physics, nod):
+    """The padded network, assembled afresh (not from the solver's cache)."""
+    if nod in _REFERENCE_NETS:
+        return _REFERENCE_NETS[nod]
+    n = physics.sc.node_total(nod)
+    _REFERENCE_NETS[nod] = _on_device(build_network(physics.sc, nod, physics.view_factors,
+                                    n_pad=solver.bucket_size(n), rad_dtype=physics.rad_dtype))
+    return _REFERENCE_NETS[nod]
+
+
+def reference_predict(model, T0, Q):
+    """PIML-A's prediction through torch and a freshly assembled padded network."""
+    nod = tuple(int(n) for n in model.choose_reference(T0[None], Q[None])[0][0])
+    net = reference_network(model.physics, nod)
+    return model.physics.solve_network(net, T0, Q, model.physics.n_steps(None),
+                                       model.cfg.increment), nod
+
+
+def test_fast_choice_is_the_torch_choice(setup, states):
+    _, model, _ = setup
+    T0, Q = states
+    fast = model.fast(T0, Q)
+    with torch.no_grad():
+        ref = model.net(torch.from_numpy(model.featurizer(T0, Q)))[0].numpy()
+    assert np.max(np.abs(fast - ref)) < 0.01 * piml.ROUND_MARGIN
+    assert np.array_equal(model.choose(T0, Q)[0], model.choose_reference(T0, Q)[0])
+    assert model.choose(T0, Q)[1] is None
+
+
+def test_near_a_rounding_edge_or_after_training_torch_decides(setup, states, monkeypatch):
+    _, model, _ = setup
+    T0, Q = states[0][:2], states[1][:2]
+    edge = np.full((2, model.cfg.n_surfaces), 3.5 - 0.1 * piml.ROUND_MARGIN, np.float32)
+    monkeypatch.setattr(model, 'fast', lambda *a: edge)
+    assert np.array_equal(model.choose(T0, Q)[0], model.choose_reference(T0, Q)[0])
+    monkeypatch.undo()
+    head = model.net.head
+    saved = head.bias.detach().clone()
+    try:
+        with torch.no_grad():
+            head.bias[:model.cfg.n_surfaces] += 2.0     # in place: the copy must follow
+        assert np.array_equal(model.choose(T0, Q)[0], model.choose_reference(T0, Q)[0])
+    finally:
+        with torch.no_grad():
+            head.bias.copy_(saved)
+    assert np.array_equal(model.choose(T0, Q)[0], model.choose_reference(T0, Q)[0])
+
+
+def test_piml_a_prediction_equals_the_reference_path(setup, states):
+    physics, model, _ = setup
+    T0, Q = states
+    for k in range(N_STATES):
+        ref, nod = reference_predict(model, T0[k], Q[k])
+        pred = model.predict(T0[k], Q[k])
+        assert pred.nodalization == nod
+        np.testing.assert_allclose(pred.temperatures_K, ref, rtol=REL, atol=0)
+    out, nods = model.predict_batch(T0[:16], Q[:16])     # the batched path as well
+    for k in range(16):
+        np.testing.assert_allclose(out[k], reference_predict(model, T0[k], Q[k])[0],
+                                   rtol=REL, atol=0)
+
+
+def reference_chain(model, T0, Q_seg, bounds, seg_bounds):
+    """_chain_piml through torch and a freshly assembled padded network, piece by piece."""
+    sc = model.sc
+    T, out, nods = np.asarray(T0, float), [], []
+    for s in range(len(seg_bounds) - 1):
+        a, b = seg_bounds[s], seg_bounds[s + 1]
+        ends = bounds[(bounds > a) & (bounds <= b)]
+        nod = tuple(int(n) for n in model.choose_reference(T[None], Q_seg[s][None])[0][0])
+        net = reference_network(model.physics, nod)
+        T0c, Qc = coarse_inputs(sc, nod, T, Q_seg[s])
+        x, res = net.to_internal(T0c, 1.0), []
+        for n in np.diff(np.concatenate([[a], ends])):
+            x = np.asarray(solver.rollout_jit(net.op, x, net.to_internal(Qc), int(n)))
+            res.append(x)
+        dense = dense_output(sc, nod, T, T0c, net.to_external(np.stack(res)), True)
+        out.append(dense)
+        T = dense[-1]
+        nods.append(list(nod))
+    return np.concatenate(out), nods
+
+
+def test_piml_a_forecast_equals_the_reference_chain(setup, states, monkeypatch):
+    physics, model, loads = setup
+    T0 = states[0][5]
+    args = dict(initial_temperatures_k=T0, beta_deg=30.0, orbit_angle_deg=40.0,
+                horizon_s=1270.0, output_interval_s=60.0, orbit_loads=loads, limits={},
+                want_dense=True)
+    fast = F.forecast(model, **args)
+    monkeypatch.setattr(F, '_chain_piml', reference_chain)
+    ref = F.forecast(model, **args)
+    assert fast.nodalizations == ref.nodalizations
+    np.testing.assert_allclose(fast.temperatures_k, ref.temperatures_k, rtol=REL, atol=0)
