@@ -80,7 +80,7 @@ def reference_predict(model, T0, Q):
 def test_fast_choice_is_the_torch_choice(setup, states):
     _, model, _ = setup
     T0, Q = states
-    fast = model.fast(T0, Q)
+    fast = model.fast.nodes(T0, Q)
     with torch.no_grad():
         ref = model.net(torch.from_numpy(model.featurizer(T0, Q)))[0].numpy()
     assert np.max(np.abs(fast - ref)) < 0.01 * piml.ROUND_MARGIN
@@ -91,9 +91,20 @@ def test_fast_choice_is_the_torch_choice(setup, states):
 def test_near_a_rounding_edge_or_after_training_torch_decides(setup, states, monkeypatch):
     _, model, _ = setup
     T0, Q = states[0][:2], states[1][:2]
-    edge = np.full((2, model.cfg.n_surfaces), 3.5 - 0.1 * piml.ROUND_MARGIN, np.float32)
-    monkeypatch.setattr(model, 'fast', lambda *a: edge)
-    assert np.array_equal(model.choose(T0, Q)[0], model.choose_reference(T0, Q)[0])
+    counts, sure = model.fast(T0, Q)
+    assert sure.all()
+    calls = []
+    reference = model.choose_reference
+
+    def spy(t, q):
+        calls.append(len(t))
+        return reference(t, q)
+    monkeypatch.setattr(model, 'choose_reference', spy)
+    monkeypatch.setattr(model.fast, '_fn', lambda *a: (counts + 1, np.array([True, False])))
+    chosen = model.choose(T0, Q)[0]     # row 0 from the fast path, row 1 from torch
+    assert calls == [1]
+    assert np.array_equal(chosen[0], counts[0] + 1)
+    assert np.array_equal(chosen[1], reference(T0, Q)[0][1])
     monkeypatch.undo()
     head = model.net.head
     saved = head.bias.detach().clone()

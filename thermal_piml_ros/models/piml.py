@@ -44,7 +44,8 @@ class PimlModel(ThermalModel):
         self.cfg = net.cfg
         self.checkpoint = checkpoint
         self.featurizer = Featurizer(self.sc, self.cfg)
-        self.fast = None if self.cfg.shift else TransferInference(self.featurizer, self.net)
+        self.fast = None if self.cfg.shift else TransferInference(self.featurizer, self.net,
+                                                                  ROUND_MARGIN)
         off = self.sc.offsets(self.sc.dense_nodalization)
         self.surface_of = np.repeat(np.arange(len(self.sc.surfaces)), np.diff(off))
         self.last_nodes = None
@@ -58,9 +59,13 @@ class PimlModel(ThermalModel):
         finite); then, and for PIML-AS, the torch network decides.
         """
         if self.fast is not None:
-            nodes = self.fast(T0, Q)
-            if np.all(np.abs(nodes - np.floor(nodes) - 0.5) >= ROUND_MARGIN):
-                return round_nodes(nodes, self.cfg.n_min, self.cfg.n_max), None
+            T0, Q = np.atleast_2d(np.asarray(T0, float)), np.atleast_2d(np.asarray(Q, float))
+            counts, sure = self.fast(T0, Q)
+            if sure.all():
+                return counts, None
+            if sure.any():
+                counts[~sure] = self.choose_reference(T0[~sure], Q[~sure])[0]
+                return counts, None
         return self.choose_reference(T0, Q)
 
     def choose_reference(self, T0, Q):

@@ -235,57 +235,73 @@ class TransferNet(nn.Module):
 
 class TransferInference:
     """The inference path of a node-count-only network (PIML-A) in one XLA call: the
-    :class:`Featurizer` body followed by a JAX copy of the network's float32 weights.
+    :class:`Featurizer` body, a JAX copy of the network's float32 weights and the rounding
+    of :func:`~thermal_piml_ros.models.piml.round_nodes`.
 
-    Returns the continuous node counts (B, S) float32. They equal the torch forward pass
-    up to float32 reassociation (measured below 1e-5 nodes; ``test/unit/test_fast_paths.py``),
-    so the caller rounds them only where no count lies within a margin of a half-integer
-    and otherwise asks the torch network (:meth:`PimlModel.choose
-    <thermal_piml_ros.models.piml.PimlModel.choose>`). The weights are copied again
-    whenever a parameter of ``net`` changed in place (torch's version counters).
+    Returns ``(counts (B, S) int, sure (B,) bool)``. The continuous counts equal the torch
+    forward pass up to float32 reassociation (measured below 1e-5 nodes;
+    ``test/unit/test_fast_paths.py``), so a row is ``sure`` only where every count lies at
+    least ``margin`` from a half-integer; the caller asks the torch network for the other
+    rows (:meth:`PimlModel.choose <thermal_piml_ros.models.piml.PimlModel.choose>`). The
+    weights are copied again whenever one of them changed in place (torch's version
+    counters), e.g. during training.
     """
 
-    def __init__(self, featurizer: Featurizer, net: TransferNet):
+    def __init__(self, featurizer: Featurizer, net: TransferNet, margin: float):
         if net.cfg.shift:
             raise ValueError('TransferInference serves node-count-only (PIML-A) networks')
-        self.net = net
         cfg = net.cfg
-        self._fn = jax.jit(functools.partial(_infer_nodes, body=featurizer.body,
-                                             n_min=cfg.n_min, span=cfg.n_max - cfg.n_min,
-                                             n_surfaces=cfg.n_surfaces))
+        nodes = functools.partial(_infer_nodes, body=featurizer.body, n_min=cfg.n_min,
+                                  span=cfg.n_max - cfg.n_min, n_surfaces=cfg.n_surfaces)
+        self._nodes = jax.jit(nodes)
+        self._fn = jax.jit(functools.partial(_infer_counts, nodes=nodes, n_min=cfg.n_min,
+                                             n_max=cfg.n_max, margin=margin))
+        self._linear = [m for m in net.body if isinstance(m, nn.Linear)] + [net.head]
+        self._tensors = [net.feat_mean, net.feat_std] + [t for m in self._linear
+                                                         for t in (m.weight, m.bias)]
         self._version = None
         self._params = None
 
-    def _tensors(self):
-        return [self.net.feat_mean, self.net.feat_std] + list(self.net.parameters())
-
     def params(self):
-        version = tuple(t._version for t in self._tensors())
+        version = tuple(t._version for t in self._tensors)
         if version != self._version:
-            lin = [m for m in self.net.body if isinstance(m, nn.Linear)] + [self.net.head]
+            mean, std = self._tensors[:2]
             with torch.no_grad():
                 self._params = jax.device_put({
-                    'mean': self.net.feat_mean.numpy().copy(),
-                    'std': self.net.feat_std.numpy().copy(),
+                    'mean': mean.numpy().copy(), 'std': std.numpy().copy(),
                     'layers': [(m.weight.numpy().T.copy(), m.bias.numpy().copy())
-                               for m in lin]})
+                               for m in self._linear]})
             self._version = version
         return self._params
 
-    def __call__(self, T0, Q) -> np.ndarray:
-        """T0, Q: (B, N_d) K and W (float64). Returns continuous nodes (B, S) float32."""
-        return np.asarray(self._fn(self.params(), np.asarray(T0, np.float64),
-                                   np.asarray(Q, np.float64)))
+    def __call__(self, T0, Q):
+        """T0, Q: (B, N_d) K and W (float64). Returns (counts (B, S) int64, sure (B,) bool)."""
+        counts, sure = self._fn(self.params(), np.asarray(T0, np.float64),
+                                np.asarray(Q, np.float64))
+        return np.asarray(counts).astype(np.int64), np.asarray(sure)
+
+    def nodes(self, T0, Q) -> np.ndarray:
+        """The continuous counts (B, S) float32 before rounding."""
+        return np.asarray(self._nodes(self.params(), np.asarray(T0, np.float64),
+                                      np.asarray(Q, np.float64)))
 
 
 def _infer_nodes(params, T0, Q, *, body, n_min, span, n_surfaces):
-    """JAX body of :class:`TransferInference`: :meth:`TransferNet.forward` in float32."""
+    """:meth:`TransferNet.forward`'s node counts in float32 (JAX)."""
     x = (body(T0, Q).astype(params['mean'].dtype) - params['mean']) / params['std']
     *hidden, (w_head, b_head) = params['layers']
     for w, b in hidden:
         x = jax.nn.silu(x @ w + b)
     z = x @ w_head + b_head
     return n_min + span * jax.nn.sigmoid(z[:, :n_surfaces])
+
+
+def _infer_counts(params, T0, Q, *, nodes, n_min, n_max, margin):
+    """JAX body of :class:`TransferInference`: ``nodes`` (a bound :func:`_infer_nodes`),
+    rounded half up and clipped, and whether every count is ``margin`` from a half-integer."""
+    nodes = nodes(params, T0, Q)
+    sure = jnp.all(jnp.abs(nodes - jnp.floor(nodes) - 0.5) >= margin, axis=1)
+    return jnp.clip(jnp.floor(nodes + 0.5), n_min, n_max).astype(jnp.int32), sure
 
 
 def n_parameters(module: nn.Module) -> int:
