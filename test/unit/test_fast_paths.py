@@ -64,8 +64,9 @@ def reference_network(physics, nod):
     if nod in _REFERENCE_NETS:
         return _REFERENCE_NETS[nod]
     n = physics.sc.node_total(nod)
-    _REFERENCE_NETS[nod] = _on_device(build_network(physics.sc, nod, physics.view_factors,
-                                    n_pad=solver.bucket_size(n), rad_dtype=physics.rad_dtype))
+    _REFERENCE_NETS[nod] = _on_device(build_network(
+        physics.sc, nod, physics.view_factors, n_pad=solver.bucket_size(n),
+        rad_dtype=physics.rad_dtype))
     return _REFERENCE_NETS[nod]
 
 

@@ -28,7 +28,7 @@ from thermal_piml_ros.common.validation import check_dense
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.physics import explicit_solver as solver
 from thermal_piml_ros.physics.network import (Network, build_network, check_stability,
-                                              stability_rows)
+                                              max_stable_dt, stability_rows)
 from thermal_piml_ros.physics.resampling import (load_downsampler, temperature_downsampler,
                                                  upsampler)
 
@@ -84,10 +84,14 @@ class PhysicsSolver:
 
     def check_stable(self, net: Network, T0) -> None:
         key = (net.nodalization, net.n_pad, net.op.rad.shape)
-        if key not in self._stability:
-            self._stability[key] = stability_rows(net.op)
-        check_stability(self.sc, net, max(float(np.max(T0)), T_STABILITY_FLOOR),
-                        self._stability[key])
+        entry = self._stability.get(key)
+        if entry is None:           # the rows and the limit at the floor, once per network
+            rows = stability_rows(net.op)
+            entry = self._stability[key] = (rows, max_stable_dt(rows, T_STABILITY_FLOOR))
+        t_max = float(np.max(T0))
+        if t_max <= T_STABILITY_FLOOR and self.sc.solver.dt <= entry[1]:
+            return
+        check_stability(self.sc, net, max(t_max, T_STABILITY_FLOOR), entry[0])
 
     # ------------------------------------------------------------------ checks
     def n_steps(self, horizon_s: float | None) -> int:
