@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
 from thermal_piml_ros.common.cpu_threads import single_threaded_torch
 from thermal_piml_ros.models.base import ThermalModel
 from thermal_piml_ros.models.transfer_net import Featurizer, TransferInference, TransferNet
@@ -96,8 +97,11 @@ class PimlModel(ThermalModel):
         return out, nods
 
     def warm_up(self) -> None:
-        """One prediction, then the networks of the checkpoint's most frequent nodalizations."""
+        """One prediction (and the torch choice, so that a first state near a rounding edge
+        compiles nothing), then the networks of the checkpoint's most frequent nodalizations."""
         super().warm_up()
+        N = self.sc.n_dense
+        self.choose_reference(np.full((1, N), DEFAULT_TEMPERATURE_K), np.zeros((1, N)))
         for nod in self.nodalizations[:WARM_NODALIZATIONS]:
             self.physics.padded_network(nod)
 
