@@ -8,13 +8,17 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
 from thermal_piml_ros.common.cpu_threads import single_threaded_torch
 from thermal_piml_ros.models.base import ThermalModel
-from thermal_piml_ros.models.transfer_net import Featurizer, TransferNet
+from thermal_piml_ros.models.transfer_net import Featurizer, TransferInference, TransferNet
 from thermal_piml_ros.physics.batch_solver import BatchSolver, solve_one
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 
 WARM_NODALIZATIONS = 256    # networks built by PimlModel.warm_up (most frequent first)
+# PimlModel.choose rounds the fast path's node counts only when every count is at least this
+# far from a half-integer (the fast path differs from torch by < 1e-5 nodes); else torch.
+ROUND_MARGIN = 1e-3
 
 
 @torch.no_grad()
@@ -41,13 +45,32 @@ class PimlModel(ThermalModel):
         self.cfg = net.cfg
         self.checkpoint = checkpoint
         self.featurizer = Featurizer(self.sc, self.cfg)
+        self.fast = None if self.cfg.shift else TransferInference(self.featurizer, self.net,
+                                                                  ROUND_MARGIN)
         off = self.sc.offsets(self.sc.dense_nodalization)
         self.surface_of = np.repeat(np.arange(len(self.sc.surfaces)), np.diff(off))
         self.last_nodes = None
         self._batch = {}
 
     def choose(self, T0, Q):
-        """(nodalizations (B, S) int, shifts (B, S) K or None) for dense T0, Q (B, N)."""
+        """(nodalizations (B, S) int, shifts (B, S) K or None) for dense T0, Q (B, N).
+
+        PIML-A takes the one-call fast path (:class:`~.transfer_net.TransferInference`)
+        unless a count lies within :data:`ROUND_MARGIN` of a half-integer (or is not
+        finite); then, and for PIML-AS, the torch network decides.
+        """
+        if self.fast is not None:
+            T0, Q = np.atleast_2d(np.asarray(T0, float)), np.atleast_2d(np.asarray(Q, float))
+            counts, sure = self.fast(T0, Q)
+            if sure.all():
+                return counts, None
+            if sure.any():
+                counts[~sure] = self.choose_reference(T0[~sure], Q[~sure])[0]
+                return counts, None
+        return self.choose_reference(T0, Q)
+
+    def choose_reference(self, T0, Q):
+        """:meth:`choose` through the torch network (the reference path)."""
         feats = torch.from_numpy(self.featurizer(T0, Q))
         with torch.inference_mode():
             nodes, shift = self.net(feats)
@@ -74,8 +97,11 @@ class PimlModel(ThermalModel):
         return out, nods
 
     def warm_up(self) -> None:
-        """One prediction, then the networks of the checkpoint's most frequent nodalizations."""
+        """One prediction (and the torch choice, so that a first state near a rounding edge
+        compiles nothing), then the networks of the checkpoint's most frequent nodalizations."""
         super().warm_up()
+        N = self.sc.n_dense
+        self.choose_reference(np.full((1, N), DEFAULT_TEMPERATURE_K), np.zeros((1, N)))
         for nod in self.nodalizations[:WARM_NODALIZATIONS]:
             self.physics.padded_network(nod)
 
