@@ -251,11 +251,12 @@ def test_client_killed_mid_call_does_not_affect_node(ros, ros_env, run_client_sc
 
 
 def test_load_benchmark_answers_every_request_and_writes_its_report(ros, tmp_path, ros_env):
-    """The load benchmark (short run, 2 client processes, staggered) answers every request
-    and writes its JSON report."""
+    """The load benchmark (short run, 2 client processes, staggered, and a forecast client
+    alongside) answers every request and writes its JSON report."""
     out = tmp_path / 'load.json'
     r = subprocess.run([PY, '-m', 'thermal_piml_ros.node.load_test', '--no-start-node',
                         '--clients', '2', '--rate', '20', '--duration', '2', '--models', 'lf',
+                        '--forecast-rate', '1', '--forecast-model', 'lf',
                         '--spawn-s', '6', '--json', str(out)],
                        env=ros_env, cwd=REPO, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
@@ -266,11 +267,16 @@ def test_load_benchmark_answers_every_request_and_writes_its_report(ros, tmp_pat
     assert res['answered_by'] == {'lf': 40}
     assert 0 < res['latency_ms']['p50'] <= res['latency_ms']['p99'] <= res['latency_ms']['max']
     assert res['topic_rate_hz'] > 0
+    fc = res['forecast']        # one-orbit forecasts alongside, from one more client
+    assert fc['model'] == 'lf' and fc['requests'] == 2 and fc['answered'] == 2
+    assert fc['failures'] == 0 and fc['latency_ms']['p50'] > 0
 
 
 def test_sigint_stops_node_with_exit_0_within_2s(ros):
-    """Also while a long request (6 h horizon, seconds of compute) is in flight."""
+    """Also while a long request (6 h horizon, seconds of compute) is in flight (the
+    compute budget, which would refuse it at once, is lifted first)."""
     node, client = ros
+    assert all(r.successful for r in client.set_parameters({'service.max_compute_s': 0.0}))
     client.client.call_async(client.Request(model='hf', horizon_s=21600.0,
                                             initial_temperatures_k=[290.0] * 830,
                                             loads_w=[1.0] * 830))

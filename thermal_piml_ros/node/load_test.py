@@ -17,6 +17,10 @@ client from the call to the answer), the node's compute time p50/p99, the model
 that answered, and the measured rate of ``~/thermal_state`` during the phase
 (counted by this process). ``--unseen-betas K`` adds a phase of K requests, one at
 a time, each at a beta the node has not served before (the first-request latency).
+``--forecast-rate HZ`` adds one more client process per phase that asks one-orbit
+forecasts (``~/forecast_temperatures``, 5,400 s at 60 s outputs, model
+``--forecast-model``) at that rate alongside the prediction load (reported under
+``forecast``).
 Clients use the same service QoS as the node (history depth 1000: with the default
 10, Fast DDS may drop responses under bursts; docs/ros_node.md, "Serving").
 
@@ -45,6 +49,8 @@ import time
 
 BETAS = (0.0, 30.0, 60.0)
 QOS_DEPTH = 1000          # the node's SERVICE_QOS depth
+FORECAST_HORIZON_S = 5400.0   # one orbit of the shipped spacecraft (about 5,677 s)
+FORECAST_INTERVAL_S = 60.0
 
 
 def percentile(values, q: float) -> float:
@@ -75,18 +81,37 @@ def make_request(model: str, k: int, mode: str, n_dense: int):
     return req
 
 
+def make_forecast_request(model: str, k: int):
+    """A one-orbit forecast (5,400 s, 60 s outputs) at a beta of :data:`BETAS`."""
+    from thermal_piml_interfaces.srv import ForecastTemperatures
+    return ForecastTemperatures.Request(model=model, beta_deg=BETAS[k % len(BETAS)],
+                                        orbit_angle_deg=float((37 * k) % 360),
+                                        horizon_s=FORECAST_HORIZON_S,
+                                        output_interval_s=FORECAST_INTERVAL_S)
+
+
 # ============================================================================ worker
 
 def worker(args) -> int:
     """One client process: open-loop requests, JSON results on stdout."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
-    from thermal_piml_interfaces.srv import PredictTemperatures
+    from thermal_piml_interfaces.srv import ForecastTemperatures, PredictTemperatures
 
     rclpy.init(args=[])
     node = rclpy.create_node(f'load_client_{os.getpid()}')
-    client = node.create_client(PredictTemperatures, f'{args.node}/predict_temperatures',
-                                qos_profile=service_qos())
+    if args.service == 'forecast':
+        client = node.create_client(ForecastTemperatures, f'{args.node}/forecast_temperatures',
+                                    qos_profile=service_qos())
+
+        def build(k):
+            return make_forecast_request(args.model, k)
+    else:
+        client = node.create_client(PredictTemperatures, f'{args.node}/predict_temperatures',
+                                    qos_profile=service_qos())
+
+        def build(k):
+            return make_request(args.model, k, args.mode, args.n_dense)
     lat, compute, answered_by, failures, messages = [], [], {}, 0, {}
     lock = threading.Lock()
     executor = SingleThreadedExecutor()
@@ -99,7 +124,7 @@ def worker(args) -> int:
             return 2
         # Unmeasured warm-up calls (discovery of the reply path).
         for k in range(3):
-            f = client.call_async(make_request(args.model, k, args.mode, args.n_dense))
+            f = client.call_async(build(k))
             t_end = time.monotonic() + 10.0
             while not f.done() and time.monotonic() < t_end:
                 time.sleep(0.002)
@@ -131,7 +156,7 @@ def worker(args) -> int:
             delay = target - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
-            req = make_request(args.model, k + args.index * 1000, args.mode, args.n_dense)
+            req = build(k + args.index * 1000)
             t_sent = time.perf_counter()
             f = client.call_async(req)
             f.add_done_callback(lambda fut, ts=t_sent: done(fut, ts))
@@ -240,24 +265,22 @@ def run_phase(args, model: str, mode: str, n_dense: int, counter: TopicCounter, 
                '--offset-s', repr(i / args.rate if args.phase == 'staggered' else 0.0)]
         procs.append(subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
                                       stderr=subprocess.PIPE, text=True))
+    forecast = None
+    if args.forecast_rate > 0:
+        cmd = [sys.executable, '-m', 'thermal_piml_ros.node.load_test', '--worker',
+               '--service', 'forecast', '--node', args.node, '--model', args.forecast_model,
+               '--rate', str(args.forecast_rate), '--duration', str(args.duration),
+               '--start-at', repr(start_at), '--index', '0',
+               '--request-timeout', str(args.request_timeout)]
+        forecast = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True)
     while time.time() < start_at:
         time.sleep(0.01)
     counted0 = counter.node_requests
     c0, t0 = counter.count, time.monotonic()
     time.sleep(args.duration)
     c1, t1 = counter.count, time.monotonic()
-    results = []
-    for p in procs:
-        try:
-            out, err = p.communicate(timeout=args.duration + args.spawn_s + 60)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            out, err = p.communicate()
-        line = out.strip().splitlines()[-1] if out.strip() else ''
-        try:
-            results.append(json.loads(line))
-        except json.JSONDecodeError:
-            results.append({'error': (err or 'no output').strip()[-300:]})
+    results = [_worker_result(p, args) for p in procs]
     counted1 = counter.wait_settled_requests()
     sent = sum(r.get('sent', 0) for r in results)
     lat = [x for r in results for x in r.get('latency_s', [])]
@@ -289,7 +312,36 @@ def run_phase(args, model: str, mode: str, n_dense: int, counter: TopicCounter, 
                        'mean': 1e3 * (sum(lat) / len(lat)) if lat else math.nan},
         'compute_ms': {'p50': 1e3 * percentile(comp, 50), 'p99': 1e3 * percentile(comp, 99)},
         'topic_rate_hz': (c1 - c0) / (t1 - t0),
+        'forecast': None if forecast is None else _forecast_summary(
+            _worker_result(forecast, args), args),
     }
+
+
+def _worker_result(proc, args) -> dict:
+    """The JSON line a worker process printed (or an error entry)."""
+    try:
+        out, err = proc.communicate(timeout=args.duration + args.spawn_s + 60)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, err = proc.communicate()
+    line = out.strip().splitlines()[-1] if out.strip() else ''
+    try:
+        return json.loads(line)
+    except json.JSONDecodeError:
+        return {'error': (err or 'no output').strip()[-300:]}
+
+
+def _forecast_summary(r: dict, args) -> dict:
+    """The forecast stream of a phase: requests, failures, latency."""
+    lat = r.get('latency_s', [])
+    return {'model': args.forecast_model, 'rate_hz': args.forecast_rate,
+            'horizon_s': FORECAST_HORIZON_S, 'output_interval_s': FORECAST_INTERVAL_S,
+            'requests': r.get('sent', 0), 'answered': len(lat),
+            'failures': r.get('failures', 0) + r.get('timeouts', 0),
+            'error': r.get('error'), 'failure_messages': r.get('messages', {}),
+            'latency_ms': {'p50': 1e3 * percentile(lat, 50), 'p99': 1e3 * percentile(lat, 99),
+                           'max': 1e3 * max(lat, default=math.nan)},
+            'compute_ms': {'p50': 1e3 * percentile(r.get('compute_s', []), 50)}}
 
 
 def unseen_beta_phase(counter: TopicCounter, k: int, model: str) -> dict:
@@ -366,7 +418,14 @@ def parent(args) -> int:
             print(f'load_test: {model}: {res["unanswered"]} unanswered within '
                   f'--request-timeout, {res["lost"]} lost (answered by the node, never '
                   f'received; node counted {res["node_counted"]})', file=sys.stderr, flush=True)
-            if res['failures'] or res['client_errors']:
+            fc = res['forecast']
+            if fc is not None:
+                print(f'load_test: {model}: forecasts ({fc["model"]}, {fc["horizon_s"]:g} s at '
+                      f'{fc["rate_hz"]:g} req/s alongside): {fc["requests"]} requests, '
+                      f'{fc["failures"]} failures, p50 {fc["latency_ms"]["p50"]:.1f} ms, '
+                      f'p99 {fc["latency_ms"]["p99"]:.1f} ms', file=sys.stderr, flush=True)
+            if res['failures'] or res['client_errors'] or (fc is not None and (
+                    fc['failures'] or fc['error'])):
                 rc = 1
         if args.unseen_betas and mode == 'orbit':
             res = unseen_beta_phase(counter, args.unseen_betas, models[0])
@@ -427,8 +486,13 @@ def main(argv=None) -> int:
     p.add_argument('--unseen-betas', type=int, default=0, metavar='K',
                    help='after the phases: K requests, each at a beta not served before')
     p.add_argument('--json', default=None, help='also write the JSON report here')
+    p.add_argument('--forecast-rate', type=float, default=0.0, metavar='HZ',
+                   help='also send one-orbit forecasts at this rate during every phase '
+                        '(one more client process; default 0: none)')
+    p.add_argument('--forecast-model', default='piml-a', help='model of those forecasts')
     # worker-only options
     p.add_argument('--worker', action='store_true', help=argparse.SUPPRESS)
+    p.add_argument('--service', default='predict', help=argparse.SUPPRESS)
     p.add_argument('--model', default='lf', help=argparse.SUPPRESS)
     p.add_argument('--mode', default='synthetic', help=argparse.SUPPRESS)
     p.add_argument('--n-dense', type=int, default=0, help=argparse.SUPPRESS)
