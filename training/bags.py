@@ -15,11 +15,21 @@ The message types are the interface package's own ``.msg`` files
 (``interfaces/thermal_piml_interfaces/msg``, or the installed share directory),
 registered into the rosbags Jazzy typestore, so bags decode both with rosbags and
 with ``rclpy.serialization.deserialize_message`` into
-``thermal_piml_interfaces.msg`` types. Storage: mcap (default) or sqlite3,
-rosbag2 format version 8 (Jazzy). Stamps are ``EPOCH_S`` + seconds since the
-start of the recorded orbit (orbit noon). The bag's ``metadata.yaml`` carries
+``thermal_piml_interfaces.msg`` types. Storage: mcap (default) or sqlite3.
+
+Every bag this package writes (``generate``, ``record``) is what Jazzy's rosbag2
+writes (:func:`open_bag_writer`): ``metadata.yaml`` version 9 with ``ros_distro:
+jazzy``, per topic ``type_description_hash`` (RIHS01) and ``offered_qos_profiles`` as a
+list of mappings; mcap channels carry ``offered_qos_profiles`` and ``topic_type_hash``
+in their metadata, sqlite3 topics their ``type_description_hash``. Reading accepts
+versions 8 and 9 (bags written before this change are version 8). Stamps of
+``generate`` bags are ``EPOCH_S`` + seconds since the start of the recorded orbit (orbit
+noon). The bag's ``metadata.yaml`` carries
 ``custom_data`` with the spacecraft hash, beta, orbit number, cadence and the
 periodicity residual of the recording.
+
+Recordings of the live system (``record``, ``ros2 bag record``) are read topic by
+topic with :func:`read_topics` (any topic names, rates, length and start).
 
 Bags are written atomically: into a hidden temporary directory next to the
 target, renamed onto the target name only when complete. Reading checks that
@@ -60,6 +70,9 @@ FRAME_ID = 'spacecraft'
 CUSTOM_PREFIX = 'thermal_piml.'
 CHECKSUM_KEY = CUSTOM_PREFIX + 'storage_sha256'   # "file:sha256 ..." of the storage files
 MAX_METADATA_BYTES = 1024 * 1024
+BAG_VERSION = 9                  # rosbag2 metadata version Jazzy writes
+READ_VERSIONS = (8, 9)           # versions read (Iron / Jazzy)
+ROS_DISTRO = 'jazzy'
 
 _MSG_DIRS = (
     pathlib.Path(__file__).resolve().parent.parent / 'interfaces' / PKG / 'msg',
@@ -150,47 +163,102 @@ def _atomic_dir(path: pathlib.Path):
         shutil.rmtree(tmpdir, ignore_errors=True)
 
 
+def default_qos():
+    """The QoS a default rclpy publisher offers (reliable, volatile, keep last 10), as
+    ``offered_qos_profiles`` of the topics ``generate`` writes."""
+    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                    QosReliability, QosTime)
+    zero = QosTime(0, 0)
+    return Qos(QosHistory.KEEP_LAST, 10, QosReliability.RELIABLE, QosDurability.VOLATILE,
+               zero, zero, QosLiveliness.AUTOMATIC, zero, False)
+
+
+@functools.lru_cache(maxsize=1)
+def _jazzy_writer_class():
+    """rosbags' Writer writing what Jazzy's rosbag2 writes: version 9, mcap channels with
+    ``topic_type_hash``, ``ros_distro: jazzy`` in the mcap's embedded metadata too."""
+    from io import BytesIO
+
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2 import storage_mcap
+
+    class JazzyMcapWriter(storage_mcap.McapWriter):
+        def add_connection(self, connection, offered_qos_profiles: str) -> None:
+            """As rosbags' McapWriter, plus the channel's ``topic_type_hash`` (RIHS01)."""
+            meta = BytesIO()
+            for key, value in (('offered_qos_profiles', offered_qos_profiles),
+                               ('topic_type_hash', connection.digest)):
+                storage_mcap.write_string(meta, key)
+                storage_mcap.write_string(meta, value)
+            self.channels.append(storage_mcap.Channel(
+                connection.id, connection.msgtype, connection.topic,
+                connection.ext.serialization_format, meta.getvalue()))
+            self.channel_stats[connection.id] = 0
+            storage_mcap.write_channel(self.chunk.bio, self.channels[-1], self.schemas)
+
+        def close(self, version: int, metadata: str) -> None:
+            super().close(version, metadata.replace('ros_distro: rosbags',
+                                                    f'ros_distro: {ROS_DISTRO}'))
+
+    class JazzyWriter(Writer):
+        STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: JazzyMcapWriter}
+
+    return JazzyWriter
+
+
+@contextlib.contextmanager
+def open_bag_writer(path, storage: str = 'mcap'):
+    """``with open_bag_writer(path, storage) as writer:`` a rosbags Writer (version 9, as
+    Jazzy's rosbag2 writes) into a temporary directory next to ``path``; on success
+    ``metadata.yaml`` gets ``ros_distro: jazzy`` and the SHA-256 of the storage files, and
+    the bag is renamed onto ``path``; on failure nothing is left."""
+    from rosbags.rosbag2 import StoragePlugin
+    if storage not in STORAGES:
+        raise ValueError(f'storage must be one of {", ".join(STORAGES)}, got {storage!r}')
+    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
+    with _atomic_dir(pathlib.Path(path)) as tmp:
+        with _jazzy_writer_class()(tmp, version=BAG_VERSION, storage_plugin=plugin) as writer:
+            yield writer
+        _finish_metadata(tmp)
+
+
 def write_orbit_bag(path, rec: OrbitRecording, storage: str = 'mcap', offsets=None) -> None:
     """Write one recording as a rosbag2 bag directory at ``path`` (atomically).
 
     ``offsets`` (S + 1,) are the dense start index of every surface (for the
     per-surface statistics of ThermalState); default: one surface.
     """
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    if storage not in STORAGES:
-        raise ValueError(f'storage must be one of {", ".join(STORAGES)}, got {storage!r}')
     store = typestore()
     T = np.asarray(rec.temperatures_k, float)
     Q = np.asarray(rec.loads_w, float)
     if offsets is None:
         offsets = [0, T.shape[1]]
     Loads, State, Orbit = (store.types[t] for t in (TYPE_LOADS, TYPE_STATE, TYPE_ORBIT))
-    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
     names = list(rec.surface_names)
     nod = np.asarray(rec.nodalization, dtype=np.int32)
-    with _atomic_dir(pathlib.Path(path)) as tmp:
-        with Writer(tmp, version=8, storage_plugin=plugin) as writer:
-            conns = {topic: writer.add_connection(topic, msgtype, typestore=store)
-                     for topic, msgtype in TOPICS.items()}
-            for k in range(len(rec.time_s)):
-                ns, header = _stamp(store, rec.time_s[k])
-                mins, maxs, means = _surface_stats(T[k], offsets)
-                msgs = {
-                    TOPIC_ORBIT: Orbit(header=header, orbit_number=int(rec.orbit_number),
-                                       beta_deg=float(rec.beta_deg),
-                                       orbit_angle_deg=float(rec.orbit_angle_deg[k]),
-                                       in_eclipse=bool(rec.eclipse[k])),
-                    TOPIC_LOADS: Loads(header=header, loads_w=np.ascontiguousarray(Q[k])),
-                    TOPIC_TEMPERATURES: State(
-                        header=header, model=rec.model, surface_names=names, nodalization=nod,
-                        temperatures_k=np.ascontiguousarray(T[k]), surface_min_k=mins,
-                        surface_max_k=maxs, surface_mean_k=means),
-                }
-                for topic, msg in msgs.items():
-                    writer.write(conns[topic], ns, store.serialize_cdr(msg, TOPICS[topic]))
-            for key, value in rec.custom.items():
-                writer.set_custom_data(CUSTOM_PREFIX + str(key), str(value))
-        _record_checksums(tmp)
+    qos = [default_qos()]
+    with open_bag_writer(path, storage) as writer:
+        conns = {topic: writer.add_connection(topic, msgtype, typestore=store,
+                                              offered_qos_profiles=qos)
+                 for topic, msgtype in TOPICS.items()}
+        for k in range(len(rec.time_s)):
+            ns, header = _stamp(store, rec.time_s[k])
+            mins, maxs, means = _surface_stats(T[k], offsets)
+            msgs = {
+                TOPIC_ORBIT: Orbit(header=header, orbit_number=int(rec.orbit_number),
+                                   beta_deg=float(rec.beta_deg),
+                                   orbit_angle_deg=float(rec.orbit_angle_deg[k]),
+                                   in_eclipse=bool(rec.eclipse[k])),
+                TOPIC_LOADS: Loads(header=header, loads_w=np.ascontiguousarray(Q[k])),
+                TOPIC_TEMPERATURES: State(
+                    header=header, model=rec.model, surface_names=names, nodalization=nod,
+                    temperatures_k=np.ascontiguousarray(T[k]), surface_min_k=mins,
+                    surface_max_k=maxs, surface_mean_k=means),
+            }
+            for topic, msg in msgs.items():
+                writer.write(conns[topic], ns, store.serialize_cdr(msg, TOPICS[topic]))
+        for key, value in rec.custom.items():
+            writer.set_custom_data(CUSTOM_PREFIX + str(key), str(value))
 
 
 def _sha256(path: pathlib.Path) -> str:
@@ -201,13 +269,15 @@ def _sha256(path: pathlib.Path) -> str:
     return h.hexdigest()
 
 
-def _record_checksums(bag: pathlib.Path) -> None:
-    """Add the SHA-256 of every storage file to ``custom_data`` of the closed bag's
-    metadata.yaml (the rosbags mcap writer leaves the chunk CRCs at 0 and sqlite3 has
-    none, so a flipped payload byte is otherwise not detected)."""
+def _finish_metadata(bag: pathlib.Path) -> None:
+    """``ros_distro: jazzy`` (rosbags writes ``rosbags``) and the SHA-256 of every storage
+    file in ``custom_data`` of the closed bag's metadata.yaml (the rosbags mcap writer
+    leaves the chunk CRCs at 0 and sqlite3 has none, so a flipped payload byte is
+    otherwise not detected)."""
     meta_path = bag / 'metadata.yaml'
     meta = yaml.safe_load(meta_path.read_text())
     info = meta['rosbag2_bagfile_information']
+    info['ros_distro'] = ROS_DISTRO
     files = info.get('relative_file_paths') or []
     info.setdefault('custom_data', {})
     if info['custom_data'] is None:
@@ -228,6 +298,10 @@ def _read_metadata(path: pathlib.Path) -> dict:
     if not isinstance(info, dict) or not isinstance(info.get('relative_file_paths'), list):
         raise BagError(f'bag {path}: metadata.yaml is corrupt or truncated (no '
                        f'rosbag2_bagfile_information with relative_file_paths)')
+    version = info.get('version')
+    if version not in READ_VERSIONS:
+        raise BagError(f'bag {path}: rosbag2 metadata version {version!r} is not read (only '
+                       f'{" and ".join(map(str, READ_VERSIONS))}: Iron and Jazzy)')
     if not isinstance(info.get('custom_data') or {}, dict):
         raise BagError(f'bag {path}: metadata.yaml is corrupt or truncated (custom_data is '
                        f'not a mapping)')
@@ -328,6 +402,71 @@ def read_orbit_bag(path, n_dense: int | None = None) -> OrbitRecording:
         surface_names=list(states[0].surface_names),
         nodalization=[int(n) for n in states[0].nodalization],
         model=str(states[0].model), custom=_custom_data(info))
+
+
+@dataclass
+class TopicSeries:
+    """The messages of one topic of a recording, in time order."""
+
+    topic: str
+    msgtype: str
+    time_ns: np.ndarray       # (K,) header.stamp where set (> 0), else the bag (receive) time
+    receive_ns: np.ndarray    # (K,) bag timestamps (the recorder's receive time)
+    messages: list            # K decoded messages
+
+    def __len__(self) -> int:
+        return len(self.messages)
+
+
+def bag_info(path) -> dict:
+    """The checked ``rosbag2_bagfile_information`` of a bag (storage checksums verified)."""
+    path = pathlib.Path(path)
+    info = _read_metadata(path)
+    _verify_checksums(path, info)
+    return info
+
+
+def read_topics(path, wanted: dict) -> tuple:
+    """The topics ``wanted`` ({topic: (allowed message types, ...)}) of any rosbag2 bag
+    (version 8 or 9, mcap or sqlite3, any length, start and rates) as
+    ``({topic: TopicSeries}, {other topic: type}, custom_data)``.
+
+    A topic of ``wanted`` absent from the bag is absent from the result (the caller says
+    whether it is needed); a topic with another type, a corrupt or truncated bag are a
+    :class:`BagError`. Messages are sorted by their time: ``header.stamp`` (when the message
+    has a header and the stamp is set), else the bag timestamp, as ``ros2 bag record``
+    writes the receive time there.
+    """
+    from rosbags.highlevel import AnyReader
+    path = pathlib.Path(path)
+    info = bag_info(path)
+    out = {}
+    try:
+        with AnyReader([path], default_typestore=typestore()) as reader:
+            present = {}
+            for c in reader.connections:
+                present.setdefault(c.topic, c.msgtype)
+            for topic, types in wanted.items():
+                if topic in present and present[topic] not in types:
+                    raise BagError(f'bag {path}: topic {topic} has type {present[topic]}, '
+                                   f'expected {" or ".join(types)}')
+            conns = [c for c in reader.connections if c.topic in wanted]
+            rows = {topic: [] for topic in wanted if topic in present}
+            for conn, ts, raw in reader.messages(connections=conns):
+                msg = reader.deserialize(raw, conn.msgtype)
+                header = getattr(msg, 'header', None)
+                t = _ns(header.stamp) if header is not None else 0
+                rows[conn.topic].append((t if t > 0 else int(ts), int(ts), msg))
+    except BagError:
+        raise
+    except Exception as exc:     # rosbags reader errors, sqlite3/mcap/yaml decoding errors
+        raise BagError(f'bag {path}: corrupt or truncated ({one_line(exc)})') from None
+    for topic, r in rows.items():
+        r.sort(key=lambda x: (x[0], x[1]))
+        out[topic] = TopicSeries(topic, present[topic], np.array([x[0] for x in r], np.int64),
+                                 np.array([x[1] for x in r], np.int64), [x[2] for x in r])
+    others = {t: m for t, m in present.items() if t not in wanted}
+    return out, others, _custom_data(info)
 
 
 def _ns(stamp) -> int:

@@ -5,11 +5,19 @@ temperatures at t + horizon) with its orbit number, beta, orbit angle and time
 (:mod:`thermal_piml_ros.training.dataset_format`). Even orbit numbers are the training split, odd
 ones the held-out split.
 
-* **Bags** (source ``python``): every record spaced ``cadence`` apart (a stride of
-  ``round(cadence / record cadence)`` records) gives T0 = the recorded
-  temperatures and Q = the recorded loads; the target is the embedded HF solver
-  run for the horizon from T0 with Q held constant (one batched
-  :meth:`PhysicsSolver.solve` over all samples).
+* **Bags** (source ``python``): any rosbag2 recording (``generate``, ``record``,
+  ``ros2 bag record``) with a ground-truth ThermalState topic, a ThermalLoads and an
+  OrbitState topic (:class:`BagTopics`, presets in ``training/presets/topics.yaml``).
+  Message times are ``header.stamp`` (else the bag's receive time). Sample times run
+  every ``cadence`` from the first time every topic has a message to the last time all
+  can be evaluated; at each, T0 and Q are interpolated linearly between the two
+  messages around it (a message within 1 us is taken as is) and the orbit state is
+  held from the last message (its orbit angle advanced along the circular orbit); a
+  sample whose messages are more than ``max_gap_s`` apart (or older) is dropped, and
+  every bag gets one line saying what was not used and why. The target is the
+  embedded HF solver run for the horizon from T0 with Q held constant (one batched
+  :meth:`PhysicsSolver.solve` over all samples). Ground truth is explicit: the node's
+  own estimate is used only when asked (``truth_is_estimate``).
 * **TD exports** (source ``td``): sample times ``t_first + k cadence`` with
   ``t + horizon <= t_last``; T0 and the target are the export's own temperatures at
   t and t + horizon (rows where they fall on rows, else monotone cubic (PCHIP)
@@ -65,69 +73,215 @@ def _empty(n: int, source: str) -> Samples:
 
 # ----------------------------------------------------------------------------- bags
 
-def read_bags(bag_dir, sc) -> list:
-    """Every bag under ``bag_dir``, checked against ``sc``; sorted by orbit number."""
-    from thermal_piml_ros.training.bags import list_bags, read_orbit_bag
+TOPIC_T, TOPIC_Q = '/thermal/temperatures', '/thermal/loads'     # as in training.bags
+EXACT_S = 1e-6          # a sample time this close to a message's time takes that message
+
+
+@dataclass(frozen=True)
+class BagTopics:
+    """Which topics of a recording give what: ``truth`` dense temperatures
+    (ThermalState), ``loads`` (ThermalLoads), ``orbit`` (OrbitState)."""
+
+    truth: str
+    loads: str
+    orbit: str
+    truth_is_estimate: bool = False     # the node's own ~/thermal_state taken as truth
+    max_gap_s: float = 900.0
+
+
+def bag_topics(preset: str = 'generate', namespace: str = '', truth: str | None = None,
+               loads: str | None = None, orbit: str | None = None,
+               truth_from_estimate: bool = False, max_gap_s: float = 900.0) -> BagTopics:
+    """The topics of ``preset`` (training/presets/topics.yaml, ``{ns}`` = ``namespace``),
+    with the given topic names on top. Ground truth must be explicit: a truth topic, or
+    ``truth_from_estimate`` with a preset that names the node's estimate."""
+    from thermal_piml_ros.training.presets import load_preset
+    table = load_preset('topics')
+    if preset not in table or not isinstance(table[preset], dict):
+        raise DatasetError(f'--topics {preset}: unknown topic set (known: '
+                           f'{", ".join(sorted(table))})')
+    ns = '/' + namespace.strip('/') if namespace and namespace.strip('/') else ''
+    p = {k: (v.replace('{ns}', ns) if isinstance(v, str) else v) for k, v in
+         table[preset].items()}
+    if not (math.isfinite(max_gap_s) and max_gap_s > 0):
+        raise DatasetError(f'--max-gap must be > 0 s, got {max_gap_s:g}')
+    if truth_from_estimate:
+        if truth is not None:
+            raise DatasetError('--truth-topic and --truth-from-estimate exclude each other')
+        if not p.get('estimate'):
+            raise DatasetError(f'--truth-from-estimate: topic set {preset} names no estimate '
+                               f'topic (use --topics node)')
+        truth = p['estimate']
+    truth = truth or p.get('truth')
+    if not truth:
+        raise DatasetError(f'topic set {preset} has no ground-truth topic: give --truth-topic '
+                           f'(a simulator\'s ThermalState) or, knowingly, '
+                           f'--truth-from-estimate')
+    for what, name in (('truth', truth), ('loads', loads or p.get('loads')),
+                       ('orbit', orbit or p.get('orbit'))):
+        if not isinstance(name, str) or not name.startswith('/'):
+            raise DatasetError(f'{what} topic {name!r}: must be an absolute topic name')
+    return BagTopics(truth=truth, loads=loads or p['loads'], orbit=orbit or p['orbit'],
+                     truth_is_estimate=truth_from_estimate, max_gap_s=float(max_gap_s))
+
+
+def resample(times_s: np.ndarray, values: np.ndarray, t: np.ndarray, max_gap_s: float,
+             how: str) -> tuple:
+    """``values`` (K, ...) given at increasing ``times_s`` (K,) at the times ``t``:
+    (resampled (len(t), ...), ok (len(t),) bool). A time within :data:`EXACT_S` of a message
+    takes that message. ``how = 'linear'``: between the two messages around ``t``, only
+    when they are at most ``max_gap_s`` apart; ``'hold'``: the last message at or before
+    ``t``, at most ``max_gap_s`` old. Elsewhere ``ok`` is False (the values are 0)."""
+    times_s = np.asarray(times_s, float)
+    values = np.asarray(values, float)
+    t = np.asarray(t, float)
+    out = np.zeros((len(t),) + values.shape[1:])
+    ok = np.zeros(len(t), bool)
+    if not len(times_s):
+        return out, ok
+    after = np.searchsorted(times_s, t + EXACT_S, side='right')   # first message later
+    a = after - 1                                                  # last at or before
+    has_a = a >= 0
+    ac = np.clip(a, 0, len(times_s) - 1)
+    exact = has_a & (np.abs(times_s[ac] - t) <= EXACT_S)
+    if how == 'hold':
+        ok = has_a & (t - times_s[ac] <= max_gap_s + EXACT_S)
+        out[ok] = values[ac[ok]]
+        return out, ok
+    if how != 'linear':
+        raise ValueError(f'how must be linear or hold, got {how!r}')
+    bc = np.clip(after, 0, len(times_s) - 1)
+    between = has_a & (after < len(times_s)) & ~exact & \
+        (times_s[bc] - times_s[ac] <= max_gap_s + EXACT_S)
+    out[exact] = values[ac[exact]]
+    if between.any():
+        ta, tb = times_s[ac[between]], times_s[bc[between]]
+        w = ((t[between] - ta) / (tb - ta)).reshape((-1,) + (1,) * (values.ndim - 1))
+        out[between] = (1 - w) * values[ac[between]] + w * values[bc[between]]
+    return out, exact | between
+
+
+@dataclass
+class BagPart:
+    """The samples of one bag (targets still to compute) and what could not be used."""
+
+    path: str
+    samples: Samples
+    orbits: set
+    note: str
+
+
+def _dense(path, series, attr: str, sc, check) -> np.ndarray:
+    rows = [np.asarray(getattr(m, attr), float) for m in series.messages]
+    bad = [k for k, r in enumerate(rows) if r.shape != (sc.n_dense,)]
+    if bad:
+        raise DatasetError(f'bag {path}: {series.topic} message {bad[0] + 1} has '
+                           f'{rows[bad[0]].size} values, the spacecraft has {sc.n_dense} '
+                           f'dense nodes')
+    arr = np.stack(rows)
+    for k, row in enumerate(arr):
+        try:
+            check(series.topic, row, sc)
+        except ValueError as exc:
+            raise DatasetError(f'bag {path}: message {k + 1}: {exc}') from None
+    return arr
+
+
+def bag_part(path, sc, topics: BagTopics, cadence_s: float) -> BagPart:
+    """Read one bag and resample its topics onto sample times every ``cadence_s`` (see the
+    module docstring); raises :class:`DatasetError` / BagError (one line) on bad input."""
+    from thermal_piml_ros.training import bags
+    wanted = {topics.truth: (bags.TYPE_STATE,), topics.loads: (bags.TYPE_LOADS,),
+              topics.orbit: (bags.TYPE_ORBIT,)}
+    series, others, custom = bags.read_topics(path, wanted)
+    for topic in wanted:
+        if topic not in series:
+            have = ', '.join(sorted(set(series) | set(others))) or 'none'
+            raise DatasetError(f'bag {path}: topic {topic} missing (topics: {have})')
+        if not len(series[topic]):
+            raise DatasetError(f'bag {path}: topic {topic} has no messages')
+    sha = custom.get('spacecraft_sha256')
+    if sha and sha != sc.sha256:
+        raise DatasetError(f'bag {path}: recorded for spacecraft '
+                           f'{custom.get("spacecraft_name", "?")} ({sha[:12]}), not '
+                           f'{sc.name} ({sc.sha256[:12]}); pass the matching --spacecraft')
+    truth, loads, orbit = (series[t] for t in (topics.truth, topics.loads, topics.orbit))
+    names = next((list(m.surface_names) for m in truth.messages if len(m.surface_names)), [])
+    if names and names != sc.surface_names:
+        raise DatasetError(f'bag {path}: surfaces {",".join(names[:3])}... of {truth.topic} do '
+                           f'not match the spacecraft\'s')
+    T = _dense(path, truth, 'temperatures_k', sc, check_temperatures)
+    Q = _dense(path, loads, 'loads_w', sc, check_loads)
+    for k, m in enumerate(orbit.messages):
+        try:
+            check_beta(float(m.beta_deg), f'{orbit.topic} beta_deg')
+        except ValueError as exc:
+            raise DatasetError(f'bag {path}: message {k + 1}: {exc}') from None
+    ref = int(min(s.time_ns[0] for s in (truth, loads, orbit)))
+
+    def rel(s):
+        return (s.time_ns - ref) / 1e9
+
+    tt, tq, to = rel(truth), rel(loads), rel(orbit)
+    gap = topics.max_gap_s
+    start = max(tt[0], tq[0], to[0])
+    end = min(tt[-1], tq[-1], to[-1] + gap)
+    span = max(tt[-1], tq[-1], to[-1]) - min(tt[0], tq[0], to[0])
+    n = int(math.floor((end - start) / cadence_s + 1e-9)) + 1 if end >= start else 0
+    s = start + cadence_s * np.arange(n)
+    T0, ok_t = resample(tt, T, s, gap, 'linear')
+    Qs, ok_q = resample(tq, Q, s, gap, 'linear')
+    orb = np.array([[m.orbit_number, m.beta_deg, m.orbit_angle_deg] for m in orbit.messages],
+                   float)
+    held, ok_o = resample(to, np.column_stack([orb, to]), s, gap, 'hold')
+    ok = ok_t & ok_q & ok_o
+    lost = [f'{int(np.sum(~bad))} sample times with a gap > {gap:g} s on {topic}'
+            for bad, topic in ((ok_t, truth.topic), (ok_q, loads.topic), (ok_o, orbit.topic))
+            if np.sum(~bad)]
+    period = orbit_period_s(sc.environment)
+    angle = np.mod(held[:, 2] + 360.0 * (s - held[:, 3]) / period, 360.0)
+    samples = Samples(T0=T0[ok], Q=Qs[ok], T_target=None, orbit=held[ok, 0].astype(int),
+                      beta_deg=held[ok, 1], orbit_angle_deg=angle[ok], time_s=s[ok] - start,
+                      source='python')
+    not_used = []
+    if start > 0 or end < span:
+        not_used.append(f'{start:g} s before every topic had a message and '
+                        f'{max(0.0, span - end):g} s at the end (no message after)')
+    not_used += lost
+    if others:
+        not_used.append('topics ' + ', '.join(sorted(others)))
+    note = (f'bag {path}: {len(samples)} samples every {cadence_s:g} s from {span:g} s of '
+            f'recording; not used: {"; ".join(not_used) if not_used else "nothing"}')
+    return BagPart(str(path), samples, set(samples.orbit.tolist()), note)
+
+
+def read_bags(bag_dir, sc, topics: BagTopics | None = None, cadence_s: float = 60.0) -> list:
+    """Every bag under ``bag_dir`` resampled (:func:`bag_part`), sorted by first orbit
+    number; two bags holding the same orbit number are an error."""
+    from thermal_piml_ros.training.bags import list_bags
+    topics = topics or bag_topics()
     paths = list_bags(bag_dir)
     if not paths:
         raise DatasetError(f'bag directory {bag_dir}: no rosbag2 bags in it')
-    recs = []
-    for p in paths:
-        rec = read_orbit_bag(p, n_dense=sc.n_dense)
-        sha = rec.custom.get('spacecraft_sha256')
-        if sha and sha != sc.sha256:
-            raise DatasetError(f'bag {p}: recorded for spacecraft '
-                               f'{rec.custom.get("spacecraft_name", "?")} ({sha[:12]}), not '
-                               f'{sc.name} ({sc.sha256[:12]}); pass the matching --spacecraft')
-        if rec.surface_names and list(rec.surface_names) != sc.surface_names:
-            raise DatasetError(f'bag {p}: surfaces {",".join(rec.surface_names[:3])}... do not '
-                               f'match the spacecraft\'s')
-        if len(rec) < 1:
-            raise DatasetError(f'bag {p}: no records')
-        check_recording_ranges(rec, sc, f'bag {p}')
-        recs.append((rec.orbit_number, str(p), rec))
+    parts = [bag_part(p, sc, topics, cadence_s) for p in paths]
     seen = {}
-    for number, p, _ in recs:
-        if number in seen:
-            raise DatasetError(f'bags {seen[number]} and {p} both hold orbit {number}')
-        seen[number] = p
-    return [r for _, _, r in sorted(recs, key=lambda x: (x[0], x[1]))]
+    for part in parts:
+        for number in sorted(part.orbits):
+            if number in seen:
+                raise DatasetError(f'bags {seen[number]} and {part.path} both hold orbit '
+                                   f'{number}')
+            seen[number] = part.path
+    return sorted(parts, key=lambda x: (min(x.orbits, default=-1), x.path))
 
 
-TOPIC_T, TOPIC_Q = '/thermal/temperatures', '/thermal/loads'     # as in training.bags
-
-
-def check_recording_ranges(rec, sc, where: str) -> None:
-    """A bag's temperatures and loads within the spacecraft's physical bounds and its beta
-    within [-90, 90] deg, else :class:`DatasetError` naming the bag, the record and the node."""
-    try:
-        check_beta(rec.beta_deg, 'beta_deg')
-    except ValueError as exc:
-        raise DatasetError(f'{where}: {exc}') from None
-    for arr, check, what in ((rec.temperatures_k, check_temperatures, TOPIC_T),
-                             (rec.loads_w, check_loads, TOPIC_Q)):
-        for r, row in enumerate(np.asarray(arr, float)):
-            try:
-                check(what, row, sc)
-            except ValueError as exc:
-                raise DatasetError(f'{where}: record {r + 1}: {exc}') from None
-
-
-def bag_samples(recordings: list, cadence_s: float, n_dense: int) -> Samples:
-    parts = []
-    for rec in recordings:
-        step = float(np.median(np.diff(rec.time_s))) if len(rec) > 1 else cadence_s
-        stride = max(1, int(round(cadence_s / step))) if step > 0 else 1
-        idx = np.arange(0, len(rec), stride)
-        parts.append((rec.temperatures_k[idx], rec.loads_w[idx],
-                      np.full(len(idx), rec.orbit_number), np.full(len(idx), rec.beta_deg),
-                      rec.orbit_angle_deg[idx], rec.time_s[idx]))
+def bag_samples(parts: list, n_dense: int) -> Samples:
+    """The samples of every bag, concatenated (targets still to compute)."""
+    parts = [p.samples for p in parts if len(p.samples)]
     if not parts:
         return _empty(n_dense, 'python')
-    cat = [np.concatenate([p[i] for p in parts]) for i in range(6)]
-    return Samples(T0=cat[0], Q=cat[1], T_target=None, orbit=cat[2].astype(int),
-                   beta_deg=cat[3].astype(float), orbit_angle_deg=cat[4], time_s=cat[5],
-                   source='python')
+    return Samples(*(np.concatenate([getattr(p, k) for p in parts]) if k != 'T_target'
+                     else None for k in ('T0', 'Q', 'T_target', 'orbit', 'beta_deg',
+                                         'orbit_angle_deg', 'time_s')), source='python')
 
 
 def hf_targets(hf, T0: np.ndarray, Q: np.ndarray, horizon_s: float, progress=None) -> np.ndarray:

@@ -1,6 +1,8 @@
 """`thermal-piml dataset`: samples from bags and/or TD exports, with the even/odd orbit split.
 
-Reads ``--bags DIR`` (rosbag2 recordings from ``generate``) and/or ``--td DIR``
+Reads ``--bags DIR`` (rosbag2 recordings: from ``generate``, or of the live system from
+``record`` / ``ros2 bag record`` with ``--topics node`` and an explicit ground truth) and/or
+``--td DIR``
 (Thermal Desktop CSV exports with a node map, e.g. the synthetic TD-format dataset
 from ``reference``) and writes one sample file (:mod:`thermal_piml_ros.training.dataset_format`,
 default ``data/dataset.npz``) with its metadata: spacecraft hash, horizon,
@@ -10,6 +12,7 @@ anything is computed; on any error nothing is written.
 """
 from __future__ import annotations
 
+import dataclasses
 import pathlib
 import sys
 import time
@@ -22,7 +25,7 @@ from thermal_piml_ros.training.task_pool import progress
 from thermal_piml_ros.training.td_csv import SYNTHETIC
 
 # options whose defaults come from the presets (training/presets/*.yaml, key 'dataset')
-OPTIONS = ('bags', 'td', 'out', 'cadence')
+OPTIONS = ('bags', 'td', 'out', 'cadence', 'topics', 'max_gap')
 
 
 def add_arguments(p) -> None:
@@ -30,6 +33,25 @@ def add_arguments(p) -> None:
     add_spacecraft_argument(p)
     p.add_argument('--bags', default=None, metavar='DIR',
                    help=f'directory of rosbag2 bags from "generate" (default: {d["bags"]})')
+    p.add_argument('--topics', default=None, metavar='SET',
+                   help='topic set of the bags (training/presets/topics.yaml): generate '
+                        '(/thermal/...) or node (the running node\'s topics under '
+                        f'--namespace) (default: {d["topics"]})')
+    p.add_argument('--namespace', default='', metavar='NS',
+                   help='namespace of the recorded node for --topics node, e.g. /sat1')
+    p.add_argument('--truth-topic', default=None, metavar='TOPIC',
+                   help='ground truth: dense temperatures (thermal_piml_interfaces/ThermalState) '
+                        'of a simulator')
+    p.add_argument('--truth-from-estimate', action='store_true',
+                   help='take the node\'s own ~/thermal_state as ground truth (warned: the '
+                        'model then learns the estimator, not the spacecraft)')
+    p.add_argument('--loads-topic', default=None, metavar='TOPIC',
+                   help='ThermalLoads topic (default: the topic set\'s)')
+    p.add_argument('--orbit-topic', default=None, metavar='TOPIC',
+                   help='OrbitState topic (default: the topic set\'s)')
+    p.add_argument('--max-gap', type=float, default=None, metavar='S',
+                   help='largest gap between messages that a sample is interpolated across '
+                        f'or an orbit state held over (default: {d["max_gap"]:g} s)')
     p.add_argument('--td', default=None, metavar='DIR',
                    help='directory of Thermal Desktop CSV exports + node_map.yaml (+ cases.yaml) '
                         f'(default: {d["td"]})')
@@ -70,7 +92,18 @@ def run(args) -> int:
     horizon = float(sc.solver.horizon)
 
     # 1. read and check every input
-    recordings = db.read_bags(bag_dir, sc) if bag_dir else []
+    recordings = []
+    if bag_dir:
+        topics = db.bag_topics(opt['topics'], args.namespace, args.truth_topic,
+                               args.loads_topic, args.orbit_topic, args.truth_from_estimate,
+                               float(opt['max_gap']))
+        if topics.truth_is_estimate:
+            print(f'thermal-piml dataset: warning: ground truth is the node\'s own estimate '
+                  f'({topics.truth}), not a measurement or a simulator', file=sys.stderr)
+        recordings = db.read_bags(bag_dir, sc, topics, cadence)
+        if not any(len(r.samples) for r in recordings):
+            raise ValueError('no samples from the bags: ' + ' | '.join(
+                r.note for r in recordings))
     src = db.td_source(td_dir, args.node_map) if td_dir else None
     parts = []
     if src is not None:
@@ -86,7 +119,9 @@ def run(args) -> int:
     t1 = time.perf_counter()
     if recordings:
         from thermal_piml_ros.physics.embedded_model import PhysicsSolver
-        bs = db.bag_samples(recordings, cadence, sc.n_dense)
+        for r in recordings:
+            print(f'dataset: {r.note}', file=sys.stdout)
+        bs = db.bag_samples(recordings, sc.n_dense)
         hf = PhysicsSolver(sc)
         bar = progress(len(bs), 'HF targets', 'sample')
         try:
@@ -105,6 +140,7 @@ def run(args) -> int:
         'surface_names': sc.surface_names, 'synthetic_td': synthetic,
         'cadence_s': cadence, 'split': 'even orbit numbers: train; odd: test (held out)',
         'bags': str(bag_dir) if bag_dir else None, 'td': str(td_dir) if td_dir else None,
+        'bag_topics': dataclasses.asdict(topics) if bag_dir else None,
         'bag_target': 'embedded HF solver from the recorded state, loads held for the horizon',
         'td_target': 'the export\'s own temperatures one horizon later',
     }

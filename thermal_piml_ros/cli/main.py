@@ -28,6 +28,8 @@ COMMANDS = {
                       'PNG rendering of the spacecraft geometry and its nodes'),
     'generate': ('thermal_piml_ros.cli.generate_cmd',
                  'HF orbit simulations written as rosbag2 bags'),
+    'record': ('thermal_piml_ros.cli.record_cmd',
+               'record ROS 2 topics into a rosbag2 bag (as ros2 bag record, mcap default)'),
     'reference': ('thermal_piml_ros.cli.reference_cmd',
                   'synthetic TD-format CSV exports from the independent reference solver'),
     'dataset': ('thermal_piml_ros.cli.dataset_cmd',

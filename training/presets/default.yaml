@@ -24,3 +24,6 @@ dataset:
   td: data/td
   out: data/dataset.npz
   cadence: 60.0         # s between samples
+  topics: generate      # topic set of the bags (presets/topics.yaml): generate | node
+  max_gap: 900.0        # s, largest gap between two messages a sample is interpolated across
+                        # (temperatures, loads) or an orbit state is held over
