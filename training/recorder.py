@@ -5,12 +5,14 @@ requested topics as they appear in the graph (polled, like rosbag2's topic disco
 stores every message as received, serialized (CDR), never decoded. What is written
 matches rosbag2's recorder:
 
-* the bag time of a message is its receive time on the recorder's clock (the ROS time:
-  ``/clock`` with ``use_sim_time``, else the system clock), ``header.stamp`` untouched;
+* the bag time of a message is its receive time: the recorder node's clock with
+  ``use_sim_time`` (``/clock``), else the middleware's receive timestamp (system time),
+  ``header.stamp`` untouched;
 * per topic, the type, its RIHS01 ``type_description_hash`` (the publisher's, from the
   graph), and ``offered_qos_profiles``: the QoS of every publisher when the topic was
   first seen;
-* the subscription QoS adapts to the publishers as rosbag2 does: reliable only when every
+* the subscription QoS adapts to the publishers as rosbag2's
+  ``Rosbag2QoS::adapt_request_to_offers`` does: reliable only when every
   publisher is reliable, transient-local only when every publisher is (else best effort /
   volatile), so no publisher is incompatible;
 * the bag format is :func:`thermal_piml_ros.training.bags.open_bag_writer` (version 9,
@@ -138,6 +140,16 @@ def record(path, topics, *, storage: str = 'mcap', duration_s: float | None = No
             with bags.open_bag_writer(path, storage) as writer:
                 conns, subs = {}, []
 
+                def receiver(topic):
+                    def callback(raw, info):
+                        # as rosbag2: the node clock with use_sim_time, else the
+                        # middleware's receive time
+                        got = info.get('received_timestamp') if isinstance(info, dict) else 0
+                        stamp = (int(got) if got and not use_sim_time
+                                 else node.get_clock().now().nanoseconds)
+                        inbox.put((topic, stamp, raw))
+                    return callback
+
                 def discover():
                     graph = dict(node.get_topic_names_and_types())
                     for topic in topics:
@@ -159,10 +171,8 @@ def record(path, topics, *, storage: str = 'mcap', duration_s: float | None = No
                         result.types[topic] = msgtype
                         result.counts[topic] = 0
 
-                        def callback(raw, topic=topic):
-                            inbox.put((topic, node.get_clock().now().nanoseconds, raw))
                         subs.append(node.create_subscription(
-                            _message_class(msgtype), topic, callback,
+                            _message_class(msgtype), topic, receiver(topic),
                             subscription_qos(offered), raw=True))
 
                 while not stop.is_set():

@@ -333,3 +333,34 @@ def run_client_script(ros_env):
         return subprocess.run([PY, '-c', code], env=ros_env, cwd=REPO, capture_output=True,
                               text=True, timeout=timeout)
     return run
+
+
+class NamespacedNodeProcess(NodeProcess):
+    """The node process started under a namespace (``-r __ns:=NS``), no parameter file."""
+
+    def __init__(self, env: dict, namespace: str, params: dict | None = None):
+        self.log = tempfile.NamedTemporaryFile('w+', prefix='thermal_estimator_',
+                                               suffix='.log', delete=False)
+        cmd = [PY, '-m', 'thermal_piml_ros.node.estimator_node', '--ros-args',
+               '-r', f'__ns:={namespace}']
+        for k, v in (params or {}).items():
+            cmd += ['-p', f'{k}:={v}']
+        self.cmd = cmd
+        self.proc = subprocess.Popen(cmd, env=env, cwd=REPO, stdout=self.log,
+                                     stderr=subprocess.STDOUT)
+        self.returncode = None
+        self.stop_seconds = None
+
+
+@pytest.fixture(scope='module')
+def namespaced_node(ros_env):
+    """``with namespaced_node('/sat1', params) as node:`` a node process under a namespace
+    (stopped when the block ends); the caller waits for what it needs."""
+    @contextlib.contextmanager
+    def start(namespace: str, params: dict | None = None):
+        node = NamespacedNodeProcess(ros_env, namespace, params)
+        try:
+            yield node
+        finally:
+            node.close()
+    return start

@@ -166,3 +166,173 @@ def test_typestore_registers_interface_types():
         assert msgtype in store.types
     fields = store.types[bags.TYPE_ORBIT].__dataclass_fields__
     assert {'header', 'orbit_number', 'beta_deg', 'orbit_angle_deg', 'in_eclipse'} <= set(fields)
+
+
+# ----------------------------------------------------------------------------- Jazzy format
+# What Jazzy's rosbag2 writes (rosbag2 jazzy branch: rosbag2_storage/yaml.hpp and qos.cpp
+# encode, rosbag2_storage_mcap/mcap_storage.cpp channels): every key below, and nothing else.
+JAZZY_KEYS = {'version', 'storage_identifier', 'duration', 'starting_time', 'message_count',
+              'topics_with_message_count', 'compression_format', 'compression_mode',
+              'relative_file_paths', 'files', 'custom_data', 'ros_distro'}
+JAZZY_TOPIC_KEYS = {'name', 'type', 'serialization_format', 'offered_qos_profiles',
+                    'type_description_hash'}
+JAZZY_QOS_KEYS = {'history', 'depth', 'reliability', 'durability', 'deadline', 'lifespan',
+                  'liveliness', 'liveliness_lease_duration', 'avoid_ros_namespace_conventions'}
+RMW_NAMES = {'history': {'system_default', 'keep_last', 'keep_all', 'unknown'},
+             'reliability': {'system_default', 'reliable', 'best_effort', 'unknown',
+                             'best_available'},
+             'durability': {'system_default', 'transient_local', 'volatile', 'unknown',
+                            'best_available'},
+             'liveliness': {'system_default', 'automatic', 'manual_by_topic', 'unknown',
+                            'best_available'}}
+
+
+def mcap_channel_metadata(path) -> dict:
+    """{topic: channel metadata} of every Channel record (opcode 0x04) of an mcap file."""
+    import struct
+    data = path.read_bytes()
+    out, pos = {}, 8
+    while pos + 9 <= len(data):
+        op, length = data[pos], struct.unpack_from('<Q', data, pos + 1)[0]
+        body = data[pos + 9: pos + 9 + length]
+        if op == 0x06:          # a chunk (uncompressed): start, end, size, crc, compression
+            clen = struct.unpack_from('<I', body, 28)[0]
+            assert body[32: 32 + clen] == b''
+            rec_len = struct.unpack_from('<Q', body, 32 + clen)[0]
+            out.update(_channels_in(body[40 + clen: 40 + clen + rec_len]))
+        elif op == 0x04:
+            out.update(_channels_in(data[pos: pos + 9 + length]))
+        pos += 9 + length
+    return out
+
+
+def _channels_in(buf) -> dict:
+    import struct
+    out, pos = {}, 0
+
+    def string(p):
+        n = struct.unpack_from('<I', buf, p)[0]
+        return buf[p + 4: p + 4 + n].decode(), p + 4 + n
+    while pos + 9 <= len(buf):
+        op, length = buf[pos], struct.unpack_from('<Q', buf, pos + 1)[0]
+        if op == 0x04:
+            p = pos + 9 + 4                           # id u16, schema_id u16
+            topic, p = string(p)
+            _, p = string(p)                          # message encoding
+            end = p + 4 + struct.unpack_from('<I', buf, p)[0]
+            p += 4
+            meta = {}
+            while p < end:
+                k, p = string(p)
+                v, p = string(p)
+                meta[k] = v
+            out[topic] = meta
+        pos += 9 + length
+    return out
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_bags_are_written_as_jazzy_rosbag2_writes_them(tmp_path, storage):
+    import sqlite3
+
+    import yaml
+    path = tmp_path / 'bag'
+    bags.write_orbit_bag(path, small_recording(), storage=storage)
+    meta = yaml.safe_load((path / 'metadata.yaml').read_text())
+    info = meta['rosbag2_bagfile_information']
+    assert set(meta) == {'rosbag2_bagfile_information'} and set(info) == JAZZY_KEYS
+    assert info['version'] == 9 and info['ros_distro'] == 'jazzy'
+    assert info['storage_identifier'] == storage
+    assert info['compression_format'] == info['compression_mode'] == ''
+    assert info['message_count'] == 12 and info['files'][0]['message_count'] == 12
+    assert info['duration'] == {'nanoseconds': 180 * 10**9}
+    assert info['starting_time'] == {'nanoseconds_since_epoch': bags.EPOCH_NS}
+    assert info['relative_file_paths'] == [info['files'][0]['path']]
+    store = bags.typestore()
+    for t in info['topics_with_message_count']:
+        tm = t['topic_metadata']
+        assert set(t) == {'topic_metadata', 'message_count'} and t['message_count'] == 4
+        assert set(tm) == JAZZY_TOPIC_KEYS and tm['serialization_format'] == 'cdr'
+        assert bags.TOPICS[tm['name']] == tm['type']
+        assert tm['type_description_hash'] == store.hash_rihs01(tm['type'])
+        assert tm['type_description_hash'].startswith('RIHS01_')
+        (qos,) = tm['offered_qos_profiles']                  # v9: a list of mappings
+        assert set(qos) == JAZZY_QOS_KEYS
+        for key, names in RMW_NAMES.items():
+            assert qos[key] in names
+        assert (qos['reliability'], qos['durability'], qos['depth']) == ('reliable',
+                                                                         'volatile', 10)
+        assert qos['deadline'] == {'sec': 0, 'nsec': 0}
+    storage_file = path / info['relative_file_paths'][0]
+    if storage == 'mcap':
+        channels = mcap_channel_metadata(storage_file)
+        assert set(channels) == set(bags.TOPICS)
+        for topic, m in channels.items():
+            assert set(m) == {'offered_qos_profiles', 'topic_type_hash'}
+            assert m['topic_type_hash'] == store.hash_rihs01(bags.TOPICS[topic])
+            assert yaml.safe_load(m['offered_qos_profiles'])[0]['reliability'] == 'reliable'
+        embedded = storage_file.read_bytes()
+        assert b'ros_distro: jazzy' in embedded and b'ros_distro: rosbags' not in embedded
+    else:
+        with sqlite3.connect(storage_file) as db:
+            rows = db.execute('SELECT name, type_description_hash FROM topics').fetchall()
+        assert {n: h for n, h in rows} == {t: store.hash_rihs01(m)
+                                           for t, m in bags.TOPICS.items()}
+    # custom_data: the writer's keys and the SHA-256 of the storage file
+    assert info['custom_data'][bags.CHECKSUM_KEY] == \
+        f'{storage_file.name}:{bags._sha256(storage_file)}'
+
+
+def _version8_bag(path, rec):
+    """A bag as the rosbags writer wrote it before (version 8, ros_distro rosbags)."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    store = bags.typestore()
+    with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as w:
+        conns = {t: w.add_connection(t, m, typestore=store) for t, m in bags.TOPICS.items()}
+        for k in range(len(rec)):
+            ns, header = bags._stamp(store, rec.time_s[k])
+            T = rec.temperatures_k[k]
+            msgs = {bags.TOPIC_ORBIT: store.types[bags.TYPE_ORBIT](
+                        header=header, orbit_number=rec.orbit_number, beta_deg=rec.beta_deg,
+                        orbit_angle_deg=float(rec.orbit_angle_deg[k]),
+                        in_eclipse=bool(rec.eclipse[k])),
+                    bags.TOPIC_LOADS: store.types[bags.TYPE_LOADS](header=header,
+                                                                   loads_w=rec.loads_w[k]),
+                    bags.TOPIC_TEMPERATURES: store.types[bags.TYPE_STATE](
+                        header=header, model='hf', surface_names=[], nodalization=np.zeros(
+                            0, np.int32), temperatures_k=T, surface_min_k=np.zeros(0),
+                        surface_max_k=np.zeros(0), surface_mean_k=np.zeros(0))}
+            for t, m in msgs.items():
+                w.write(conns[t], ns, store.serialize_cdr(m, bags.TOPICS[t]))
+
+
+def test_version_8_bags_are_still_read_and_other_versions_refused(tmp_path):
+    import yaml
+    rec = small_recording()
+    _version8_bag(tmp_path / 'v8', rec)
+    info = yaml.safe_load((tmp_path / 'v8' / 'metadata.yaml').read_text())
+    assert info['rosbag2_bagfile_information']['version'] == 8
+    back = bags.read_orbit_bag(tmp_path / 'v8', n_dense=6)
+    np.testing.assert_array_equal(back.temperatures_k, rec.temperatures_k)
+    series, others, _ = bags.read_topics(tmp_path / 'v8', {bags.TOPIC_LOADS: (bags.TYPE_LOADS,)})
+    assert len(series[bags.TOPIC_LOADS]) == 4
+    assert set(others) == {bags.TOPIC_ORBIT, bags.TOPIC_TEMPERATURES}
+    for version in (7, 10, 'x'):
+        d = tmp_path / f'v{version}'
+        import shutil
+        shutil.copytree(tmp_path / 'v8', d)
+        meta = yaml.safe_load((d / 'metadata.yaml').read_text())
+        meta['rosbag2_bagfile_information']['version'] = version
+        (d / 'metadata.yaml').write_text(yaml.safe_dump(meta))
+        with pytest.raises(bags.BagError) as info:
+            bags.read_orbit_bag(d)
+        assert f'version {version!r} is not read' in str(info.value)
+        assert '\n' not in str(info.value)
+
+
+def test_read_topics_refuses_a_wrong_type_in_one_line(tmp_path):
+    bags.write_orbit_bag(tmp_path / 'b', small_recording())
+    with pytest.raises(bags.BagError, match=r'topic /thermal/loads has type '
+                                            r'thermal_piml_interfaces/msg/ThermalLoads, '
+                                            r'expected .*OrbitState'):
+        bags.read_topics(tmp_path / 'b', {bags.TOPIC_LOADS: (bags.TYPE_ORBIT,)})
