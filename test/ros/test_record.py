@@ -273,3 +273,71 @@ def test_the_recording_becomes_a_dataset(recording, tmp_path):
     assert r.returncode == 0, r.stderr
     assert 'warning: ground truth is the node\'s own estimate' in r.stderr
     assert load_dataset(est).meta['bag_topics']['truth_is_estimate'] is True
+
+
+def test_record_on_system_time_stops_after_its_duration(tmp_path, ros_env, ros_domain_id):
+    """Without use_sim_time the bag time is the receive time on the system clock."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    from rosbags.highlevel import AnyReader
+    from sensor_msgs.msg import Temperature
+
+    from helpers import run_cli
+    from thermal_piml_ros.training import bags
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain_id,
+               signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node('probe', context=context)
+    pub = node.create_publisher(Temperature, '/probe/temperature', 10)
+    stop = threading.Event()
+
+    def publish():
+        while not stop.is_set():
+            msg = Temperature(temperature=20.0)
+            msg.header.stamp = node.get_clock().now().to_msg()
+            pub.publish(msg)
+            stop.wait(0.02)
+    threading.Thread(target=publish, daemon=True).start()
+    bag = tmp_path / 'probe'
+    try:
+        t0 = time.time_ns()
+        r = run_cli('record', '/probe/temperature', '--out', bag, '--duration', 3,
+                    '--storage', 'sqlite3', env=ros_env, timeout=60)
+        t1 = time.time_ns()
+    finally:
+        stop.set()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    assert r.returncode == 0, r.stderr
+    assert 'record: ' in r.stdout and '/probe/temperature: ' in r.stdout
+    with AnyReader([bag], default_typestore=bags.typestore()) as reader:
+        rows = [(ts, reader.deserialize(raw, c.msgtype).header.stamp)
+                for c, ts, raw in reader.messages()]
+    assert len(rows) > 30                          # ~3 s at 50 Hz
+    received = np.array([ts for ts, _ in rows])
+    stamps = np.array([s.sec * 10**9 + s.nanosec for _, s in rows])
+    assert np.all((received > t0) & (received < t1))
+    assert np.all(received >= stamps) and np.all(received - stamps < 2 * 10**9)
+    assert (received[-1] - received[0]) / 1e9 < 3.5
+
+
+@pytest.mark.parametrize('args,words', [
+    (['relative/topic'], 'not an absolute ROS topic name'),
+    (['/a', '--duration', '0'], '--duration must be > 0 s'),
+    (['/a', '--out-is-a-dir'], 'exists and is not a rosbag2 bag'),
+    ([], 'no topics to record'),
+])
+def test_record_bad_input_one_line_nothing_written(tmp_path, capsys, args, words):
+    from thermal_piml_ros.cli.main import main
+    out = tmp_path / 'bag'
+    if '--out-is-a-dir' in args:
+        args = [a for a in args if a != '--out-is-a-dir'] + ['--force']
+        out.mkdir()
+        (out / 'keep.txt').write_text('mine')
+    assert main(['record', *args, '--out', str(out)]) == 2     # refused before rclpy starts
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith('thermal-piml record: error:'), err
+    assert words in lines[0]
+    assert (sorted(p.name for p in out.iterdir()) == ['keep.txt'] if out.exists()
+            else not list(tmp_path.iterdir()))
