@@ -176,11 +176,12 @@ def default_qos():
 @functools.lru_cache(maxsize=1)
 def _jazzy_writer_class():
     """rosbags' Writer writing what Jazzy's rosbag2 writes: version 9, mcap channels with
-    ``topic_type_hash``, ``ros_distro: jazzy`` in the mcap's embedded metadata too."""
+    ``topic_type_hash``, ``ros_distro: jazzy`` in the storage's embedded metadata too (the
+    mcap ``rosbag2`` record; the sqlite3 ``schema`` and ``metadata`` tables)."""
     from io import BytesIO
 
     from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.rosbag2 import storage_mcap
+    from rosbags.rosbag2 import storage_mcap, storage_sqlite3
 
     class JazzyMcapWriter(storage_mcap.McapWriter):
         def add_connection(self, connection, offered_qos_profiles: str) -> None:
@@ -200,8 +201,15 @@ def _jazzy_writer_class():
             super().close(version, metadata.replace('ros_distro: rosbags',
                                                     f'ros_distro: {ROS_DISTRO}'))
 
+    class JazzySqlite3Writer(storage_sqlite3.Sqlite3Writer):
+        def close(self, version: int, metadata: str) -> None:
+            self.cursor.execute('UPDATE schema SET ros_distro = ?', (ROS_DISTRO,))
+            super().close(version, metadata.replace('ros_distro: rosbags',
+                                                    f'ros_distro: {ROS_DISTRO}'))
+
     class JazzyWriter(Writer):
-        STORAGE_PLUGINS = {**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: JazzyMcapWriter}
+        STORAGE_PLUGINS = {StoragePlugin.MCAP: JazzyMcapWriter,
+                           StoragePlugin.SQLITE3: JazzySqlite3Writer}
 
     return JazzyWriter
 

@@ -73,7 +73,6 @@ def _empty(n: int, source: str) -> Samples:
 
 # ----------------------------------------------------------------------------- bags
 
-TOPIC_T, TOPIC_Q = '/thermal/temperatures', '/thermal/loads'     # as in training.bags
 EXACT_S = 1e-6          # a sample time this close to a message's time takes that message
 
 

@@ -276,6 +276,10 @@ def test_bags_are_written_as_jazzy_rosbag2_writes_them(tmp_path, storage):
     else:
         with sqlite3.connect(storage_file) as db:
             rows = db.execute('SELECT name, type_description_hash FROM topics').fetchall()
+            assert db.execute('SELECT * FROM schema').fetchall() == [(4, 'jazzy')]
+            ((version, text),) = db.execute(
+                'SELECT metadata_version, metadata FROM metadata').fetchall()
+            assert version == 9 and yaml.safe_load(text)['ros_distro'] == 'jazzy'
         assert {n: h for n, h in rows} == {t: store.hash_rihs01(m)
                                            for t, m in bags.TOPICS.items()}
     # custom_data: the writer's keys and the SHA-256 of the storage file
