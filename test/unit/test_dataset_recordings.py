@@ -194,7 +194,7 @@ def test_dataset_command_on_a_recording(recording, tmp_path):
     bag_dir, _ = recording
     out = tmp_path / 'ds.npz'
     common = ('dataset', '--spacecraft', FIX_SC, '--bags', bag_dir, '--topics', 'node',
-              '--namespace', NS, '--cadence', 120)
+              '--namespace', NS, '--cadence', 300)
     r = run_cli(*common, '--truth-topic', TRUTH, '--out', out)
     assert r.returncode == 0, r.stderr
     notes = [ln for ln in r.stdout.splitlines() if ln.startswith('dataset: bag ')]
@@ -219,8 +219,9 @@ def test_dataset_command_on_a_recording(recording, tmp_path):
     ('bad_value', 'non-physical temperature'),
     ('gap', '--max-gap must be > 0 s'),
 ])
-def test_bad_recordings_get_one_line_and_write_nothing(recording, tmp_path, td_sc, case,
-                                                       words):
+def test_bad_recordings_get_one_line_and_write_nothing(recording, tmp_path, td_sc, capsys,
+                                                       case, words):
+    from thermal_piml_ros.cli.main import main
     bag_dir, _ = recording
     args = ['--truth-topic', TRUTH]
     if case == 'no_truth':
@@ -233,10 +234,10 @@ def test_bad_recordings_get_one_line_and_write_nothing(recording, tmp_path, td_s
     elif case == 'gap':
         args += ['--max-gap', 0]
     out = tmp_path / 'out' / 'ds.npz'
-    r = run_cli('dataset', '--spacecraft', FIX_SC, '--bags', bag_dir, '--topics', 'node',
-                '--namespace', NS, *args, '--out', out)
-    assert r.returncode == 2
-    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith('thermal-piml dataset: error:'), r.stderr
+    assert main(['dataset', '--spacecraft', str(FIX_SC), '--bags', str(bag_dir), '--topics',
+                 'node', '--namespace', NS, *map(str, args), '--out', str(out)]) == 2
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith('thermal-piml dataset: error:'), err
     assert words in lines[0], lines[0]
     assert not out.exists() and not (out.parent.exists() and list(out.parent.iterdir()))
