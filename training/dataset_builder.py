@@ -12,7 +12,8 @@ ones the held-out split.
   every ``cadence`` from the first time every topic has a message to the last time all
   can be evaluated; at each, T0 and Q are interpolated linearly between the two
   messages around it (a message within 1 us is taken as is) and the orbit state is
-  held from the last message (its orbit angle advanced along the circular orbit); a
+  held from the last message (its orbit angle advanced along the circular orbit, the
+  orbit number counted on past 360 deg); a
   sample whose messages are more than ``max_gap_s`` apart (or older) is dropped, and
   every bag gets one line saying what was not used and why. The target is the
   embedded HF solver run for the horizon from T0 with Q held constant (one batched
@@ -238,8 +239,10 @@ def bag_part(path, sc, topics: BagTopics, cadence_s: float) -> BagPart:
             for bad, topic in ((ok_t, truth.topic), (ok_q, loads.topic), (ok_o, orbit.topic))
             if np.sum(~bad)]
     period = orbit_period_s(sc.environment)
-    angle = np.mod(held[:, 2] + 360.0 * (s - held[:, 3]) / period, 360.0)
-    samples = Samples(T0=T0[ok], Q=Qs[ok], T_target=None, orbit=held[ok, 0].astype(int),
+    advanced = held[:, 2] + 360.0 * (s - held[:, 3]) / period     # deg past the held state
+    angle = np.mod(advanced, 360.0)
+    orbit_number = held[:, 0] + np.floor(advanced / 360.0)       # a held state may roll over
+    samples = Samples(T0=T0[ok], Q=Qs[ok], T_target=None, orbit=orbit_number[ok].astype(int),
                       beta_deg=held[ok, 1], orbit_angle_deg=angle[ok], time_s=s[ok] - start,
                       source='python')
     not_used = []

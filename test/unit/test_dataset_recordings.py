@@ -2,7 +2,6 @@
 node's topic set), topics at different rates, any length and start; every topic resampled
 onto the sample times (linear for temperatures and loads, hold for the orbit state) with
 the largest gap enforced; one line per bag saying what was not used; explicit ground truth."""
-import math
 
 import numpy as np
 import pytest
@@ -146,10 +145,11 @@ def test_a_recording_is_resampled_onto_the_sample_times(recording, td_sc):
         t = s.time_s[k]                             # the first sample is at the first message
         np.testing.assert_allclose(s.T0[k], truth_k(td_sc, t), rtol=0, atol=1e-9)
         np.testing.assert_allclose(s.Q[k], loads_w(td_sc, t), rtol=1e-12)
-        held = 60.0 * math.floor(t / 60.0 + 1e-9)      # the orbit state is held ...
-        assert s.orbit[k] == int((held + 100.0) // period)
-        assert s.orbit_angle_deg[k] == pytest.approx(  # ... its angle advanced on the orbit
-            (360.0 * (t + 100.0) / period) % 360.0, abs=1e-6)
+        # the orbit state is held from the last message (every 60 s), its angle advanced
+        # along the orbit and the orbit number counted on past 360 deg
+        assert s.orbit[k] == int((t + 100.0) // period)
+        assert s.orbit_angle_deg[k] == pytest.approx((360.0 * (t + 100.0) / period) % 360.0,
+                                                     abs=1e-6)
     assert set(s.orbit.tolist()) == {0, 1, 2} and set(s.beta_deg.tolist()) == {BETA}
     assert part.note.startswith(f'bag {bag_dir / "run1"}: {len(s)} samples every 45 s')
     assert f'topics /rosout_like, {ESTIMATE}' in part.note
