@@ -19,8 +19,8 @@ matches rosbag2's recorder:
   Jazzy), mcap by default, written in a temporary directory and renamed when complete.
 
 Only message types the rosbags Jazzy typestore knows (the ROS 2 standard messages and
-this package's interfaces) can be recorded (their definition goes into the bag); a topic
-of another type is left out and named at the end.
+this package's interfaces) and whose Python package is importable can be recorded (the
+definition goes into the bag); a topic of another type is left out and named at the end.
 """
 from __future__ import annotations
 
@@ -162,6 +162,11 @@ def record(path, topics, *, storage: str = 'mcap', duration_s: float | None = No
                         infos = node.get_publishers_info_by_topic(topic)
                         if not infos:
                             continue
+                        try:
+                            cls = _message_class(msgtype)
+                        except (ImportError, AttributeError, ValueError):
+                            result.skipped[topic] = f'no Python message type {msgtype}'
+                            continue
                         offered = [i.qos_profile for i in infos]
                         msgdef, _ = store.generate_msgdef(msgtype, ros_version=2)
                         conns[topic] = writer.add_connection(
@@ -172,7 +177,7 @@ def record(path, topics, *, storage: str = 'mcap', duration_s: float | None = No
                         result.counts[topic] = 0
 
                         subs.append(node.create_subscription(
-                            _message_class(msgtype), topic, receiver(topic),
+                            cls, topic, receiver(topic),
                             subscription_qos(offered), raw=True))
 
                 while not stop.is_set():
