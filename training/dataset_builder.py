@@ -8,13 +8,15 @@ ones the held-out split.
 * **Bags** (source ``python``): any rosbag2 recording (``generate``, ``record``,
   ``ros2 bag record``) with a ground-truth ThermalState topic, a ThermalLoads and an
   OrbitState topic (:class:`BagTopics`, presets in ``training/presets/topics.yaml``).
-  Message times are ``header.stamp`` (else the bag's receive time). Sample times run
-  every ``cadence`` from the first time every topic has a message to the last time all
-  can be evaluated; at each, T0 and Q are interpolated linearly between the two
-  messages around it (a message within 1 us is taken as is) and the orbit state is
-  held from the last message (its orbit angle advanced along the circular orbit, the
-  orbit number counted on past 360 deg); a
-  sample whose messages are more than ``max_gap_s`` apart (or older) is dropped, and
+  Message times are ``header.stamp`` (else the bag's receive time). Sample times
+  (:func:`sample_times`) run from the first time every topic has a message to the last
+  time all can be evaluated: every ``cadence`` (``grid``, recordings of the live
+  system) or on the truth's own messages about ``cadence`` apart (``truth``, the
+  ``generate`` set: its records, as before); at each, T0 and Q are interpolated
+  linearly between the two messages around it (a message within 1 us is taken as is)
+  and the orbit state is held from the last message (its orbit angle advanced along the
+  circular orbit, the orbit number counted on past 360 deg); a sample whose messages
+  are more than ``max_gap_s`` apart (or older) is dropped, and
   every bag gets one line saying what was not used and why. The target is the
   embedded HF solver run for the horizon from T0 with Q held constant (one batched
   :meth:`PhysicsSolver.solve` over all samples). Ground truth is explicit: the node's
@@ -75,6 +77,7 @@ def _empty(n: int, source: str) -> Samples:
 # ----------------------------------------------------------------------------- bags
 
 EXACT_S = 1e-6          # a sample time this close to a message's time takes that message
+SAMPLE_TIMES = ('grid', 'truth')
 
 
 @dataclass(frozen=True)
@@ -87,11 +90,13 @@ class BagTopics:
     orbit: str
     truth_is_estimate: bool = False     # the node's own ~/thermal_state taken as truth
     max_gap_s: float = 900.0
+    sample_times: str = 'grid'          # 'grid': every cadence; 'truth': truth messages
 
 
 def bag_topics(preset: str = 'generate', namespace: str = '', truth: str | None = None,
                loads: str | None = None, orbit: str | None = None,
-               truth_from_estimate: bool = False, max_gap_s: float = 900.0) -> BagTopics:
+               truth_from_estimate: bool = False, max_gap_s: float = 900.0,
+               sample_times: str | None = None) -> BagTopics:
     """The topics of ``preset`` (training/presets/topics.yaml, ``{ns}`` = ``namespace``),
     with the given topic names on top. Ground truth must be explicit: a truth topic, or
     ``truth_from_estimate`` with a preset that names the node's estimate."""
@@ -121,8 +126,13 @@ def bag_topics(preset: str = 'generate', namespace: str = '', truth: str | None 
                        ('orbit', orbit or p.get('orbit'))):
         if not isinstance(name, str) or not name.startswith('/'):
             raise DatasetError(f'{what} topic {name!r}: must be an absolute topic name')
+    sample_times = sample_times or p.get('sample_times', 'grid')
+    if sample_times not in SAMPLE_TIMES:
+        raise DatasetError(f'sample times {sample_times!r}: must be one of '
+                           f'{", ".join(SAMPLE_TIMES)}')
     return BagTopics(truth=truth, loads=loads or p['loads'], orbit=orbit or p['orbit'],
-                     truth_is_estimate=truth_from_estimate, max_gap_s=float(max_gap_s))
+                     truth_is_estimate=truth_from_estimate, max_gap_s=float(max_gap_s),
+                     sample_times=sample_times)
 
 
 def resample(times_s: np.ndarray, values: np.ndarray, t: np.ndarray, max_gap_s: float,
@@ -159,6 +169,27 @@ def resample(times_s: np.ndarray, values: np.ndarray, t: np.ndarray, max_gap_s: 
         w = ((t[between] - ta) / (tb - ta)).reshape((-1,) + (1,) * (values.ndim - 1))
         out[between] = (1 - w) * values[ac[between]] + w * values[bc[between]]
     return out, exact | between
+
+
+def sample_times(truth_s: np.ndarray, start: float, end: float, cadence_s: float,
+                 how: str = 'grid') -> np.ndarray:
+    """The sample times in [start, end]: ``'grid'``, every ``cadence_s`` from ``start``;
+    ``'truth'``, the truth's own message times thinned to about ``cadence_s`` apart (the
+    next at least ``cadence_s`` minus half the median message spacing after the last one,
+    so regular records are taken every ``round(cadence / spacing)``)."""
+    if end < start:
+        return np.zeros(0)
+    if how == 'grid':
+        return start + cadence_s * np.arange(int(math.floor((end - start) / cadence_s
+                                                            + 1e-9)) + 1)
+    t = np.asarray(truth_s, float)
+    half = 0.5 * float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    picked, due = [], -np.inf
+    for x in t[(t >= start - EXACT_S) & (t <= end + EXACT_S)]:
+        if x >= due - EXACT_S:
+            picked.append(x)
+            due = x + cadence_s - half
+    return np.array(picked)
 
 
 @dataclass
@@ -227,8 +258,7 @@ def bag_part(path, sc, topics: BagTopics, cadence_s: float) -> BagPart:
     start = max(tt[0], tq[0], to[0])
     end = min(tt[-1], tq[-1], to[-1] + gap)
     span = max(tt[-1], tq[-1], to[-1]) - min(tt[0], tq[0], to[0])
-    n = int(math.floor((end - start) / cadence_s + 1e-9)) + 1 if end >= start else 0
-    s = start + cadence_s * np.arange(n)
+    s = sample_times(tt, start, end, cadence_s, topics.sample_times)
     T0, ok_t = resample(tt, T, s, gap, 'linear')
     Qs, ok_q = resample(tq, Q, s, gap, 'linear')
     orb = np.array([[m.orbit_number, m.beta_deg, m.orbit_angle_deg] for m in orbit.messages],
@@ -252,7 +282,9 @@ def bag_part(path, sc, topics: BagTopics, cadence_s: float) -> BagPart:
     not_used += lost
     if others:
         not_used.append('topics ' + ', '.join(sorted(others)))
-    note = (f'bag {path}: {len(samples)} samples every {cadence_s:g} s from {span:g} s of '
+    every = (f'every {cadence_s:g} s' if topics.sample_times == 'grid' else
+             f'on {truth.topic} messages about {cadence_s:g} s apart')
+    note = (f'bag {path}: {len(samples)} samples {every} from {span:g} s of '
             f'recording; not used: {"; ".join(not_used) if not_used else "nothing"}')
     return BagPart(str(path), samples, set(samples.orbit.tolist()), note)
 

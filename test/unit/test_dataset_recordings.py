@@ -67,6 +67,18 @@ def test_hold_takes_the_last_message_not_older_than_the_gap(ts, t, gap):
             assert out[k, 0] == before[-1]
 
 
+@pytest.mark.parametrize('step,cadence,stride', [
+    (59.8, 600.0, 10), (60.3, 60.0, 1), (20.0, 45.0, 2), (30.0, 100.0, 3)])
+def test_truth_sample_times_take_every_round_cadence_over_spacing_record(step, cadence, stride):
+    t = 17.0 + step * np.arange(200)
+    picked = db.sample_times(t, t[3], t[150], cadence, 'truth')
+    np.testing.assert_array_equal(picked, t[3:151:stride])
+    grid = db.sample_times(t, t[3], t[150], cadence, 'grid')
+    np.testing.assert_allclose(np.diff(grid), cadence)
+    assert grid[0] == t[3] and grid[-1] <= t[150] < grid[-1] + cadence
+    assert not len(db.sample_times(t, 5.0, 4.0, cadence, 'grid'))
+
+
 # ----------------------------------------------------------------------------- a recording
 
 def truth_k(sc, t):
@@ -152,6 +164,11 @@ def test_a_recording_is_resampled_onto_the_sample_times(recording, td_sc):
                                                      abs=1e-6)
     assert set(s.orbit.tolist()) == {0, 1, 2} and set(s.beta_deg.tolist()) == {BETA}
     assert part.note.startswith(f'bag {bag_dir / "run1"}: {len(s)} samples every 45 s')
+    # on the truth's own messages instead: 30 s messages, ~50 s apart -> every 2nd
+    on_truth = db.bag_topics('node', NS, truth=TRUTH, max_gap_s=90.0, sample_times='truth')
+    (p2,) = db.read_bags(bag_dir, td_sc, on_truth, cadence_s=50.0)
+    np.testing.assert_allclose(np.diff(p2.samples.time_s), 60.0)
+    assert f'samples on {TRUTH} messages about 50 s apart' in p2.note
     assert f'topics /rosout_like, {ESTIMATE}' in part.note
 
 

@@ -52,6 +52,9 @@ def add_arguments(p) -> None:
     p.add_argument('--max-gap', type=float, default=None, metavar='S',
                    help='largest gap between messages that a sample is interpolated across '
                         f'or an orbit state held over (default: {d["max_gap"]:g} s)')
+    p.add_argument('--sample-times', default=None, choices=('grid', 'truth'),
+                   help='grid: every --cadence s, interpolated; truth: on the truth topic\'s '
+                        'messages about --cadence apart (default: the topic set\'s)')
     p.add_argument('--td', default=None, metavar='DIR',
                    help='directory of Thermal Desktop CSV exports + node_map.yaml (+ cases.yaml) '
                         f'(default: {d["td"]})')
@@ -96,7 +99,7 @@ def run(args) -> int:
     if bag_dir:
         topics = db.bag_topics(opt['topics'], args.namespace, args.truth_topic,
                                args.loads_topic, args.orbit_topic, args.truth_from_estimate,
-                               float(opt['max_gap']))
+                               float(opt['max_gap']), args.sample_times)
         if topics.truth_is_estimate:
             print(f'thermal-piml dataset: warning: ground truth is the node\'s own estimate '
                   f'({topics.truth}), not a measurement or a simulator', file=sys.stderr)

@@ -35,8 +35,9 @@ def node_topics(namespace: str) -> list:
     """The topics of the ``node`` set of training/presets/topics.yaml under ``namespace``."""
     from thermal_piml_ros.training.presets import load_preset
     ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
-    return [v.replace('{ns}', ns) for v in load_preset('topics')['node'].values()
-            if isinstance(v, str)]
+    node = load_preset('topics')['node']
+    return [node[k].replace('{ns}', ns) for k in ('estimate', 'loads', 'orbit', 'sensors')
+            if isinstance(node.get(k), str)]
 
 
 def run(args) -> int:
