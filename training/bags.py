@@ -22,7 +22,7 @@ writes (:func:`open_bag_writer`): ``metadata.yaml`` version 9 with ``ros_distro:
 jazzy``, per topic ``type_description_hash`` (RIHS01) and ``offered_qos_profiles`` as a
 list of mappings; mcap channels carry ``offered_qos_profiles`` and ``topic_type_hash``
 in their metadata, sqlite3 topics their ``type_description_hash``. Reading accepts
-versions 8 and 9 (bags written before this change are version 8). Stamps of
+versions 1 to 9 (bags written before this change are version 8; Humble writes 5). Stamps of
 ``generate`` bags are ``EPOCH_S`` + seconds since the start of the recorded orbit (orbit
 noon). The bag's ``metadata.yaml`` carries
 ``custom_data`` with the spacecraft hash, beta, orbit number, cadence and the
@@ -71,7 +71,7 @@ CUSTOM_PREFIX = 'thermal_piml.'
 CHECKSUM_KEY = CUSTOM_PREFIX + 'storage_sha256'   # "file:sha256 ..." of the storage files
 MAX_METADATA_BYTES = 1024 * 1024
 BAG_VERSION = 9                  # rosbag2 metadata version Jazzy writes
-READ_VERSIONS = (8, 9)           # versions read (Iron / Jazzy)
+READ_VERSIONS = tuple(range(1, 10))   # every version up to Jazzy's (Humble writes 5)
 ROS_DISTRO = 'jazzy'
 
 _MSG_DIRS = (
@@ -308,8 +308,8 @@ def _read_metadata(path: pathlib.Path) -> dict:
                        f'rosbag2_bagfile_information with relative_file_paths)')
     version = info.get('version')
     if version not in READ_VERSIONS:
-        raise BagError(f'bag {path}: rosbag2 metadata version {version!r} is not read (only '
-                       f'{" and ".join(map(str, READ_VERSIONS))}: Iron and Jazzy)')
+        raise BagError(f'bag {path}: rosbag2 metadata version {version!r} is not read '
+                       f'(versions {READ_VERSIONS[0]} to {READ_VERSIONS[-1]} are)')
     if not isinstance(info.get('custom_data') or {}, dict):
         raise BagError(f'bag {path}: metadata.yaml is corrupt or truncated (custom_data is '
                        f'not a mapping)')

@@ -310,7 +310,7 @@ def _version8_bag(path, rec):
                 w.write(conns[t], ns, store.serialize_cdr(m, bags.TOPICS[t]))
 
 
-def test_version_8_bags_are_still_read_and_other_versions_refused(tmp_path):
+def test_version_8_and_older_bags_are_still_read_and_unknown_versions_refused(tmp_path):
     import yaml
     rec = small_recording()
     _version8_bag(tmp_path / 'v8', rec)
@@ -321,9 +321,15 @@ def test_version_8_bags_are_still_read_and_other_versions_refused(tmp_path):
     series, others, _ = bags.read_topics(tmp_path / 'v8', {bags.TOPIC_LOADS: (bags.TYPE_LOADS,)})
     assert len(series[bags.TOPIC_LOADS]) == 4
     assert set(others) == {bags.TOPIC_ORBIT, bags.TOPIC_TEMPERATURES}
-    for version in (7, 10, 'x'):
+    import shutil
+    humble = tmp_path / 'v5'                # as Humble's rosbag2 labels its bags
+    shutil.copytree(tmp_path / 'v8', humble)
+    meta = yaml.safe_load((humble / 'metadata.yaml').read_text())
+    meta['rosbag2_bagfile_information']['version'] = 5
+    (humble / 'metadata.yaml').write_text(yaml.safe_dump(meta))
+    assert bags.read_orbit_bag(humble).orbit_number == rec.orbit_number
+    for version in (0, 10, 'x'):
         d = tmp_path / f'v{version}'
-        import shutil
         shutil.copytree(tmp_path / 'v8', d)
         meta = yaml.safe_load((d / 'metadata.yaml').read_text())
         meta['rosbag2_bagfile_information']['version'] = version
