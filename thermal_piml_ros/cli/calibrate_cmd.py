@@ -118,8 +118,8 @@ def read_data(args, sc) -> dict:
         data = dict(T0=s.T0, Q=s.Q, T_target=s.T_target, orbit=s.orbit, time_s=s.time_s)
     else:
         from thermal_piml_ros.training import dataset_builder as db
-        data = recording_samples(db.read_bags(args.bags, sc, calibration=True), args.cadence,
-                                 horizon)
+        data = recording_samples(db.read_orbit_recordings(args.bags, sc, calibration=True),
+                                 args.cadence, horizon)
     for k in ('T0', 'Q', 'T_target'):
         if data[k].ndim != 2 or data[k].shape[1] != sc.n_dense:
             raise ValueError(f'data: {k} has shape {data[k].shape}, the spacecraft has '
