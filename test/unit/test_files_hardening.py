@@ -361,3 +361,12 @@ def test_cli_gives_one_line_for_a_dev_zero_spacecraft(tmp_path):
     r = run_cli('predict', case, timeout=60)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert '/dev/zero' in r.stderr and 'not a regular file' in r.stderr
+
+
+def test_a_huge_argument_is_not_echoed_back(capsys):
+    """A 10 kB --model value gets one short line (argparse would echo it in full)."""
+    with pytest.raises(SystemExit) as exc:
+        main(['predict', 'case.json', '--model', 'x' * 10000])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err[-1]) < 400 and 'invalid choice' in err[-1]

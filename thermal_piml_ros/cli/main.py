@@ -49,11 +49,24 @@ def _load(name: str):
     return importlib.import_module(COMMANDS[name][0])
 
 
+MAX_ERROR_CHARS = 300      # an argument error (e.g. a 10 kB --model value) is not echoed in full
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with argument errors cut to one line of at most MAX_ERROR_CHARS."""
+
+    def error(self, message):
+        message = ' '.join(str(message).split())
+        if len(message) > MAX_ERROR_CHARS:
+            message = message[:MAX_ERROR_CHARS] + '...'
+        super().error(message)
+
+
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog='thermal-piml',
         description='Physics-informed ML spacecraft thermal prediction (thermal_piml_ros).')
-    sub = parser.add_subparsers(dest='command', metavar='COMMAND')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', parser_class=_Parser)
     for name, (_, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
         if only is None or only == name:
