@@ -178,13 +178,14 @@ def recording(tmp_path_factory, namespaced_node, ros_env, ros_domain_id):
             # the recorder subscribed to every simulator topic and to the node's estimate
             wait(lambda: all(recorder_subscribes(sim.node, t)
                              for t in list(sim.pubs) + [f'{NODE}/thermal_state'])
+                 and all(pub.get_subscription_count() > 0 for pub in sim.pubs.values())
                  or rec.poll() is not None, 60, 'the recorder\'s subscriptions')
             assert rec.poll() is None, rec.communicate()[1]
             for _ in range(50):              # the recorder's clock is /clock before any data
                 sim.clock(START_S)
                 time.sleep(0.01)
             sim.run(START_S + 1.3 * sim.period_s)
-            time.sleep(0.5)
+            time.sleep(2.0)                  # the last messages reach the recorder
             rec.send_signal(signal.SIGINT)
             out, err = rec.communicate(timeout=60)
             assert rec.returncode == 0, err
@@ -208,8 +209,12 @@ def test_the_bag_is_what_rosbag2_records(recording):
     assert not list(bag.parent.glob('.sat1_bag*'))         # no temporary left
     topics = {t['topic_metadata']['name']: t for t in meta['topics_with_message_count']}
     assert set(PERIODS) | {TRUTH, '/clock', f'{NODE}/thermal_state'} <= set(topics)
-    for topic, n in published.items():      # every published message recorded
-        assert topics[topic]['message_count'] == n, (topic, n)
+    sensors = f'{NODE}/measured_temperatures'      # published best effort (SensorDataQoS)
+    for topic, n in published.items():      # every reliable message recorded
+        if topic == sensors:                # best effort may drop under load, never add
+            assert 0 < topics[topic]['message_count'] <= n, (topic, n)
+        else:
+            assert topics[topic]['message_count'] == n, (topic, n)
     best_effort = topics[f'{NODE}/measured_temperatures']['topic_metadata']
     assert [q['reliability'] for q in best_effort['offered_qos_profiles']] == ['best_effort']
     assert topics[TRUTH]['topic_metadata']['offered_qos_profiles'][0]['reliability'] == \
