@@ -10,18 +10,23 @@ from hypothesis import strategies as st
 from thermal_piml_ros.geometry.mesh import conductor_links, node_mesh
 from thermal_piml_ros.geometry.spacecraft import SpacecraftError
 from thermal_piml_ros.geometry.spacecraft_parser import parse_spacecraft
+from thermal_piml_ros.common.constants import SIGMA
+from thermal_piml_ros.geometry.mesh import radiating_areas
+from thermal_piml_ros.physics import explicit_solver
 from thermal_piml_ros.physics.conduction import LinkedStencil
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 from thermal_piml_ros.physics.network import build_network, conduction_matrix
+from thermal_piml_ros.physics.physical_bounds import physical_bounds
 from thermal_piml_ros.training.reference_solver import build_model
 
 
 def two_plates(conductors, dissipation=None, *, dense=4, conductivity=2000.0, dt=0.05,
-               horizon=50.0, gap=0.0):
-    """Two 0.4 x 0.4 m plates, side by side along x (sharing an edge when gap = 0); eps = 0."""
+               horizon=50.0, gap=0.0, emissivity=0.0):
+    """Two 0.4 x 0.4 m plates, side by side along x (sharing an edge when gap = 0); eps = 0
+    unless given."""
     data = {
         'name': 'two_plates',
-        'materials': {'m': {'emissivity': 0.0, 'absorptivity': 0.5, 'specific_heat': 900.0,
+        'materials': {'m': {'emissivity': emissivity, 'absorptivity': 0.5, 'specific_heat': 900.0,
                             'conductivity': conductivity, 'density': 2700.0,
                             'thickness': 0.002}},
         'surfaces': [{'name': 'a', 'type': 'rectangle', 'material': 'm', 'origin': [0, 0, 0],
@@ -261,3 +266,34 @@ def test_reference_solver_carries_the_conductors_and_the_dissipation():
     assert heat.sum() == pytest.approx(P)                       # conductors conserve energy
     assert heat[fine_a].sum() == pytest.approx(P - G * 40.0)    # a: P in, G dT out
     assert dTdt[fine_a].mean() == pytest.approx((P - G * 40.0) / Ca)
+
+
+def test_a_dissipating_surface_raises_the_hot_bound_above_its_own_equilibrium():
+    """At the stated hot bound, a dissipating plate under the largest environment load the
+    bound allows (one-sided full sun + albedo + Earth IR per radiating area) loses heat in
+    the solver's own power balance; at the bound without dissipation it would still heat."""
+    P, eps = 400.0, 0.5
+    plain = two_plates([], None, emissivity=eps)
+    hot = two_plates([], {'a': P}, emissivity=eps)
+    zero = two_plates([], {'a': 0.0}, emissivity=eps)
+    b_plain, b_hot = physical_bounds(plain), physical_bounds(hot)
+    assert physical_bounds(zero).hot_equilibrium_k == b_plain.hot_equilibrium_k
+    assert np.array_equal(physical_bounds(zero).max_loads_w, b_plain.max_loads_w)
+    nod = hot.dense_nodalization
+    net = build_network(hot, nod, no_radiation(hot), rad_dtype=np.float64)
+    env, m = hot.environment, hot.materials['m']
+    q_env = m.absorptivity * env.solar_constant * (1 + env.albedo) + eps * env.earth_ir
+    Q = net.to_internal(q_env * radiating_areas(hot, nod))
+    a = net.to_internal(np.arange(hot.n_dense) < 16) > 0
+
+    def net_power(T_k):
+        T = np.full(net.n_pad, T_k)
+        return np.asarray(explicit_solver.power(net.op, T, Q))[a]
+    assert (net_power(b_plain.hot_equilibrium_k) > 0).all()     # the old bound is exceeded
+    assert (net_power(b_hot.hot_equilibrium_k) <= 1e-9 * P).all()
+    assert b_hot.max_k == 2.0 * b_hot.hot_equilibrium_k
+    # a node's load bound leaves room for its share of the dissipation
+    share = np.where(np.arange(hot.n_dense) < 16, P / 16, 0.0)
+    radiated = eps * SIGMA * radiating_areas(hot, nod) * b_hot.max_k ** 4
+    assert b_hot.max_loads_w + share == pytest.approx(radiated, rel=1e-12)
+    assert (b_hot.max_loads_w > 0).all()

@@ -9,7 +9,9 @@ Bounds (all from the spacecraft file, so a hotter or colder design moves them):
   (emissivities below ``EMISSIVITY_FLOOR`` = 0.05 count as 0.05: such a surface is held
   by conduction, and the bound stays finite).
   No node under environment loads alone can be hotter in steady state; the default
-  spacecraft gives about 382 K.
+  spacecraft gives about 382 K. A surface's constant ``dissipation`` (W, spread over its
+  nodes) adds its flux per radiating area ``P / A`` to that plate's absorbed flux, made of
+  the surface's own material; the hottest of these plates sets the bound.
 * ``max_k = 2 * hot_equilibrium_k`` (about 764 K): the largest temperature accepted as a
   state (initial state, measurement, estimate) or returned by a model. A state above it is
   not a spacecraft in orbit (aluminium melts at 933 K).
@@ -17,7 +19,8 @@ Bounds (all from the spacecraft file, so a hotter or colder design moves them):
   (``min_measurement_k``, 2.7 K by default) is not physical either.
 * ``max_loads_w``: per dense node, the power the node radiates at ``max_k``
   (``e sigma A_rad max_k ** 4``, about 100 W for a default main-box node against 6.5 W
-  of environment load at most): a larger steady load would drive the node past ``max_k``.
+  of environment load at most) less the node's share of its surface's dissipation: a
+  larger steady load would drive the node past ``max_k``.
 
 :func:`check_prediction_inputs` and :func:`check_prediction_output` apply these to one
 prediction: ``thermal-piml predict`` and the node's ``~/predict_temperatures`` both call them.
@@ -52,14 +55,33 @@ class PhysicalBounds:
                 f'{self.hot_equilibrium_k:.1f} K)')
 
 
-def hot_equilibrium_k(sc: Spacecraft) -> float:
-    """Equilibrium of a one-sided plate in full sun + albedo + Earth IR (module docstring)."""
+def _plate_equilibrium_k(sc: Spacecraft, material, flux_w_m2: float = 0.0) -> float:
+    """A one-sided plate of ``material`` in full sun + albedo + Earth IR, plus an internal
+    flux (W per m^2 of radiating area)."""
     env = sc.environment
-    best = 0.0
-    for m in sc.materials.values():
-        e = max(m.emissivity, EMISSIVITY_FLOOR)
-        q = m.absorptivity * env.solar_constant * (1.0 + env.albedo) + e * env.earth_ir
-        best = max(best, (q / (e * SIGMA)) ** 0.25)
+    e = max(material.emissivity, EMISSIVITY_FLOOR)
+    q = material.absorptivity * env.solar_constant * (1.0 + env.albedo) + e * env.earth_ir
+    return float(((q + flux_w_m2) / (e * SIGMA)) ** 0.25)
+
+
+def dissipation_per_node_w(sc: Spacecraft, nodalization=None) -> np.ndarray:
+    """(N,) each node's share of its surface's constant dissipation, W (as the solver
+    spreads it: equally over the surface's nodes)."""
+    nod = sc.dense_nodalization if nodalization is None else nodalization
+    counts = np.array([s.node_count(int(n)) for s, n in zip(sc.surfaces, nod)])
+    return np.repeat(sc.dissipation_w() / counts, counts)
+
+
+def hot_equilibrium_k(sc: Spacecraft) -> float:
+    """The hottest plate equilibrium of the module docstring: every material without
+    dissipation, and every dissipating surface's nodes with their flux."""
+    best = max(_plate_equilibrium_k(sc, m) for m in sc.materials.values())
+    if sc.dissipation:
+        flux = dissipation_per_node_w(sc) / radiating_areas(sc, sc.dense_nodalization)
+        for s, sl in zip(sc.surfaces, sc.dense_slices()):
+            if flux[sl].size and flux[sl].max() > 0:
+                best = max(best, _plate_equilibrium_k(sc, sc.material_of(s),
+                                                      float(flux[sl].max())))
     return float(best)
 
 
@@ -72,7 +94,7 @@ def physical_bounds(sc: Spacecraft) -> PhysicalBounds:
     eps = np.concatenate([np.full(s.node_count(n), max(sc.material_of(s).emissivity,
                                                        EMISSIVITY_FLOOR))
                           for s, n in zip(sc.surfaces, nod)])
-    q_max = eps * SIGMA * radiating_areas(sc, nod) * t_max ** 4
+    q_max = eps * SIGMA * radiating_areas(sc, nod) * t_max ** 4 - dissipation_per_node_w(sc)
     q_max.setflags(write=False)
     return PhysicalBounds(hot_equilibrium_k=t_hot, min_k=0.0, max_k=t_max,
                           min_measurement_k=float(sc.solver.sink_temperature),
