@@ -38,6 +38,7 @@ FIT_MATERIAL_KEYS = ('emissivity', 'specific_heat', 'conductivity', 'density', '
 POSITIVE_KEYS = ('specific_heat', 'density', 'thickness')   # schema: > 0
 MIN_FRACTION = 1e-3        # a strictly positive parameter's schema bound: >= 1e-3 x start
 CHUNK = 64                 # samples per compiled residual / Jacobian evaluation
+CHAIN_CHUNK = 8            # chained rollouts per compiled evaluation (rollout objective)
 T_STABLE_K = 400.0         # stability of the explicit step is checked up to this
 PENALTY_K = 1e3            # residual returned where a trial point is unstable
 
@@ -189,15 +190,95 @@ def fill_unobserved(sc: Spacecraft, T: np.ndarray, observed: np.ndarray) -> np.n
     return out
 
 
+@dataclass
+class ChainData:
+    """Chained rollouts for the ``rollout`` objective: C chains of W segments of one horizon.
+
+    Chain c starts from T0[c] (C, N_d); segment k holds loads Q[c, k] (C, W, N_d) and ends
+    at T_target[c, k], measured where ``observed[c, k]``; padded segments observe nothing.
+    """
+
+    T0: np.ndarray
+    Q: np.ndarray
+    T_target: np.ndarray
+    observed: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.T0)
+
+    def subset(self, idx) -> 'ChainData':
+        return ChainData(self.T0[idx], self.Q[idx], self.T_target[idx], self.observed[idx])
+
+    def flat(self) -> FitData:
+        """The segments as (C W) samples (T0 is not each segment's start: use only the
+        targets and the mask, e.g. for :func:`errors`)."""
+        n = self.T0.shape[-1]
+        return FitData(np.repeat(self.T0, self.Q.shape[1], axis=0), self.Q.reshape(-1, n),
+                       self.T_target.reshape(-1, n), self.observed.reshape(-1, n))
+
+
+def chain_samples(data: FitData, orbit, time_s, horizon_s: float,
+                  segments: int | None = None) -> ChainData:
+    """Chains of the samples that follow each other: same orbit, each starting where the
+    previous one ends (``time_s`` one horizon apart). A chain starts from its first sample's
+    T0; ``segments`` splits every chain into windows of at most that many segments (None:
+    each chain whole, e.g. an export). Shorter windows are padded with unobserved segments.
+    """
+    orbit, t = np.asarray(orbit), np.asarray(time_s, float)
+    order = np.lexsort((t, orbit))
+    runs, cur = [], [order[0]] if len(order) else []
+    for a, b in zip(order[:-1], order[1:]):
+        if orbit[a] == orbit[b] and abs(t[b] - t[a] - horizon_s) <= 1e-6 * max(1.0, horizon_s):
+            cur.append(b)
+        else:
+            runs.append(cur)
+            cur = [b]
+    if cur:
+        runs.append(cur)
+    if segments is not None:
+        if segments < 1:
+            raise CalibrationError(f'rollout segments must be >= 1, got {segments}')
+        runs = [r[a:a + segments] for r in runs for a in range(0, len(r), segments)]
+    runs = [r for r in runs if len(r) >= 2]
+    if not runs:
+        raise CalibrationError('rollout objective: no two samples follow each other (same '
+                               f'orbit, {horizon_s:g} s apart)')
+    W = max(len(r) for r in runs)
+    n = data.T0.shape[1]
+    Q = np.zeros((len(runs), W, n))
+    Tt = np.zeros((len(runs), W, n))
+    obs = np.zeros((len(runs), W, n), bool)
+    for c, r in enumerate(runs):
+        Q[c, :len(r)], Tt[c, :len(r)], obs[c, :len(r)] = (data.Q[r], data.T_target[r],
+                                                         data.observed[r])
+        Q[c, len(r):] = data.Q[r[-1]]
+    return ChainData(data.T0[[r[0] for r in runs]], Q, Tt, obs)
+
+
 # ----------------------------------------------------------------------------- the model
+
+OBJECTIVES = ('sample', 'rollout', 'both')
+
 
 class Objective:
     """Residuals r(x) (HF minus data at observed nodes, K) of scaled parameters
-    x = value / scale, with a JAX forward-mode Jacobian."""
+    x = value / scale, with a JAX forward-mode Jacobian.
+
+    ``objective``: 'sample' (the 50 s sample error of ``data``), 'rollout' (the error at
+    the end of every segment of the chained rollouts ``chains``: long-term drift) or
+    'both' (the two residual vectors, one after the other)."""
 
     def __init__(self, sc: Spacecraft, params: list, view_factors, data: FitData,
-                 n_steps: int | None = None):
+                 n_steps: int | None = None, *, objective: str = 'sample',
+                 chains: ChainData | None = None):
         configure_jax()
+        if objective not in OBJECTIVES:
+            raise CalibrationError(f'objective must be one of {", ".join(OBJECTIVES)}, got '
+                                   f'{objective!r}')
+        if objective != 'sample' and (chains is None or not len(chains)):
+            raise CalibrationError(f'objective {objective}: no chained rollouts in the data')
+        self.objective = objective
+        self.chains = chains if objective != 'sample' else None
         free_dissipation = {p.name: p.start for p in params if p.name.startswith('dissipation.')}
         if free_dissipation:     # a surface without dissipation in the file gets an explicit 0
             sc = with_parameters(sc, free_dissipation)
@@ -221,12 +302,23 @@ class Objective:
                 self._slots.append(('d', 'dissipation', surf_names.index(rest)))
         net = build_network(sc, sc.dense_nodalization, self.view_factors, compress=True)
         self.perm, self.inv_perm = net.perm, net.inv_perm
+        # Tangent groups of the Jacobian: emissivities change the radiation matrix, the
+        # others do not. Differentiating each group on its own keeps the radiation
+        # matrix's tangent (a dense (Nc, Nc) product per tangent and step) to the
+        # emissivity columns; the other columns see it as a constant.
+        rad = [k for k, sl in enumerate(self._slots) if sl[:2] == ('m', 'emissivity')]
+        self.tangent_groups = tuple(tuple(g) for g in
+                                    (rad, [k for k in range(len(params)) if k not in rad]) if g)
+        self._order = np.argsort(np.concatenate(self.tangent_groups))
         self._res = jax.jit(self._chunk_residual)
-        self._jac = jax.jit(jax.jacfwd(self._chunk_residual))
+        self._jac = jax.jit(self._chunk_jacobian)
 
     # parameters -> tables
     def tables(self, x, xp):
-        values = xp.asarray(x) * self.scale
+        return self._tables_of(list(xp.asarray(x) * self.scale), xp)
+
+    def _tables_of(self, values, xp):
+        """Material and coupling tables with slot k set to ``values[k]`` (file units)."""
         mats = {f: xp.asarray(getattr(self.mats0, f)) for f in MaterialTable._fields}
         cpl = {f: xp.asarray(getattr(self.cpl0, f)) for f in Couplings._fields}
         for k, (kind, field, idx) in enumerate(self._slots):
@@ -237,7 +329,10 @@ class Objective:
         return MaterialTable(**mats), Couplings(**cpl)
 
     def network(self, x, xp=np):
-        mats, cpl = self.tables(x, xp)
+        return self._network_of(self.tables(x, xp), xp)
+
+    def _network_of(self, tables, xp):
+        mats, cpl = tables
         return build_network(self.sc, self.sc.dense_nodalization, self.view_factors,
                              materials=mats, couplings=cpl, compress=True, xp=xp)
 
@@ -245,15 +340,39 @@ class Objective:
         net = self.network(np.asarray(x, float))
         return self.sc.solver.dt <= max_stable_dt(stability_rows(net.op), T_STABLE_K)
 
-    def _chunk_residual(self, x, T0, Q, T_target, weight):
-        op = self.network(x, jnp).op
-        T = solver.rollout(op, T0[:, self.perm], Q[:, self.perm], self.n_steps)
-        return ((T[:, self.inv_perm] - T_target) * weight).ravel()
+    def _residual_of(self, values, T0, Q, T_target, weight):
+        op = self._network_of(self._tables_of(values, jnp), jnp).op
+        if Q.ndim == 3:         # chains (C, W, N): the end of every segment
+            T = solver.rollout_chains(op, T0[:, self.perm], Q[..., self.perm], self.n_steps)
+        else:
+            T = solver.rollout(op, T0[:, self.perm], Q[:, self.perm], self.n_steps)
+        return ((T[..., self.inv_perm] - T_target) * weight).ravel()
 
-    def _chunks(self, data: FitData):
-        for a in range(0, len(data), CHUNK):
-            b = min(len(data), a + CHUNK)
-            pad = CHUNK - (b - a)
+    def _chunk_residual(self, x, T0, Q, T_target, weight):
+        return self._residual_of(list(x * self.scale), T0, Q, T_target, weight)
+
+    def _chunk_jacobian(self, x, T0, Q, T_target, weight):
+        """d residual / dx (rows, p): forward mode, all tangents of a group in one rollout
+        (``jacfwd`` vmaps them, so every step's products serve the group's tangents x the
+        chunk's samples); the parameters outside the group enter as constants, so their
+        tangents are structurally zero and cost nothing."""
+        blocks = []
+        for group in self.tangent_groups:
+            def f(xg, group=group):
+                values = [x[k] * self.scale[k] for k in range(len(self.params))]
+                for i, k in enumerate(group):
+                    values[k] = xg[i] * self.scale[k]
+                return self._residual_of(values, T0, Q, T_target, weight)
+            blocks.append(jax.jacfwd(f)(x[np.array(group)]))
+        return jnp.concatenate(blocks, axis=1)[:, self._order]
+
+    @staticmethod
+    def _chunks(data, size: int = CHUNK):
+        """(n_real, (T0, Q, T_target, weight)) of ``size`` samples or chains each (the last
+        padded by repeating its last entry with weight 0)."""
+        for a in range(0, len(data), size):
+            b = min(len(data), a + size)
+            pad = size - (b - a)
             sl = [np.concatenate([x[a:b], np.repeat(x[b - 1:b], pad, axis=0)])
                   for x in (data.T0, data.Q, data.T_target)]
             w = np.concatenate([data.observed[a:b], np.zeros((pad,) + data.observed.shape[1:],
@@ -263,6 +382,18 @@ class Objective:
     @staticmethod
     def _keep(n_real: int, w):
         return np.flatnonzero(w[:n_real].ravel() > 0)
+
+    def _parts(self):
+        """The (data, chunk size) pairs whose residuals make up r(x)."""
+        parts = []
+        if self.objective in ('sample', 'both'):
+            parts.append((self.data, CHUNK))
+        if self.chains is not None:
+            parts.append((self.chains, CHAIN_CHUNK))
+        return parts
+
+    def n_residuals(self) -> int:
+        return int(sum(d.observed.sum() for d, _ in self._parts()))
 
     def predict(self, x, data: FitData | None = None) -> np.ndarray:
         """(S, N) HF predictions at parameters x (all nodes)."""
@@ -274,21 +405,33 @@ class Objective:
             out.append(r.reshape(CHUNK, -1)[:n] + T0[:n])
         return np.concatenate(out)
 
+    def predict_chains(self, x, chains: ChainData) -> np.ndarray:
+        """(C, W, N) HF temperatures at the end of every segment of ``chains``."""
+        out = []
+        zero = np.zeros_like(chains.Q)
+        full = ChainData(chains.T0, chains.Q, zero, np.ones_like(chains.observed))
+        for n, (T0, Q, Tt, w) in self._chunks(full, CHAIN_CHUNK):
+            r = np.asarray(self._res(jnp.asarray(x, float), T0, Q, Tt, w))
+            out.append(r.reshape(Q.shape)[:n])
+        return np.concatenate(out)
+
     def residuals(self, x) -> np.ndarray:
         if not self.stable(x):
-            return np.full(int(self.data.observed.sum()), PENALTY_K)
+            return np.full(self.n_residuals(), PENALTY_K)
         out = []
-        for n, (T0, Q, Tt, w) in self._chunks(self.data):
-            r = np.asarray(self._res(jnp.asarray(x, float), T0, Q, Tt, w))
-            out.append(r[self._keep(n, w)])
+        for data, size in self._parts():
+            for n, (T0, Q, Tt, w) in self._chunks(data, size):
+                r = np.asarray(self._res(jnp.asarray(x, float), T0, Q, Tt, w))
+                out.append(r[self._keep(n, w)])
         r = np.concatenate(out)
         return np.where(np.isfinite(r), r, PENALTY_K)
 
     def jacobian(self, x) -> np.ndarray:
         out = []
-        for n, (T0, Q, Tt, w) in self._chunks(self.data):
-            J = np.asarray(self._jac(jnp.asarray(x, float), T0, Q, Tt, w))
-            out.append(J[self._keep(n, w)])
+        for data, size in self._parts():
+            for n, (T0, Q, Tt, w) in self._chunks(data, size):
+                J = np.asarray(self._jac(jnp.asarray(x, float), T0, Q, Tt, w))
+                out.append(J[self._keep(n, w)])
         return np.concatenate(out)
 
 
@@ -322,18 +465,27 @@ class CalibrationResult:
     fit_after: dict
     heldout_before: dict | None
     heldout_after: dict | None
+    objective: str = 'sample'
+    rollout: dict | None = None       # {'fit'|'heldout': {'before', 'after'}} of the chains
+    samples_fitted: int | None = None  # fitting samples the optimizer saw (fit_samples)
 
     def values(self) -> dict:
         return {p.name: float(v) for p, v in zip(self.params, self.fitted)}
 
     def report(self) -> dict:
         """The JSON report (keys as the issue lists them)."""
-        return {
+        out = {
             'parameters': {p.name: {'start': p.start, 'fitted': float(v), 'stderr': float(e)}
                            for p, v, e in zip(self.params, self.fitted, self.stderr)},
             'fit': {'before': self.fit_before, 'after': self.fit_after},
             'heldout': {'before': self.heldout_before, 'after': self.heldout_after},
             'iterations': int(self.iterations), 'seconds': round(float(self.seconds), 3)}
+        if self.samples_fitted is not None:     # the optimizer saw a subset (fit_samples)
+            out['fit']['samples_fitted'] = int(self.samples_fitted)
+        if self.objective != 'sample':
+            out['objective'] = self.objective
+            out['rollout'] = self.rollout
+        return out
 
 
 LOSSES = ('linear', 'soft_l1')
@@ -346,23 +498,39 @@ def loss_cost(r: np.ndarray, loss: str, f_scale: float) -> float:
     return float(0.5 * f_scale ** 2 * rho.sum())
 
 
+def spread_subset(n: int, k: int | None) -> np.ndarray:
+    """Indices of at most ``k`` of ``n`` samples, evenly spread (all when k is None)."""
+    if k is None or k >= n:
+        return np.arange(n)
+    if k < 1:
+        raise CalibrationError(f'fit samples must be >= 1, got {k}')
+    return np.unique(np.round(np.linspace(0, n - 1, k)).astype(int))
+
+
 def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
               heldout: FitData | None = None, *, max_iterations: int = 30,
-              tolerance: float = 1e-8, loss: str = 'linear',
-              progress=None) -> CalibrationResult:
+              tolerance: float = 1e-8, loss: str = 'linear', progress=None,
+              objective: str = 'sample', chains: ChainData | None = None,
+              heldout_chains: ChainData | None = None,
+              fit_samples: int | None = None) -> CalibrationResult:
     """Fit ``params`` to ``fit`` (see the module docstring); errors on ``heldout`` too.
 
     ``loss``: 'linear' (least squares) or 'soft_l1' (robust, about the absolute error for
     residuals above the start MAE; it weighs the bulk of the nodes over a few large
-    model-form differences). Stops when the relative change of the cost, of the
-    parameters or the gradient falls below ``tolerance`` (scipy's ftol / xtol / gtol), or
-    after ``max_iterations`` Jacobian evaluations. Raises :class:`CalibrationError` when
-    the fit diverges (its cost after the fit is not finite or larger than before).
+    model-form differences). ``objective``: 'sample', 'rollout' (the chained rollouts
+    ``chains``) or 'both' (:class:`Objective`). ``fit_samples``: the optimizer sees at
+    most this many of the fitting samples, evenly spread (each Jacobian costs about
+    ``samples x (1 + p)`` solves); the reported errors are on all of them. Stops when the
+    relative change of the cost, of the parameters or the gradient falls below
+    ``tolerance`` (scipy's ftol / xtol / gtol), or after ``max_iterations`` Jacobian
+    evaluations. Raises :class:`CalibrationError` when the fit diverges (its cost after
+    the fit is not finite or larger than before).
     """
     if loss not in LOSSES:
         raise CalibrationError(f'loss must be one of {", ".join(LOSSES)}, got {loss!r}')
     t0 = time.perf_counter()
-    obj = Objective(sc, params, view_factors, fit)
+    used = fit.subset(spread_subset(len(fit), fit_samples))
+    obj = Objective(sc, params, view_factors, used, objective=objective, chains=chains)
     x0 = np.ones(len(params))
     if not obj.stable(x0):
         raise CalibrationError('the start values give an unstable explicit step (solver.dt)')
@@ -377,14 +545,20 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
             progress(state['iterations'])
         return J
 
-    pred0 = obj.predict(x0)
+    pred0 = obj.predict(x0, fit)
     before = errors(sc, pred0, fit)
     if not math.isfinite(before['mae_K']):
         raise CalibrationError('the model is not finite at the start values')
-    f_scale = max(before['mae_K'], 1e-6)
-    r0 = np.where(fit.observed, pred0 - fit.T_target, 0.0)[fit.observed]
+    r0 = obj.residuals(x0)
+    cache = {'x0': r0}
+
+    def fun(x):                 # scipy starts at x0: its residuals are known already
+        if 'x0' in cache and np.array_equal(x, x0):
+            return cache.pop('x0')
+        return obj.residuals(x)
+    f_scale = max(float(np.mean(np.abs(r0))), 1e-6)
     try:
-        res = least_squares(obj.residuals, x0, jac=jac, bounds=(lo, hi), method='trf',
+        res = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method='trf',
                             x_scale='jac', ftol=tolerance, xtol=tolerance, gtol=tolerance,
                             max_nfev=max_iterations, loss=loss, f_scale=f_scale)
     except (ValueError, np.linalg.LinAlgError) as exc:
@@ -392,9 +566,9 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
     x = res.x
     if not obj.stable(x):
         raise CalibrationError('divergent fit: the fitted values give an unstable step')
-    pred = obj.predict(x)
+    pred = obj.predict(x, fit)
     after = errors(sc, pred, fit)
-    r1 = np.where(fit.observed, pred - fit.T_target, 0.0)[fit.observed]
+    r1 = obj.residuals(x)
     c0, c1 = loss_cost(r0, loss, f_scale), loss_cost(r1, loss, f_scale)
     if not (math.isfinite(after['mae_K']) and math.isfinite(c1)) or c1 > c0 * (1 + 1e-9):
         raise CalibrationError(f'divergent fit: cost {c0:.4g} -> {c1:.4g}, RMSE '
@@ -410,11 +584,25 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
     if heldout is not None and len(heldout):
         hb = errors(sc, obj.predict(x0, heldout), heldout)
         ha = errors(sc, obj.predict(x, heldout), heldout)
+    rollout = None
+    if chains is not None and len(chains):
+        rollout = {'fit': _chain_errors(sc, obj, x0, x, chains), 'heldout': None}
+        if heldout_chains is not None and len(heldout_chains):
+            rollout['heldout'] = _chain_errors(sc, obj, x0, x, heldout_chains)
     return CalibrationResult(params=params, fitted=x * obj.scale, stderr=sd * obj.scale,
                              correlation=corr, iterations=state['iterations'],
                              seconds=time.perf_counter() - t0, status=res.message,
                              fit_before=before, fit_after=after, heldout_before=hb,
-                             heldout_after=ha)
+                             heldout_after=ha, objective=objective, rollout=rollout,
+                             samples_fitted=len(used) if len(used) < len(fit) else None)
+
+
+def _chain_errors(sc, obj: Objective, x0, x, chains: ChainData) -> dict:
+    """Before / after errors over every observed segment end of ``chains``."""
+    flat = chains.flat()
+    n = sc.n_dense
+    return {'before': errors(sc, obj.predict_chains(x0, chains).reshape(-1, n), flat),
+            'after': errors(sc, obj.predict_chains(x, chains).reshape(-1, n), flat)}
 
 
 # ----------------------------------------------------------------------------- the file

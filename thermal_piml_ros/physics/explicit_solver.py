@@ -77,6 +77,18 @@ def rollout_sequence(op, T0, Q_seq, n_steps):
     return jax.lax.scan(segment, T0, Q_seq)[1]
 
 
+def rollout_chains(op, T0, Q_seq, n_steps):
+    """Batched :func:`rollout_sequence`: B chains of M segments of ``n_steps``.
+
+    T0: (B, P); Q_seq: (B, M, P), loads of segment k of every chain. Returns (B, M, P): the
+    temperatures at the end of each segment (differentiable like :func:`rollout`).
+    """
+    def segment(T, Q):
+        T = rollout(op, T, Q, n_steps)
+        return T, T
+    return jnp.moveaxis(jax.lax.scan(segment, T0, jnp.moveaxis(Q_seq, 1, 0))[1], 0, 1)
+
+
 # Forward-only entry points: the step count is a traced value (a while loop), so one
 # compiled function serves every horizon.
 rollout_jit = jax.jit(rollout)
