@@ -269,3 +269,128 @@ def test_a_dissipation_missing_from_the_file_is_recovered_from_zero():
     res = cal.calibrate(start, cal.select_parameters(start, 'dissipation.b'), vf,
                         cal.FitData(T0, Q, T, np.ones_like(T0, bool)))
     assert res.values()['dissipation.b'] == pytest.approx(4.0, rel=1e-6)
+
+
+# ----------------------------------------------------------------------------- rollout objective
+
+def hf_chains(truth, vf, n_chains=2, n_segments=4, seed=3):
+    """Consecutive HF samples: each chain's segment k starts where segment k - 1 ended.
+    Returns the samples (T0, Q, T_target), their orbit (= chain) and start times."""
+    rng = np.random.default_rng(seed)
+    ps = PhysicsSolver(truth, view_factors=vf)
+    T0s, Qs, Ts, orbit, time_s = [], [], [], [], []
+    for c in range(n_chains):
+        T = 250.0 + 60.0 * rng.random(truth.n_dense)
+        for k in range(n_segments):
+            Q = 3.0 * rng.random(truth.n_dense)
+            T1 = ps.solve(T[None], Q[None], truth.dense_nodalization, layout='fixed')[0]
+            T0s.append(T)
+            Qs.append(Q)
+            Ts.append(T1)
+            orbit.append(c)
+            time_s.append(50.0 * k)
+            T = T1
+    return (np.array(T0s), np.array(Qs), np.array(Ts)), np.array(orbit), np.array(time_s)
+
+
+def test_chains_follow_consecutive_samples_of_one_orbit_and_split_into_windows():
+    T0 = np.arange(7.0)[:, None] * np.ones((7, 3))
+    data = cal.FitData(T0, T0 + 100.0, T0 + 0.5, np.ones((7, 3), bool))
+    orbit = np.array([0, 0, 0, 0, 1, 1, 1])
+    time_s = np.array([100.0, 0.0, 50.0, 200.0, 0.0, 50.0, 100.0])   # 200: a gap
+    ch = cal.chain_samples(data, orbit, time_s, 50.0)
+    assert ch.T0[:, 0].tolist() == [1.0, 4.0]               # starts: earliest of each run
+    assert ch.Q[0, :, 0].tolist() == [101.0, 102.0, 100.0]  # time order 0, 50, 100
+    assert ch.observed[:, :, 0].tolist() == [[True] * 3, [True] * 3]
+    win = cal.chain_samples(data, orbit, time_s, 50.0, segments=2)
+    assert win.T0[:, 0].tolist() == [1.0, 4.0]              # windows of 1 segment are dropped
+    assert win.Q.shape[1] == 2
+    with pytest.raises(cal.CalibrationError, match='no two samples follow each other'):
+        cal.chain_samples(data, orbit, 60.0 * np.arange(7), 50.0)
+
+
+def test_rollout_objective_recovers_the_truth_and_its_jacobian_matches_differences():
+    start, truth = plates(), plates(eps=0.8 * 1.15, h=45.0)
+    vf = synthetic_view_factors(start, scale=5e-2)
+    (T0, Q, T), orbit, time_s = hf_chains(truth, vf)
+    data = cal.FitData(T0, Q, T, np.ones_like(T0, bool))
+    chains = cal.chain_samples(data, orbit, time_s, 50.0)
+    assert chains.Q.shape[:2] == (2, 4)
+    params = cal.select_parameters(start, 'materials.m.emissivity,conductors.j')
+    obj = cal.Objective(start, params, vf, data, objective='rollout', chains=chains)
+    x = np.array([1.05, 0.9])
+    J = obj.jacobian(x)
+    assert J.shape == (obj.n_residuals(), 2) and obj.n_residuals() == chains.observed.sum()
+    for k in range(2):      # central differences (h = 1e-3: the float32 radiation's noise)
+        h = np.eye(2)[k] * 1e-3
+        fd = (obj.residuals(x + h) - obj.residuals(x - h)) / 2e-3
+        assert np.allclose(J[:, k], fd, rtol=1e-3, atol=1e-4 * np.abs(fd).max())
+    # the chain's later segments start from the model's own state, not the data's
+    pred = obj.predict_chains(np.ones(2), chains)
+    assert np.abs(pred[:, 1:] - chains.T_target[:, 1:]).max() > 1e-3
+    for objective in ('rollout', 'both'):
+        res = cal.calibrate(start, params, vf, data, objective=objective, chains=chains)
+        assert res.values()['materials.m.emissivity'] == pytest.approx(0.92, rel=1e-6)
+        assert res.values()['conductors.j'] == pytest.approx(45.0, rel=1e-5)
+        rep = res.report()
+        assert rep['objective'] == objective
+        assert rep['rollout']['fit']['after']['mae_K'] < 1e-6 < \
+            rep['rollout']['fit']['before']['mae_K']
+
+
+def test_fit_samples_fits_on_a_spread_subset_and_reports_on_every_sample():
+    start, truth = plates(), plates(eps=0.7)
+    vf = synthetic_view_factors(start, scale=5e-2)
+    T0, Q, T = hf_data(truth, vf, n=12, seed=4)
+    data = cal.FitData(T0, Q, T, np.ones_like(T0, bool))
+    assert cal.spread_subset(12, 4).tolist() == [0, 4, 7, 11]
+    res = cal.calibrate(start, cal.select_parameters(start, 'materials.m.emissivity'), vf, data,
+                        fit_samples=4)
+    assert res.values()['materials.m.emissivity'] == pytest.approx(0.7, rel=1e-6)
+    assert res.report()['fit']['samples_fitted'] == 4
+    assert res.fit_after['mae_K'] < 1e-6 < res.fit_before['mae_K']   # all 12 samples
+
+
+@pytest.fixture(scope='module')
+def chained_dataset(tmp_path_factory):
+    """Consecutive HF samples (two orbits) of the TD spacecraft, panel emissivity 0.9."""
+    sc = load_spacecraft(TD_SPACECRAFT)
+    data = yaml.safe_load(TD_SPACECRAFT.read_text())
+    data['materials']['panel']['emissivity'] = 0.9
+    (T0, Q, T), orbit, time_s = hf_chains(parse_spacecraft(data), default_view_factors(sc),
+                                          n_segments=3)
+    n = len(T0)
+    ds = Dataset(T0=T0, Q=Q, T_target=T, orbit=orbit, beta_deg=np.zeros(n),
+                 orbit_angle_deg=np.zeros(n), time_s=time_s, source=np.full(n, 'td'),
+                 meta={'n_dense': sc.n_dense, 'surface_names': sc.surface_names,
+                       'horizon_s': 50.0})
+    path = tmp_path_factory.mktemp('cal_chain') / 'chained.npz'
+    save_dataset(path, ds)
+    return path
+
+
+def test_calibrate_with_both_objectives_reports_the_chained_rollout_error(
+        chained_dataset, tmp_path):
+    js = tmp_path / 'report.json'
+    rc = main(['calibrate', '--spacecraft', str(TD_SPACECRAFT), '--dataset',
+               str(chained_dataset), '--free', 'materials.panel.emissivity', '--objective',
+               'both', '--fit-samples', '2', '--json', str(js)])
+    assert rc == 0
+    report = json.loads(js.read_text())
+    assert report['objective'] == 'both' and report['fit']['samples_fitted'] == 2
+    assert report['parameters']['materials.panel.emissivity']['fitted'] == \
+        pytest.approx(0.9, rel=1e-5)
+    for part in ('fit', 'heldout'):
+        r = report['rollout'][part]
+        assert r['after']['mae_K'] < 1e-4 < r['before']['mae_K']
+
+
+def test_rollout_objective_without_consecutive_samples_is_one_line(
+        td_dataset, tmp_path, capsys):
+    js = tmp_path / 'report.json'
+    rc = main(['calibrate', '--spacecraft', str(TD_SPACECRAFT), '--dataset', str(td_dataset),
+               '--free', 'materials.panel.emissivity', '--objective', 'rollout',
+               '--json', str(js)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and 'no two samples follow each other' in err[0], err
+    assert not js.exists()

@@ -52,6 +52,18 @@ def add_arguments(p) -> None:
     p.add_argument('--loss', default='linear', choices=('linear', 'soft_l1'),
                    help='linear: least squares of the sample error; soft_l1: robust (about '
                         'the absolute error above the start MAE) (default: linear)')
+    p.add_argument('--objective', default='sample', choices=('sample', 'rollout', 'both'),
+                   help='sample: the error of every 50 s sample; rollout: the error along '
+                        'chained rollouts over each export (long-term drift; samples one '
+                        'horizon apart, from --td / --bags, or the dataset\'s consecutive '
+                        'samples); both: the two together (default: sample)')
+    p.add_argument('--rollout-segments', type=int, default=None, metavar='K',
+                   help='split each chained rollout into windows of K horizons (default: '
+                        'each export whole)')
+    p.add_argument('--fit-samples', type=int, default=None, metavar='N',
+                   help='the optimizer sees at most N of the fitting samples, evenly spread '
+                        '(the Jacobian\'s cost is about samples x (1 + parameters) solves); '
+                        'the errors are reported on all of them (default: all)')
     p.add_argument('--seed', type=int, default=0, help='seed of the sensor choice (default 0)')
     p.add_argument('--out', default=None, metavar='FILE', help='calibrated spacecraft YAML')
     p.add_argument('--json', default=None, metavar='FILE',
@@ -97,11 +109,13 @@ def recording_samples(recordings, cadence_s: float, horizon_s: float) -> dict:
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
-def read_data(args, sc) -> dict:
-    """(T0, Q, T_target, orbit, time_s) of the chosen source, checked against ``sc``."""
+def read_data(args, sc, cadence_s: float | None = None) -> dict:
+    """(T0, Q, T_target, orbit, time_s) of the chosen source, checked against ``sc``
+    (samples every ``cadence_s``, default ``--cadence``; a dataset keeps its own)."""
     horizon = float(sc.solver.horizon)
     if not args.cadence > 0:
         raise ValueError(f'--cadence must be > 0 s, got {args.cadence:g}')
+    cadence = args.cadence if cadence_s is None else cadence_s
     if args.dataset:
         from thermal_piml_ros.training.dataset_format import load_dataset
         ds = load_dataset(args.dataset)
@@ -114,11 +128,11 @@ def read_data(args, sc) -> dict:
     elif args.td:
         from thermal_piml_ros.training import dataset_builder as db
         src = db.td_source(args.td, args.node_map)
-        s = db.td_samples(src, sc, args.cadence, horizon, unit=args.td_unit, calibration=True)
+        s = db.td_samples(src, sc, cadence, horizon, unit=args.td_unit, calibration=True)
         data = dict(T0=s.T0, Q=s.Q, T_target=s.T_target, orbit=s.orbit, time_s=s.time_s)
     else:
         from thermal_piml_ros.training import dataset_builder as db
-        data = recording_samples(db.read_bags(args.bags, sc, calibration=True), args.cadence,
+        data = recording_samples(db.read_bags(args.bags, sc, calibration=True), cadence,
                                  horizon)
     for k in ('T0', 'Q', 'T_target'):
         if data[k].ndim != 2 or data[k].shape[1] != sc.n_dense:
@@ -145,6 +159,45 @@ def choose_sensors(sc, observed: np.ndarray, n: int, seed: int) -> np.ndarray:
             chosen.append(int(pool[taken]))
         k += 1
     return np.array(sorted(chosen))
+
+
+def fit_data(sc, data: dict, sensors: np.ndarray | None):
+    """The calibration samples of ``data`` (module calibration's FitData): observed where
+    finite (and at ``sensors`` only, when given), checked, unobserved T0 filled."""
+    from thermal_piml_ros.learning import calibration as cal
+    from thermal_piml_ros.physics.physical_bounds import check_loads, check_temperatures
+    observed = np.isfinite(data['T_target']) & np.isfinite(data['T0'])
+    if not observed.any():
+        raise ValueError('data: no finite temperature at any node')
+    if sensors is not None:
+        mask = np.zeros(sc.n_dense, bool)
+        mask[sensors] = True
+        observed &= mask[None, :]
+    for k in ('T0', 'T_target'):      # unobserved (NaN) nodes aside
+        check_temperatures(f'data {k}', np.where(np.isfinite(data[k]), data[k], 300.0), sc)
+    check_loads('data Q', data['Q'], sc)
+    T0 = cal.fill_unobserved(sc, data['T0'], np.isfinite(data['T0']))
+    return cal.FitData(T0, data['Q'], np.nan_to_num(data['T_target']), observed)
+
+
+def chain_data(args, sc, sensors) -> tuple:
+    """(fitting, held-out) chained rollouts for ``--objective rollout|both``: samples one
+    horizon apart, chained per export, split like the samples (held-out part may be None)."""
+    from thermal_piml_ros.learning import calibration as cal
+    horizon = float(sc.solver.horizon)
+    data = read_data(args, sc, cadence_s=horizon)
+    every = fit_data(sc, data, sensors)
+    fit_idx, held_idx, _ = split(data, len(every))
+    out = []
+    for idx in (fit_idx, held_idx):
+        try:
+            out.append(cal.chain_samples(every.subset(idx), data['orbit'][idx],
+                                         data['time_s'][idx], horizon, args.rollout_segments))
+        except cal.CalibrationError:
+            if idx is fit_idx:
+                raise
+            out.append(None)
+    return tuple(out)
 
 
 def split(data: dict, max_samples: int):
@@ -180,7 +233,6 @@ def run(args) -> int:
                                                              load_spacecraft, parse_spacecraft)
     from thermal_piml_ros.learning import calibration as cal
     from thermal_piml_ros.physics.embedded_model import default_view_factors
-    from thermal_piml_ros.physics.physical_bounds import check_loads, check_temperatures
     from thermal_piml_ros.training.task_pool import progress
 
     sc = load_spacecraft(args.spacecraft)
@@ -188,8 +240,8 @@ def run(args) -> int:
     params = cal.select_parameters(sc, args.free)
     out = _check_output(args.out, '--out')
     js = _check_output(args.json, '--json')
-    for k in ('max_samples', 'max_iterations'):
-        if getattr(args, k) < 1:
+    for k in ('max_samples', 'max_iterations', 'fit_samples', 'rollout_segments'):
+        if getattr(args, k) is not None and getattr(args, k) < 1:
             raise ValueError(f'--{k.replace("_", "-")} must be >= 1')
     if not args.tolerance > 0:
         raise ValueError('--tolerance must be > 0')
@@ -198,29 +250,32 @@ def run(args) -> int:
     observed = np.isfinite(data['T_target']) & np.isfinite(data['T0'])
     if not observed.any():
         raise ValueError('data: no finite temperature at any node')
+    sensors = None
     if args.sensors is not None:
-        nodes = choose_sensors(sc, observed, args.sensors, args.seed)
-        mask = np.zeros(sc.n_dense, bool)
-        mask[nodes] = True
-        observed &= mask[None, :]
-    for k in ('T0', 'T_target'):      # unobserved (NaN) nodes aside
-        check_temperatures(f'data {k}', np.where(np.isfinite(data[k]), data[k], 300.0), sc)
-    check_loads('data Q', data['Q'], sc)
-    T0 = cal.fill_unobserved(sc, data['T0'], np.isfinite(data['T0']))
-    every = cal.FitData(T0, data['Q'], np.nan_to_num(data['T_target']), observed)
+        sensors = choose_sensors(sc, observed, args.sensors, args.seed)
+    every = fit_data(sc, data, sensors)
+    observed = every.observed
     fit_idx, held_idx, how = split(data, args.max_samples)
     fit, held = every.subset(fit_idx), every.subset(held_idx)
+    chain_fit = chain_held = None
+    if args.objective != 'sample':
+        chain_fit, chain_held = chain_data(args, sc, sensors)
     n_obs = int(observed.any(axis=0).sum())
     source = args.td or args.bags or args.dataset
     print(f'calibrate: {len(params)} parameters from {source}: {len(fit)} fitting / '
-          f'{len(held)} held-out samples ({how}), {n_obs} of {sc.n_dense} nodes observed',
-          file=sys.stderr)
+          f'{len(held)} held-out samples ({how}), {n_obs} of {sc.n_dense} nodes observed'
+          + (f'; the optimizer sees {min(len(fit), args.fit_samples)} of them'
+             if args.fit_samples else '')
+          + (f'; {len(chain_fit)} chained rollouts of up to {chain_fit.Q.shape[1]} horizons'
+             if chain_fit is not None else ''), file=sys.stderr)
 
     bar = progress(args.max_iterations, 'calibrate', 'Jacobian')
     try:
         res = cal.calibrate(sc, params, default_view_factors(sc), fit, held,
                             max_iterations=args.max_iterations, tolerance=args.tolerance,
-                            loss=args.loss, progress=lambda k: bar.update(1))
+                            loss=args.loss, progress=lambda k: bar.update(1),
+                            objective=args.objective, chains=chain_fit,
+                            heldout_chains=chain_held, fit_samples=args.fit_samples)
     finally:
         bar.close()
 
@@ -244,6 +299,10 @@ def run(args) -> int:
     if report['heldout']['after'] is not None:
         hb, ha = report['heldout']['before'], report['heldout']['after']
         header.append(f'Held-out error: MAE {hb["mae_K"]:.4f} K -> {ha["mae_K"]:.4f} K.')
+    if res.rollout is not None:
+        rb, ra = res.rollout['fit']['before'], res.rollout['fit']['after']
+        header.append(f'Objective {args.objective}; chained-rollout error: MAE '
+                      f'{rb["mae_K"]:.4f} K -> {ra["mae_K"]:.4f} K.')
     if out is not None:
         body = yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=99)
         write_text_atomic(out, ''.join(f'# {h}\n' for h in header) + body)

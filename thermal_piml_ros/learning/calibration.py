@@ -249,8 +249,9 @@ def chain_samples(data: FitData, orbit, time_s, horizon_s: float,
     Tt = np.zeros((len(runs), W, n))
     obs = np.zeros((len(runs), W, n), bool)
     for c, r in enumerate(runs):
-        Q[c, :len(r)], Tt[c, :len(r)], obs[c, :len(r)] = (data.Q[r], data.T_target[r],
-                                                         data.observed[r])
+        Q[c, :len(r)] = data.Q[r]
+        Tt[c, :len(r)] = data.T_target[r]
+        obs[c, :len(r)] = data.observed[r]
         Q[c, len(r):] = data.Q[r[-1]]
     return ChainData(data.T0[[r[0] for r in runs]], Q, Tt, obs)
 
