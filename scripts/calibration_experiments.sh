@@ -39,3 +39,8 @@ TD=${TD:-data/td}
 T $CLI calibrate --td "$TD" --max-samples 200 --loss soft_l1 \
   --free 'materials.*.emissivity,materials.main.thickness,materials.main.conductivity,materials.optical_bench.conductivity' \
   --out "$W/default_calibrated.yaml" --json "$W/default.json" > "$W/default.log" 2>&1
+# runtime: 20 free parameters, 1,000 fitting + 1,000 held-out samples of data/td; the
+# optimizer sees 64 of the fitting samples (--fit-samples), the errors are on all of them
+T $CLI calibrate --td "$TD" --max-samples 1000 --fit-samples 64 \
+  --free 'materials.*.emissivity,materials.*.specific_heat,materials.*.conductivity,materials.*.thickness' \
+  --json "$W/p20.json" > "$W/p20.log" 2>&1
