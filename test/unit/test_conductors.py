@@ -195,9 +195,9 @@ def test_two_plates_joined_by_a_conductor_relax_with_the_analytic_time_constant(
 
 
 def test_contact_conducts_through_the_edge_and_relaxes_between_the_lumped_bounds():
-    h, kt = 20.0, 5e4 * 0.002
+    h, kt = 20.0, 1e4 * 0.002
     sc = two_plates([{'name': 'j', 'type': 'contact', 'surfaces': ['a', 'b'],
-                      'conductance': h}], dense=6, conductivity=5e4, dt=0.002, horizon=60.0)
+                      'conductance': h}], dense=6, conductivity=1e4, dt=0.01, horizon=60.0)
     ps = PhysicsSolver(sc, view_factors=no_radiation(sc), rad_dtype=np.float64)
     C = capacities(sc, sc.dense_nodalization)
     n_a = 36
