@@ -34,6 +34,11 @@ T $CLI calibrate --spacecraft "$W/truth.yaml" --td "$W/td_truth" --free "$FREE" 
   --max-samples 300 --max-iterations 1 --json "$W/floor.json" > "$W/floor.log" 2>&1
 T $CLI calibrate --spacecraft "$W/start.yaml" --td "$W/td_truth" --free "$FREE" \
   --max-samples 300 --sensors 20 --json "$W/sparse.json" > "$W/sparse.log" 2>&1
+T $CLI calibrate --spacecraft "$W/start.yaml" --td "$W/td_truth" --free "$FREE" \
+  --max-samples 300 --fit-samples 64 --json "$W/recovery_fs64.json" > "$W/recovery_fs64.log" 2>&1
+T $CLI calibrate --spacecraft "$W/start.yaml" --td "$W/td_truth" --free "$FREE" \
+  --max-samples 300 --fit-samples 64 --objective both --rollout-segments 6 \
+  --json "$W/recovery_both.json" > "$W/recovery_both.log" 2>&1
 # the default spacecraft against the existing synthetic TD-format dataset
 TD=${TD:-data/td}
 T $CLI calibrate --td "$TD" --max-samples 200 --loss soft_l1 \
