@@ -176,3 +176,18 @@ def resolve_dataset(arg, quick: bool, spacecraft=None) -> pathlib.Path:
     if not path.is_file():
         build_dataset(path, quick, spacecraft)
     return path
+
+
+def case_spacecraft(case: dict, case_path):
+    """The ``spacecraft`` path of a case file (None: the default), taken relative to the
+    working directory, then to the case file's folder."""
+    sc_path = case.get('spacecraft')
+    if sc_path is None:
+        return None
+    if not isinstance(sc_path, str):
+        raise ValueError('case file: "spacecraft" must be a path string')
+    p = pathlib.Path(sc_path)
+    if not p.is_absolute() and not p.exists():
+        alt = pathlib.Path(case_path).resolve().parent / p
+        p = alt if alt.exists() else p
+    return p

@@ -3,11 +3,10 @@ dissipation (:func:`thermal_piml_ros.estimation.forecast.forecast`, the function
 node's ``~/forecast_temperatures`` calls too)."""
 from __future__ import annotations
 
-import pathlib
 
 import numpy as np
 
-from thermal_piml_ros.cli.common import emit_json, read_json
+from thermal_piml_ros.cli.common import case_spacecraft, emit_json, read_json
 from thermal_piml_ros.common.io_utils import atomic_path
 from thermal_piml_ros.common.paths import shipped
 from thermal_piml_ros.estimation.forecast import MAX_OUTPUTS, forecast, periodic_state
@@ -60,15 +59,7 @@ def load_case(path) -> dict:
     unknown = sorted(set(case) - set(CASE_KEYS))
     if unknown:
         raise ValueError(f'case file: unknown key "{unknown[0]}" (keys: {", ".join(CASE_KEYS)})')
-    sc_path = case.get('spacecraft')
-    if sc_path is not None:
-        if not isinstance(sc_path, str):
-            raise ValueError('case file: "spacecraft" must be a path string')
-        p = pathlib.Path(sc_path)
-        if not p.is_absolute() and not p.exists():
-            alt = pathlib.Path(path).resolve().parent / p
-            p = alt if alt.exists() else p
-        sc_path = p
+    sc_path = case_spacecraft(case, path)
     T0 = case.get('initial_temperatures_K')
     if T0 is not None and (not isinstance(T0, list) or not all(
             isinstance(v, (int, float)) and not isinstance(v, bool) for v in T0)):

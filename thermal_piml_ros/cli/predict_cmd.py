@@ -1,11 +1,10 @@
 """`thermal-piml predict CASE.json --model MODEL`: one prediction (SPEC section 10)."""
 from __future__ import annotations
 
-import pathlib
 
 import numpy as np
 
-from thermal_piml_ros.cli.common import emit_json, read_json
+from thermal_piml_ros.cli.common import case_spacecraft, emit_json, read_json
 from thermal_piml_ros.common.io_utils import check_output_file
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
 from thermal_piml_ros.models.names import MODEL_NAMES
@@ -44,15 +43,7 @@ def load_case(path):
     """(spacecraft, T0, Q, horizon) from a case file; the spacecraft path is taken relative
     to the working directory, then to the case file's folder."""
     case = read_json(path, 'case file')
-    sc_path = case.get('spacecraft')
-    if sc_path is not None:
-        if not isinstance(sc_path, str):
-            raise ValueError('case file: "spacecraft" must be a path string')
-        p = pathlib.Path(sc_path)
-        if not p.is_absolute() and not p.exists():
-            alt = pathlib.Path(path).resolve().parent / p
-            p = alt if alt.exists() else p
-        sc_path = p
+    sc_path = case_spacecraft(case, path)
     sc = load_spacecraft(sc_path)
     T0 = _number_list(case, 'initial_temperatures_K')
     Q = _number_list(case, 'loads_W')

@@ -105,15 +105,21 @@ def _first(mask: np.ndarray, n: int) -> int:
     return int(np.flatnonzero(mask.reshape(-1, n).any(0))[0])
 
 
+def _dense(name: str, x, n: int) -> np.ndarray:
+    """``x`` as a float array whose last axis has the ``n`` dense nodes."""
+    x = np.asarray(x, dtype=float)
+    if x.ndim < 1 or x.shape[-1] != n:
+        raise ValueError(f'{name}: expected {n} values (one per dense node), '
+                         f'got {x.shape[-1] if x.ndim else "a scalar"}')
+    return x
+
+
 def check_temperatures(name: str, T, sc: Spacecraft) -> np.ndarray:
     """``T`` (..., n_dense) in kelvin: finite and within the bounds, else ``ValueError``
     naming ``name``, the first offending dense node and the bounds."""
     b = physical_bounds(sc)
-    T = np.asarray(T, dtype=float)
+    T = _dense(name, T, sc.n_dense)
     n = sc.n_dense
-    if T.ndim < 1 or T.shape[-1] != n:
-        raise ValueError(f'{name}: expected {n} values (one per dense node), '
-                         f'got {T.shape[-1] if T.ndim else "a scalar"}')
     bad = ~np.isfinite(T)
     if bad.any():
         raise ValueError(f'{name}: non-finite temperature at dense node {_first(bad, n)}')
@@ -133,11 +139,8 @@ def check_temperatures(name: str, T, sc: Spacecraft) -> np.ndarray:
 def check_loads(name: str, Q, sc: Spacecraft) -> np.ndarray:
     """``Q`` (..., n_dense) in W: finite, non-negative and at most ``max_loads_w`` per node."""
     b = physical_bounds(sc)
-    Q = np.asarray(Q, dtype=float)
+    Q = _dense(name, Q, sc.n_dense)
     n = sc.n_dense
-    if Q.ndim < 1 or Q.shape[-1] != n:
-        raise ValueError(f'{name}: expected {n} values (one per dense node), '
-                         f'got {Q.shape[-1] if Q.ndim else "a scalar"}')
     bad = ~np.isfinite(Q)
     if bad.any():
         raise ValueError(f'{name}: non-finite load at dense node {_first(bad, n)}')
