@@ -124,6 +124,35 @@ def test_orbit_state_becomes_the_loads_source(ros):
 
 
 @pytest.mark.ros
+def test_best_effort_sensor_readings_reach_the_estimator(ros):
+    """A driver publishing with SensorDataQoS (best effort) is matched: its readings are
+    applied (a reliable-only subscription would be incompatible and apply none)."""
+    from rclpy.qos import qos_profile_sensor_data
+    _, client = ros
+    pub = client.node.create_publisher(client.Temperature,
+                                       '/thermal_estimator/measured_temperatures',
+                                       qos_profile_sensor_data)
+    try:
+        t = time.monotonic()
+        d0 = client.wait_for(lambda: client.latest_diagnostics(after=t), 20.0, '/diagnostics')
+        before = int(d0[EST].value('measurements_applied'))
+
+        def applied():
+            msg = client.Temperature()
+            msg.header.frame_id = 'main_1/44'          # main_1 is dense nodes 0..99
+            state = client.latest_state()
+            msg.temperature = float(state.temperatures_k[44]) - 273.15   # inside the gate
+            msg.variance = 0.25
+            pub.publish(msg)
+            d = client.latest_diagnostics(after=time.monotonic() - 1.0)
+            return d if d is not None and int(
+                d[EST].value('measurements_applied')) > before else None
+        client.wait_for(applied, 20.0, 'a best-effort reading applied')
+    finally:
+        client.node.destroy_publisher(pub)
+
+
+@pytest.mark.ros
 def test_runtime_parameter_updates_are_validated(ros):
     node, client = ros
     bad = client.set_parameters({'publish_rate_hz': -1.0})

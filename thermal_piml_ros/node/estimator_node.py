@@ -80,6 +80,10 @@ STATE_FRAME = 'body'
 # several clients (all responses go through one writer; docs/ros_node.md, "Serving").
 SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE)
+# Sensor readings: best effort (a best-effort subscription matches both reliable and
+# best-effort publishers, e.g. a driver using SensorDataQoS), depth 100 for bursts.
+SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                        reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 def f64(x) -> array.array:
@@ -200,7 +204,7 @@ class ThermalEstimatorNode(Node):
         self.create_subscription(OrbitState, '~/orbit_state', self.orbit_callback, 10,
                                  callback_group=self.state_group)
         self.create_subscription(Temperature, '~/measured_temperatures',
-                                 self.measurement_callback, 100,
+                                 self.measurement_callback, SENSOR_QOS,
                                  callback_group=self.state_group)
         self.update_timer = self.create_timer(1.0 / v['publish_rate_hz'], self.update_callback,
                                               callback_group=self.state_group)
