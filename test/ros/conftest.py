@@ -54,10 +54,10 @@ class NodeProcess:
     """``python -m thermal_piml_ros.node.estimator_node`` in its own process."""
 
     def __init__(self, env: dict, params: dict | None = None,
-                 params_file: pathlib.Path | str | None = PARAMS_FILE):
+                 params_file: pathlib.Path | str | None = PARAMS_FILE, ros_args=()):
         self.log = tempfile.NamedTemporaryFile('w+', prefix='thermal_estimator_',
                                                suffix='.log', delete=False)
-        cmd = [PY, '-m', 'thermal_piml_ros.node.estimator_node', '--ros-args']
+        cmd = [PY, '-m', 'thermal_piml_ros.node.estimator_node', '--ros-args', *ros_args]
         if params_file:
             cmd += ['--params-file', str(params_file)]
         for k, v in (params or {}).items():
@@ -339,17 +339,7 @@ class NamespacedNodeProcess(NodeProcess):
     """The node process started under a namespace (``-r __ns:=NS``), no parameter file."""
 
     def __init__(self, env: dict, namespace: str, params: dict | None = None):
-        self.log = tempfile.NamedTemporaryFile('w+', prefix='thermal_estimator_',
-                                               suffix='.log', delete=False)
-        cmd = [PY, '-m', 'thermal_piml_ros.node.estimator_node', '--ros-args',
-               '-r', f'__ns:={namespace}']
-        for k, v in (params or {}).items():
-            cmd += ['-p', f'{k}:={v}']
-        self.cmd = cmd
-        self.proc = subprocess.Popen(cmd, env=env, cwd=REPO, stdout=self.log,
-                                     stderr=subprocess.STDOUT)
-        self.returncode = None
-        self.stop_seconds = None
+        super().__init__(env, params, params_file=None, ros_args=('-r', f'__ns:={namespace}'))
 
 
 @pytest.fixture(scope='module')

@@ -142,6 +142,17 @@ def new_nodalization_ms(physics: PhysicsSolver, T0, Q, count: int = 12) -> float
     return 1e3 * statistics.median(times)
 
 
+def _model_or_none(name: str, physics, out: dict, key: str, unavailable: dict):
+    """The model ``name``, or None with ``out[key] = None`` and the reason in
+    ``unavailable`` (a learned model without a checkpoint)."""
+    try:
+        return create_model(name, physics)
+    except Exception as exc:          # noqa: BLE001 -- reported in the JSON, not fatal
+        out[key] = None
+        unavailable[name] = one_line(exc)
+        return None
+
+
 def forecast_ms(physics: PhysicsSolver, T0, repeats: int, unavailable: dict) -> dict:
     """{forecast_<model>_ms: median ms} of one full-orbit forecast per model."""
     from thermal_piml_ros.estimation.forecast import forecast
@@ -150,11 +161,8 @@ def forecast_ms(physics: PhysicsSolver, T0, repeats: int, unavailable: dict) -> 
     out = {'forecast_horizon_s': FORECAST_HORIZON_S, 'forecast_interval_s': FORECAST_INTERVAL_S}
     for name in FORECAST_MODELS:
         key = f'forecast_{name.replace("-", "_")}_ms'
-        try:
-            model = create_model(name, physics)
-        except Exception as exc:          # a learned model without a checkpoint
-            out[key] = None
-            unavailable[name] = one_line(exc)
+        model = _model_or_none(name, physics, out, key, unavailable)
+        if model is None:
             continue
         model.warm_up()
 
@@ -183,11 +191,8 @@ def run(args) -> int:
                       ('piml-as', 'piml_as_ms'), ('ann', 'ann_ms')):
         if not want(name):
             continue
-        try:
-            model = create_model(name, physics)
-        except Exception as exc:          # a learned model without a checkpoint
-            out[key] = None
-            unavailable[name] = one_line(exc)
+        model = _model_or_none(name, physics, out, key, unavailable)
+        if model is None:
             continue
         out[key] = _median_ms(lambda: model.predict(T0, Q), args.repeats)
         if hasattr(model, 'last_nodes'):

@@ -161,14 +161,20 @@ def choose_sensors(sc, observed: np.ndarray, n: int, seed: int) -> np.ndarray:
     return np.array(sorted(chosen))
 
 
+def observed_nodes(data: dict) -> np.ndarray:
+    """(S, N) True where both the sample's start and its target are measured (finite)."""
+    observed = np.isfinite(data['T_target']) & np.isfinite(data['T0'])
+    if not observed.any():
+        raise ValueError('data: no finite temperature at any node')
+    return observed
+
+
 def fit_data(sc, data: dict, sensors: np.ndarray | None):
     """The calibration samples of ``data`` (module calibration's FitData): observed where
     finite (and at ``sensors`` only, when given), checked, unobserved T0 filled."""
     from thermal_piml_ros.learning import calibration as cal
     from thermal_piml_ros.physics.physical_bounds import check_loads, check_temperatures
-    observed = np.isfinite(data['T_target']) & np.isfinite(data['T0'])
-    if not observed.any():
-        raise ValueError('data: no finite temperature at any node')
+    observed = observed_nodes(data)
     if sensors is not None:
         mask = np.zeros(sc.n_dense, bool)
         mask[sensors] = True
@@ -247,9 +253,7 @@ def run(args) -> int:
         raise ValueError('--tolerance must be > 0')
 
     data = read_data(args, sc)
-    observed = np.isfinite(data['T_target']) & np.isfinite(data['T0'])
-    if not observed.any():
-        raise ValueError('data: no finite temperature at any node')
+    observed = observed_nodes(data)
     sensors = None
     if args.sensors is not None:
         sensors = choose_sensors(sc, observed, args.sensors, args.seed)

@@ -48,7 +48,8 @@ from thermal_piml_ros.models.base import ThermalModel
 from thermal_piml_ros.models.physical import FixedNodalizationModel
 from thermal_piml_ros.models.piml import PimlModel
 from thermal_piml_ros.physics import explicit_solver as solver
-from thermal_piml_ros.physics.embedded_model import PhysicsSolver, coarse_inputs, dense_output
+from thermal_piml_ros.physics.embedded_model import (PhysicsSolver, batch_surface_stats,
+                                                     coarse_inputs, dense_output)
 from thermal_piml_ros.physics.physical_bounds import check_loads, check_temperatures
 
 MAX_ORBITS = 3            # longest horizon, in orbit periods
@@ -330,16 +331,6 @@ def _chain_piml(model: PimlModel, T0, Q_seg, bounds, seg_bounds):
         T = dense[-1]
         nods.append(list(nod))
     return out, nods
-
-
-def batch_surface_stats(sc: Spacecraft, T) -> np.ndarray:
-    """(M, 3, S) per-surface min / max / mean of dense states (M, N): the values of
-    :func:`~thermal_piml_ros.physics.embedded_model.surface_stats` for many states at once
-    (equal node areas within a surface: the plain mean)."""
-    off = sc.offsets(sc.dense_nodalization)
-    start, counts = off[:-1], np.diff(off)
-    return np.stack([np.minimum.reduceat(T, start, axis=1), np.maximum.reduceat(T, start, axis=1),
-                     np.add.reduceat(T, start, axis=1) / counts], axis=1)
 
 
 # ---------------------------------------------------------------------------- the forecast

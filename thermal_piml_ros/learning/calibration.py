@@ -153,8 +153,19 @@ def with_parameters(sc: Spacecraft, values: dict) -> Spacecraft:
 
 # ----------------------------------------------------------------------------- data
 
+class _Samples:
+    """Arrays with the samples on axis 0 (T0, Q, T_target, observed): len and subsets."""
+
+    def __len__(self) -> int:
+        return len(self.T0)
+
+    def subset(self, idx):
+        return dataclasses.replace(self, **{f.name: getattr(self, f.name)[idx]
+                                            for f in dataclasses.fields(self)})
+
+
 @dataclass
-class FitData:
+class FitData(_Samples):
     """Samples for the fit: T0, Q (S, N_d) and T_target (S, N_d) with ``observed`` (S, N_d)
     True where a target value was measured (all True for full-field data)."""
 
@@ -162,12 +173,6 @@ class FitData:
     Q: np.ndarray
     T_target: np.ndarray
     observed: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.T0)
-
-    def subset(self, idx) -> 'FitData':
-        return FitData(self.T0[idx], self.Q[idx], self.T_target[idx], self.observed[idx])
 
 
 def fill_unobserved(sc: Spacecraft, T: np.ndarray, observed: np.ndarray) -> np.ndarray:
@@ -191,7 +196,7 @@ def fill_unobserved(sc: Spacecraft, T: np.ndarray, observed: np.ndarray) -> np.n
 
 
 @dataclass
-class ChainData:
+class ChainData(_Samples):
     """Chained rollouts for the ``rollout`` objective: C chains of W segments of one horizon.
 
     Chain c starts from T0[c] (C, N_d); segment k holds loads Q[c, k] (C, W, N_d) and ends
@@ -202,12 +207,6 @@ class ChainData:
     Q: np.ndarray
     T_target: np.ndarray
     observed: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.T0)
-
-    def subset(self, idx) -> 'ChainData':
-        return ChainData(self.T0[idx], self.Q[idx], self.T_target[idx], self.observed[idx])
 
     def flat(self) -> FitData:
         """The segments as (C W) samples (T0 is not each segment's start: use only the

@@ -28,6 +28,7 @@ from typing import Any, Mapping
 
 from thermal_piml_ros.common import paths
 from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
+from thermal_piml_ros.estimation.limits import DEFAULT_LIMITS
 from thermal_piml_ros.geometry.spacecraft import MATERIAL_KEYS, Spacecraft
 from thermal_piml_ros.models.names import MODEL_NAMES, PHYSICS_MODELS
 from thermal_piml_ros.physics.embedded_model import MAX_HORIZON_S
@@ -170,11 +171,13 @@ PARAMETERS = (
           'of the shipped spacecraft takes 437 MB), MB.', lo=16.0,
           hi=65536.0, read_only=True),
     # --------------------------------------------------------------- surface limits
-    Param('default_limits.min_k', 173.15, 'Default lower operating limit of a surface, K.',
+    Param('default_limits.min_k', DEFAULT_LIMITS.min_k,
+          'Default lower operating limit of a surface, K.',
           lo=0.0, hi=10000.0, read_only=True),
-    Param('default_limits.max_k', 373.15, 'Default upper operating limit of a surface, K.',
+    Param('default_limits.max_k', DEFAULT_LIMITS.max_k,
+          'Default upper operating limit of a surface, K.',
           lo=0.0, hi=10000.0, read_only=True),
-    Param('default_limits.warn_margin_k', 10.0,
+    Param('default_limits.warn_margin_k', DEFAULT_LIMITS.warn_margin_k,
           'Default warning margin inside the limits, K.', lo=0.0, hi=1000.0, read_only=True),
     Param('limits.{surface}.min_k', _surface_limit_default,
           'Lower operating limit of the surface, K (ERROR below).', lo=0.0, hi=10000.0),

@@ -193,3 +193,13 @@ def surface_stats(sc: Spacecraft, T_dense) -> tuple:
         maxs.append(float(seg.max()))
         means.append(float(seg.mean()))     # equal node areas within a surface
     return mins, maxs, means
+
+
+def batch_surface_stats(sc: Spacecraft, T) -> np.ndarray:
+    """(M, 3, S) per-surface min / max / mean of dense states (M, N): the values of
+    :func:`surface_stats` for many states at once
+    (equal node areas within a surface: the plain mean)."""
+    off = sc.offsets(sc.dense_nodalization)
+    start, counts = off[:-1], np.diff(off)
+    return np.stack([np.minimum.reduceat(T, start, axis=1), np.maximum.reduceat(T, start, axis=1),
+                     np.add.reduceat(T, start, axis=1) / counts], axis=1)
