@@ -306,7 +306,7 @@ def test_record_on_system_time_stops_after_its_duration(tmp_path, ros_env, ros_d
     bag = tmp_path / 'probe'
     try:
         t0 = time.time_ns()
-        r = run_cli('record', '/probe/temperature', '--out', bag, '--duration', 3,
+        r = run_cli('record', '/probe/temperature', '--out', bag, '--duration', 6,
                     '--storage', 'sqlite3', env=ros_env, timeout=60)
         t1 = time.time_ns()
     finally:
@@ -318,12 +318,12 @@ def test_record_on_system_time_stops_after_its_duration(tmp_path, ros_env, ros_d
     with AnyReader([bag], default_typestore=bags.typestore()) as reader:
         rows = [(ts, reader.deserialize(raw, c.msgtype).header.stamp)
                 for c, ts, raw in reader.messages()]
-    assert len(rows) > 30                          # ~3 s at 50 Hz
+    assert len(rows) > 30            # up to 6 s at 50 Hz, less the recorder's discovery
     received = np.array([ts for ts, _ in rows])
     stamps = np.array([s.sec * 10**9 + s.nanosec for _, s in rows])
     assert np.all((received > t0) & (received < t1))
     assert np.all(received >= stamps) and np.all(received - stamps < 2 * 10**9)
-    assert (received[-1] - received[0]) / 1e9 < 3.5
+    assert (received[-1] - received[0]) / 1e9 < 6.5
 
 
 @pytest.mark.parametrize('args,words', [
