@@ -67,7 +67,10 @@ def test_sim_time_drives_stamps(ros):
     state = client.wait_for(client.latest_state, 20.0, 'thermal_state')
     stamp = state.header.stamp.sec + 1e-9 * state.header.stamp.nanosec
     assert SIM_START <= stamp < SIM_START + 3600.0, stamp      # /clock time, not wall time
-    d = diag_where(client, lambda d: EST in d, 10.0, 'estimator status')
+    # A status published before the node's first /clock message rightly says 0;
+    # the one asked for here comes after a sim-time stamped state was seen.
+    d = diag_where(client, lambda d: EST in d, 10.0, 'estimator status',
+                   after=time.monotonic())
     assert SIM_START <= float(d[EST].value('clock_s')) < SIM_START + 3600.0
 
 
