@@ -1,5 +1,8 @@
-"""Predictions that arrive together, served together: the ``predict`` batcher of the
-node's :class:`~.request_pool.RequestPool`, and the compute budget of a request.
+"""
+Predictions that arrive together, served together.
+
+The ``predict`` batcher of the node's :class:`~.request_pool.RequestPool`, and the
+compute budget of a request.
 
 :meth:`PredictionBatcher.batch_key` groups prepared requests by the model that answers
 and the step count. :meth:`PredictionBatcher.__call__` serves one group:
@@ -113,8 +116,12 @@ class PredictionBatcher:
         self._wake.set()
 
     def warm_up(self, steps: int, models=PIML_MODELS, buckets=None) -> None:
-        """Queue the batch shapes of ``steps`` for the buckets the PIML models' checkpoints
-        use most (or ``buckets``), at the batch sizes up to ``max_batch``."""
+        """
+        Queue the batch shapes of ``steps`` for compilation.
+
+        The shapes are those of the buckets the PIML models' checkpoints use most (or
+        ``buckets``), at the batch sizes up to ``max_batch``.
+        """
         for name in models:
             if name in self.models.fallback_reasons or name not in self.models.models:
                 continue
@@ -206,7 +213,8 @@ def _lower_priority() -> None:
 
 
 class ComputeBudget:
-    """Refuses requests whose estimated compute time exceeds ``max_compute_s``.
+    """
+    Refuses requests whose estimated compute time exceeds ``max_compute_s``.
 
     Estimate: steps x nodes of the model x ``seconds_per_node_step`` (measured once with
     :meth:`calibrate`); learned models count at their largest nodalization.
@@ -219,8 +227,11 @@ class ComputeBudget:
         self.seconds_per_node_step = float(seconds_per_node_step)
 
     def calibrate(self, horizon_s: float = 100.0, repeats: int = 3) -> float:
-        """Time hf solves of ``horizon_s`` (the fastest of ``repeats``) and set the seconds
-        per node-step."""
+        """
+        Time hf solves of ``horizon_s`` and set the seconds per node-step.
+
+        The time is the fastest of ``repeats`` solves.
+        """
         sc = self.models.physics.sc
         mdl, _ = self.models.get('hf')
         T0 = np.full(sc.n_dense, 290.0)
@@ -236,9 +247,13 @@ class ComputeBudget:
         return self.seconds_per_node_step
 
     def nodes(self, prep: PreparedPrediction, chosen: bool = True) -> int:
-        """Nodes the request's solve runs on: the model's fixed nodalization, or for a PIML
-        model the padding bucket of the nodalization it chooses for this request
-        (``chosen=False``: its largest possible one, no network evaluation)."""
+        """
+        Return the number of nodes the request's solve runs on.
+
+        The model's fixed nodalization, or for a PIML model the padding bucket of the
+        nodalization it chooses for this request (``chosen=False``: its largest possible one,
+        no network evaluation).
+        """
         sc = self.models.physics.sc
         in_use = self.models.in_use(prep.name)
         if in_use == 'persistence':

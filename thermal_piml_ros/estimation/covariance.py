@@ -1,4 +1,5 @@
-"""The estimate's covariance: one full block per surface (:class:`SurfaceCovariance`).
+"""
+The estimate's covariance: one full block per surface (:class:`SurfaceCovariance`).
 
 Nodes of one surface are correlated, nodes of different surfaces are not, so the dense
 covariance is block diagonal with one ``(n_s, n_s)`` block per surface (at most 100 x 100
@@ -40,7 +41,8 @@ def kernel_blocks(positions: np.ndarray, slices, length_m: float) -> list:
 
 
 class SurfaceCovariance:
-    """Block-diagonal covariance of the dense estimate, K^2 (see the module docstring).
+    """
+    Block-diagonal covariance of the dense estimate, K^2 (see the module docstring).
 
     Args:
       positions: (N, 3) dense node centres, m.
@@ -97,14 +99,18 @@ class SurfaceCovariance:
         self._bound()
 
     def inflate(self, node: int, amount_k2: float, length_m: float) -> None:
-        """Add ``amount_k2 * rho`` to the block of ``node``'s surface (that surface's
-        estimate is doubted as a whole, with the same spatial structure)."""
+        """
+        Add ``amount_k2 * rho`` to the block of ``node``'s surface.
+
+        That surface's estimate is doubted as a whole, with the same spatial structure.
+        """
         s, _ = self.locate(node)
         self.blocks[s] = self.blocks[s] + float(amount_k2) * self.kernels(length_m)[s]
         self._bound(s)
 
     def update(self, node: int, R: float) -> tuple:
-        """Joseph-form update for a reading of ``node`` with variance ``R``.
+        """
+        Joseph-form update for a reading of ``node`` with variance ``R``.
 
         Returns (surface slice, gain (n_s,), innovation variance S). The caller moves the
         estimate of the surface by ``gain * innovation``.
@@ -121,8 +127,12 @@ class SurfaceCovariance:
         return self.slices[s], K, S
 
     def _bound(self, s: int | None = None) -> None:
-        """Variances into [min, max]: scale rows/columns down (D P D) above the cap, add to
-        the diagonal below the floor; both keep a block PSD."""
+        """
+        Bring the variances into [min, max].
+
+        Scale rows/columns down (D P D) above the cap, add to the diagonal below the floor;
+        both keep a block PSD.
+        """
         for i in (range(len(self.blocks)) if s is None else (s,)):
             b = self.blocks[i]
             d = np.diag(b).copy()

@@ -1,5 +1,8 @@
-"""Forecasts along the orbit: the core of ``~/forecast_temperatures`` and of
-``thermal-piml forecast`` (both call :func:`forecast`).
+"""
+Forecasts along the orbit.
+
+The core of ``~/forecast_temperatures`` and of ``thermal-piml forecast`` (both call
+:func:`forecast`).
 
 A forecast starts from a dense state at an orbit position (beta, orbit angle) and runs
 ``horizon_s`` ahead (up to :data:`MAX_ORBITS` orbits). The loads follow the orbit
@@ -128,9 +131,13 @@ def _steps(name: str, seconds: float, dt: float) -> int:
 
 
 def check_schedule(sc: Spacecraft, schedule, horizon_s: float) -> list:
-    """Entries (ScheduleEntry or dicts with surface/start_s/end_s/power_W) as
-    :class:`ScheduleEntry`; each inside [0, horizon_s], end after start, power finite and
-    >= 0, surface known. The message names the entry: ``schedule[1].end_s: ...``."""
+    """
+    Return the schedule entries checked, as :class:`ScheduleEntry`.
+
+    Entries are ScheduleEntry or dicts with surface/start_s/end_s/power_W; each must be
+    inside [0, horizon_s], end after start, power finite and >= 0, surface known. The
+    message names the entry: ``schedule[1].end_s: ...``.
+    """
     out = []
     for i, e in enumerate(schedule or ()):
         where = f'schedule[{i}]'
@@ -203,9 +210,12 @@ def surface_weights(sc: Spacecraft) -> np.ndarray:
 
 def piece_loads(sc: Spacecraft, bounds_s: np.ndarray, *, beta_deg: float, angle0_deg: float,
                 schedule: Sequence[ScheduleEntry], orbit_loads: Callable) -> np.ndarray:
-    """(M, N) loads of each piece [bounds_s[k], bounds_s[k+1]]: the time average of the
-    orbit loads (the piece split at eclipse edges, each part at its midpoint) plus the
-    scheduled power times the part of the piece it covers."""
+    """
+    Return the (M, N) loads of each piece [bounds_s[k], bounds_s[k+1]].
+
+    The time average of the orbit loads (the piece split at eclipse edges, each part at
+    its midpoint) plus the scheduled power times the part of the piece it covers.
+    """
     period = orbit_period_s(sc.environment)
     horizon = float(bounds_s[-1])
     edges = eclipse_edges_s(sc, beta_deg, angle0_deg, horizon)
@@ -230,9 +240,12 @@ def piece_loads(sc: Spacecraft, bounds_s: np.ndarray, *, beta_deg: float, angle0
 def piece_bounds(sc: Spacecraft, model_name: str, *, horizon_steps: int, outputs: np.ndarray,
                  beta_deg: float, angle0_deg: float, schedule: Sequence[ScheduleEntry],
                  fixed: bool) -> np.ndarray:
-    """Piece boundaries in solver steps, 0 ... horizon_steps: every multiple of the segment
-    length, every output time and, for ``fixed`` models, every eclipse and schedule edge
-    (then pieces and segments are the same)."""
+    """
+    Return the piece boundaries in solver steps, 0 ... horizon_steps.
+
+    Every multiple of the segment length, every output time and, for ``fixed`` models,
+    every eclipse and schedule edge (then pieces and segments are the same).
+    """
     dt = sc.solver.dt
     seg = int(round(sc.solver.horizon / dt))
     cuts = set(range(0, horizon_steps + 1, seg)) | set(int(o) for o in outputs)
@@ -268,9 +281,12 @@ def _chain(op, T0, Q_seq, n_steps):
 
 
 def chain_fixed(physics: PhysicsSolver, nod: tuple, T0, Q_seq, n_steps) -> np.ndarray:
-    """Dense states (M, N) at the end of each piece, one jitted scan on the coarse state of
-    the fixed nodalization ``nod``. The piece count is padded to a power of two (padding
-    pieces have 0 steps), so few shapes compile."""
+    """
+    Return the dense states (M, N) at the end of each piece.
+
+    One jitted scan on the coarse state of the fixed nodalization ``nod``. The piece count
+    is padded to a power of two (padding pieces have 0 steps), so few shapes compile.
+    """
     sc = physics.sc
     net = physics.network(nod, 'fixed')
     M = len(n_steps)
@@ -284,8 +300,11 @@ def chain_fixed(physics: PhysicsSolver, nod: tuple, T0, Q_seq, n_steps) -> np.nd
 
 
 def _chain_model(model: ThermalModel, T0, Q_seg, bounds, seg_bounds):
-    """Chain ``model.predict`` over the pieces, each with the loads of its segment;
-    (dense states (M, N) at the piece ends, the nodalization of every segment)."""
+    """
+    Chain ``model.predict`` over the pieces, each with the loads of its segment.
+
+    Returns (dense states (M, N) at the piece ends, the nodalization of every segment).
+    """
     T = np.asarray(T0, float)
     out, nods = np.empty((len(bounds) - 1, T.size)), []
     seg_of = np.searchsorted(seg_bounds, bounds[:-1], side='right') - 1
@@ -300,12 +319,15 @@ def _chain_model(model: ThermalModel, T0, Q_seg, bounds, seg_bounds):
 
 
 def _chain_piml(model: PimlModel, T0, Q_seg, bounds, seg_bounds):
-    """PIML-A / PIML-AS over the segments: per segment the transfer network picks the
-    nodalization (and shift) once from the state at its start and the segment's loads, and
-    the bucket's compiled rollout solves it piece by piece (the steps of
-    :meth:`PimlModel.predict` over the segment, with a state at every piece end). A PIML-AS
-    shift enters the states inside a segment in proportion to the time elapsed in it (all
-    of it at the segment's end)."""
+    """
+    Chain PIML-A / PIML-AS over the segments.
+
+    Per segment the transfer network picks the nodalization (and shift) once from the
+    state at its start and the segment's loads, and the bucket's compiled rollout solves
+    it piece by piece (the steps of :meth:`PimlModel.predict` over the segment, with a
+    state at every piece end). A PIML-AS shift enters the states inside a segment in
+    proportion to the time elapsed in it (all of it at the segment's end).
+    """
     physics, sc = model.physics, model.sc
     T = np.asarray(T0, float)
     out, nods, k = np.empty((len(bounds) - 1, T.size)), [], 0
@@ -338,7 +360,8 @@ def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_ang
              horizon_s, output_interval_s, orbit_loads: Callable,
              limits: Mapping[str, SurfaceLimits], schedule=(), want_dense: bool = False,
              model_name: str | None = None) -> ForecastResult:
-    """Forecast ``horizon_s`` ahead with ``model`` (see the module docstring).
+    """
+    Forecast ``horizon_s`` ahead with ``model`` (see the module docstring).
 
     Args:
       initial_temperatures_k: (N,) dense K at the start.
@@ -449,11 +472,15 @@ def _periodic(physics: PhysicsSolver, beta: float, angle: float, orbit_loads: Ca
 
 def periodic_state(physics: PhysicsSolver, beta_deg: float, orbit_angle_deg: float,
                    orbit_loads: Callable) -> np.ndarray:
-    """The orbit's (near-)periodic dense state at ``orbit_angle_deg``: from a uniform
-    DEFAULT_TEMPERATURE_K (290 K), PERIODIC_ORBITS[0] orbits of lf (the slow modes settle)
-    then PERIODIC_ORBITS[1] of hf (the fine structure), orbit loads only. A further hf orbit
-    moves it by at most 0.2 K (0.4 K after two; beta 0 and 60 deg, orbit angle 90 deg).
-    Cached in memory per spacecraft, beta, angle and loads callable."""
+    """
+    Return the orbit's (near-)periodic dense state at ``orbit_angle_deg``.
+
+    From a uniform DEFAULT_TEMPERATURE_K (290 K), PERIODIC_ORBITS[0] orbits of lf (the
+    slow modes settle) then PERIODIC_ORBITS[1] of hf (the fine structure), orbit loads
+    only. A further hf orbit moves it by at most 0.2 K (0.4 K after two; beta 0 and
+    60 deg, orbit angle 90 deg). Cached in memory per spacecraft, beta, angle and loads
+    callable.
+    """
     return _periodic(physics, check_beta(beta_deg), check_orbit_angle(orbit_angle_deg),
                      orbit_loads).copy()
 
@@ -461,11 +488,15 @@ def periodic_state(physics: PhysicsSolver, beta_deg: float, orbit_angle_deg: flo
 def run_forecast(models, *, model: str, default_model: str, initial_temperatures_k,
                  current_estimate: Callable, schedule_surface=(), schedule_start_s=(),
                  schedule_end_s=(), schedule_power_w=(), **kwargs) -> ForecastResult:
-    """Serve one ``~/forecast_temperatures`` request with a
-    :class:`~thermal_piml_ros.estimation.model_set.ModelSet`: ``model`` '' is
-    ``default_model``, an empty ``initial_temperatures_k`` is ``current_estimate()``, the
-    schedule comes as parallel arrays; the rest goes to :func:`forecast`. The result names
-    the model that actually answered and carries the fallback note as its message."""
+    """
+    Serve one ``~/forecast_temperatures`` request with a ModelSet.
+
+    The models come from a :class:`~thermal_piml_ros.estimation.model_set.ModelSet`:
+    ``model`` '' is ``default_model``, an empty ``initial_temperatures_k`` is
+    ``current_estimate()``, the schedule comes as parallel arrays; the rest goes to
+    :func:`forecast`. The result names the model that actually answered and carries the
+    fallback note as its message.
+    """
     name = (model.strip() if isinstance(model, str) else model) or default_model
     mdl, note = models.get(name)
     n = len(schedule_surface)
@@ -486,10 +517,13 @@ def run_forecast(models, *, model: str, default_model: str, initial_temperatures
 
 
 def warm_up_forecast(models, names=('lf',), pieces=(128, 256)) -> float:
-    """Compile the chain of the fixed-nodalization models ``names`` of ``models`` (a
-    ModelSet) for the padded piece counts ``pieces`` (a one-orbit forecast at 60 s outputs
-    has 182 pieces: 256). PIML forecasts use the buckets' compiled rollouts (compiled by
-    the ModelSet). Returns the seconds taken."""
+    """
+    Compile the forecast chain of fixed-nodalization models; return the seconds taken.
+
+    The chain of the models ``names`` of ``models`` (a ModelSet) is compiled for the
+    padded piece counts ``pieces`` (a one-orbit forecast at 60 s outputs has 182 pieces:
+    256). PIML forecasts use the buckets' compiled rollouts (compiled by the ModelSet).
+    """
     t = time.perf_counter()
     physics = models.physics
     sc = physics.sc

@@ -1,4 +1,5 @@
-"""Surface limit levels (REP-107: OK / WARN / ERROR / STALE) and the limit check.
+"""
+Surface limit levels (REP-107: OK / WARN / ERROR / STALE) and the limit check.
 
 Per surface: ERROR when any node is outside ``[min_k, max_k]``, WARN when any node is
 within ``warn_margin_k`` of a limit, OK otherwise.
@@ -91,9 +92,13 @@ DEFAULT_LIMITS = SurfaceLimits(173.15, 373.15, 10.0)
 
 
 def limits_from_params_file(path, surface_names: Sequence[str]) -> dict:
-    """{surface: SurfaceLimits} from a node params file (``thermal_estimator`` or a ``/**``
-    wildcard key, then ``ros__parameters``: ``default_limits`` and ``limits.<surface>``),
-    read without ROS. Bad content raises ``ValueError`` with one line naming the key."""
+    """
+    Read {surface: SurfaceLimits} from a node params file, without ROS.
+
+    The file is keyed ``thermal_estimator`` or a ``/**`` wildcard, then
+    ``ros__parameters``: ``default_limits`` and ``limits.<surface>``. Bad content raises
+    ``ValueError`` with one line naming the key.
+    """
     p = pathlib.Path(path)
     doc = load_yaml(read_text(p, 'params file'), f'params file {p}')
     params = None

@@ -1,5 +1,7 @@
-"""Every model of :data:`~thermal_piml_ros.models.names.MODEL_NAMES`, built once and warmed
-up; a learned model whose checkpoint is missing or corrupt is replaced by a physics
+"""
+Every model of :data:`~thermal_piml_ros.models.names.MODEL_NAMES`, built once and warmed up.
+
+A learned model whose checkpoint is missing or corrupt is replaced by a physics
 *fallback* model and the reason is kept (reported in ``/diagnostics``).
 """
 from __future__ import annotations
@@ -18,7 +20,8 @@ from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 
 
 def default_orbit_loads(sc: Spacecraft) -> Callable:
-    """``f(beta_deg, orbit_angle_deg) -> (loads_W (N,), in_eclipse)`` from the precompute module.
+    """
+    ``f(beta_deg, orbit_angle_deg) -> (loads_W (N,), in_eclipse)`` from the precompute module.
 
     Raises ValueError (one line) at call time when the module is not available.
     """
@@ -34,7 +37,8 @@ def default_orbit_loads(sc: Spacecraft) -> Callable:
 
 
 class ModelSet:
-    """Every model of :data:`MODEL_NAMES`, each built and warmed up once.
+    """
+    Every model of :data:`MODEL_NAMES`, each built and warmed up once.
 
     ``checkpoints`` maps learned model names to checkpoint paths (None: the
     loader's default). A learned model that cannot be built or warmed up is
@@ -101,8 +105,12 @@ class ModelSet:
 
 
 def bucket_nodalizations(sc: Spacecraft) -> list:
-    """One nodalization (within the node limits) per padding bucket of the solver that
-    variable-nodalization models can reach, from the fewest nodes up."""
+    """
+    Return one nodalization per reachable padding bucket, from the fewest nodes up.
+
+    The buckets are those of the solver that variable-nodalization models can reach; each
+    nodalization is within the node limits.
+    """
     from thermal_piml_ros.physics.explicit_solver import BUCKETS, bucket_size
     lim = sc.node_limits
     out, seen = [], set()

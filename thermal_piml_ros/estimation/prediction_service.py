@@ -1,6 +1,8 @@
-"""The core of ``~/predict_temperatures`` (the node's service callback calls
-:func:`run_prediction`): validate one request, fill in the defaults (the node's default
-model and horizon, the current estimate, orbit-derived loads) and predict. Bad input
+"""
+The core of ``~/predict_temperatures`` (the node's service callback calls it).
+
+:func:`run_prediction` validates one request, fills in the defaults (the node's default
+model and horizon, the current estimate, orbit-derived loads) and predicts. Bad input
 raises ``ValueError`` with a one-line message that names the field; inputs and the
 model's output are checked against the spacecraft's physical bounds
 (:mod:`thermal_piml_ros.physics.physical_bounds`, the same check as ``thermal-piml predict``).
@@ -41,8 +43,11 @@ MAX_MODEL_NAME_CHARS = 32
 
 
 def _model_name(model, default_model: str) -> str:
-    """The requested model name (stripped; '' = the default); a long one is refused
-    without being echoed."""
+    """
+    Return the requested model name (stripped; '' = the default).
+
+    A long one is refused without being echoed.
+    """
     name = model.strip() if isinstance(model, str) else model
     if isinstance(name, str) and len(name) > MAX_MODEL_NAME_CHARS:
         raise ValueError(f'model: a name of {len(name)} characters is not a model name '
@@ -127,7 +132,8 @@ def solve_prepared(models: ModelSet, prep: PreparedPrediction) -> PredictionResu
 
 
 def run_prediction(models: ModelSet, **request) -> PredictionResult:
-    """Serve one prediction request (SPEC section 8 semantics).
+    """
+    Serve one prediction request (SPEC section 8 semantics).
 
     Keyword arguments (those of :func:`prepare_prediction`):
       model: a name of MODEL_NAMES, or '' for ``default_model``.

@@ -1,5 +1,5 @@
-"""A bounded compute pool for service requests, with batching of requests that arrive
-together.
+"""
+A bounded compute pool for service requests, batching requests that arrive together.
 
 The node's service callbacks only validate a request and hand it over with
 :meth:`RequestPool.submit` ``(kind, fn, request, batch_key)``; they return to the executor
@@ -29,10 +29,14 @@ class PoolBusy(ValueError):
 
 
 def default_workers() -> int:
-    """Compute threads: one per core of this process (the solves run in XLA, outside the
-    GIL). The estimator does not need a core of its own, only a free executor thread: its
-    propagation takes a few ms per tick, which the OS scheduler grants it among the
-    workers (measured: ~/thermal_state at its rate under six longest requests)."""
+    """
+    Return the number of compute threads: one per core of this process.
+
+    The solves run in XLA, outside the GIL. The estimator does not need a core of its own,
+    only a free executor thread: its propagation takes a few ms per tick, which the OS
+    scheduler grants it among the workers (measured: ~/thermal_state at its rate under six
+    longest requests).
+    """
     cores = len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else \
         (os.cpu_count() or 1)
     return max(1, cores)
@@ -82,14 +86,21 @@ class RequestPool:
 
     # ------------------------------------------------------------------ API
     def register_batcher(self, kind: str, batcher: Callable) -> None:
-        """``batcher(requests) -> results`` (one per request; an Exception instance fails
-        only its own request) for the requests of ``kind`` that share a batch key."""
+        """
+        Register ``batcher(requests) -> results`` for the requests of ``kind``.
+
+        It serves the requests of ``kind`` that share a batch key: one result per request; an
+        Exception instance fails only its own request.
+        """
         self._batchers[kind] = batcher
 
     def submit(self, kind: str, fn: Callable, request, batch_key=None
                ) -> concurrent.futures.Future:
-        """Queue ``fn(request)`` (or a batch of ``kind``/``batch_key``); a Future of its
-        result. Raises PoolBusy when ``max_pending`` requests are already waiting."""
+        """
+        Queue ``fn(request)`` (or a batch of ``kind``/``batch_key``); return a Future of its result.
+
+        Raises PoolBusy when ``max_pending`` requests are already waiting.
+        """
         future: concurrent.futures.Future = concurrent.futures.Future()
         with self._cond:
             if self._closed:

@@ -1,4 +1,5 @@
-"""The purely data-driven ANN baseline (the paper's "ANN"), in PyTorch.
+"""
+The purely data-driven ANN baseline (the paper's "ANN"), in PyTorch.
 
 Dense initial temperatures and dense loads in, dense temperatures after the
 horizon out -- no physics. As in the paper the shipped ``ann`` predicts the

@@ -1,5 +1,8 @@
-"""The interface every prediction model implements: dense initial temperatures and loads
-in, dense temperatures after the horizon out (SPEC sections 4, 10).
+"""
+The interface every prediction model implements.
+
+Dense initial temperatures and loads in, dense temperatures after the horizon out
+(SPEC sections 4, 10).
 """
 from __future__ import annotations
 

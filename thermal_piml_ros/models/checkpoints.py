@@ -1,4 +1,5 @@
-"""Checkpoints of the learned models: where they are, how they are read, checked and rebuilt.
+"""
+Checkpoints of the learned models: where they are, how they are read, checked and rebuilt.
 
 The models themselves are :class:`~.piml.PimlModel` (``piml-a`` / ``piml-as``) and
 :class:`~.ann.AnnModel` (``ann``); :func:`~.registry.load_learned_model` builds one
@@ -59,9 +60,12 @@ class CheckpointError(ValueError):
 
 
 def default_checkpoint(name: str, source: str | None = None, models_dir=None) -> pathlib.Path:
-    """Shipped checkpoint of ``name`` (in ``models_dir`` if given); with ``source`` the one
-    trained on that data source where it exists (``ann``: ann_python.pt / ann_td.pt;
-    ``piml-a`` on td: piml_a_td.pt)."""
+    """
+    Return the shipped checkpoint of ``name`` (in ``models_dir`` if given).
+
+    With ``source``, the one trained on that data source where it exists (``ann``:
+    ann_python.pt / ann_td.pt; ``piml-a`` on td: piml_a_td.pt).
+    """
     def where(fname):
         return pathlib.Path(models_dir) / fname if models_dir else shipped('models', fname)
     if source is not None and (name, source) in SOURCE_FILES:

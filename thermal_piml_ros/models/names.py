@@ -1,4 +1,5 @@
-"""The names of the prediction models: the one list the node, the CLI and training share.
+"""
+The names of the prediction models: the one list the node, the CLI and training share.
 
 Imports nothing, so a client tool can check a model name without loading a model.
 """

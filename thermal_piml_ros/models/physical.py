@@ -1,6 +1,8 @@
-"""The physical models: ``hf`` (the FD solver on the dense mesh), ``lf`` (3 nodes per
-surface dimension) and ``persistence`` (prediction = initial temperatures), and the
-``--nodes`` parser for custom fixed nodalizations.
+"""
+The physical models and the ``--nodes`` parser for custom fixed nodalizations.
+
+``hf`` (the FD solver on the dense mesh), ``lf`` (3 nodes per surface dimension) and
+``persistence`` (prediction = initial temperatures).
 """
 from __future__ import annotations
 

@@ -1,7 +1,10 @@
-"""PIML-A / PIML-AS inference: the transfer network picks an integer nodalization (and,
-for PIML-AS, per-surface shifts) from the state and loads; the embedded FD solver runs
-at the **rounded** counts in the padded layout (one compiled function per padding
-bucket), and the shift is added per surface.
+"""
+PIML-A / PIML-AS inference.
+
+The transfer network picks an integer nodalization (and, for PIML-AS, per-surface
+shifts) from the state and loads; the embedded FD solver runs at the **rounded** counts
+in the padded layout (one compiled function per padding bucket), and the shift is added
+per surface.
 """
 from __future__ import annotations
 
@@ -23,8 +26,12 @@ ROUND_MARGIN = 1e-3
 
 @torch.no_grad()
 def chosen_nodalizations(net: TransferNet, features: np.ndarray) -> tuple:
-    """(distinct nodalizations as lists, their counts), most frequent first, that ``net``
-    chooses (rounded) for the rows of ``features`` (raw featurizer output)."""
+    """
+    Return the nodalizations ``net`` chooses for the rows of ``features``, with counts.
+
+    Returns (distinct nodalizations as lists, their counts), most frequent first, of the
+    rounded choices; ``features`` is raw featurizer output.
+    """
     nodes, _ = net.eval()(torch.from_numpy(np.asarray(features, np.float64)))
     rows, counts = np.unique(round_nodes(nodes, net.cfg.n_min, net.cfg.n_max), axis=0,
                              return_counts=True)
@@ -53,7 +60,8 @@ class PimlModel(ThermalModel):
         self._batch = {}
 
     def choose(self, T0, Q):
-        """(nodalizations (B, S) int, shifts (B, S) K or None) for dense T0, Q (B, N).
+        """
+        (nodalizations (B, S) int, shifts (B, S) K or None) for dense T0, Q (B, N).
 
         PIML-A takes the one-call fast path (:class:`~.transfer_net.TransferInference`)
         unless a count lies within :data:`ROUND_MARGIN` of a half-integer (or is not
@@ -97,8 +105,12 @@ class PimlModel(ThermalModel):
         return out, nods
 
     def warm_up(self) -> None:
-        """One prediction (and the torch choice, so that a first state near a rounding edge
-        compiles nothing), then the networks of the checkpoint's most frequent nodalizations."""
+        """
+        Warm up with one prediction, then the networks of the most frequent nodalizations.
+
+        The prediction includes the torch choice, so that a first state near a rounding edge
+        compiles nothing; the nodalizations are the checkpoint's most frequent ones.
+        """
         super().warm_up()
         N = self.sc.n_dense
         self.choose_reference(np.full((1, N), DEFAULT_TEMPERATURE_K), np.zeros((1, N)))

@@ -1,4 +1,5 @@
-"""The model registry: :func:`create_model` builds any model of :mod:`.names`.
+"""
+The model registry: :func:`create_model` builds any model of :mod:`.names`.
 
 Every model maps (dense initial temperatures, dense loads, horizon) to dense
 temperatures after the horizon (SPEC sections 4, 10):

@@ -1,4 +1,5 @@
-"""The transfer network: thermal loads (and state) in, nodalization (and shifts) out.
+"""
+The transfer network: thermal loads (and state) in, nodalization (and shifts) out.
 
 PIML-A ("adapt") outputs one continuous node count per surface; PIML-AS ("adapt
 and shift") also outputs one temperature shift per surface, K, added to every
@@ -99,7 +100,8 @@ def default_config(sc: Spacecraft, **overrides) -> TransferConfig:
 
 
 def round_trips(nd: int, candidates) -> tuple:
-    """(temperature, load) 1D round trips ``U_n L_n`` on ``nd`` dense nodes, (K, nd, nd) each.
+    """
+    (temperature, load) 1D round trips ``U_n L_n`` on ``nd`` dense nodes, (K, nd, nd) each.
 
     Temperatures: bilinear down-sampling then cubic-spline up-sampling; loads: coarse cell
     average (area overlap) then the same up-sampling. On a 2D surface the round trip is
@@ -121,7 +123,8 @@ def _surface_stats(blocks):
 
 
 class Featurizer:
-    """Dense (T0, Q) -> the transfer network's raw input vector (numpy, float64).
+    """
+    Dense (T0, Q) -> the transfer network's raw input vector (numpy, float64).
 
     One jitted JAX function per batch size (runs on the calling thread, see
     :mod:`~.physics.explicit_solver`): at inference the whole featurization is one dispatch. The 2D
@@ -234,9 +237,11 @@ class TransferNet(nn.Module):
 
 
 class TransferInference:
-    """The inference path of a node-count-only network (PIML-A) in one XLA call: the
-    :class:`Featurizer` body, a JAX copy of the network's float32 weights and the rounding
-    of :func:`~thermal_piml_ros.models.piml.round_nodes`.
+    """
+    The inference path of a node-count-only network (PIML-A) in one XLA call.
+
+    The :class:`Featurizer` body, a JAX copy of the network's float32 weights and the
+    rounding of :func:`~thermal_piml_ros.models.piml.round_nodes`.
 
     Returns ``(counts (B, S) int, sure (B,) bool)``. The continuous counts equal the torch
     forward pass up to float32 reassociation (measured below 1e-5 nodes;
@@ -297,8 +302,12 @@ def _infer_nodes(params, T0, Q, *, body, n_min, span, n_surfaces):
 
 
 def _infer_counts(params, T0, Q, *, nodes, n_min, n_max, margin):
-    """JAX body of :class:`TransferInference`: ``nodes`` (a bound :func:`_infer_nodes`),
-    rounded half up and clipped, and whether every count is ``margin`` from a half-integer."""
+    """
+    Return the JAX body of :class:`TransferInference`.
+
+    It gives ``nodes`` (a bound :func:`_infer_nodes`), rounded half up and clipped, and
+    whether every count is ``margin`` from a half-integer.
+    """
     nodes = nodes(params, T0, Q)
     sure = jnp.all(jnp.abs(nodes - jnp.floor(nodes) - 0.5) >= margin, axis=1)
     return jnp.clip(jnp.floor(nodes + 0.5), n_min, n_max).astype(jnp.int32), sure

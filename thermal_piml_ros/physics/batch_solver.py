@@ -1,4 +1,5 @@
-"""Forward solves of many (sample, nodalization) pairs, and the single-sample fast path.
+"""
+Forward solves of many (sample, nodalization) pairs, and the single-sample fast path.
 
 PIML inference (:mod:`thermal_piml_ros.models.piml`), training and evaluation solve each
 sample at its own nodalization; :class:`BatchSolver` groups the pairs by padding bucket
@@ -24,7 +25,8 @@ def _pow2(n: int, floor: int = 4) -> int:
 
 
 class BatchSolver:
-    """Forward solves of many (sample, nodalization) pairs, batched within padding buckets.
+    """
+    Forward solves of many (sample, nodalization) pairs, batched within padding buckets.
 
     Every pair is down-sampled on the host, placed in the padded layout of its
     nodalization (:meth:`PhysicsSolver.padded_network`, cached), grouped by bucket

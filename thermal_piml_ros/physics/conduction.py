@@ -1,4 +1,5 @@
-"""The in-surface conduction stencil.
+"""
+The in-surface conduction stencil.
 
 2D surfaces: a 5-point finite-difference (finite-volume) stencil on the n x n
 cell grid; the conductance between neighbouring cells is
@@ -25,7 +26,8 @@ MAX_NEIGHBOURS = 4
 
 def neighbour_table(n_nodes: int, edge_i: np.ndarray, edge_j: np.ndarray,
                     n_pad: int | None = None):
-    """(n_pad, 4) neighbour indices and (n_pad, 4) slot of each edge end, for :func:`gather_edges`.
+    """
+    (n_pad, 4) neighbour indices and (n_pad, 4) slot of each edge end, for :func:`gather_edges`.
 
     Returns (nbr, slot_i, slot_j): ``nbr[i, k]`` is the k-th neighbour of node i (i
     itself where unused); ``slot_i[e]``/``slot_j[e]`` are the flat positions
@@ -50,7 +52,8 @@ def neighbour_table(n_nodes: int, edge_i: np.ndarray, edge_j: np.ndarray,
 
 @jax.tree_util.register_pytree_node_class
 class GatherStencil:
-    """Neighbour-table form: nbr (P, 4) node indices (self where unused), g (P, 4) W/K.
+    """
+    Neighbour-table form: nbr (P, 4) node indices (self where unused), g (P, 4) W/K.
 
     Works for any node order; used for variable (padded) nodalizations.
     """
@@ -76,7 +79,8 @@ class GatherStencil:
 
 @jax.tree_util.register_pytree_node_class
 class ShiftStencil:
-    """Constant-offset form: edge (i, i + d) for each static offset d, g (K, P) W/K at i.
+    """
+    Constant-offset form: edge (i, i + d) for each static offset d, g (K, P) W/K at i.
 
     When every edge joins nodes a fixed distance apart (HF: 1 and 10, LF: 1 and 3),
     conduction is a few contiguous shifted differences -- no gather, which makes
@@ -113,7 +117,8 @@ class ShiftStencil:
 
 @jax.tree_util.register_pytree_node_class
 class LinkedStencil:
-    """A stencil plus conductor links: edges (i[l], j[l]) with conductance g[l] W/K.
+    """
+    A stencil plus conductor links: edges (i[l], j[l]) with conductance g[l] W/K.
 
     Links join nodes of different surfaces (any index distance), so they are kept as a
     short list beside the in-surface stencil; padded entries are (0, 0) with g = 0.
@@ -157,7 +162,8 @@ MAX_SHIFT_OFFSETS = 3
 
 
 def build_stencil(n_pad: int, edge_i, edge_j, g_edge, xp=np, allow_shift: bool = True):
-    """The conduction stencil for edges (i, j) in internal order with conductances g_edge.
+    """
+    The conduction stencil for edges (i, j) in internal order with conductances g_edge.
 
     Uses :class:`ShiftStencil` when the edges have at most ``MAX_SHIFT_OFFSETS``
     distinct index distances (and ``allow_shift``), else :class:`GatherStencil`; padded
@@ -183,7 +189,8 @@ def build_stencil(n_pad: int, edge_i, edge_j, g_edge, xp=np, allow_shift: bool =
 
 
 def laplacian_matrix(n_nodes: int, edge_i, edge_j, g_edge) -> np.ndarray:
-    """Dense conduction matrix K (N, N) with power = -K @ T (for tests and the stability check).
+    """
+    Dense conduction matrix K (N, N) with power = -K @ T (for tests and the stability check).
 
     Repeated edges add up (so stencil edges and conductor links may be passed together).
     """

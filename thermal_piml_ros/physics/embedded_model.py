@@ -1,4 +1,5 @@
-"""The embedded physics model of one spacecraft: dense in, dense out, any nodalization.
+"""
+The embedded physics model of one spacecraft: dense in, dense out, any nodalization.
 
 :class:`PhysicsSolver` owns the view factors and caches one :class:`Network` per
 nodalization. A prediction at nodalization ``nod`` is
@@ -37,7 +38,8 @@ MAX_HORIZON_S = 6 * 3600.0  # s: longest prediction horizon accepted
 
 
 def default_view_factors(sc: Spacecraft):
-    """(F, F_space) on the dense mesh from the Monte Carlo ray tracer (cached on disk).
+    """
+    (F, F_space) on the dense mesh from the Monte Carlo ray tracer (cached on disk).
 
     Rays that end on the insulated back of a one-sided face or inside a cylinder
     (e.g. bench nodes under the protrusion's footprint) reach neither another node
@@ -129,7 +131,8 @@ class PhysicsSolver:
         return dense_output(self.sc, nod, T0, T0c, out, increment)
 
     def solve_orbit(self, T0, Q_seq, nodalization=None, segment_s: float | None = None):
-        """Chained segments with loads Q_seq[k] (M, N_d) held ``segment_s`` each (fixed layout).
+        """
+        Chained segments with loads Q_seq[k] (M, N_d) held ``segment_s`` each (fixed layout).
 
         Returns (M, N_d): dense temperatures at the end of each segment.
         """
@@ -163,7 +166,8 @@ def coarse_inputs(sc: Spacecraft, nod: tuple, T0, Q):
 
 
 def dense_output(sc: Spacecraft, nod: tuple, T0, T0c, Tc_end, increment: bool = False):
-    """Dense prediction (..., N_d) from the coarse end state (external order).
+    """
+    Dense prediction (..., N_d) from the coarse end state (external order).
 
     ``increment=False`` (the paper, HF/LF): ``U Tc_end``. ``increment=True`` (PIML):
     ``T0 + U (Tc_end - T0c)`` -- only the coarse model's *change* is up-sampled, so the
@@ -196,9 +200,12 @@ def surface_stats(sc: Spacecraft, T_dense) -> tuple:
 
 
 def batch_surface_stats(sc: Spacecraft, T) -> np.ndarray:
-    """(M, 3, S) per-surface min / max / mean of dense states (M, N): the values of
-    :func:`surface_stats` for many states at once
-    (equal node areas within a surface: the plain mean)."""
+    """
+    Return the (M, 3, S) per-surface min / max / mean of dense states (M, N).
+
+    The values of :func:`surface_stats` for many states at once (equal node areas within
+    a surface: the plain mean).
+    """
     off = sc.offsets(sc.dense_nodalization)
     start, counts = off[:-1], np.diff(off)
     return np.stack([np.minimum.reduceat(T, start, axis=1), np.maximum.reduceat(T, start, axis=1),

@@ -1,4 +1,5 @@
-"""The differentiable explicit finite-difference solver (JAX).
+"""
+The differentiable explicit finite-difference solver (JAX).
 
 One explicit Euler step of the network built by :mod:`.network`:
 
@@ -56,7 +57,8 @@ def step(op, T, Q):
 
 
 def rollout(op, T0, Q, n_steps):
-    """Temperatures after ``n_steps`` explicit steps with constant loads Q.
+    """
+    Temperatures after ``n_steps`` explicit steps with constant loads Q.
 
     T0, Q: (P,) or (B, P) in the network's internal order. Returns the same shape.
     """
@@ -67,7 +69,8 @@ def rollout(op, T0, Q, n_steps):
 
 
 def rollout_sequence(op, T0, Q_seq, n_steps):
-    """Chain segments of ``n_steps`` with loads Q_seq[k] held over segment k.
+    """
+    Chain segments of ``n_steps`` with loads Q_seq[k] held over segment k.
 
     T0: (P,); Q_seq: (M, P). Returns (M, P): the temperatures at the end of each segment.
     """
@@ -78,7 +81,8 @@ def rollout_sequence(op, T0, Q_seq, n_steps):
 
 
 def rollout_chains(op, T0, Q_seq, n_steps):
-    """Batched :func:`rollout_sequence`: B chains of M segments of ``n_steps``.
+    """
+    Batched :func:`rollout_sequence`: B chains of M segments of ``n_steps``.
 
     T0: (B, P); Q_seq: (B, M, P), loads of segment k of every chain. Returns (B, M, P): the
     temperatures at the end of each segment (differentiable like :func:`rollout`).

@@ -1,4 +1,5 @@
-"""The thermal network of a spacecraft at one nodalization: the solver's operator.
+"""
+The thermal network of a spacecraft at one nodalization: the solver's operator.
 
 :func:`build_network` combines the mesh geometry (:mod:`~.geometry.mesh`), the conduction
 stencil (:mod:`.conduction`), looked-up view factors (:mod:`.resampling`) and the
@@ -57,8 +58,12 @@ def material_table(sc: Spacecraft) -> MaterialTable:
 
 
 class Couplings(NamedTuple):
-    """Conductor values (C,) in file order (W/m/K contact, W/K others) and the dissipation
-    (S,) W of every surface (a pytree)."""
+    """
+    Conductor values and the dissipation of every surface (a pytree).
+
+    Conductor values (C,) in file order (W/m/K contact, W/K others) and the dissipation
+    (S,) W of every surface.
+    """
 
     conductance: object
     dissipation: object
@@ -78,8 +83,12 @@ def node_dissipation(sc: Spacecraft, nodalization, dissipation, xp=np):
 
 def link_conductances(sc: Spacecraft, nodalization, couplings: Couplings,
                       materials: MaterialTable):
-    """(links, g (L,) W/K) of the conductors at ``nodalization`` (g is JAX when the
-    couplings or materials are): contacts in series with both half cells (geometry/mesh)."""
+    """
+    Return (links, g (L,) W/K) of the conductors at ``nodalization``.
+
+    g is JAX when the couplings or materials are. Contacts are in series with both half
+    cells (geometry/mesh).
+    """
     links = conductor_links(sc, nodalization)
     m = node_mesh(sc, nodalization).material_of
     kt = materials.conductivity * materials.thickness
@@ -89,7 +98,8 @@ def link_conductances(sc: Spacecraft, nodalization, couplings: Couplings,
 
 
 class Operator(NamedTuple):
-    """Arrays of the explicit update (internal node order, padded length P).
+    """
+    Arrays of the explicit update (internal node order, padded length P).
 
     inv_c: (P,) 1 / capacity, 1/(J/K); pads 0.
     cond: the conduction stencil (:class:`conduction.ShiftStencil` or ``GatherStencil``).
@@ -133,7 +143,8 @@ class Network(NamedTuple):
 def build_network(sc: Spacecraft, nodalization, view_factors, *, materials: MaterialTable = None,
                   couplings: Couplings = None, n_pad: int | None = None, compress: bool = True,
                   rad_dtype=np.float32, xp=np) -> Network:
-    """Assemble the operator of ``sc`` at ``nodalization``.
+    """
+    Assemble the operator of ``sc`` at ``nodalization``.
 
     Args:
       view_factors: (F_dense (N_d, N_d), F_space_dense (N_d,)) on the dense mesh.
@@ -222,7 +233,8 @@ def build_network(sc: Spacecraft, nodalization, view_factors, *, materials: Mate
 
 
 def stability_rows(op: Operator):
-    """Gershgorin rows of the linearized Jacobian: |λ| <= max_i (a_i + b_i T_max^3).
+    """
+    Gershgorin rows of the linearized Jacobian: |λ| <= max_i (a_i + b_i T_max^3).
 
     The Jacobian of the right-hand side at temperatures <= T_max has absolute row sums
     bounded by (2 Σ_k g_ik + 4 T_max^3 (rad_diag_i + Σ_j |rad_ij|)) / C_i.

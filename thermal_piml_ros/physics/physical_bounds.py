@@ -1,5 +1,8 @@
-"""Physical bounds of a spacecraft's temperatures and loads: the one validator of states,
-loads and model outputs that the CLI, the service and the estimator share.
+"""
+Physical bounds of a spacecraft's temperatures and loads.
+
+The one validator of states, loads and model outputs that the CLI, the service and the
+estimator share.
 
 Bounds (all from the spacecraft file, so a hotter or colder design moves them):
 
@@ -56,8 +59,12 @@ class PhysicalBounds:
 
 
 def _plate_equilibrium_k(sc: Spacecraft, material, flux_w_m2: float = 0.0) -> float:
-    """A one-sided plate of ``material`` in full sun + albedo + Earth IR, plus an internal
-    flux (W per m^2 of radiating area)."""
+    """
+    Return the equilibrium of a one-sided plate of ``material`` in full sun.
+
+    The plate gets full sun + albedo + Earth IR, plus an internal flux (W per m^2 of
+    radiating area).
+    """
     env = sc.environment
     e = max(material.emissivity, EMISSIVITY_FLOOR)
     q = material.absorptivity * env.solar_constant * (1.0 + env.albedo) + e * env.earth_ir
@@ -65,16 +72,23 @@ def _plate_equilibrium_k(sc: Spacecraft, material, flux_w_m2: float = 0.0) -> fl
 
 
 def dissipation_per_node_w(sc: Spacecraft, nodalization=None) -> np.ndarray:
-    """(N,) each node's share of its surface's constant dissipation, W (as the solver
-    spreads it: equally over the surface's nodes)."""
+    """
+    Return (N,) each node's share of its surface's constant dissipation, W.
+
+    As the solver spreads it: equally over the surface's nodes.
+    """
     nod = sc.dense_nodalization if nodalization is None else nodalization
     counts = np.array([s.node_count(int(n)) for s, n in zip(sc.surfaces, nod)])
     return np.repeat(sc.dissipation_w() / counts, counts)
 
 
 def hot_equilibrium_k(sc: Spacecraft) -> float:
-    """The hottest plate equilibrium of the module docstring: every material without
-    dissipation, and every dissipating surface's nodes with their flux."""
+    """
+    Return the hottest plate equilibrium of the module docstring.
+
+    Over every material without dissipation, and every dissipating surface's nodes with
+    their flux.
+    """
     best = max(_plate_equilibrium_k(sc, m) for m in sc.materials.values())
     if sc.dissipation:
         flux = dissipation_per_node_w(sc) / radiating_areas(sc, sc.dense_nodalization)
@@ -115,8 +129,12 @@ def _dense(name: str, x, n: int) -> np.ndarray:
 
 
 def check_temperatures(name: str, T, sc: Spacecraft) -> np.ndarray:
-    """``T`` (..., n_dense) in kelvin: finite and within the bounds, else ``ValueError``
-    naming ``name``, the first offending dense node and the bounds."""
+    """
+    Check that ``T`` (..., n_dense) in kelvin is finite and within the bounds.
+
+    Otherwise raise ``ValueError`` naming ``name``, the first offending dense node and the
+    bounds.
+    """
     b = physical_bounds(sc)
     T = _dense(name, T, sc.n_dense)
     n = sc.n_dense
@@ -158,14 +176,22 @@ def check_loads(name: str, Q, sc: Spacecraft) -> np.ndarray:
 
 def check_prediction_inputs(T0, Q, sc: Spacecraft, *,
                             names=('initial_temperatures_k', 'loads_w')) -> tuple:
-    """(T0, Q) of one prediction, checked: T0 by :func:`check_temperatures`, Q by
-    :func:`check_loads` (the same rule for the CLI's ``predict`` and the node's service)."""
+    """
+    Return (T0, Q) of one prediction, checked.
+
+    T0 by :func:`check_temperatures`, Q by :func:`check_loads` (the same rule for the CLI's
+    ``predict`` and the node's service).
+    """
     return check_temperatures(names[0], T0, sc), check_loads(names[1], Q, sc)
 
 
 def check_prediction_output(model: str, T, sc: Spacecraft) -> np.ndarray:
-    """A model's dense output checked by :func:`check_temperatures` before the CLI or the
-    service reports it: a non-finite or non-physical prediction is an error, never a result."""
+    """
+    Check a model's dense output by :func:`check_temperatures`.
+
+    The CLI and the service call it before they report the output: a non-finite or
+    non-physical prediction is an error, never a result.
+    """
     try:
         return check_temperatures(f'model {model} output', T, sc)
     except ValueError as exc:

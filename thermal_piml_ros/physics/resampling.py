@@ -1,4 +1,5 @@
-"""Moving fields between the dense mesh and a coarse nodalization.
+"""
+Moving fields between the dense mesh and a coarse nodalization.
 
 Every map is a linear operator, precomputed once per nodalization as a matrix
 (block-diagonal by surface) and cached:
@@ -110,7 +111,8 @@ def nearest_dense_index(sc: Spacecraft, nodalization) -> np.ndarray:
 
 def coarse_view_factors(sc: Spacecraft, nodalization, F_dense: np.ndarray,
                         F_space_dense: np.ndarray):
-    """View factors (N_c, N_c) and to space (N_c,) at a coarse nodalization.
+    """
+    View factors (N_c, N_c) and to space (N_c,) at a coarse nodalization.
 
     F_dense: (N_d, N_d) dense node-to-node view factors relative to the emitter's
     radiating area; F_space_dense: (N_d,). Returns (F, F_space) with reciprocity

@@ -1,4 +1,5 @@
-"""Orbit loads at any beta without a ray-tracing stall: a beta grid with interpolation.
+"""
+Orbit loads at any beta without a ray-tracing stall: a beta grid with interpolation.
 
 The per-beta loads table of :mod:`.cache` costs about 1.2 s of ray tracing (and 4.8 MB)
 for the shipped spacecraft. A :class:`BetaGrid` computes those tables once, at the grid
@@ -37,8 +38,11 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True, eq=False)
 class BlendedTable:
-    """Loads table at an off-grid beta: ``(1 - w) lo + w hi`` of two grid tables, evaluated
-    lazily per angle (nothing of size (361, N) is stored)."""
+    """
+    Loads table at an off-grid beta: ``(1 - w) lo + w hi`` of two grid tables.
+
+    Evaluated lazily per angle (nothing of size (361, N) is stored).
+    """
 
     lo: object
     hi: object
@@ -60,8 +64,11 @@ class BlendedTable:
 
 
 class BetaGrid:
-    """The loads tables of ``sc`` at ``step_deg`` spacing over [-90, 90] deg, and the
-    interpolated loads in between (see the module docstring)."""
+    """
+    The loads tables of ``sc`` at ``step_deg`` spacing over [-90, 90] deg.
+
+    And the interpolated loads in between (see the module docstring).
+    """
 
     def __init__(self, sc: Spacecraft, step_deg: float = DEFAULT_STEP_DEG,
                  n_rays: int | None = None, seed: int = 0):
@@ -111,9 +118,12 @@ class BetaGrid:
                 if not cache.table_on_disk(self.sc, b, self.n_rays, self.seed)]
 
     def fill(self, stop: threading.Event | None = None, load: bool = True) -> dict:
-        """Compute the missing grid tables (into the disk cache), then (``load``) bring the
-        grid into memory as far as the cache limit allows. Stops early when ``stop`` is
-        set. Returns {'computed': n, 'loaded': n, 'seconds': s}."""
+        """
+        Compute the missing grid tables (into the disk cache), then load the grid.
+
+        With ``load`` it brings the grid into memory as far as the cache limit allows. Stops
+        early when ``stop`` is set. Returns {'computed': n, 'loaded': n, 'seconds': s}.
+        """
         t0 = time.perf_counter()
         missing = self.missing()
         if missing:
@@ -141,9 +151,13 @@ class BetaGrid:
 
 
 def interpolation_error(grid: BetaGrid, betas) -> dict:
-    """Grid loads against the direct per-beta computation at ``betas`` (all orbit angles of
-    the table, sunlit): {'max_W', 'rms_W', 'p99_W', 'total_max_W'} (per dense node, and of
-    the spacecraft total). Computes the direct tables (about 1.2 s each, uncached ones)."""
+    """
+    Compare the grid loads with the direct per-beta computation at ``betas``.
+
+    Over all orbit angles of the table, sunlit: {'max_W', 'rms_W', 'p99_W', 'total_max_W'}
+    (per dense node, and of the spacecraft total). Computes the direct tables (about 1.2 s
+    each, uncached ones).
+    """
     diffs, totals = [], []
     angles = np.arange(360) * cache.TABLE_STEP_DEG
     for beta in betas:

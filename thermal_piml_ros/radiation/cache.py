@@ -1,4 +1,5 @@
-"""Cached view factors and orbit loads: the API the solver, the node and the training use.
+"""
+Cached view factors and orbit loads: the API the solver, the node and the training use.
 
 * :func:`view_factors` -- Monte Carlo view factors of the dense mesh
   (:mod:`thermal_piml_ros.radiation.view_factors`), :class:`ViewFactorData`.
@@ -152,8 +153,11 @@ def _vf_from(z: dict | None, n_nodes: int) -> ViewFactorData | None:
 
 def view_factors(sc: Spacecraft, n_rays: int | None = None, seed: int = 0,
                  progress: bool = False) -> ViewFactorData:
-    """Dense-mesh view factors of ``sc`` (``n_rays`` per node, default
-    :data:`~.viewfactors.DEFAULT_RAYS`), cached in memory and on disk."""
+    """
+    Return the dense-mesh view factors of ``sc``, cached in memory and on disk.
+
+    ``n_rays`` per node, default :data:`~.view_factors.DEFAULT_RAYS`.
+    """
     n_rays, seed = _check_settings(n_rays, seed)
     key = _vf_key(sc, n_rays, seed)
     if key in _VF:
@@ -180,7 +184,8 @@ def view_factors(sc: Spacecraft, n_rays: int | None = None, seed: int = 0,
 
 @dataclass(frozen=True, eq=False)
 class OrbitLoads:
-    """Absorbed loads at M orbit positions for one beta; N dense nodes (SPEC section 4).
+    """
+    Absorbed loads at M orbit positions for one beta; N dense nodes (SPEC section 4).
 
     orbit_angle_deg (M,): as requested (0 = orbit noon, eclipse centred at 180).
     time_s (M,): orbit_angle_deg / 360 * period_s.
@@ -277,8 +282,11 @@ def _cached(mem):
 
 def set_table_provider(sc: Spacecraft, provider, n_rays: int | None = None,
                        seed: int = 0) -> None:
-    """Serve the loads tables of ``sc`` through ``provider(beta) -> table | None`` (None:
-    the exact per-beta table). ``provider=None`` removes it."""
+    """
+    Serve the loads tables of ``sc`` through ``provider(beta) -> table | None``.
+
+    None from the provider: the exact per-beta table. ``provider=None`` removes it.
+    """
     key = (sc, *_check_settings(n_rays, seed))
     if provider is None:
         _PROVIDERS.pop(key, None)
@@ -392,8 +400,12 @@ def orbit_loads(sc: Spacecraft, beta_deg: float, orbit_angle_deg, n_rays: int | 
 
 def loads_at(sc: Spacecraft, beta_deg: float, orbit_angle_deg: float,
              n_rays: int | None = None, seed: int = 0):
-    """(loads_W (N,), in_eclipse) at one orbit position; microseconds once the table of
-    this beta (or the provider's tables covering it) is in memory."""
+    """
+    Return (loads_W (N,), in_eclipse) at one orbit position.
+
+    Microseconds once the table of this beta (or the provider's tables covering it) is in
+    memory.
+    """
     beta = _check_beta(beta_deg)
     angle = float(orbit_angle_deg)
     if not math.isfinite(angle):

@@ -1,4 +1,5 @@
-"""Absorbed environmental loads per dense node: direct solar, albedo and Earth IR.
+"""
+Absorbed environmental loads per dense node: direct solar, albedo and Earth IR.
 
 All loads are absorbed power per dense node in W (SPEC sections 4 and 6), for a
 sun unit vector ``s`` in the body frame (:mod:`thermal_piml_ros.geometry.orbit`).
@@ -53,9 +54,12 @@ def node_optical_properties(sc: Spacecraft):
 
 @dataclass(frozen=True, eq=False)
 class SunSamples:
-    """Sample points for the shadow rays, sorted by node: position (P, 3), unit normal
-    (P, 3) (the front normal for rectangles), node (P,), surface (P,), two-sided flag
-    (P,), cylinder flag (P,)."""
+    """
+    Sample points for the shadow rays, sorted by node.
+
+    Position (P, 3), unit normal (P, 3) (the front normal for rectangles), node (P,),
+    surface (P,), two-sided flag (P,), cylinder flag (P,).
+    """
 
     points: np.ndarray
     normals: np.ndarray
@@ -106,9 +110,12 @@ def sun_samples(sc: Spacecraft, rect_grid: int = RECT_GRID, cyl_axial: int = CYL
 
 
 def node_hulls(sc: Spacecraft):
-    """(hull (N, 4, 3), inflate (N,), surface (N,)) of every dense node: the cell corners
-    of a rectangle node, the segment end centres (inflated by the radius) of a
-    cylinder node (for :func:`~.raytrace.shadow_candidates`)."""
+    """
+    Return (hull (N, 4, 3), inflate (N,), surface (N,)) of every dense node.
+
+    The cell corners of a rectangle node, the segment end centres (inflated by the radius)
+    of a cylinder node (for :func:`~.raytrace.shadow_candidates`).
+    """
     mesh = dense_mesh(sc)
     hull = np.zeros((mesh.n_nodes, 4, 3))
     inflate = np.zeros(mesh.n_nodes)
@@ -160,7 +167,8 @@ def _row_groups(masks: np.ndarray):
 
 
 def lit_fractions(sc: Spacecraft, sun: np.ndarray, samples: SunSamples | None = None):
-    """(M, N) cosine-weighted fraction of every node that the sun reaches (self-shadowing).
+    """
+    (M, N) cosine-weighted fraction of every node that the sun reaches (self-shadowing).
 
     Nodes that face away from the sun get 0.
     """
@@ -231,7 +239,8 @@ def earth_ir_loads(sc: Spacecraft, vf) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class LoadComponents:
-    """Load components at M orbit positions, N dense nodes (W).
+    """
+    Load components at M orbit positions, N dense nodes (W).
 
     solar_sunlit (M, N): direct solar as if the sun were visible (eclipse not applied).
     albedo (M, N); earth_ir (N,); eclipse (M,) bool; sun (M, 3) body-frame sun vectors.

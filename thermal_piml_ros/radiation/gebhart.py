@@ -1,4 +1,5 @@
-"""Gray diffuse radiation exchange with reflections (Gebhart factors).
+"""
+Gray diffuse radiation exchange with reflections (Gebhart factors).
 
 Choice (SPEC section 5): instead of the ε_i ε_j F_ij approximation we use
 Gebhart's absorption factors, which account for every diffuse reflection
@@ -31,7 +32,8 @@ from thermal_piml_ros.common.constants import SIGMA
 
 
 def gebhart_conductances(F, F_space, area, emissivity, xp=np):
-    """Radiative conductances from view factors.
+    """
+    Radiative conductances from view factors.
 
     Args:
       F: (N, N) node-to-node view factors (relative to the emitter's radiating area).

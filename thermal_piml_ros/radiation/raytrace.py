@@ -1,4 +1,5 @@
-"""Vectorized ray casting against the spacecraft's own surfaces.
+"""
+Vectorized ray casting against the spacecraft's own surfaces.
 
 The spacecraft is a set of primitives, one per surface (SPEC section 3):
 
@@ -31,7 +32,8 @@ NO_HIT = -1
 
 @dataclass(frozen=True, eq=False)
 class Scene:
-    """Primitives of a spacecraft, in arrays ready for batched intersection.
+    """
+    Primitives of a spacecraft, in arrays ready for batched intersection.
 
     ``rect_surface`` (P,) / ``cyl_surface`` (Q,) map primitive rows to surface
     indices (file order). ``eps`` (m) is the minimum hit distance.
@@ -122,7 +124,8 @@ def subset(scene: Scene, keep: np.ndarray) -> Scene:
 
 
 def extents(scene: Scene, direction: np.ndarray):
-    """(lo, hi) of every surface along unit ``direction`` (..., 3): arrays (..., S).
+    """
+    (lo, hi) of every surface along unit ``direction`` (..., 3): arrays (..., S).
 
     Conservative for cylinders (the end circles are inflated by the radius).
     """
@@ -131,8 +134,12 @@ def extents(scene: Scene, direction: np.ndarray):
 
 
 def candidates_in_front(scene: Scene, surface: int, normal: np.ndarray) -> np.ndarray:
-    """(S,) surfaces that reach strictly in front of the plane of rectangle ``surface``
-    (the side ``normal`` points to): the only ones its rays can hit."""
+    """
+    Return the (S,) surfaces that reach strictly in front of the plane of ``surface``.
+
+    ``surface`` is a rectangle; in front is the side ``normal`` points to. These are the
+    only surfaces its rays can hit.
+    """
     normal = np.asarray(normal, float)
     lo, hi = extents(scene, normal)
     keep = hi > float(scene.hull[surface, 0] @ normal) + scene.eps
@@ -141,9 +148,13 @@ def candidates_in_front(scene: Scene, surface: int, normal: np.ndarray) -> np.nd
 
 
 def side_candidates(scene: Scene) -> np.ndarray:
-    """(2 S, S) surfaces that rays leaving surface s can hit: row 2 s for the front side
-    (u x v) of a rectangle or the outside of a cylinder, row 2 s + 1 for the back of a
-    rectangle. A rectangle's rays only reach surfaces in front of its plane."""
+    """
+    Return the (2 S, S) surfaces that rays leaving surface s can hit.
+
+    Row 2 s for the front side (u x v) of a rectangle or the outside of a cylinder, row
+    2 s + 1 for the back of a rectangle. A rectangle's rays only reach surfaces in front of
+    its plane.
+    """
     n_s = scene.n_surfaces
     masks = np.ones((2 * n_s, n_s), bool)
     for r, s in enumerate(scene.rect_surface):
@@ -155,7 +166,8 @@ def side_candidates(scene: Scene) -> np.ndarray:
 
 
 def shadow_candidates(scene: Scene, sun: np.ndarray, sources=None) -> np.ndarray:
-    """(M, A, S) bool: surface b may shadow part of source a for sun vector m.
+    """
+    (M, A, S) bool: surface b may shadow part of source a for sun vector m.
 
     Sources are the surfaces themselves (A = S) or, with ``sources = (hull (A, 4, 3),
     inflate (A,), surface (A,))``, smaller pieces of them (e.g. the nodes). b must be
@@ -194,11 +206,14 @@ def shadow_candidates(scene: Scene, sun: np.ndarray, sources=None) -> np.ndarray
 
 @dataclass(frozen=True, eq=False)
 class Hits:
-    """Nearest hit per ray (R,): distance ``t`` (inf when none), ``surface``
-    (NO_HIT when none), ``radiating`` (False for the back of a one-sided
-    rectangle and the inside of a cylinder: blocked), and the local coordinates
-    of the hit point: rectangles ``a`` along u, ``b`` along v; cylinders ``a``
-    along the axis (``b`` = 0), all in [0, 1]."""
+    """
+    Nearest hit per ray (R,).
+
+    Distance ``t`` (inf when none), ``surface`` (NO_HIT when none), ``radiating`` (False
+    for the back of a one-sided rectangle and the inside of a cylinder: blocked), and the
+    local coordinates of the hit point: rectangles ``a`` along u, ``b`` along v; cylinders
+    ``a`` along the axis (``b`` = 0), all in [0, 1].
+    """
 
     t: np.ndarray
     surface: np.ndarray
@@ -317,8 +332,11 @@ def _no_hits(n: int) -> Hits:
 
 def first_hits_grouped(scene: Scene, origins: np.ndarray, dirs: np.ndarray, group: np.ndarray,
                        masks: np.ndarray, exclude: np.ndarray | None = None) -> Hits:
-    """:func:`first_hits` where ray r can only hit the surfaces in ``masks[group[r]]``
-    ((G, S) bool): rays are traced group by group against the reduced scenes."""
+    """
+    Run :func:`first_hits` where ray r can only hit the surfaces in ``masks[group[r]]``.
+
+    ``masks`` is (G, S) bool; rays are traced group by group against the reduced scenes.
+    """
     n = len(origins)
     out = _no_hits(n)
     for g in np.unique(group):
@@ -362,7 +380,8 @@ def any_hit_grouped(scene: Scene, origins: np.ndarray, dirs: np.ndarray, group: 
 
 def node_index(hits: Hits, offsets: np.ndarray, n_per_dim: np.ndarray,
                is_2d: np.ndarray) -> np.ndarray:
-    """Dense node index (SPEC section 4 order) of every hit; NO_HIT where there is none.
+    """
+    Dense node index (SPEC section 4 order) of every hit; NO_HIT where there is none.
 
     ``offsets`` (S + 1,) node offsets, ``n_per_dim`` (S,) nodes per dimension and
     ``is_2d`` (S,) per surface.

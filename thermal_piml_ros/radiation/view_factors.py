@@ -1,4 +1,5 @@
-"""Monte Carlo view factors between dense nodes, to space and to the Earth.
+"""
+Monte Carlo view factors between dense nodes, to space and to the Earth.
 
 Every dense node emits ``n_rays`` diffuse (cosine-weighted) rays from points
 spread over its own area: rectangles from the side ``u x v`` points to (both
@@ -51,7 +52,8 @@ RAYS_PER_BATCH = 1 << 15             # small batches stay in cache: faster
 
 @dataclass(frozen=True, eq=False)
 class ViewFactorData:
-    """Diffuse view factors of the dense mesh (SPEC section 4 order), N nodes.
+    """
+    Diffuse view factors of the dense mesh (SPEC section 4 order), N nodes.
 
     F: (N, N) from node i to node j, relative to A_rad[i].
     F_space: (N,) 1 - sum_j F[i, j] (space includes the Earth).
@@ -154,8 +156,12 @@ def _node_geometry(sc: Spacecraft):
 
 
 def _emit(geo: dict, nodes: np.ndarray, q: np.ndarray):
-    """Origins, directions (c * n, 3) and back-side flags (c * n,) of the rays of ``nodes``
-    (c,), from unit samples ``q`` (c, n, 4). All nodes in one call are of one kind."""
+    """
+    Return origins, directions (c * n, 3) and back-side flags (c * n,) of the rays.
+
+    The rays of ``nodes`` (c,), from unit samples ``q`` (c, n, 4). All nodes in one call
+    are of one kind.
+    """
     g = {k: v[nodes][:, None] for k, v in geo.items()}
     sin_t = np.sqrt(q[..., 2])[..., None]
     cos_t = np.sqrt(1.0 - q[..., 2])[..., None]
@@ -243,7 +249,8 @@ def compute_view_factors(sc: Spacecraft, n_rays: int | None = None, seed: int = 
 
 
 def enforce_reciprocity(f_raw: np.ndarray, a_rad: np.ndarray, iterations: int = 200):
-    """Reciprocal view factors from a raw estimate; return (F, F_space).
+    """
+    Reciprocal view factors from a raw estimate; return (F, F_space).
 
     The exchange ``G = A F`` is symmetrized, ``G_ij = (A_i F_ij + A_j F_ji) / 2``, then
     scaled symmetrically, ``G_ij x_i x_j``, so that every row keeps the raw row sum
