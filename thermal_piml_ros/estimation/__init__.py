@@ -1,5 +1,5 @@
 """
-Estimation (no ROS): the parts of the node's work that need no ROS.
+Estimation: the node's work that needs no ROS.
 
 Surface limits, the model set, the prediction service core, the Kalman estimator and
 the deadline monitor that the node wraps.

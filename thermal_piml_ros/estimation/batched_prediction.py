@@ -32,11 +32,11 @@ import time
 
 import numpy as np
 
-from thermal_piml_ros.estimation.model_set import ModelSet, bucket_nodalizations
-from thermal_piml_ros.estimation.prediction_service import (PreparedPrediction,
-                                                            finish_prediction, solve_prepared)
+from thermal_piml_ros.estimation.model_set import bucket_nodalizations, ModelSet
+from thermal_piml_ros.estimation.prediction_service import (finish_prediction, PreparedPrediction,
+                                                            solve_prepared)
 from thermal_piml_ros.models.names import PIML_MODELS
-from thermal_piml_ros.physics.batch_solver import BatchSolver, batch_shape
+from thermal_piml_ros.physics.batch_solver import batch_shape, BatchSolver
 from thermal_piml_ros.physics.explicit_solver import bucket_size
 
 log = logging.getLogger(__name__)
@@ -58,7 +58,7 @@ class PredictionBatcher:
         self._thread = None
 
     def batch_key(self, prep: PreparedPrediction):
-        """Requests with the same key may be solved together (None: never batched)."""
+        """Return the key; requests with one key may be solved together (None: never batched)."""
         name = self.models.in_use(prep.name)
         if name not in PIML_MODELS:
             return None          # served by whichever worker is free, in parallel
@@ -176,7 +176,8 @@ class PredictionBatcher:
                     shape = self._wanted.pop(0)
                 self.compile(shape, nods_of_bucket)
 
-    def compile(self, shape: tuple, nods_of_bucket: dict | None = None) -> None:
+    # A003: ``compile`` is the batcher's public method (its tests call it); the name stays.
+    def compile(self, shape: tuple, nods_of_bucket: dict | None = None) -> None:  # noqa: A003
         """Compile one batch shape now (in the calling thread)."""
         name, bucket, size, steps = shape
         if nods_of_bucket is None:

@@ -44,12 +44,12 @@ class SurfaceCovariance:
     """
     Block-diagonal covariance of the dense estimate, K^2 (see the module docstring).
 
-    Args:
-      positions: (N, 3) dense node centres, m.
-      slices: the dense slice of each surface (``Spacecraft.dense_slices()``).
-      variance_k2: initial variance of every node.
-      length_m: correlation length ``L``.
-      min_variance_k2 / max_variance_k2: bounds of every node's variance.
+    :param positions: (N, 3) dense node centres, m.
+    :param slices: the dense slice of each surface (``Spacecraft.dense_slices()``).
+    :param variance_k2: initial variance of every node.
+    :param length_m: correlation length ``L``.
+    :param min_variance_k2: lower bound of every node's variance.
+    :param max_variance_k2: upper bound of every node's variance.
     """
 
     def __init__(self, positions, slices, variance_k2: float, length_m: float,
@@ -69,7 +69,7 @@ class SurfaceCovariance:
         self.reset(variance_k2, length_m)
 
     def kernels(self, length_m: float) -> list:
-        """The correlation kernel blocks for ``length_m`` (cached for the last length)."""
+        """Return the correlation kernel blocks for ``length_m`` (cached for the last length)."""
         if length_m != self._length_m:
             self._rho = kernel_blocks(self.positions, self.slices, float(length_m))
             self._length_m = length_m

@@ -32,10 +32,10 @@ used or returned. Bad input raises ``ValueError`` with one line naming the field
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 import functools
 import math
 import time
-from dataclasses import dataclass
 from typing import Callable, Mapping, Sequence
 
 import jax
@@ -43,7 +43,7 @@ import numpy as np
 
 from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
 from thermal_piml_ros.common.validation import check_beta, check_orbit_angle
-from thermal_piml_ros.estimation.limits import ERROR, WARN, SurfaceLimits, limit_level
+from thermal_piml_ros.estimation.limits import ERROR, limit_level, SurfaceLimits, WARN
 from thermal_piml_ros.geometry.mesh import surface_node_areas
 from thermal_piml_ros.geometry.orbit import eclipse_half_angle_deg, orbit_period_s
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
@@ -51,8 +51,8 @@ from thermal_piml_ros.models.base import ThermalModel
 from thermal_piml_ros.models.physical import FixedNodalizationModel
 from thermal_piml_ros.models.piml import PimlModel
 from thermal_piml_ros.physics import explicit_solver as solver
-from thermal_piml_ros.physics.embedded_model import (PhysicsSolver, batch_surface_stats,
-                                                     coarse_inputs, dense_output)
+from thermal_piml_ros.physics.embedded_model import (batch_surface_stats, coarse_inputs,
+                                                     dense_output, PhysicsSolver)
 from thermal_piml_ros.physics.physical_bounds import check_loads, check_temperatures
 
 MAX_ORBITS = 3            # longest horizon, in orbit periods
@@ -93,7 +93,7 @@ class ForecastResult:
     initial_state: str = 'given'   # 'given' or how the default state was made
 
     def as_dict(self, dense: bool = False) -> dict:
-        """The JSON of ``thermal-piml forecast`` (keys as the issue lists)."""
+        """Return the JSON of ``thermal-piml forecast`` (keys as the issue lists)."""
         out = {'model': self.model, 'times_s': [float(t) for t in self.times_s],
                'surface_names': list(self.surface_names),
                'surface_min_K': self.surface_min_k.tolist(),
@@ -185,7 +185,7 @@ def output_times(horizon_s: float, interval_s: float, dt: float) -> np.ndarray:
 
 # ---------------------------------------------------------------------------- the loads
 def eclipse_edges_s(sc: Spacecraft, beta_deg: float, angle0_deg: float, horizon_s: float):
-    """Times (s after the start) of every eclipse entry and exit within (0, horizon_s)."""
+    """Return the times (s after the start) of every eclipse entry and exit in (0, horizon_s)."""
     half = eclipse_half_angle_deg(sc.environment, beta_deg)
     if half <= 0.0:
         return np.zeros(0)
@@ -248,7 +248,7 @@ def piece_bounds(sc: Spacecraft, model_name: str, *, horizon_steps: int, outputs
     """
     dt = sc.solver.dt
     seg = int(round(sc.solver.horizon / dt))
-    cuts = set(range(0, horizon_steps + 1, seg)) | set(int(o) for o in outputs)
+    cuts = set(range(0, horizon_steps + 1, seg)) | {int(o) for o in outputs}
     cuts.add(horizon_steps)
     if fixed:
         edges = eclipse_edges_s(sc, beta_deg, angle0_deg, horizon_steps * dt)
@@ -363,15 +363,16 @@ def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_ang
     """
     Forecast ``horizon_s`` ahead with ``model`` (see the module docstring).
 
-    Args:
-      initial_temperatures_k: (N,) dense K at the start.
-      beta_deg, orbit_angle_deg: the orbit position at the start.
-      horizon_s: in (0, MAX_ORBITS periods]; output_interval_s: in (0, horizon_s], both
-        multiples of the solver step; at most MAX_OUTPUTS output times.
-      orbit_loads: (beta_deg, orbit_angle_deg) -> ((N,) loads W, in_eclipse).
-      limits: surface -> SurfaceLimits (surfaces without limits get no crossings).
-      schedule: ScheduleEntry or dicts (see :func:`check_schedule`).
-      model_name: the name reported (default ``model.name``).
+    :param initial_temperatures_k: (N,) dense K at the start.
+    :param beta_deg: the orbit's beta angle.
+    :param orbit_angle_deg: the orbit angle at the start.
+    :param horizon_s: in (0, MAX_ORBITS periods], a multiple of the solver step.
+    :param output_interval_s: in (0, horizon_s], a multiple of the solver step; at most
+        MAX_OUTPUTS output times.
+    :param orbit_loads: (beta_deg, orbit_angle_deg) -> ((N,) loads W, in_eclipse).
+    :param limits: surface -> SurfaceLimits (surfaces without limits get no crossings).
+    :param schedule: ScheduleEntry or dicts (see :func:`check_schedule`).
+    :param model_name: the name reported (default ``model.name``).
 
     Raises ValueError with a one-line message naming the bad field.
     """

@@ -6,9 +6,9 @@ within ``warn_margin_k`` of a limit, OK otherwise.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import pathlib
-from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 from thermal_piml_ros.common.safe_read import load_yaml, read_text

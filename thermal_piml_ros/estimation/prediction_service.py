@@ -9,8 +9,8 @@ model's output are checked against the spacecraft's physical bounds
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Callable
 
 import numpy as np
@@ -65,20 +65,21 @@ def _horizon(horizon_s) -> float:
 
 
 def _check_inputs(physics: PhysicsSolver, T0, Q, T0_given: bool, Q_given: bool) -> tuple:
-    """The one validator of the CLI and the node (physics.physical_bounds) on the inputs."""
+    """Check the inputs by the one validator of the CLI and node (physics.physical_bounds)."""
     return check_prediction_inputs(T0, Q, physics.sc, names=(
         'initial_temperatures_k' if T0_given else 'current estimate',
         'loads_w' if Q_given else 'orbit loads'))
 
 
 def _check_output(models: ModelSet, name: str, T) -> np.ndarray:
-    """The model's output checked (finite, within the physical bounds) before it is returned."""
+    """Check the model's output (finite, within the physical bounds) before it is returned."""
     return check_prediction_output(models.in_use(name), np.asarray(T, float), models.physics.sc)
 
 
 @dataclass
 class PreparedPrediction:
     """A validated request with its defaults filled in, ready to be solved."""
+
     name: str                        # the requested model (after the default)
     model: object                    # the ThermalModel that answers (fallback if any)
     note: str                        # '' or the fallback note

@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import collections
 import concurrent.futures
+from dataclasses import dataclass, field
 import os
 import threading
 import time
-from dataclasses import dataclass, field
 from typing import Callable
 
 
@@ -97,7 +97,7 @@ class RequestPool:
     def submit(self, kind: str, fn: Callable, request, batch_key=None
                ) -> concurrent.futures.Future:
         """
-        Queue ``fn(request)`` (or a batch of ``kind``/``batch_key``); return a Future of its result.
+        Queue ``fn(request)`` (or a batch of ``kind``/``batch_key``); return its result's Future.
 
         Raises PoolBusy when ``max_pending`` requests are already waiting.
         """
@@ -133,7 +133,7 @@ class RequestPool:
 
     # ------------------------------------------------------------------ workers
     def _take(self) -> list | None:
-        """The next item and, for a batchable kind, the queued items batched with it."""
+        """Take the next item and, for a batchable kind, the queued items batched with it."""
         with self._cond:
             while not self._queue and not self._closed:
                 self._cond.wait()

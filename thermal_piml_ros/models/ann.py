@@ -20,13 +20,12 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import torch
-from torch import nn
-
 from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
 from thermal_piml_ros.common.cpu_threads import single_threaded_torch
 from thermal_piml_ros.models.base import ThermalModel
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+import torch
+from torch import nn
 
 
 @dataclass

@@ -6,8 +6,8 @@ Dense initial temperatures and loads in, dense temperatures after the horizon ou
 """
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
+import time
 
 import numpy as np
 

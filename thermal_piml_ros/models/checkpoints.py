@@ -38,14 +38,13 @@ from __future__ import annotations
 
 import pathlib
 
-import torch
-
 from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.common.io_utils import atomic_path
 from thermal_piml_ros.common.paths import shipped
 from thermal_piml_ros.models.ann import AnnConfig, AnnNet
 from thermal_piml_ros.models.names import PIML_MODELS
 from thermal_piml_ros.models.transfer_net import TransferConfig, TransferNet
+import torch
 
 CHECKPOINT_FORMAT = 'thermal_piml_ros.checkpoint'
 CHECKPOINT_VERSION = 1
@@ -83,7 +82,7 @@ def save_checkpoint(path, ckpt: dict) -> None:
 
 
 def read_checkpoint(path) -> dict:
-    """The checkpoint dict at ``path``, checked for readability and required keys."""
+    """Return the checkpoint dict at ``path``, checked for readability and required keys."""
     path = pathlib.Path(path)
     if not path.is_file():
         raise CheckpointError(f'checkpoint {path}: not found')
@@ -158,7 +157,7 @@ def load_checkpoint(path, sc, name: str | None = None):
 
 
 def checkpoint_nodalizations(ckpt: dict, path, sc) -> list:
-    """The checkpoint's ``nodalizations`` (tuples, checked against ``sc``; [] when absent)."""
+    """Return the checkpoint's ``nodalizations`` (tuples, checked against ``sc``; [] if absent)."""
     try:
         return [sc.check_nodalization(row) for row in ckpt.get('nodalizations', [])]
     except (TypeError, ValueError) as exc:

@@ -9,14 +9,13 @@ per surface.
 from __future__ import annotations
 
 import numpy as np
-import torch
-
 from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
 from thermal_piml_ros.common.cpu_threads import single_threaded_torch
 from thermal_piml_ros.models.base import ThermalModel
 from thermal_piml_ros.models.transfer_net import Featurizer, TransferInference, TransferNet
 from thermal_piml_ros.physics.batch_solver import BatchSolver, solve_one
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+import torch
 
 WARM_NODALIZATIONS = 256    # networks built by PimlModel.warm_up (most frequent first)
 # PimlModel.choose rounds the fast path's node counts only when every count is at least this

@@ -17,11 +17,11 @@ from __future__ import annotations
 import pathlib
 
 from thermal_piml_ros.models.ann import AnnModel
-from thermal_piml_ros.models.checkpoints import (DEFAULT_FILES, checkpoint_nodalizations,
-                                                 default_checkpoint, load_checkpoint)
+from thermal_piml_ros.models.checkpoints import (checkpoint_nodalizations, default_checkpoint,
+                                                 DEFAULT_FILES, load_checkpoint)
 from thermal_piml_ros.models.names import MODEL_NAMES
-from thermal_piml_ros.models.physical import (LF_NODES, FixedNodalizationModel, PersistenceModel,
-                                              parse_nodes)
+from thermal_piml_ros.models.physical import (FixedNodalizationModel, LF_NODES, parse_nodes,
+                                              PersistenceModel)
 from thermal_piml_ros.models.piml import PimlModel
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 

@@ -35,18 +35,17 @@ much larger input -- this one keeps a checkpoint (weights + Adam state) < 5 MB.
 """
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass
 import functools
 import math
-from dataclasses import asdict, dataclass
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import torch
-from torch import nn
-
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.physics.resampling import linear_1d, overlap_1d, spline_1d
+import torch
+from torch import nn
 
 LOG_FLOOR = 1e-6      # K or W: residuals below this count as "represented exactly"
 
@@ -286,7 +285,7 @@ class TransferInference:
         return np.asarray(counts).astype(np.int64), np.asarray(sure)
 
     def nodes(self, T0, Q) -> np.ndarray:
-        """The continuous counts (B, S) float32 before rounding."""
+        """Return the continuous counts (B, S) float32 before rounding."""
         return np.asarray(self._nodes(self.params(), np.asarray(T0, np.float64),
                                       np.asarray(Q, np.float64)))
 

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from thermal_piml_ros.physics import explicit_solver as solver
-from thermal_piml_ros.physics.embedded_model import PhysicsSolver, coarse_inputs, dense_output
+from thermal_piml_ros.physics.embedded_model import coarse_inputs, dense_output, PhysicsSolver
 
 
 def _pow2(n: int, floor: int = 4) -> int:
@@ -87,5 +87,5 @@ def solve_one(physics: PhysicsSolver, nod: tuple, T0: np.ndarray, Q: np.ndarray,
 
 
 def batch_shape(n: int) -> int:
-    """The padded group size :class:`BatchSolver` compiles for a group of ``n`` samples."""
+    """Return the padded group size :class:`BatchSolver` compiles for ``n`` samples."""
     return _pow2(n)

@@ -148,7 +148,7 @@ class LinkedStencil:
 
 
 def link_stencil(base, n_links: int, link_i, link_j, g_link, xp=np):
-    """``base`` plus links, padded to ``n_links`` entries (one shape per padding bucket)."""
+    """Return ``base`` plus links, padded to ``n_links`` entries (one shape per padding bucket)."""
     pad = n_links - len(link_i)
     if pad < 0:
         raise ValueError(f'{len(link_i)} links > n_links {n_links}')
@@ -163,7 +163,7 @@ MAX_SHIFT_OFFSETS = 3
 
 def build_stencil(n_pad: int, edge_i, edge_j, g_edge, xp=np, allow_shift: bool = True):
     """
-    The conduction stencil for edges (i, j) in internal order with conductances g_edge.
+    Build the conduction stencil for edges (i, j) in internal order with conductances g_edge.
 
     Uses :class:`ShiftStencil` when the edges have at most ``MAX_SHIFT_OFFSETS``
     distinct index distances (and ``allow_shift``), else :class:`GatherStencil`; padded

@@ -28,8 +28,8 @@ from thermal_piml_ros.common.jax_setup import configure_jax
 from thermal_piml_ros.common.validation import check_dense
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.physics import explicit_solver as solver
-from thermal_piml_ros.physics.network import (Network, build_network, check_stability,
-                                              max_stable_dt, stability_rows)
+from thermal_piml_ros.physics.network import (build_network, check_stability, max_stable_dt,
+                                              Network, stability_rows)
 from thermal_piml_ros.physics.resampling import (load_downsampler, temperature_downsampler,
                                                  upsampler)
 

@@ -146,16 +146,17 @@ def build_network(sc: Spacecraft, nodalization, view_factors, *, materials: Mate
     """
     Assemble the operator of ``sc`` at ``nodalization``.
 
-    Args:
-      view_factors: (F_dense (N_d, N_d), F_space_dense (N_d,)) on the dense mesh.
-      materials: a :class:`MaterialTable`; numpy (default: the file's) or JAX arrays.
-      couplings: a :class:`Couplings` (conductors, dissipation); default: the file's.
-      n_pad: pad the node vector to this length (padded layout, implies compress=False).
-      compress: order radiatively coupled nodes first and keep the radiation
+    :param view_factors: (F_dense (N_d, N_d), F_space_dense (N_d,)) on the dense mesh.
+    :param materials: a :class:`MaterialTable`; numpy (default: the file's) or JAX arrays.
+    :param couplings: a :class:`Couplings` (conductors, dissipation); default: the file's.
+    :param n_pad: pad the node vector to this length (padded layout, implies
+        compress=False).
+    :param compress: order radiatively coupled nodes first and keep the radiation
         matrix to those (fixed layouts only).
-      rad_dtype: storage type of the radiation matrix (float32 halves memory traffic;
+    :param rad_dtype: storage type of the radiation matrix (float32 halves memory traffic;
         temperatures and all other terms stay float64).
-      xp: numpy or jax.numpy; with jax.numpy the result is differentiable in ``materials``.
+    :param xp: numpy or jax.numpy; with jax.numpy the result is differentiable in
+        ``materials``.
     """
     nod = sc.check_nodalization(nodalization) if tuple(nodalization) != sc.dense_nodalization \
         else sc.dense_nodalization

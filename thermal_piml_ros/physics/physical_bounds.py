@@ -101,7 +101,7 @@ def hot_equilibrium_k(sc: Spacecraft) -> float:
 
 @lru_cache(maxsize=16)
 def physical_bounds(sc: Spacecraft) -> PhysicalBounds:
-    """The bounds of ``sc`` (cached per spacecraft)."""
+    """Return the bounds of ``sc`` (cached per spacecraft)."""
     t_hot = hot_equilibrium_k(sc)
     t_max = HOT_MARGIN * t_hot
     nod = sc.dense_nodalization

@@ -21,11 +21,11 @@ orbit-angle table already has between whole degrees (0.34 W max, 0.011 W rms at 
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 import logging
 import math
 import threading
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -94,7 +94,7 @@ class BetaGrid:
         return bool(np.any(np.abs(self.betas - float(beta)) <= 1e-9))
 
     def table(self, beta: float):
-        """The loads table at ``beta``: the grid's own at a grid beta, else a blend."""
+        """Return the loads table at ``beta``: the grid's own at a grid beta, else a blend."""
         if self.on_grid(beta):
             return cache.exact_table(self.sc, beta, self.n_rays, self.seed)
         lo, hi, w = self.bracket(beta)
@@ -113,7 +113,7 @@ class BetaGrid:
         cache.set_table_provider(self.sc, None, self.n_rays, self.seed)
 
     def missing(self) -> list:
-        """The grid betas whose table is not in the disk cache yet."""
+        """Return the grid betas whose table is not in the disk cache yet."""
         return [float(b) for b in self.betas
                 if not cache.table_on_disk(self.sc, b, self.n_rays, self.seed)]
 

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+from dataclasses import dataclass
 import hashlib
 import json
 import logging
@@ -44,7 +45,6 @@ import pathlib
 import threading
 import time
 import warnings
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -139,7 +139,7 @@ _VF_SCALARS = ('stderr_max', 'stderr_rms', 'reciprocity_error')
 
 
 def _vf_from(z: dict | None, n_nodes: int) -> ViewFactorData | None:
-    """ViewFactorData from a cache file's arrays; None if missing, stale or malformed."""
+    """Return the ViewFactorData of a cache file's arrays; None if missing, stale or malformed."""
     if z is None:
         return None
     try:
@@ -296,7 +296,7 @@ def set_table_provider(sc: Spacecraft, provider, n_rays: int | None = None,
 
 def exact_table(sc: Spacecraft, beta: float, n_rays: int | None = None, seed: int = 0,
                 progress: bool = False) -> _Table:
-    """The per-beta table of ``beta`` itself (memory, disk or computed; no provider)."""
+    """Return the per-beta table of ``beta`` itself (memory, disk or computed; no provider)."""
     return _table(sc, _check_beta(beta), *_check_settings(n_rays, seed), progress,
                   use_provider=False)
 

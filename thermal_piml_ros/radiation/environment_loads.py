@@ -28,8 +28,8 @@ sun unit vector ``s`` in the body frame (:mod:`thermal_piml_ros.geometry.orbit`)
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -157,7 +157,7 @@ def projected_areas(sc: Spacecraft, sun: np.ndarray) -> np.ndarray:
 
 
 def _row_groups(masks: np.ndarray):
-    """Unique rows of a (R, S) bool array and the row -> unique index map."""
+    """Return the unique rows of a (R, S) bool array and the row -> unique index map."""
     if masks.shape[1] <= 62:
         code = masks.astype(np.int64) @ (np.int64(1) << np.arange(masks.shape[1], dtype=np.int64))
         codes, first, inv = np.unique(code, return_index=True, return_inverse=True)

@@ -35,13 +35,12 @@ def gebhart_conductances(F, F_space, area, emissivity, xp=np):
     """
     Radiative conductances from view factors.
 
-    Args:
-      F: (N, N) node-to-node view factors (relative to the emitter's radiating area).
-      F_space: (N,) view factor to deep space.
-      area: (N,) radiating area, m^2.
-      emissivity: (N,) IR emissivity per node.
-    Returns:
-      (R, R_space): (N, N) symmetric with zero diagonal, and (N,); m^2 (times σ -> W/K^4).
+    :param F: (N, N) node-to-node view factors (relative to the emitter's radiating area).
+    :param F_space: (N,) view factor to deep space.
+    :param area: (N,) radiating area, m^2.
+    :param emissivity: (N,) IR emissivity per node.
+    :return: (R, R_space): (N, N) symmetric with zero diagonal, and (N,); m^2 (times
+        σ -> W/K^4).
     """
     n = F.shape[0]
     rho = 1.0 - emissivity

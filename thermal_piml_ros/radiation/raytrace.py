@@ -67,7 +67,7 @@ class Scene:
 
 
 def build_scene(sc: Spacecraft) -> Scene:
-    """The ray-tracing scene of a spacecraft (one primitive per surface)."""
+    """Build the ray-tracing scene of a spacecraft (one primitive per surface)."""
     rects = [(i, s) for i, s in enumerate(sc.surfaces) if s.is_2d]
     cyls = [(i, s) for i, s in enumerate(sc.surfaces) if not s.is_2d]
 
@@ -107,7 +107,7 @@ def build_scene(sc: Spacecraft) -> Scene:
 
 
 def subset(scene: Scene, keep: np.ndarray) -> Scene:
-    """The scene restricted to the surfaces where ``keep`` (S,) is True (cached)."""
+    """Return the scene restricted to the surfaces where ``keep`` (S,) is True (cached)."""
     keep = np.asarray(keep, bool)
     key = keep.tobytes()
     if key not in scene._subsets:

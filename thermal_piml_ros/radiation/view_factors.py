@@ -31,10 +31,10 @@ number of sides, a cylinder node's lateral area.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import sys
 import warnings
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -151,8 +151,8 @@ def _node_geometry(sc: Spacecraft):
             e3[sl], e1[sl], e2[sl] = ax, f1, f2
             radius[sl] = surface.radius
             kind[sl] = 1
-    return dict(kind=kind, corner=corner, eu=eu, ev=ev, e1=e1, e2=e2, e3=e3, radius=radius,
-                two=two, surface=mesh.surface_of)
+    return {'kind': kind, 'corner': corner, 'eu': eu, 'ev': ev, 'e1': e1, 'e2': e2, 'e3': e3,
+            'radius': radius, 'two': two, 'surface': mesh.surface_of}
 
 
 def _emit(geo: dict, nodes: np.ndarray, q: np.ndarray):
