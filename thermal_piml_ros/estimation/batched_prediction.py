@@ -1,5 +1,8 @@
-"""Predictions that arrive together, served together: the ``predict`` batcher of the
-node's :class:`~.request_pool.RequestPool`, and the compute budget of a request.
+"""
+Predictions that arrive together, served together.
+
+The ``predict`` batcher of the node's :class:`~.request_pool.RequestPool`, and the
+compute budget of a request.
 
 :meth:`PredictionBatcher.batch_key` groups prepared requests by the model that answers
 and the step count. :meth:`PredictionBatcher.__call__` serves one group:
@@ -29,11 +32,11 @@ import time
 
 import numpy as np
 
-from thermal_piml_ros.estimation.model_set import ModelSet, bucket_nodalizations
-from thermal_piml_ros.estimation.prediction_service import (PreparedPrediction,
-                                                            finish_prediction, solve_prepared)
+from thermal_piml_ros.estimation.model_set import bucket_nodalizations, ModelSet
+from thermal_piml_ros.estimation.prediction_service import (finish_prediction, PreparedPrediction,
+                                                            solve_prepared)
 from thermal_piml_ros.models.names import PIML_MODELS
-from thermal_piml_ros.physics.batch_solver import BatchSolver, batch_shape
+from thermal_piml_ros.physics.batch_solver import batch_shape, BatchSolver
 from thermal_piml_ros.physics.explicit_solver import bucket_size
 
 log = logging.getLogger(__name__)
@@ -55,7 +58,7 @@ class PredictionBatcher:
         self._thread = None
 
     def batch_key(self, prep: PreparedPrediction):
-        """Requests with the same key may be solved together (None: never batched)."""
+        """Return the key; requests with one key may be solved together (None: never batched)."""
         name = self.models.in_use(prep.name)
         if name not in PIML_MODELS:
             return None          # served by whichever worker is free, in parallel
@@ -113,8 +116,12 @@ class PredictionBatcher:
         self._wake.set()
 
     def warm_up(self, steps: int, models=PIML_MODELS, buckets=None) -> None:
-        """Queue the batch shapes of ``steps`` for the buckets the PIML models' checkpoints
-        use most (or ``buckets``), at the batch sizes up to ``max_batch``."""
+        """
+        Queue the batch shapes of ``steps`` for compilation.
+
+        The shapes are those of the buckets the PIML models' checkpoints use most (or
+        ``buckets``), at the batch sizes up to ``max_batch``.
+        """
         for name in models:
             if name in self.models.fallback_reasons or name not in self.models.models:
                 continue
@@ -169,7 +176,8 @@ class PredictionBatcher:
                     shape = self._wanted.pop(0)
                 self.compile(shape, nods_of_bucket)
 
-    def compile(self, shape: tuple, nods_of_bucket: dict | None = None) -> None:
+    # A003: ``compile`` is the batcher's public method (its tests call it); the name stays.
+    def compile(self, shape: tuple, nods_of_bucket: dict | None = None) -> None:  # noqa: A003
         """Compile one batch shape now (in the calling thread)."""
         name, bucket, size, steps = shape
         if nods_of_bucket is None:
@@ -206,7 +214,8 @@ def _lower_priority() -> None:
 
 
 class ComputeBudget:
-    """Refuses requests whose estimated compute time exceeds ``max_compute_s``.
+    """
+    Refuses requests whose estimated compute time exceeds ``max_compute_s``.
 
     Estimate: steps x nodes of the model x ``seconds_per_node_step`` (measured once with
     :meth:`calibrate`); learned models count at their largest nodalization.
@@ -219,8 +228,11 @@ class ComputeBudget:
         self.seconds_per_node_step = float(seconds_per_node_step)
 
     def calibrate(self, horizon_s: float = 100.0, repeats: int = 3) -> float:
-        """Time hf solves of ``horizon_s`` (the fastest of ``repeats``) and set the seconds
-        per node-step."""
+        """
+        Time hf solves of ``horizon_s`` and set the seconds per node-step.
+
+        The time is the fastest of ``repeats`` solves.
+        """
         sc = self.models.physics.sc
         mdl, _ = self.models.get('hf')
         T0 = np.full(sc.n_dense, 290.0)
@@ -236,9 +248,13 @@ class ComputeBudget:
         return self.seconds_per_node_step
 
     def nodes(self, prep: PreparedPrediction, chosen: bool = True) -> int:
-        """Nodes the request's solve runs on: the model's fixed nodalization, or for a PIML
-        model the padding bucket of the nodalization it chooses for this request
-        (``chosen=False``: its largest possible one, no network evaluation)."""
+        """
+        Return the number of nodes the request's solve runs on.
+
+        The model's fixed nodalization, or for a PIML model the padding bucket of the
+        nodalization it chooses for this request (``chosen=False``: its largest possible one,
+        no network evaluation).
+        """
         sc = self.models.physics.sc
         in_use = self.models.in_use(prep.name)
         if in_use == 'persistence':

@@ -1,4 +1,5 @@
-"""The estimate's covariance: one full block per surface (:class:`SurfaceCovariance`).
+"""
+The estimate's covariance: one full block per surface (:class:`SurfaceCovariance`).
 
 Nodes of one surface are correlated, nodes of different surfaces are not, so the dense
 covariance is block diagonal with one ``(n_s, n_s)`` block per surface (at most 100 x 100
@@ -40,14 +41,15 @@ def kernel_blocks(positions: np.ndarray, slices, length_m: float) -> list:
 
 
 class SurfaceCovariance:
-    """Block-diagonal covariance of the dense estimate, K^2 (see the module docstring).
+    """
+    Block-diagonal covariance of the dense estimate, K^2 (see the module docstring).
 
-    Args:
-      positions: (N, 3) dense node centres, m.
-      slices: the dense slice of each surface (``Spacecraft.dense_slices()``).
-      variance_k2: initial variance of every node.
-      length_m: correlation length ``L``.
-      min_variance_k2 / max_variance_k2: bounds of every node's variance.
+    :param positions: (N, 3) dense node centres, m.
+    :param slices: the dense slice of each surface (``Spacecraft.dense_slices()``).
+    :param variance_k2: initial variance of every node.
+    :param length_m: correlation length ``L``.
+    :param min_variance_k2: lower bound of every node's variance.
+    :param max_variance_k2: upper bound of every node's variance.
     """
 
     def __init__(self, positions, slices, variance_k2: float, length_m: float,
@@ -67,7 +69,7 @@ class SurfaceCovariance:
         self.reset(variance_k2, length_m)
 
     def kernels(self, length_m: float) -> list:
-        """The correlation kernel blocks for ``length_m`` (cached for the last length)."""
+        """Return the correlation kernel blocks for ``length_m`` (cached for the last length)."""
         if length_m != self._length_m:
             self._rho = kernel_blocks(self.positions, self.slices, float(length_m))
             self._length_m = length_m
@@ -97,14 +99,18 @@ class SurfaceCovariance:
         self._bound()
 
     def inflate(self, node: int, amount_k2: float, length_m: float) -> None:
-        """Add ``amount_k2 * rho`` to the block of ``node``'s surface (that surface's
-        estimate is doubted as a whole, with the same spatial structure)."""
+        """
+        Add ``amount_k2 * rho`` to the block of ``node``'s surface.
+
+        That surface's estimate is doubted as a whole, with the same spatial structure.
+        """
         s, _ = self.locate(node)
         self.blocks[s] = self.blocks[s] + float(amount_k2) * self.kernels(length_m)[s]
         self._bound(s)
 
     def update(self, node: int, R: float) -> tuple:
-        """Joseph-form update for a reading of ``node`` with variance ``R``.
+        """
+        Joseph-form update for a reading of ``node`` with variance ``R``.
 
         Returns (surface slice, gain (n_s,), innovation variance S). The caller moves the
         estimate of the surface by ``gain * innovation``.
@@ -121,8 +127,12 @@ class SurfaceCovariance:
         return self.slices[s], K, S
 
     def _bound(self, s: int | None = None) -> None:
-        """Variances into [min, max]: scale rows/columns down (D P D) above the cap, add to
-        the diagonal below the floor; both keep a block PSD."""
+        """
+        Bring the variances into [min, max].
+
+        Scale rows/columns down (D P D) above the cap, add to the diagonal below the floor;
+        both keep a block PSD.
+        """
         for i in (range(len(self.blocks)) if s is None else (s,)):
             b = self.blocks[i]
             d = np.diag(b).copy()

@@ -1,14 +1,16 @@
-"""The core of ``~/predict_temperatures`` (the node's service callback calls
-:func:`run_prediction`): validate one request, fill in the defaults (the node's default
-model and horizon, the current estimate, orbit-derived loads) and predict. Bad input
+"""
+The core of ``~/predict_temperatures`` (the node's service callback calls it).
+
+:func:`run_prediction` validates one request, fills in the defaults (the node's default
+model and horizon, the current estimate, orbit-derived loads) and predicts. Bad input
 raises ``ValueError`` with a one-line message that names the field; inputs and the
 model's output are checked against the spacecraft's physical bounds
 (:mod:`thermal_piml_ros.physics.physical_bounds`, the same check as ``thermal-piml predict``).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Callable
 
 import numpy as np
@@ -41,8 +43,11 @@ MAX_MODEL_NAME_CHARS = 32
 
 
 def _model_name(model, default_model: str) -> str:
-    """The requested model name (stripped; '' = the default); a long one is refused
-    without being echoed."""
+    """
+    Return the requested model name (stripped; '' = the default).
+
+    A long one is refused without being echoed.
+    """
     name = model.strip() if isinstance(model, str) else model
     if isinstance(name, str) and len(name) > MAX_MODEL_NAME_CHARS:
         raise ValueError(f'model: a name of {len(name)} characters is not a model name '
@@ -60,20 +65,21 @@ def _horizon(horizon_s) -> float:
 
 
 def _check_inputs(physics: PhysicsSolver, T0, Q, T0_given: bool, Q_given: bool) -> tuple:
-    """The one validator of the CLI and the node (physics.physical_bounds) on the inputs."""
+    """Check the inputs by the one validator of the CLI and node (physics.physical_bounds)."""
     return check_prediction_inputs(T0, Q, physics.sc, names=(
         'initial_temperatures_k' if T0_given else 'current estimate',
         'loads_w' if Q_given else 'orbit loads'))
 
 
 def _check_output(models: ModelSet, name: str, T) -> np.ndarray:
-    """The model's output checked (finite, within the physical bounds) before it is returned."""
+    """Check the model's output (finite, within the physical bounds) before it is returned."""
     return check_prediction_output(models.in_use(name), np.asarray(T, float), models.physics.sc)
 
 
 @dataclass
 class PreparedPrediction:
     """A validated request with its defaults filled in, ready to be solved."""
+
     name: str                        # the requested model (after the default)
     model: object                    # the ThermalModel that answers (fallback if any)
     note: str                        # '' or the fallback note
@@ -127,7 +133,8 @@ def solve_prepared(models: ModelSet, prep: PreparedPrediction) -> PredictionResu
 
 
 def run_prediction(models: ModelSet, **request) -> PredictionResult:
-    """Serve one prediction request (SPEC section 8 semantics).
+    """
+    Serve one prediction request (SPEC section 8 semantics).
 
     Keyword arguments (those of :func:`prepare_prediction`):
       model: a name of MODEL_NAMES, or '' for ``default_model``.

@@ -1,4 +1,5 @@
-"""The purely data-driven ANN baseline (the paper's "ANN"), in PyTorch.
+"""
+The purely data-driven ANN baseline (the paper's "ANN"), in PyTorch.
 
 Dense initial temperatures and dense loads in, dense temperatures after the
 horizon out -- no physics. As in the paper the shipped ``ann`` predicts the
@@ -19,13 +20,12 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import torch
-from torch import nn
-
 from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
 from thermal_piml_ros.common.cpu_threads import single_threaded_torch
 from thermal_piml_ros.models.base import ThermalModel
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+import torch
+from torch import nn
 
 
 @dataclass

@@ -1,10 +1,13 @@
-"""The interface every prediction model implements: dense initial temperatures and loads
-in, dense temperatures after the horizon out (SPEC sections 4, 10).
+"""
+The interface every prediction model implements.
+
+Dense initial temperatures and loads in, dense temperatures after the horizon out
+(SPEC sections 4, 10).
 """
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
+import time
 
 import numpy as np
 

@@ -1,4 +1,5 @@
-"""Checkpoints of the learned models: where they are, how they are read, checked and rebuilt.
+"""
+Checkpoints of the learned models: where they are, how they are read, checked and rebuilt.
 
 The models themselves are :class:`~.piml.PimlModel` (``piml-a`` / ``piml-as``) and
 :class:`~.ann.AnnModel` (``ann``); :func:`~.registry.load_learned_model` builds one
@@ -37,14 +38,13 @@ from __future__ import annotations
 
 import pathlib
 
-import torch
-
 from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.common.io_utils import atomic_path
 from thermal_piml_ros.common.paths import shipped
 from thermal_piml_ros.models.ann import AnnConfig, AnnNet
 from thermal_piml_ros.models.names import PIML_MODELS
 from thermal_piml_ros.models.transfer_net import TransferConfig, TransferNet
+import torch
 
 CHECKPOINT_FORMAT = 'thermal_piml_ros.checkpoint'
 CHECKPOINT_VERSION = 1
@@ -59,9 +59,12 @@ class CheckpointError(ValueError):
 
 
 def default_checkpoint(name: str, source: str | None = None, models_dir=None) -> pathlib.Path:
-    """Shipped checkpoint of ``name`` (in ``models_dir`` if given); with ``source`` the one
-    trained on that data source where it exists (``ann``: ann_python.pt / ann_td.pt;
-    ``piml-a`` on td: piml_a_td.pt)."""
+    """
+    Return the shipped checkpoint of ``name`` (in ``models_dir`` if given).
+
+    With ``source``, the one trained on that data source where it exists (``ann``:
+    ann_python.pt / ann_td.pt; ``piml-a`` on td: piml_a_td.pt).
+    """
     def where(fname):
         return pathlib.Path(models_dir) / fname if models_dir else shipped('models', fname)
     if source is not None and (name, source) in SOURCE_FILES:
@@ -79,7 +82,7 @@ def save_checkpoint(path, ckpt: dict) -> None:
 
 
 def read_checkpoint(path) -> dict:
-    """The checkpoint dict at ``path``, checked for readability and required keys."""
+    """Return the checkpoint dict at ``path``, checked for readability and required keys."""
     path = pathlib.Path(path)
     if not path.is_file():
         raise CheckpointError(f'checkpoint {path}: not found')
@@ -154,7 +157,7 @@ def load_checkpoint(path, sc, name: str | None = None):
 
 
 def checkpoint_nodalizations(ckpt: dict, path, sc) -> list:
-    """The checkpoint's ``nodalizations`` (tuples, checked against ``sc``; [] when absent)."""
+    """Return the checkpoint's ``nodalizations`` (tuples, checked against ``sc``; [] if absent)."""
     try:
         return [sc.check_nodalization(row) for row in ckpt.get('nodalizations', [])]
     except (TypeError, ValueError) as exc:

@@ -1,4 +1,5 @@
-"""Forward solves of many (sample, nodalization) pairs, and the single-sample fast path.
+"""
+Forward solves of many (sample, nodalization) pairs, and the single-sample fast path.
 
 PIML inference (:mod:`thermal_piml_ros.models.piml`), training and evaluation solve each
 sample at its own nodalization; :class:`BatchSolver` groups the pairs by padding bucket
@@ -13,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from thermal_piml_ros.physics import explicit_solver as solver
-from thermal_piml_ros.physics.embedded_model import PhysicsSolver, coarse_inputs, dense_output
+from thermal_piml_ros.physics.embedded_model import coarse_inputs, dense_output, PhysicsSolver
 
 
 def _pow2(n: int, floor: int = 4) -> int:
@@ -24,7 +25,8 @@ def _pow2(n: int, floor: int = 4) -> int:
 
 
 class BatchSolver:
-    """Forward solves of many (sample, nodalization) pairs, batched within padding buckets.
+    """
+    Forward solves of many (sample, nodalization) pairs, batched within padding buckets.
 
     Every pair is down-sampled on the host, placed in the padded layout of its
     nodalization (:meth:`PhysicsSolver.padded_network`, cached), grouped by bucket
@@ -85,5 +87,5 @@ def solve_one(physics: PhysicsSolver, nod: tuple, T0: np.ndarray, Q: np.ndarray,
 
 
 def batch_shape(n: int) -> int:
-    """The padded group size :class:`BatchSolver` compiles for a group of ``n`` samples."""
+    """Return the padded group size :class:`BatchSolver` compiles for ``n`` samples."""
     return _pow2(n)
