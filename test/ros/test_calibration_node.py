@@ -1,15 +1,18 @@
-"""A calibrated spacecraft file (conductors, dissipation, fitted properties) in the node:
-every model answers on it; the physics models equal the in-process solver on that file,
-the learned ones fall back (their checkpoints belong to the file they were trained on)."""
+"""
+Serve a calibrated spacecraft file (conductors, dissipation, fitted properties) in the node.
+
+Every model answers on it; the physics models equal the in-process solver on that file,
+the learned ones fall back (their checkpoints belong to the file they were trained on).
+"""
 from __future__ import annotations
 
 import json
 
+from helpers import default_data
+from helpers import REPO_ROOT as REPO
 import numpy as np
 import pytest
 import yaml
-from helpers import REPO_ROOT as REPO
-from helpers import default_data
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(240)]
 
@@ -18,7 +21,7 @@ MODEL_NAMES = ('piml-a', 'piml-as', 'ann', 'hf', 'lf', 'persistence')
 
 @pytest.fixture(scope='module')
 def calibrated_file(tmp_path_factory):
-    """What ``calibrate --out`` writes: the default file with fitted values set."""
+    """Write what ``calibrate --out`` writes: the default file with fitted values set."""
     data = default_data()
     data['materials']['main']['emissivity'] = 0.9
     data['conductors'] = [{'name': 'bench_foot', 'type': 'contact',

@@ -1,6 +1,10 @@
-"""~/forecast_temperatures over DDS (a real node process): the answer equals
-`thermal-piml forecast` of the same case (1e-9 K), and bad requests are refused with one
-line naming the field while the node keeps serving. Select with ``pytest -m ros``."""
+"""
+Test ~/forecast_temperatures over DDS (a real node process).
+
+The answer equals `thermal-piml forecast` of the same case (1e-9 K), and bad requests are
+refused with one line naming the field while the node keeps serving. Select with
+``pytest -m ros``.
+"""
 from __future__ import annotations
 
 import json
@@ -9,9 +13,9 @@ import subprocess
 import sys
 import time
 
+from helpers import REPO_ROOT as REPO
 import numpy as np
 import pytest
-from helpers import REPO_ROOT as REPO
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(300)]
 
@@ -132,7 +136,8 @@ def test_use_current_orbit_starts_at_the_last_orbit_state(ros):
     client = ros[1]
     msg = client.OrbitState(beta_deg=20.0, orbit_angle_deg=100.0)
     msg.header.stamp = client.node.get_clock().now().to_msg()
-    fields = dict(model='lf', use_current_orbit=True, horizon_s=300.0, output_interval_s=60.0)
+    fields = {'model': 'lf', 'use_current_orbit': True, 'horizon_s': 300.0,
+              'output_interval_s': 60.0}
 
     def answered():            # the orbit state arrives asynchronously: publish until used
         client.orbit_pub.publish(msg)

@@ -1,5 +1,9 @@
-"""Serving (issues 12 and 15): long requests cannot starve the estimate, the compute budget
-refuses what costs too much, and a request at an unseen beta does no ray tracing."""
+"""
+Test serving (issues 12 and 15) on a real node process.
+
+Long requests cannot starve the estimate, the compute budget refuses what costs too much,
+and a request at an unseen beta does no ray tracing.
+"""
 import re
 import threading
 import time

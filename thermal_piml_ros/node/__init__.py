@@ -1,4 +1,5 @@
-"""The ROS 2 face of thermal_piml_ros (rclpy): the ``thermal_estimator`` node and its tools.
+"""
+The ROS 2 face of thermal_piml_ros (rclpy): the ``thermal_estimator`` node and its tools.
 
 * :mod:`.estimator_node` -- the node (service, estimator topic, /diagnostics);
 * :mod:`.parameters` -- its parameter table and validation;

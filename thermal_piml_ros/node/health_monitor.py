@@ -1,4 +1,5 @@
-"""A health-monitoring subscriber (run as its own process).
+"""
+A health-monitoring subscriber (run as its own process).
 
     python -m thermal_piml_ros.node.health_monitor [--node /thermal_estimator]
         [--duration 5] [--timeout 30] [--all]
@@ -19,8 +20,8 @@ import argparse
 import sys
 import time
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+import rclpy
 from thermal_piml_interfaces.msg import ThermalState
 
 LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
@@ -86,7 +87,7 @@ class Monitor:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('--node', default='/thermal_estimator', help='node name (with namespace)')
     parser.add_argument('--duration', type=float, default=5.0,
                         help='seconds to listen after the first message')

@@ -1,6 +1,7 @@
-"""Load benchmark of the thermal_estimator node: many client processes, one node.
+r"""
+Load benchmark of the thermal_estimator node: many client processes, one node.
 
-    python -m thermal_piml_ros.node.load_test --clients 4 --rate 50 --duration 20 \\
+    python -m thermal_piml_ros.node.load_test --clients 4 --rate 50 --duration 20 \
         --models piml-a,lf,hf --json load_test.json
 
 For every model in ``--models`` (one phase each): ``--clients`` separate client
@@ -54,7 +55,7 @@ FORECAST_INTERVAL_S = 60.0
 
 
 def percentile(values, q: float) -> float:
-    """Linear-interpolated percentile (q in 0..100) of a non-empty list."""
+    """Return the q-th percentile of a non-empty list, linearly interpolated (q in 0..100)."""
     xs = sorted(values)
     if not xs:
         return float('nan')
@@ -82,7 +83,7 @@ def make_request(model: str, k: int, mode: str, n_dense: int):
 
 
 def make_forecast_request(model: str, k: int):
-    """A one-orbit forecast (5,400 s, 60 s outputs) at a beta of :data:`BETAS`."""
+    """Build a one-orbit forecast request (5,400 s, 60 s outputs) at a beta of :data:`BETAS`."""
     from thermal_piml_interfaces.srv import ForecastTemperatures
     return ForecastTemperatures.Request(model=model, beta_deg=BETAS[k % len(BETAS)],
                                         orbit_angle_deg=float((37 * k) % 360),
@@ -219,7 +220,7 @@ class TopicCounter:
                         pass
 
     def wait_settled_requests(self, timeout: float = 15.0):
-        """The node's request counter once it has stopped growing (two /diagnostics alike)."""
+        """Return the node's request counter once it stops growing (two /diagnostics alike)."""
         last, end = None, time.monotonic() + timeout
         while time.monotonic() < end:
             time.sleep(1.2)
@@ -318,7 +319,7 @@ def run_phase(args, model: str, mode: str, n_dense: int, counter: TopicCounter, 
 
 
 def _worker_result(proc, args) -> dict:
-    """The JSON line a worker process printed (or an error entry)."""
+    """Return the JSON line a worker process printed, parsed (or an error entry)."""
     try:
         out, err = proc.communicate(timeout=args.duration + args.spawn_s + 60)
     except subprocess.TimeoutExpired:
@@ -332,7 +333,7 @@ def _worker_result(proc, args) -> dict:
 
 
 def _forecast_summary(r: dict, args) -> dict:
-    """The forecast stream of a phase: requests, failures, latency."""
+    """Summarize the forecast stream of a phase: requests, failures, latency."""
     lat = r.get('latency_s', [])
     return {'model': args.forecast_model, 'rate_hz': args.forecast_rate,
             'horizon_s': FORECAST_HORIZON_S, 'output_interval_s': FORECAST_INTERVAL_S,
@@ -459,7 +460,7 @@ def parent(args) -> int:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    p = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
     p.add_argument('--node', default='/thermal_estimator', help='node name (with namespace)')
     p.add_argument('--clients', type=int, default=4, help='client processes (default 4)')
     p.add_argument('--rate', type=float, default=50.0, help='total requests/s (default 50)')

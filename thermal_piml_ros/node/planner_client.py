@@ -1,5 +1,7 @@
-"""A planner-style client of ``~/predict_temperatures`` and ``~/forecast_temperatures``
-(run as its own process).
+"""
+A planner-style client of ``~/predict_temperatures`` and ``~/forecast_temperatures``.
+
+It runs as its own process:
 
     python -m thermal_piml_ros.node.planner_client [--node /thermal_estimator]
         [--models piml-a,hf,lf,persistence] [--forecast-model piml-a] [--timeout 30]
@@ -119,7 +121,7 @@ def print_forecast(res, rtt: float) -> None:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser = argparse.ArgumentParser(description=__doc__.strip().split('\n\n')[0])
     parser.add_argument('--node', default='/thermal_estimator', help='node name (with namespace)')
     parser.add_argument('--models', default=','.join(DEFAULT_MODELS),
                         help='comma-separated models to ask (default: %(default)s)')
@@ -154,11 +156,11 @@ def main(argv=None) -> int:
         n_dense = len(states[0].temperatures_k)
         print(f'planner_client: {args.node} serves {n_dense} dense nodes')
         cases = [
-            ('now+orbit', dict(beta_deg=30.0, orbit_angle_deg=0.0)),
-            ('hot', dict(horizon_s=300.0, initial_temperatures_k=[300.0] * n_dense,
-                         loads_w=[0.5] * n_dense)),
-            ('cold', dict(horizon_s=600.0, initial_temperatures_k=[250.0] * n_dense,
-                          loads_w=[0.0] * n_dense)),
+            ('now+orbit', {'beta_deg': 30.0, 'orbit_angle_deg': 0.0}),
+            ('hot', {'horizon_s': 300.0, 'initial_temperatures_k': [300.0] * n_dense,
+                     'loads_w': [0.5] * n_dense}),
+            ('cold', {'horizon_s': 600.0, 'initial_temperatures_k': [250.0] * n_dense,
+                      'loads_w': [0.0] * n_dense}),
         ]
         for case, fields in cases:
             for model in models:
