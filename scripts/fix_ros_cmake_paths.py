@@ -1,4 +1,5 @@
-"""Rewrite the build-machine include paths baked into the ROS wheels' CMake files.
+"""
+Rewrite the build-machine include paths baked into the ROS wheels' CMake files.
 
 The ros-jazzy-* wheels export CMake targets that name the Python and numpy include
 directories of the machine they were built on (/opt/python/cp311-cp311/...).

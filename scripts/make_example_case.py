@@ -1,4 +1,5 @@
-"""Write the shipped example case config/cases/example_beta30.json (SPEC section 10).
+"""
+Write the shipped example case config/cases/example_beta30.json (SPEC section 10).
 
 Initial temperatures: the HF model's state 60 deg into an orbit at beta 30 deg,
 after two orbits of spin-up from 280 K; loads: the absorbed loads at that

@@ -1,5 +1,7 @@
-"""Shared test setup: the installed package, JAX settings, a private on-disk cache, and the
-fixtures both test trees use (``test/unit``: no ROS process; ``test/ros``: real nodes).
+"""
+Shared test setup: the installed package, JAX settings, a private on-disk cache, fixtures.
+
+The fixtures serve both test trees (``test/unit``: no ROS process; ``test/ros``: real nodes).
 
 The tests import ``thermal_piml_ros`` as installed by ``scripts/setup.sh`` (the
 ``training/`` folder installs as ``thermal_piml_ros.training``), so the session stops
@@ -47,14 +49,14 @@ def pytest_sessionstart(session):
 
 @pytest.fixture(scope='session')
 def sc():
-    """The default spacecraft (``config/spacecraft.yaml``; frozen, so safe to share)."""
+    """Return the default spacecraft (``config/spacecraft.yaml``; frozen, so safe to share)."""
     from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
     return load_spacecraft()
 
 
 @pytest.fixture(scope='session')
 def td_sc():
-    """The small two-surface spacecraft of the TD fixtures (``test/fixtures/td``)."""
+    """Return the small two-surface spacecraft of the TD fixtures (``test/fixtures/td``)."""
     from helpers import TD_SPACECRAFT
 
     from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft

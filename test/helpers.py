@@ -1,4 +1,5 @@
-"""Plain helpers the tests call with arguments (the one helper module of the test tree).
+"""
+Plain helpers the tests call with arguments (the one helper module of the test tree).
 
 Fixtures live in ``conftest.py`` files; what is here are functions that take
 parameters (often inside ``pytest.mark.parametrize``) and the repository paths.
@@ -70,12 +71,12 @@ def rod_spacecraft(*, dense=8, conductivity=20.0, emissivity=0.0, horizon=50.0):
 
 
 def default_data() -> dict:
-    """The default spacecraft file (``config/spacecraft.yaml``) as a fresh dict."""
+    """Return the default spacecraft file (``config/spacecraft.yaml``) as a fresh dict."""
     return yaml.safe_load(DEFAULT_SPACECRAFT.read_text())
 
 
 def modified_default(**changes):
-    """The default spacecraft with top-level sections updated (e.g. solver={'dt': 50})."""
+    """Return the default spacecraft with top-level sections updated (e.g. solver={'dt': 50})."""
     data = copy.deepcopy(default_data())
     for key, value in changes.items():
         if isinstance(value, dict) and isinstance(data.get(key), dict):
@@ -90,19 +91,19 @@ def _floats(x):
 
 
 def rect(name, origin, u, v, sides=1):
-    """A rectangle surface dict (material ``m``) for :func:`make_spacecraft`."""
+    """Build a rectangle surface dict (material ``m``) for :func:`make_spacecraft`."""
     return {'name': name, 'type': 'rectangle', 'material': 'm', 'origin': _floats(origin),
             'u': _floats(u), 'v': _floats(v), 'sides': sides}
 
 
 def cyl(name, base, axis, radius):
-    """A cylinder surface dict (material ``m``) for :func:`make_spacecraft`."""
+    """Build a cylinder surface dict (material ``m``) for :func:`make_spacecraft`."""
     return {'name': name, 'type': 'cylinder', 'material': 'm', 'base': _floats(base),
             'axis': _floats(axis), 'radius': radius}
 
 
 def make_spacecraft(surfaces, dense=1, alpha=0.5, eps=0.8, **environment):
-    """A spacecraft of one material from surface dicts (``rect`` / ``cyl``)."""
+    """Build a spacecraft of one material from surface dicts (``rect`` / ``cyl``)."""
     data = {'name': 'test', 'surfaces': surfaces,
             'materials': {'m': {'emissivity': eps, 'absorptivity': alpha, 'specific_heat': 900.0,
                                 'conductivity': 100.0, 'density': 2700.0, 'thickness': 0.002}},

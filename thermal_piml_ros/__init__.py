@@ -1,4 +1,5 @@
-"""thermal_piml_ros: fast physics-informed spacecraft surface-temperature predictions.
+"""
+thermal_piml_ros: fast physics-informed spacecraft surface-temperature predictions.
 
 Subpackages, lowest layer first (``docs/architecture.md``): :mod:`.common`,
 :mod:`.geometry`, :mod:`.radiation`, :mod:`.physics`, :mod:`.models`, :mod:`.learning`,

@@ -1,4 +1,5 @@
-"""The sample file: one ``.npz`` holding every sample and its metadata.
+"""
+The sample file: one ``.npz`` holding every sample and its metadata.
 
 A sample is (initial dense temperatures, dense loads at that time, dense
 temperatures after the horizon) plus orbit number, beta and orbit angle

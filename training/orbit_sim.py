@@ -1,4 +1,5 @@
-"""HF orbit simulations spun up to a periodic steady state (the data behind ``generate``).
+"""
+HF orbit simulations spun up to a periodic steady state (the data behind ``generate``).
 
 One orbit is ``M`` load segments: ``M = round(P / cadence)`` for the orbit period
 ``P``; segment ``k`` starts at orbit angle ``360 k / M`` (angle 0 = orbit noon) and
@@ -90,7 +91,7 @@ def orbit_plan(sc: Spacecraft, cadence_s: float) -> OrbitPlan:
 
 
 def orbit_loads(sc: Spacecraft, beta_deg: float, angles_deg) -> tuple:
-    """(loads (M, N) W, eclipse (M,) bool) at the given orbit angles."""
+    """Return (loads (M, N) W, eclipse (M,) bool) at the given orbit angles."""
     ol = _precompute().orbit_loads(sc, float(beta_deg), np.asarray(angles_deg, float))
     return np.asarray(ol.loads_W, float), np.asarray(ol.eclipse, bool)
 
@@ -99,7 +100,8 @@ def orbit_loads(sc: Spacecraft, beta_deg: float, angles_deg) -> tuple:
 
 @dataclass(frozen=True, eq=False)
 class DenseNetwork:
-    """The HF network in numpy, dense (external, SPEC section 4) order.
+    """
+    The HF network in numpy, dense (external, SPEC section 4) order.
 
     power(T) = Q - K T + sigma (R T^4 - rowsum(R) T^4) + sigma R_space (T_sink^4 - T^4)
     with the conduction matrix K, the Gebhart conductances R, R_space (m^2).
@@ -139,7 +141,8 @@ class DenseNetwork:
 
 def equilibrium(netw: DenseNetwork, Q_mean: np.ndarray, T_guess: float = 280.0,
                 iters: int = 60) -> np.ndarray:
-    """Steady-state dense temperatures under constant loads Q_mean, Newton's method.
+    """
+    Steady-state dense temperatures under constant loads Q_mean, Newton's method.
 
     Nodes that can neither radiate nor conduct (a lone perfect reflector) keep
     ``T_guess``. Result clipped to [1, 3000] K.
@@ -175,7 +178,7 @@ class SimInfo:
 
 
 def spin_up_solver(hf: PhysicsSolver, plan: OrbitPlan, T_max: float) -> PhysicsSolver:
-    """The same network with the largest convenient stable explicit step (<= DT_SPIN_MAX)."""
+    """Return the same network with the largest convenient stable explicit step (<= DT_SPIN_MAX)."""
     sc = hf.sc
     net = hf.network(sc.dense_nodalization, 'fixed')
     limit = max_stable_dt(stability_rows(net.op), max(T_max, T_STABILITY_FLOOR))
@@ -191,7 +194,8 @@ def spin_up_solver(hf: PhysicsSolver, plan: OrbitPlan, T_max: float) -> PhysicsS
 def simulate_orbit(hf: PhysicsSolver, beta_deg: float, orbit_number: int, cadence_s: float = 60.0,
                    tol_k: float = TOL_K, max_spin_orbits: int = MAX_SPIN_ORBITS,
                    max_hf_orbits: int = MAX_HF_ORBITS, loads=None) -> tuple:
-    """Spin up to the periodic steady state and record one HF orbit.
+    """
+    Spin up to the periodic steady state and record one HF orbit.
 
     Returns (OrbitRecording, SimInfo). ``loads``: optional precomputed
     (loads (M, N), eclipse (M,)) at ``orbit_plan(...).angles_deg``.

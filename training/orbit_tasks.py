@@ -1,5 +1,8 @@
-"""The per-orbit work items of ``generate`` (HF simulation, recorded as a bag) and
-``reference`` (the reference solver, exported as a synthetic TD-format CSV).
+"""
+The per-orbit work items of ``generate`` and ``reference``.
+
+``generate``: the HF simulation, recorded as a bag; ``reference``: the reference solver,
+exported as a synthetic TD-format CSV.
 """
 from __future__ import annotations
 
@@ -53,7 +56,7 @@ def csv_name(k: int, beta: float) -> str:
 
 
 def export_of(sc, res, unit: str):
-    """A :class:`~thermal_piml_ros.training.td_csv.TDExport` of one reference orbit."""
+    """Return a :class:`~thermal_piml_ros.training.td_csv.TDExport` of one reference orbit."""
     from thermal_piml_ros.training.td_csv import TDExport, from_kelvin
     from thermal_piml_ros.training.td_node_map import default_node_map
     entries = default_node_map(sc)

@@ -1,4 +1,5 @@
-"""Option presets of the data commands: ``presets/default.yaml`` and ``presets/quick.yaml``.
+"""
+Option presets of the data commands: ``presets/default.yaml`` and ``presets/quick.yaml``.
 
 The default preset is the one place where the defaults of ``generate``, ``reference``
 and ``dataset`` are written; ``--quick`` overrides some of them. Options given on the
@@ -14,7 +15,11 @@ PRESET_DIR = pathlib.Path(__file__).resolve().parent / 'presets'
 
 
 def load_preset(name: str) -> dict:
-    """The preset ``name`` as {command: {option: value}}; a missing or broken file is an error."""
+    """
+    Load the preset ``name`` as {command: {option: value}}.
+
+    A missing or broken file is an error.
+    """
     path = PRESET_DIR / f'{name}.yaml'
     try:
         data = yaml.safe_load(path.read_text())
@@ -28,7 +33,7 @@ def load_preset(name: str) -> dict:
 
 
 def preset_options(command: str, quick: bool = False) -> dict:
-    """Default options of ``command``, with the quick preset's on top when ``quick``."""
+    """Return the default options of ``command``, with the quick preset's on top when ``quick``."""
     out = dict(load_preset('default').get(command) or {})
     if quick:
         out.update(load_preset('quick').get(command) or {})

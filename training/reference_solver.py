@@ -1,4 +1,5 @@
-"""The independent reference solver behind the synthetic TD-format dataset.
+"""
+The independent reference solver behind the synthetic TD-format dataset.
 
 No Thermal Desktop licence exists here, so ``thermal-piml reference`` writes
 Thermal-Desktop-format CSV exports from this solver instead; everything that
@@ -136,8 +137,11 @@ class ReferenceModel:
         return power / self.capacity
 
     def jacobian(self, T: np.ndarray) -> sp.csc_matrix:
-        """Approximate Jacobian: conduction + each node's own emission (the cross-surface
-        absorption term is left to the Newton iterations)."""
+        """
+        Return an approximate Jacobian: conduction + each node's own emission.
+
+        The cross-surface absorption term is left to the Newton iterations.
+        """
         p, c = self.parent, self.n_children
         diag = -4.0 * SIGMA * self.R_out[p] / c[p] * np.clip(T, 0.0, T_CLIP_K) ** 3
         J = sp.diags(1.0 / self.capacity) @ (sp.diags(diag) - self.K)
@@ -167,7 +171,8 @@ def _surface_grid(surface, n_dense: int, refine: int):
 
 
 def build_model(sc: Spacecraft, view_factors, refine: int = 2, gebhart=None) -> ReferenceModel:
-    """The reference network of ``sc`` at ``refine`` x the dense resolution.
+    """
+    Build the reference network of ``sc`` at ``refine`` x the dense resolution.
 
     ``view_factors``: (F (N_d, N_d), F_space (N_d,)) on the dense mesh; ``gebhart``:
     optional precomputed (R, R_space) of these view factors.
@@ -292,8 +297,12 @@ class IntegrationStats:
 def integrate(model: ReferenceModel, T0: np.ndarray, table: LoadTable, t_start: float,
               t_end: float, t_eval=(), rtol: float = RTOL, atol: float = ATOL_K,
               stats: IntegrationStats | None = None) -> tuple:
-    """BDF from ``t_start`` to ``t_end`` with time-varying loads; integration breaks at
-    the eclipse edges. Returns (states at t_eval (E, N_f), final state (N_f,))."""
+    """
+    Integrate with BDF from ``t_start`` to ``t_end`` with time-varying loads.
+
+    Integration breaks at the eclipse edges. Returns (states at t_eval (E, N_f), final
+    state (N_f,)).
+    """
     t_eval = np.asarray(sorted(t_eval), float)
     breaks = [t_start]
     P = table.period_s
@@ -338,10 +347,14 @@ def integrate(model: ReferenceModel, T0: np.ndarray, table: LoadTable, t_start: 
 
 
 def extrapolate(T_end: np.ndarray, d: np.ndarray, prev):
-    """Spin-up acceleration: once two successive orbit-to-orbit changes shrink by a steady
-    ratio r (a slow mode dominating), jump to the geometric limit T_end + d r / (1 - r).
+    """
+    Accelerate spin-up: jump to the geometric limit once orbit changes shrink steadily.
 
-    Returns (state, memory for the next call)."""
+    Once two successive orbit-to-orbit changes shrink by a steady ratio r (a slow mode
+    dominating), jump to the geometric limit T_end + d r / (1 - r).
+
+    Returns (state, memory for the next call).
+    """
     if prev is None:
         return T_end, (d, None)
     d_prev, r_prev = prev
@@ -394,8 +407,12 @@ class ReferenceOrbit:
 
 
 def output_times(period_s: float, cadence_s: float, horizon_s: float) -> np.ndarray:
-    """Row times of an export: every ``cadence_s`` from orbit noon, each followed by a row
-    ``horizon_s`` later (so a sample's target falls on a row), all within one orbit."""
+    """
+    Return the row times of an export, all within one orbit.
+
+    Every ``cadence_s`` from orbit noon, each followed by a row ``horizon_s`` later (so a
+    sample's target falls on a row).
+    """
     if not cadence_s > 0:
         raise ValueError(f'--cadence must be > 0 s, got {cadence_s:g}')
     starts = np.arange(0.0, period_s - horizon_s + 1e-9, cadence_s)

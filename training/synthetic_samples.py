@@ -1,4 +1,5 @@
-"""Tiny self-made datasets for the tests (no ray tracing, seconds to build).
+"""
+Tiny self-made datasets for the tests (no ray tracing, seconds to build).
 
 The real pipeline is ``thermal-piml generate -> reference -> dataset``
 (:mod:`thermal_piml_ros.training.dataset_builder`). :func:`analytic_dataset` makes a dataset of the
@@ -36,7 +37,8 @@ def perturbed(sc: Spacecraft) -> Spacecraft:
 def analytic_dataset(physics: PhysicsSolver, n_orbits: int = 4, samples_per_orbit: int = 8,
                      sources=('python',), horizon_s: float | None = None,
                      seed: int = 0) -> Dataset:
-    """A tiny dataset without ray tracing (for tests): smooth random fields.
+    """
+    Build a tiny dataset without ray tracing (for tests): smooth random fields.
 
     Loads: ``alpha * 1361 W/m^2 * node area * max(0, cos)`` for a sun direction that turns
     with the orbit angle, times a smooth per-surface modulation (a partial shadow);

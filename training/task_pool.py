@@ -1,4 +1,5 @@
-"""Work spread over processes: in-process, local spawned processes, or a dask cluster.
+"""
+Work spread over processes: in-process, local spawned processes, or a dask cluster.
 
 Each worker gets the spacecraft as YAML text and builds its
 :class:`~thermal_piml_ros.physics.embedded_model.PhysicsSolver` once per process
@@ -42,7 +43,7 @@ _CACHE: dict = {}
 
 
 def spacecraft_from_text(text: str, source: str):
-    """The spacecraft of a file's text (the file itself when it still has that text)."""
+    """Return the spacecraft of a file's text (the file itself when it still has that text)."""
     if source and pathlib.Path(source).is_file() and pathlib.Path(source).read_text() == text:
         return load_spacecraft(source)
     try:
@@ -67,8 +68,12 @@ DASK_CONNECT_TIMEOUT_S = 5
 
 
 def worker_env() -> dict:
-    """One thread per worker process (BLAS and XLA): several workers share the cores, and
-    multi-threaded small matrix products only contend (measured 1.5-5x slower)."""
+    """
+    Return a worker process's environment: one thread per worker (BLAS and XLA).
+
+    Several workers share the cores, and multi-threaded small matrix products only
+    contend (measured 1.5-5x slower).
+    """
     xla = os.environ.get('XLA_FLAGS', '')
     if 'multi_thread_eigen' not in xla:
         xla = (xla + ' --xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1').strip()
@@ -77,8 +82,12 @@ def worker_env() -> dict:
 
 
 def run_tasks(fn, tasks: list, workers: int, scheduler: str | None, desc: str, on_result):
-    """Run ``fn`` over ``tasks``: in-process (workers = 1), on local spawned processes, or on
-    the dask cluster at ``scheduler``; ``on_result(result)`` runs here as results arrive."""
+    """
+    Run ``fn`` over ``tasks``: in-process, on local spawned processes, or on a dask cluster.
+
+    In-process when workers = 1; the dask cluster is the one at ``scheduler``.
+    ``on_result(result)`` runs here as results arrive.
+    """
     bar = progress(len(tasks), desc, 'orbit')
     try:
         if scheduler:

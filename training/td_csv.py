@@ -1,4 +1,5 @@
-"""Thermal Desktop CSV exports (SPEC section 7): the parser and the writer.
+"""
+Thermal Desktop CSV exports (SPEC section 7): the parser and the writer.
 
 CSV layout (as written from a Thermal Desktop save file, OpenTD / pyopentd style):
 
@@ -115,7 +116,7 @@ class TDExport:
         return self.values[self.time_column]
 
     def node_columns(self, kind: str) -> dict:
-        """node key (``SUB.<id>``) -> column name, for kind 'T' or 'Q'."""
+        """Map node key (``SUB.<id>``) -> column name, for kind 'T' or 'Q'."""
         out = {}
         for c in self.columns:
             m = NODE_COLUMN.match(c)
@@ -252,7 +253,8 @@ def read_td_csv(path) -> TDExport:
 
 def write_td_csv(path, export: TDExport, float_format: dict | str | None = None,
                  line_end: str = '\n') -> None:
-    """Write ``export`` atomically, every column in order.
+    """
+    Write ``export`` atomically, every column in order.
 
     ``float_format``: None (shortest round-trip repr: lossless), one %-format for all
     numeric columns, or a dict by column kind ('time', 'T', 'Q') with None meaning repr.

@@ -1,5 +1,8 @@
-"""The TD node map (``node_map.yaml``: TD node ``SUBMODEL.id`` -> surface and dense index)
-and the conversion of a parsed export (:mod:`.td_csv`) onto the dense mesh.
+"""
+The TD node map and the conversion of a parsed export onto the dense mesh.
+
+The node map (``node_map.yaml``) takes a TD node ``SUBMODEL.id`` to a surface and dense
+index; the export is parsed by :mod:`.td_csv`.
 
 Node map (YAML)::
 
@@ -46,8 +49,11 @@ class NodeMap:
 
 
 def load_node_map(path, sc, partial: bool = False) -> NodeMap:
-    """Read and check a node-map YAML against spacecraft ``sc`` (``partial``: it may cover
-    only some dense nodes; ``NodeMap.dense_index`` says which)."""
+    """
+    Read and check a node-map YAML against spacecraft ``sc``.
+
+    ``partial``: it may cover only some dense nodes; ``NodeMap.dense_index`` says which.
+    """
     path = pathlib.Path(path)
     name = str(path)
     data = load_yaml(read_text(path, 'node map', error=TDFormatError), f'node map {name}',
@@ -108,7 +114,7 @@ def _dense_name(sc, g: int) -> str:
 
 
 def submodel_names(sc) -> list:
-    """A TD-style submodel name per surface: upper case, [A-Z0-9_], unique."""
+    """Return a TD-style submodel name per surface: upper case, [A-Z0-9_], unique."""
     out, seen = [], set()
     for s in sc.surfaces:
         base = re.sub(r'[^A-Za-z0-9_]', '_', s.name).upper()
@@ -123,8 +129,11 @@ def submodel_names(sc) -> list:
 
 
 def default_node_ids(surface, n: int) -> list:
-    """TD-style ids: rectangle node (i, j) -> (i + 1) * 10^d + j + 1 (101..110, 201.., ...:
-    not contiguous), cylinder node k -> k + 1."""
+    """
+    Return TD-style ids: rectangle node (i, j) -> (i + 1) * 10^d + j + 1, cylinder k -> k + 1.
+
+    The rectangle ids are not contiguous (101..110, 201.., ...).
+    """
     if surface.is_2d:
         m = 10 ** len(str(n))
         return [(i + 1) * m + j + 1 for i in range(n) for j in range(n)]
@@ -165,8 +174,12 @@ class DenseExport:
 
 
 def export_dense(export: TDExport, node_map: NodeMap, unit: str | None = None) -> DenseExport:
-    """The export's mapped nodes in dense order, kelvin. ``unit`` defaults to the node
-    map's ``temperature_unit`` (then C, Thermal Desktop's usual output unit)."""
+    """
+    Return the export's mapped nodes in dense order, kelvin.
+
+    ``unit`` defaults to the node map's ``temperature_unit`` (then C, Thermal Desktop's usual
+    output unit).
+    """
     unit = check_unit(unit or node_map.temperature_unit or 'C')
     name = export.path or 'export'
     tcols = export.node_columns('T')

@@ -1,4 +1,5 @@
-"""Training of the learned models: ``piml-a``, ``piml-as`` (transfer networks) and ``ann``.
+"""
+Training of the learned models: ``piml-a``, ``piml-as`` (transfer networks) and ``ann``.
 
 PIML-A / PIML-AS are trained end to end through the embedded FD solver: the
 transfer network proposes continuous node counts (and shifts); every sample is
@@ -174,7 +175,7 @@ class _PimlTask(_Task):
                          'nodes': float(np.median(self._totals(nodes.detach())))}
 
     def finalize(self, net) -> dict:
-        """The nodalizations the best network chooses on the training split (for warm-up)."""
+        """Return the nodalizations the best network chooses on the training split (for warm-up)."""
         nods, counts = chosen_nodalizations(net, self.f_train)
         return {'nodalizations': nods, 'nodalization_counts': counts}
 
@@ -227,7 +228,8 @@ class _AnnTask(_Task):
 
 def train_model(ds: Dataset, physics: PhysicsSolver, settings: TrainSettings, out,
                 resume: bool = False, progress: bool = True, on_step=None) -> TrainResult:
-    """Train ``settings.model`` on ``ds`` (one source) and write the best checkpoint to ``out``.
+    """
+    Train ``settings.model`` on ``ds`` (one source) and write the best checkpoint to ``out``.
 
     ``on_step(step)`` is called after every optimizer step (tests use it to interrupt).
     """

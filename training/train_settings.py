@@ -1,5 +1,8 @@
-"""Training settings: one dataclass of every knob, and the ``default`` / ``quick`` / ``tiny``
-presets (``thermal-piml train --preset``)."""
+"""
+Training settings: one dataclass of every knob, and the presets.
+
+The presets are ``default`` / ``quick`` / ``tiny`` (``thermal-piml train --preset``).
+"""
 from __future__ import annotations
 
 import dataclasses

@@ -1,5 +1,8 @@
-"""The package's architecture, checked on its source files: no import cycles, a core that
-imports no ROS, and the layer rule. ``docs/architecture.md`` cites the tables below.
+"""
+The package's architecture, checked on its source files.
+
+No import cycles, a core that imports no ROS, and the layer rule. ``docs/architecture.md``
+cites the tables below.
 
 The import graph is built with :mod:`ast` from every module under ``thermal_piml_ros/``
 and ``training/`` (installed as ``thermal_piml_ros.training``: ``training/x.py`` is
@@ -76,7 +79,7 @@ class Import:
 
 
 def discover_modules(roots: dict) -> dict:
-    """{module name: Module} for every ``*.py`` file under each root folder."""
+    """Return {module name: Module} for every ``*.py`` file under each root folder."""
     modules = {}
     for prefix, root in roots.items():
         for f in sorted(pathlib.Path(root).rglob('*.py')):
@@ -104,10 +107,12 @@ def modules_from_sources(sources: dict) -> dict:
 
 
 def module_imports(module: Module, known) -> list:
-    """Every import statement of ``module`` as Import(importer, imported module, line).
+    """
+    Every import statement of ``module`` as Import(importer, imported module, line).
 
     ``from X import n`` imports the module ``X.n`` when that is a module of ``known``,
-    else ``X`` (a name defined in X, or an external module)."""
+    else ``X`` (a name defined in X, or an external module).
+    """
     tree = ast.parse(module.source, filename=module.path)
     package = module.name if module.is_package else module.name.rpartition('.')[0]
     found = []
@@ -132,7 +137,7 @@ def module_imports(module: Module, known) -> list:
 
 
 def import_graph(modules: dict) -> dict:
-    """{module name: [Import, ...]} for every module (external imports included)."""
+    """Return {module name: [Import, ...]} for every module (external imports included)."""
     known = set(modules)
     return {name: module_imports(m, known) for name, m in modules.items()}
 
@@ -226,7 +231,7 @@ def is_ros(name: str) -> bool:
 
 
 def core_violations(graph: dict) -> list:
-    """Imports of ROS, training, node or cli by a module of a core subpackage."""
+    """List the imports of ROS, training, node or cli by a module of a core subpackage."""
     bad = []
     for importer, imports in sorted(graph.items()):
         if subpackage(importer) not in CORE:
@@ -245,8 +250,12 @@ def modules_outside_the_layers(graph: dict) -> list:
 
 
 def layer_violations(graph: dict) -> list:
-    """(Import, reason) for every import of a module of the package from a higher or equal
-    layer than the importer's (its own subpackage excepted)."""
+    """
+    List (Import, reason) for every import that breaks the layer rule.
+
+    That is every import of a module of the package from a higher or equal layer than the
+    importer's (its own subpackage excepted).
+    """
     bad = []
     for importer, imports in sorted(graph.items()):
         own = subpackage(importer)
@@ -303,8 +312,12 @@ def test_modules_import_only_their_own_or_lower_layers(graph):
 # ============================================================================ the checker can fail
 
 def fabricated(sources: dict) -> dict:
-    """The import graph of in-memory modules: {'geometry.a': source} is module
-    thermal_piml_ros.geometry.a; a name ending in ``__init__`` is a package."""
+    """
+    Return the import graph of in-memory modules.
+
+    {'geometry.a': source} is module thermal_piml_ros.geometry.a; a name ending in
+    ``__init__`` is a package.
+    """
     return import_graph(modules_from_sources({f'{PACKAGE}.{k}': v for k, v in sources.items()}))
 
 

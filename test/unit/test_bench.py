@@ -1,5 +1,8 @@
-"""`thermal-piml bench`: a short run writes every requested figure (timings are not asserted:
-they are benchmarks, reported in the README)."""
+"""
+`thermal-piml bench`: a short run writes every requested figure.
+
+Timings are not asserted: they are benchmarks, reported in the README.
+"""
 import json
 import math
 import subprocess

@@ -22,8 +22,11 @@ from thermal_piml_ros.training.reference_solver import build_model
 
 def two_plates(conductors, dissipation=None, *, dense=4, conductivity=2000.0, dt=0.05,
                horizon=50.0, gap=0.0, emissivity=0.0):
-    """Two 0.4 x 0.4 m plates, side by side along x (sharing an edge when gap = 0); eps = 0
-    unless given."""
+    """
+    Build two 0.4 x 0.4 m plates, side by side along x (sharing an edge when gap = 0).
+
+    eps = 0 unless given.
+    """
     data = {
         'name': 'two_plates',
         'materials': {'m': {'emissivity': emissivity, 'absorptivity': 0.5, 'specific_heat': 900.0,
@@ -269,9 +272,13 @@ def test_reference_solver_carries_the_conductors_and_the_dissipation():
 
 
 def test_a_dissipating_surface_raises_the_hot_bound_above_its_own_equilibrium():
-    """At the stated hot bound, a dissipating plate under the largest environment load the
-    bound allows (one-sided full sun + albedo + Earth IR per radiating area) loses heat in
-    the solver's own power balance; at the bound without dissipation it would still heat."""
+    """
+    At the stated hot bound, a dissipating plate loses heat in the solver's own power balance.
+
+    The plate is under the largest environment load the bound allows (one-sided full sun +
+    albedo + Earth IR per radiating area); at the bound without dissipation it would still
+    heat.
+    """
     P, eps = 400.0, 0.5
     plain = two_plates([], None, emissivity=eps)
     hot = two_plates([], {'a': P}, emissivity=eps)

@@ -1,5 +1,9 @@
-"""generate + reference + dataset end to end on a small spacecraft; the Dask and process-pool
-paths give the same samples as the local path; bad inputs get one line and no output file."""
+"""
+generate + reference + dataset end to end on a small spacecraft.
+
+The Dask and process-pool paths give the same samples as the local path; bad inputs get
+one line and no output file.
+"""
 import json
 import pathlib
 import shutil

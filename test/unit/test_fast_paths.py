@@ -1,4 +1,5 @@
-"""The fast inference paths equal the reference paths (float reassociation only).
+"""
+The fast inference paths equal the reference paths (float reassociation only).
 
 * PIML-A's one-call node choice (:class:`~thermal_piml_ros.models.transfer_net.TransferInference`)
   picks exactly the nodalization of the torch network, and falls back to torch near a
@@ -33,8 +34,12 @@ def setup(sc):
 
 @pytest.fixture(scope='module')
 def states(setup, sc):
-    """(T0, Q) (N_STATES, N_d): orbit loads at random positions, some with an extra local
-    load, and smooth random fields (per-surface level, gradient, noise) from 150 to 380 K."""
+    """
+    Return (T0, Q) (N_STATES, N_d): orbit loads and smooth random fields from 150 to 380 K.
+
+    The loads are at random positions, some with an extra local load; the fields have a
+    per-surface level, gradient and noise.
+    """
     physics, _, loads = setup
     rng = np.random.default_rng(7)
     off = sc.offsets(sc.dense_nodalization)
@@ -60,7 +65,7 @@ _REFERENCE_NETS = {}
 
 
 def reference_network(physics, nod):
-    """The padded network, assembled afresh (not from the solver's cache)."""
+    """Assemble the padded network afresh (not from the solver's cache)."""
     if nod in _REFERENCE_NETS:
         return _REFERENCE_NETS[nod]
     n = physics.sc.node_total(nod)

@@ -1,8 +1,11 @@
-"""Files, parsers and the CLI never lie (issue 15, items 2, 6, 7, 8, 9, 11): output writers
-refuse devices and FIFOs, inputs are read with size, type and depth limits, spacecraft values
-outside their physical ranges are refused naming the key, the predict CLI and the service
-check inputs and outputs with the one validator, bags and datasets refuse corrupt or
-non-physical data naming the file, row and column."""
+"""
+Files, parsers and the CLI never lie (issue 15, items 2, 6, 7, 8, 9, 11).
+
+Output writers refuse devices and FIFOs, inputs are read with size, type and depth limits,
+spacecraft values outside their physical ranges are refused naming the key, the predict
+CLI and the service check inputs and outputs with the one validator, bags and datasets
+refuse corrupt or non-physical data naming the file, row and column.
+"""
 import copy
 import json
 import os
@@ -254,8 +257,11 @@ def test_the_service_uses_the_same_input_and_output_checks():
 
 
 def test_lf_from_absolute_zero_does_not_undershoot():
-    """The cause: the cubic spline up-sampler overshoots a peaked coarse field (one hot
-    corner) below its smallest value; from 0 K that was below absolute zero."""
+    """
+    The cause: the cubic spline up-sampler undershoots a peaked coarse field's smallest value.
+
+    The field has one hot corner; from 0 K the undershoot was below absolute zero.
+    """
     from thermal_piml_ros.physics.embedded_model import dense_output
     from thermal_piml_ros.physics.resampling import upsampler
     sc = plate_spacecraft(dense=8)

@@ -1,5 +1,9 @@
-"""Forecasts along the orbit (estimation/forecast.py, `thermal-piml forecast`): eclipse,
-schedule, limit crossings against a brute-force HF rollout, bad input, CLI = function."""
+"""
+Forecasts along the orbit (estimation/forecast.py, `thermal-piml forecast`).
+
+Eclipse, schedule, limit crossings against a brute-force HF rollout, bad input,
+CLI = function.
+"""
 from __future__ import annotations
 
 import json

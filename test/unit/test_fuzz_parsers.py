@@ -1,6 +1,10 @@
-"""Property-based fuzzing (Hypothesis) of the validators, the Thermal Desktop CSV parser and
-the spacecraft parser: any input gives either a valid result or a one-line ValueError (the
-parser's own error type), never another exception, a hang or a multi-line message."""
+"""
+Property-based fuzzing (Hypothesis) of the validators and the TD CSV and spacecraft parsers.
+
+The parsers are the Thermal Desktop CSV parser and the spacecraft parser. Any input gives
+either a valid result or a one-line ValueError (the parser's own error type), never
+another exception, a hang or a multi-line message.
+"""
 import copy
 import math
 import tempfile

@@ -46,9 +46,13 @@ def test_a_plate_hidden_behind_another_gets_no_direct_solar():
 
 
 def test_protrusion_shadow_on_the_optical_bench():
-    """Sun 15 deg above the bench plane from +X: the protrusion (r = 0.1 m, 0.4 m tall,
-    centred on the bench) shadows the strip |y| < 0.1 m behind it (x < -0.1 m) to the
-    bench edge (the shadow is 0.4 / tan 15 deg = 1.5 m long)."""
+    """
+    Sun 15 deg above the bench plane from +X: the protrusion shadows a strip behind it.
+
+    The protrusion (r = 0.1 m, 0.4 m tall, centred on the bench) shadows the strip
+    |y| < 0.1 m behind it (x < -0.1 m) to the bench edge (the shadow is
+    0.4 / tan 15 deg = 1.5 m long).
+    """
     sc = load_spacecraft()
     e = math.radians(15.0)
     sun = np.array([[math.cos(e), 0.0, math.sin(e)]])
@@ -72,8 +76,12 @@ def test_protrusion_shadow_on_the_optical_bench():
 
 
 def test_the_box_shadows_the_root_of_a_solar_array():
-    """Sun from +Y, 30 deg below the array plane (on its nadir side): the lower half of
-    the box shades solar_array_2 out to |y| = 0.4 + 0.4 / tan 30 deg = 1.09 m."""
+    """
+    Sun from +Y, 30 deg below the array plane (on its nadir side): the box shades the array.
+
+    The lower half of the box shades solar_array_2 out to
+    |y| = 0.4 + 0.4 / tan 30 deg = 1.09 m.
+    """
     sc = load_spacecraft()
     names = sc.surface_names
     e = math.radians(30.0)

@@ -1,4 +1,5 @@
-"""The gradient through the discrete nodalization (per-surface separable relaxation).
+"""
+The gradient through the discrete nodalization (per-surface separable relaxation).
 
 Constructed cases: the default spacecraft with structured initial fields and loads. The
 derivative of the matching loss with respect to a surface's continuous node count, taken

@@ -94,8 +94,11 @@ def test_orbit_average_of_a_zenith_plate_at_beta_0():
 
 
 def test_orbit_average_of_a_nadir_plate_at_beta_0():
-    """Sun on the plate only just before and after the eclipse, Earth IR all orbit:
-    <Q> = alpha S A (1 - sin(theta_e)) / pi + eps q_IR A / H^2 (albedo switched off)."""
+    """
+    Sun on the plate only just before and after the eclipse, Earth IR all orbit.
+
+    <Q> = alpha S A (1 - sin(theta_e)) / pi + eps q_IR A / H^2 (albedo switched off).
+    """
     sc = nadir_plate(albedo=0.0)
     env = sc.environment
     theta_e = math.radians(orbit.eclipse_half_angle_deg(env, 0.0))
@@ -108,8 +111,12 @@ def test_orbit_average_of_a_nadir_plate_at_beta_0():
 
 
 def test_albedo_of_a_nadir_plate_under_the_subsolar_point():
-    """Sun at the zenith: a Lambertian Earth of radiance a S cos(lambda) / pi seen by a
-    nadir plate; the integral over the Earth's disc done by quadrature."""
+    """
+    Sun at the zenith: a Lambertian Earth seen by a nadir plate.
+
+    The Earth's radiance is a S cos(lambda) / pi; the integral over the Earth's disc is
+    done by quadrature.
+    """
     sc = nadir_plate()
     env = sc.environment
     big_h = (env.earth_radius_km + env.altitude_km) / env.earth_radius_km
@@ -179,12 +186,12 @@ def test_loads_at_is_consistent_with_orbit_loads():
 
 
 def _cli(*args, env_cache):
-    """The CLI with its own view-factor cache (no time limit, as before)."""
+    """Run the CLI with its own view-factor cache (no time limit, as before)."""
     return run_cli(*args, env=dict(os.environ, THERMAL_PIML_CACHE=str(env_cache)), timeout=None)
 
 
 def plate_file(tmp_path, dense: int):
-    """A one-plate spacecraft file (0.2 m square, two-sided) with ``dense`` nodes per side."""
+    """Write a one-plate spacecraft file (0.2 m square, two-sided) with ``dense`` nodes per side."""
     sc_file = tmp_path / 'plate.yaml'
     sc_file.write_text(
         'name: plate\n'

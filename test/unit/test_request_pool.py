@@ -15,7 +15,7 @@ from thermal_piml_ros.physics.explicit_solver import bucket_size
 
 
 def blocked_pool(**kw):
-    """A one-worker pool whose worker is held by a first request until ``gate`` is set."""
+    """Start a one-worker pool whose worker is held by a first request until ``gate`` is set."""
     pool = RequestPool(workers=1, **kw)
     gate = threading.Event()
     first = pool.submit('hold', lambda _: gate.wait(5.0), None)

@@ -1,4 +1,5 @@
-"""Thermal Desktop CSV exports: the awkward cases real exports have, refusals, lossless round trip.
+"""
+Thermal Desktop CSV exports: the awkward cases real exports have, refusals, lossless round trip.
 
 Fixtures (test/fixtures/td/) belong to a small two-surface spacecraft (a 3 x 3 panel, a
 3-node boom) whose node map uses non-contiguous ids (PANEL.T1..T9, BOOM.T100..T102).
@@ -45,9 +46,13 @@ def test_exports_parse_to_the_expected_dense_values(name, node_map):
 
 
 def test_awkward_export_details_are_read_correctly(node_map):
-    """BOM, CRLF, quoted headers, white space, any column order, a text column with a comma,
+    """
+    An export with every awkward detail below is read correctly.
+
+    BOM, CRLF, quoted headers, white space, any column order, a text column with a comma,
     sun vector, unmapped SPACE (-270.42 C) and CHAMBER submodels, a Fortran exponent,
-    trailing commas, blank line, 120 s steps with a shorter last step."""
+    trailing commas, blank line, 120 s steps with a shorter last step.
+    """
     export = td.read_td_csv(FIX / 'awkward.csv')
     assert export.columns[0] == 'case'                       # BOM and quotes removed
     assert export.values['case'][0] == 'hot case, orbit 1'

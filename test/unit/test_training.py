@@ -167,8 +167,12 @@ def test_bad_checkpoints_are_refused_in_one_line(physics, trained, tmp_path):
 
 def test_checkpoint_records_chosen_nodalizations_and_warm_up_builds_them(physics, dataset,
                                                                          trained):
-    """The catalogue holds exactly the rounded nodalizations the saved network picks on its
-    training split, most frequent first; warm_up assembles their networks."""
+    """
+    The catalogue holds the nodalizations the saved network picks; warm_up assembles them.
+
+    Exactly the rounded nodalizations it picks on its training split, most frequent first;
+    warm_up assembles their networks.
+    """
     from collections import Counter
 
     from thermal_piml_ros.training.train import train_val_split

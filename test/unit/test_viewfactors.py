@@ -1,4 +1,5 @@
-"""Monte Carlo view factors against closed forms (issue 3), at the default ray count.
+"""
+Monte Carlo view factors against closed forms (issue 3), at the default ray count.
 
 The closed-form cases use one node per surface (``dense: 1``), so even the
 default ray count (``DEFAULT_RAYS`` per node) is cheap.
@@ -42,8 +43,12 @@ def perpendicular_rectangles(l_common, w, h):
 
 
 def plate_to_sphere(big_h, tilt):
-    """Differential plate to a sphere; ``big_h`` = centre distance / radius, ``tilt`` = angle
-    between the plate normal and the direction to the centre (rad)."""
+    """
+    Return the view factor of a differential plate to a sphere.
+
+    ``big_h`` = centre distance / radius, ``tilt`` = angle between the plate normal and the
+    direction to the centre (rad).
+    """
     if tilt <= math.acos(1 / big_h):
         return math.cos(tilt) / big_h ** 2
     if tilt >= math.pi / 2 + math.asin(1 / big_h):

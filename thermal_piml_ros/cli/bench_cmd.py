@@ -1,4 +1,5 @@
-"""`thermal-piml bench`: timing of every model (SPEC section 11), JSON output.
+"""
+`thermal-piml bench`: timing of every model (SPEC section 11), JSON output.
 
 All figures are medians over ``--repeats`` timed runs after warm-up (compiles
 excluded), per sample of ``solver.horizon`` simulated seconds (50 s, 500
@@ -87,7 +88,7 @@ def bench_inputs(physics: PhysicsSolver, beta: float = 30.0):
 
 
 def hf_grad_fn(physics: PhysicsSolver, T0, Q):
-    """A jitted gradient of the weighted-MSE training loss w.r.t. the loads, HF network."""
+    """Build a jitted gradient of the weighted-MSE training loss w.r.t. the loads, HF network."""
     import jax
     import jax.numpy as jnp
 
@@ -110,10 +111,13 @@ def hf_grad_fn(physics: PhysicsSolver, T0, Q):
 
 
 def new_nodalization_ms(physics: PhysicsSolver, T0, Q, count: int = 12) -> float:
-    """Median time of a first solve at a nodalization never seen before (its padding bucket
-    already compiled): assembling the network and its resampling matrices, then the solve.
-    Candidates are PIML-like: the two largest 2D surfaces and every 1D surface at
-    min..min+2 nodes, the other surfaces at the minimum."""
+    """
+    Return the median time of a first solve at a nodalization never seen before.
+
+    Its padding bucket is already compiled: the time covers assembling the network and its
+    resampling matrices, then the solve. Candidates are PIML-like: the two largest 2D surfaces and every 1D surface at
+    min..min+2 nodes, the other surfaces at the minimum.
+    """
     import itertools
 
     from thermal_piml_ros.physics.explicit_solver import bucket_size
@@ -143,8 +147,12 @@ def new_nodalization_ms(physics: PhysicsSolver, T0, Q, count: int = 12) -> float
 
 
 def _model_or_none(name: str, physics, out: dict, key: str, unavailable: dict):
-    """The model ``name``, or None with ``out[key] = None`` and the reason in
-    ``unavailable`` (a learned model without a checkpoint)."""
+    """
+    Return the model ``name``, or None when it cannot be built.
+
+    On None, ``out[key] = None`` and the reason is in ``unavailable`` (a learned model
+    without a checkpoint).
+    """
     try:
         return create_model(name, physics)
     except Exception as exc:          # noqa: BLE001 -- reported in the JSON, not fatal

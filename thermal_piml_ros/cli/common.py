@@ -37,8 +37,11 @@ def emit_json(obj, out: str | None) -> None:
 
 
 def read_json(path, what: str) -> dict:
-    """A JSON object from ``path``, read with the limits of :mod:`~thermal_piml_ros.common.
-    safe_read` (regular file, size, UTF-8, nesting)."""
+    """
+    Read a JSON object from ``path`` with the limits of :mod:`~thermal_piml_ros.common.safe_read`.
+
+    The limits: a regular file, its size, UTF-8, nesting.
+    """
     p = pathlib.Path(path)
     data = load_json(read_text(p, what), f'{what} {p}')
     if not isinstance(data, dict):
@@ -57,7 +60,7 @@ def resolve(args, command: str, keys) -> dict:
 
 
 def command_line(args) -> str:
-    """The command as typed (best effort): ``thermal-piml <cmd> ...``."""
+    """Return the command as typed (best effort): ``thermal-piml <cmd> ...``."""
     argv = sys.argv[1:]
     if args.command in argv:
         return 'thermal-piml ' + shlex.join(argv[argv.index(args.command):])
@@ -74,7 +77,7 @@ def now_iso() -> str:
 
 
 def preset_help(command: str) -> tuple:
-    """(default, quick) preset options of ``command``: the defaults its --help shows."""
+    """Return the (default, quick) preset options of ``command``: the defaults its --help shows."""
     return preset_options(command), preset_options(command, quick=True)
 
 
@@ -166,7 +169,7 @@ def build_dataset(path: pathlib.Path, quick: bool, spacecraft=None) -> None:
 
 
 def resolve_dataset(arg, quick: bool, spacecraft=None) -> pathlib.Path:
-    """The dataset path: given (must exist) or the default (built when missing)."""
+    """Return the dataset path: given (must exist) or the default (built when missing)."""
     if arg is not None:
         path = pathlib.Path(arg)
         if not path.is_file():
@@ -179,8 +182,11 @@ def resolve_dataset(arg, quick: bool, spacecraft=None) -> pathlib.Path:
 
 
 def case_spacecraft(case: dict, case_path):
-    """The ``spacecraft`` path of a case file (None: the default), taken relative to the
-    working directory, then to the case file's folder."""
+    """
+    Return the ``spacecraft`` path of a case file (None: the default).
+
+    It is taken relative to the working directory, then to the case file's folder.
+    """
     sc_path = case.get('spacecraft')
     if sc_path is None:
         return None

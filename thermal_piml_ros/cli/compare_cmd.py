@@ -1,5 +1,7 @@
-"""`thermal-piml compare-sources`: the reference solver's systematic difference from the
-embedded solver, per surface.
+"""
+`thermal-piml compare-sources`: the reference solver against the embedded solver.
+
+Its systematic difference from the embedded solver, per surface.
 
 For every TD sample of a dataset (the synthetic TD-format dataset written by
 ``reference``, or a real Thermal Desktop export: the title says which, from the dataset's
@@ -31,8 +33,12 @@ TITLE_TD = 'Thermal Desktop export minus embedded HF solver'
 
 
 def title(meta: dict) -> str:
-    """The title for a dataset: its TD samples come from the reference solver (metadata
-    ``synthetic_td``) or from a real Thermal Desktop export."""
+    """
+    Return the title for a dataset, which says where its TD samples come from.
+
+    From the reference solver (metadata ``synthetic_td``) or from a real Thermal Desktop
+    export.
+    """
     return TITLE if meta.get('synthetic_td') else TITLE_TD
 
 

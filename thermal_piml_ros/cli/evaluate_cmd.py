@@ -1,4 +1,5 @@
-"""`thermal-piml evaluate`: every model on the held-out (odd) orbits, report + plots + JSON.
+"""
+`thermal-piml evaluate`: every model on the held-out (odd) orbits, report + plots + JSON.
 
 Examples::
 

@@ -1,6 +1,10 @@
-"""`thermal-piml forecast CASE.json`: a forecast along the orbit with a schedule of extra
-dissipation (:func:`thermal_piml_ros.estimation.forecast.forecast`, the function the
-node's ``~/forecast_temperatures`` calls too)."""
+"""
+`thermal-piml forecast CASE.json`: an orbit forecast with a schedule of extra dissipation.
+
+The forecast runs along the orbit with
+:func:`thermal_piml_ros.estimation.forecast.forecast`, the function the node's
+``~/forecast_temperatures`` calls too.
+"""
 from __future__ import annotations
 
 
@@ -53,8 +57,12 @@ def _number(case: dict, key: str, default=None) -> float:
 
 
 def load_case(path) -> dict:
-    """The case as forecast arguments; the spacecraft path is taken relative to the working
-    directory, then to the case file's folder. ``initial_temperatures_K`` None: default."""
+    """
+    Return the case as forecast arguments.
+
+    The spacecraft path is taken relative to the working directory, then to the case
+    file's folder. ``initial_temperatures_K`` None: default.
+    """
     case = read_json(path, 'case file')
     unknown = sorted(set(case) - set(CASE_KEYS))
     if unknown:
@@ -101,8 +109,11 @@ def run(args) -> int:
 
 
 def plot_forecast(result, limits, path) -> None:
-    """PNG: one panel per surface, the min/max band and the mean against time, with the
-    WARN (dashed) and ERROR (solid) limits."""
+    """
+    Plot a PNG: one panel per surface, the min/max band and the mean against time.
+
+    With the WARN (dashed) and ERROR (solid) limits.
+    """
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt

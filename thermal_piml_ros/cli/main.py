@@ -1,4 +1,5 @@
-"""`thermal-piml`: the package's one console script.
+"""
+`thermal-piml`: the package's one console script.
 
 Each subcommand lives in its own module, which defines ``add_arguments(parser)``
 and ``run(args) -> int``; this file only lists them (SPEC section 9). Any

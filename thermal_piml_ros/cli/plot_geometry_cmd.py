@@ -1,4 +1,5 @@
-"""`thermal-piml plot-geometry`: 3D rendering of the surfaces and their dense nodes (PNG).
+"""
+`thermal-piml plot-geometry`: 3D rendering of the surfaces and their dense nodes (PNG).
 
 Rectangles are drawn as panels (with an arrow on each radiating side),
 cylinders as tubes; dots are the dense node centres (SPEC section 4). The body

@@ -1,4 +1,5 @@
-"""`thermal-piml plot-loads`: absorbed loads per surface against orbit angle (PNG).
+"""
+`thermal-piml plot-loads`: absorbed loads per surface against orbit angle (PNG).
 
 One panel per beta angle; one line per surface (sum over its dense nodes, W)
 plus the spacecraft total; the eclipse is shaded. Loads come from the cached

@@ -1,4 +1,5 @@
-"""`thermal-piml precompute`: view factors and orbit loads of a spacecraft, cached to disk.
+"""
+`thermal-piml precompute`: view factors and orbit loads of a spacecraft, cached to disk.
 
 ``--out FILE.npz`` also writes them (SPEC section 9 keys, plus a few extras):
 surface_names (S,), areas_m2 (N) = A_rad (radiating area: node area times sides

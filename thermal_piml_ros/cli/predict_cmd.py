@@ -40,8 +40,12 @@ def _number_list(case: dict, key: str) -> np.ndarray:
 
 
 def load_case(path):
-    """(spacecraft, T0, Q, horizon) from a case file; the spacecraft path is taken relative
-    to the working directory, then to the case file's folder."""
+    """
+    Read (spacecraft, T0, Q, horizon) from a case file.
+
+    The spacecraft path is taken relative to the working directory, then to the case
+    file's folder.
+    """
     case = read_json(path, 'case file')
     sc_path = case_spacecraft(case, path)
     sc = load_spacecraft(sc_path)

@@ -1,4 +1,5 @@
-"""`thermal-piml reference`: the reference solver's synthetic TD-format CSV exports.
+"""
+`thermal-piml reference`: the reference solver's synthetic TD-format CSV exports.
 
 For the same orbits as ``generate`` (orbit k at beta = beta_max k / (N - 1)) the
 independent reference solver (:mod:`thermal_piml_ros.training.reference_solver`) is spun up to its

@@ -1,4 +1,5 @@
-"""`thermal-piml train --model piml-a|piml-as|ann`: train a learned model, write its checkpoint.
+"""
+`thermal-piml train --model piml-a|piml-as|ann`: train a learned model, write its checkpoint.
 
 Examples::
 

@@ -1,4 +1,5 @@
-"""Process-wide CPU thread settings of the numeric libraries, applied by the entry points.
+"""
+Process-wide CPU thread settings of the numeric libraries, applied by the entry points.
 
 A prediction interleaves small numpy/scipy matrix work (resampling, assembling
 the network of a new nodalization) with XLA computations and a small torch
@@ -21,8 +22,11 @@ _LIMITS = []
 
 
 def limit_blas_threads(n: int = 1) -> None:
-    """Limit numpy/scipy's BLAS and LAPACK pools to ``n`` threads for this process
-    (once: later calls, e.g. the CLI's ``main`` run again in one process, do nothing)."""
+    """
+    Limit numpy/scipy's BLAS and LAPACK pools to ``n`` threads for this process, once.
+
+    Later calls (e.g. the CLI's ``main`` run again in one process) do nothing.
+    """
     if _LIMITS:
         return
     import numpy  # noqa: F401 -- threadpoolctl limits the libraries loaded so far:
@@ -32,7 +36,11 @@ def limit_blas_threads(n: int = 1) -> None:
 
 
 def single_threaded_torch() -> None:
-    """Per-sample inference is latency-bound: one torch thread (more only contend with the
-    JAX solver's threads on a loaded machine; measured 0.08 ms vs 30 ms per forward pass)."""
+    """
+    Use one torch thread: per-sample inference is latency-bound.
+
+    More threads only contend with the JAX solver's threads on a loaded machine (measured
+    0.08 ms vs 30 ms per forward pass).
+    """
     if torch.get_num_threads() != 1:
         torch.set_num_threads(1)

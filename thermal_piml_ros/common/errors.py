@@ -3,10 +3,12 @@ from __future__ import annotations
 
 
 def one_line(exc: BaseException) -> str:
-    """First line of ``str(exc)``, or the exception's type name when it has no text.
+    """
+    First line of ``str(exc)``, or the exception's type name when it has no text.
 
     An ``(errno, text)`` pair (``OverflowError: (34, 'Numerical result out of range')``)
-    gives its text; an arithmetic error says so (``numerical overflow: ...``)."""
+    gives its text; an arithmetic error says so (``numerical overflow: ...``).
+    """
     args = getattr(exc, 'args', ())
     if len(args) == 2 and isinstance(args[0], int) and isinstance(args[1], str):
         text = args[1].strip()

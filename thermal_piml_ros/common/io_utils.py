@@ -29,9 +29,13 @@ def patched_environ(updates: dict):
 
 
 def check_output_file(path) -> pathlib.Path:
-    """``path`` as an output file: a new path or an existing regular file (a symbolic link
-    is followed), else ``ValueError``. A device (``/dev/null``), FIFO, socket or directory
-    is refused: renaming a file onto it would replace it."""
+    """
+    Return ``path`` as an output file: a new path or an existing regular file.
+
+    A symbolic link is followed; anything else raises ``ValueError``. A device
+    (``/dev/null``), FIFO, socket or directory is refused: renaming a file onto it would
+    replace it.
+    """
     path = pathlib.Path(path)
     try:
         mode = os.stat(path).st_mode
@@ -51,7 +55,8 @@ def check_output_file(path) -> pathlib.Path:
 
 @contextlib.contextmanager
 def atomic_path(path, suffix: str | None = None):
-    """Yield a temporary path next to ``path``; rename it onto ``path`` only on success.
+    """
+    Yield a temporary path next to ``path``; rename it onto ``path`` only on success.
 
     Nothing half-written is ever left at ``path``: on an exception the temporary
     file (or directory tree) is removed and ``path`` keeps its old content. ``path``

@@ -1,4 +1,5 @@
-"""The package's JAX settings, applied in one place.
+"""
+The package's JAX settings, applied in one place.
 
 :func:`configure_jax` runs in
 :class:`~thermal_piml_ros.physics.embedded_model.PhysicsSolver`, through which every
@@ -13,7 +14,8 @@ _DONE = False
 
 
 def configure_jax() -> None:
-    """float64 arrays, and CPU computations dispatched on the calling thread (idempotent).
+    """
+    float64 arrays, and CPU computations dispatched on the calling thread (idempotent).
 
     * ``jax_enable_x64``: temperatures are float64 (the explicit solver, the JAX-PyTorch
       bridge's float64 tensors, the featurizer).

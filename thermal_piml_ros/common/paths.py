@@ -24,8 +24,12 @@ def share_roots() -> list:
 
 
 def shipped(*parts: str) -> pathlib.Path:
-    """Path of a shipped file, e.g. shipped('config', 'spacecraft.yaml'); the first root
-    where it exists, else where it would be in the first root."""
+    """
+    Return the path of a shipped file: the first root where it exists.
+
+    Else where it would be in the first root. Example:
+    ``shipped('config', 'spacecraft.yaml')``.
+    """
     for root in share_roots():
         p = root.joinpath(*parts)
         if p.exists():
@@ -34,7 +38,10 @@ def shipped(*parts: str) -> pathlib.Path:
 
 
 def cache_dir() -> pathlib.Path:
-    """On-disk cache (view factors, orbit loads): $THERMAL_PIML_CACHE (``~`` expanded) or
-    ~/.cache/<pkg>."""
+    """
+    Return the on-disk cache folder (view factors, orbit loads).
+
+    $THERMAL_PIML_CACHE (``~`` expanded) or ~/.cache/<pkg>.
+    """
     env = os.environ.get('THERMAL_PIML_CACHE')
     return pathlib.Path(env).expanduser() if env else pathlib.Path.home() / '.cache' / PACKAGE

@@ -1,4 +1,5 @@
-"""Bounded reads of input files: size, file type, encoding, YAML/JSON nesting and aliases.
+"""
+Bounded reads of input files: size, file type, encoding, YAML/JSON nesting and aliases.
 
 Every file a command or the node reads (spacecraft and case files, manifests, node maps,
 TD CSV exports, bag metadata) goes through :func:`read_bytes` or :func:`read_text`,
@@ -38,7 +39,7 @@ def _mib(n: int) -> str:
 
 def read_bytes(path, what: str, max_bytes: int = MAX_CONFIG_BYTES, *,
                error=ValueError) -> bytes:
-    """The content of the regular file ``path``, at most ``max_bytes`` long."""
+    """Return the content of the regular file ``path``, at most ``max_bytes`` long."""
     path = pathlib.Path(path)
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, 'O_NONBLOCK', 0))
@@ -65,7 +66,7 @@ def read_bytes(path, what: str, max_bytes: int = MAX_CONFIG_BYTES, *,
 
 
 def decode_utf8(data: bytes, what: str, path, *, error=ValueError) -> str:
-    """``data`` as UTF-8 text (a byte-order mark is dropped), else a one-line error."""
+    """Decode ``data`` as UTF-8 text (a byte-order mark is dropped), else a one-line error."""
     try:
         return data.decode('utf-8-sig')
     except UnicodeDecodeError as exc:
@@ -80,8 +81,12 @@ def read_text(path, what: str, max_bytes: int = MAX_CONFIG_BYTES, *, error=Value
 
 def check_yaml_size(text: str, what: str, *, max_depth: int = MAX_DEPTH,
                     max_nodes: int = MAX_NODES, error=ValueError) -> None:
-    """Refuse a YAML document nested deeper than ``max_depth`` or holding more than
-    ``max_nodes`` values with its aliases expanded; scans the event stream only."""
+    """
+    Refuse a YAML document nested too deep or holding too many values.
+
+    Too deep: beyond ``max_depth``; too many: more than ``max_nodes`` values with its
+    aliases expanded. Scans the event stream only.
+    """
     open_anchors = []              # (anchor, node count when the collection started)
     sizes = {}                     # anchor -> expanded node count
     total = 0

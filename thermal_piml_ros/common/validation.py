@@ -1,4 +1,5 @@
-"""Validators of the inputs every layer accepts: dense node vectors and orbit angles.
+"""
+Validators of the inputs every layer accepts: dense node vectors and orbit angles.
 
 Each returns the checked value or raises ``ValueError`` with a one-line message that
 names the input (``loads_w: non-finite value at dense node 12``).
@@ -39,7 +40,7 @@ def _float(value, name: str) -> float:
 
 
 def check_beta(beta_deg, name: str = 'beta_deg') -> float:
-    """The beta angle, deg: finite and within [-90, 90]."""
+    """Check the beta angle, deg: finite and within [-90, 90]."""
     b = _float(beta_deg, name)
     if not math.isfinite(b) or abs(b) > 90.0:
         raise ValueError(f'{name} must be within [-90, 90] deg, got {b:g}')
@@ -47,7 +48,7 @@ def check_beta(beta_deg, name: str = 'beta_deg') -> float:
 
 
 def check_orbit_angle(orbit_angle_deg, name: str = 'orbit_angle_deg') -> float:
-    """The orbit angle, deg: finite; returned in [0, 360)."""
+    """Check the orbit angle, deg: finite; returned in [0, 360)."""
     a = _float(orbit_angle_deg, name)
     if not math.isfinite(a):
         raise ValueError(f'{name} must be finite, got {a:g}')

@@ -1,4 +1,5 @@
-"""Surfaces must not cross each other: the intersection test of the spacecraft parser.
+"""
+Surfaces must not cross each other: the intersection test of the spacecraft parser.
 
 Rectangles are clipped against each other; cylinders are sampled along generator lines
 (:data:`_CROSS_SAMPLES` per cylinder) and tested against rectangles and other cylinders.
@@ -25,8 +26,11 @@ def _rect_frame(s: Surface):
 
 
 def _clip_to_rect(p0, p1, rect: Surface, tol: float) -> float:
-    """Length of the part of segment p0-p1 (points in rect's plane) strictly inside
-    ``rect`` shrunk by ``tol`` (Liang-Barsky clipping in the rectangle's coordinates)."""
+    """
+    Return the length of the part of segment p0-p1 strictly inside ``rect`` shrunk by ``tol``.
+
+    The points are in rect's plane; Liang-Barsky clipping in the rectangle's coordinates.
+    """
     o, u, v, _, _ = _rect_frame(rect)
     lo, hi = 0.0, 1.0
     d = p1 - p0
@@ -47,7 +51,7 @@ def _clip_to_rect(p0, p1, rect: Surface, tol: float) -> float:
 
 
 def _rects_cross(a: Surface, b: Surface, tol: float) -> bool:
-    """True if rectangle b passes through the interior of rectangle a."""
+    """Return True if rectangle b passes through the interior of rectangle a."""
     oa, ua, va, na, _ = _rect_frame(a)
     _, ub, vb, nb, cb = _rect_frame(b)
     d = (cb - oa) @ na                                    # b's corners above a's plane
@@ -87,7 +91,7 @@ def _cylinder_frame(c: Surface):
 
 
 def _cylinder_crosses_rect(c: Surface, r: Surface, tol: float) -> bool:
-    """True if the lateral surface of cylinder c passes through the interior of r."""
+    """Return True if the lateral surface of cylinder c passes through the interior of r."""
     o, u, v, n, _ = _rect_frame(r)
     ax, e1, e2 = _cylinder_frame(c)
     base, length = np.asarray(c.origin, float), c.length
@@ -121,9 +125,13 @@ def _cylinder_crosses_rect(c: Surface, r: Surface, tol: float) -> bool:
 
 
 def _parallel_cylinders_overlap(c: Surface, d: Surface, ax: np.ndarray, tol: float) -> bool:
-    """True if parallel cylinders c and d share a stretch of their length and their lateral
-    surfaces cut each other (the circles cross) or coincide (same axis, same radius);
-    nested (one inside the other) or side by side is allowed."""
+    """
+    Return True if parallel cylinders c and d share a stretch where their sides cut or coincide.
+
+    Along a shared stretch of their length, their lateral surfaces cut each other (the
+    circles cross) or coincide (same axis, same radius); nested (one inside the other) or
+    side by side is allowed.
+    """
     oc, od = np.asarray(c.origin, float), np.asarray(d.origin, float)
     ends = sorted(((od - oc) @ ax, (od + np.asarray(d.axis, float) - oc) @ ax))
     if min(ends[1], c.length) - max(ends[0], 0.0) <= tol:   # no common stretch of length
@@ -136,8 +144,11 @@ def _parallel_cylinders_overlap(c: Surface, d: Surface, ax: np.ndarray, tol: flo
 
 
 def _cylinders_cross(c: Surface, d: Surface, tol: float) -> bool:
-    """True if a generator line of c crosses the lateral surface of d (transversally,
-    away from both cylinders' ends)."""
+    """
+    Return True if a generator line of c crosses the lateral surface of d.
+
+    Transversally, away from both cylinders' ends.
+    """
     ax, e1, e2 = _cylinder_frame(c)
     bx, _, _ = _cylinder_frame(d)
     phi = (np.arange(_CROSS_SAMPLES) + 0.5) / _CROSS_SAMPLES * 2.0 * math.pi
@@ -164,7 +175,8 @@ def _cylinders_cross(c: Surface, d: Surface, tol: float) -> bool:
 
 
 def check_intersections(surfaces: Sequence[Surface]) -> None:
-    """Refuse surfaces that pass through each other (touching is allowed).
+    """
+    Refuse surfaces that pass through each other (touching is allowed).
 
     Raises SpacecraftError naming both surfaces. Tested: rectangle/rectangle (crossing,
     or coplanar with overlapping areas), cylinder/rectangle, cylinder/cylinder (crossing,

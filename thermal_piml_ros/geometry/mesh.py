@@ -1,4 +1,5 @@
-"""Per-surface meshes: node positions, areas and the thermal network geometry.
+"""
+Per-surface meshes: node positions, areas and the thermal network geometry.
 
 A *nodalization* is a tuple with one entry per surface: nodes per dimension
 (n x n cells on a rectangle, n cells along a cylinder). :func:`node_mesh`
@@ -22,7 +23,8 @@ from thermal_piml_ros.geometry.spacecraft import Spacecraft, SpacecraftError, Su
 
 
 def surface_edges(surface, n: int):
-    """Conduction edges of one surface at n nodes per dimension.
+    """
+    Conduction edges of one surface at n nodes per dimension.
 
     Returns (a, b, geom): local node indices (E,) with a < b and the conductance
     per unit ``k * t`` (E,), so that ``G = k t geom``.
@@ -65,9 +67,10 @@ def surface_node_areas(surface: Surface, n: int) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class NodeMesh:
-    """Geometry of a spacecraft at one nodalization (all arrays in SPEC section 4 order).
+    """
+    Geometry of a spacecraft at one nodalization (all arrays in SPEC section 4 order).
 
-    Attributes:
+    Fields:
       nodalization: nodes per dimension, per surface.
       offsets: (S + 1,) start index of every surface's nodes; offsets[-1] = N.
       positions: (N, 3) node centres, m.
@@ -135,7 +138,7 @@ def dense_mesh(sc: Spacecraft) -> NodeMesh:
 
 
 def cylinder_frame(surface: Surface):
-    """Unit axis and two unit vectors perpendicular to it (for cylinders)."""
+    """Return the unit axis and two unit vectors perpendicular to it (for cylinders)."""
     a = np.asarray(surface.axis, float)
     a = a / np.linalg.norm(a)
     trial = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
@@ -175,7 +178,8 @@ _EDGE_TOL = 1e-9
 
 
 def surface_params(surface: Surface, points: np.ndarray):
-    """(params (M, 2) in [0, 1] (v column 0 for 1D), distance (M,)) of points to a surface.
+    """
+    (params (M, 2) in [0, 1] (v column 0 for 1D), distance (M,)) of points to a surface.
 
     The params are those of the nearest point of the surface (a rectangle: along u, v;
     a cylinder's lateral surface: along the axis).
@@ -202,8 +206,12 @@ def cell_of(surface: Surface, n: int, params: np.ndarray) -> np.ndarray:
 
 
 def half_cell(surface: Surface, n: int, params: np.ndarray) -> np.ndarray:
-    """(M,) distance, m, from the centre of the cell holding each point to the boundary
-    the point lies on (half a cell across that boundary); 0 for points inside the surface."""
+    """
+    Return the (M,) half-cell distance, m, of each point across the boundary it lies on.
+
+    The distance from the centre of the cell holding each point to the boundary the point
+    lies on (half a cell across that boundary); 0 for points inside the surface.
+    """
     prm = np.asarray(params, float)
     on = (prm <= _EDGE_TOL) | (prm >= 1.0 - _EDGE_TOL)
     if surface.is_2d:
@@ -213,7 +221,8 @@ def half_cell(surface: Surface, n: int, params: np.ndarray) -> np.ndarray:
 
 
 def boundary_samples(surface: Surface):
-    """(edges (E, K, 3) sample points, lengths (E, K) m) along a surface's boundary.
+    """
+    (edges (E, K, 3) sample points, lengths (E, K) m) along a surface's boundary.
 
     A rectangle's four edges, a cylinder's two end circles; K = CONTACT_SAMPLES.
     """
@@ -235,9 +244,13 @@ def boundary_samples(surface: Surface):
 
 
 def contact_samples(sc: Spacecraft, conductor):
-    """(first, second, points (M, 3), lengths (M,)) of a contact: points on the boundary
-    of ``first`` lying within ``max_gap`` of ``second``; an edge counts when at least half
-    of it lies that close (so a neighbouring edge does not leak in at a corner)."""
+    """
+    Return (first, second, points (M, 3), lengths (M,)) of a contact.
+
+    The points lie on the boundary of ``first`` within ``max_gap`` of ``second``; an edge
+    counts when at least half of it lies that close (so a neighbouring edge does not leak
+    in at a corner).
+    """
     for first, second in ((conductor.a, conductor.b), (conductor.b, conductor.a)):
         sa, sb = (sc.surfaces[sc.surface_index(x)] for x in (first, second))
         edges, dl = boundary_samples(sa)
@@ -271,7 +284,8 @@ def _dense_params(surface: Surface, nd: int, index: int) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class Links:
-    """Conductor links at one nodalization (SPEC order), see the section comment.
+    """
+    Conductor links at one nodalization (SPEC order), see the section comment.
 
     i, j: (L,) node indices; geom: (L,) contact length, m (contacts) or the share of the
     conductor's W/K (others); half_i, half_j: (L,) half-cell distance, m, on each side
@@ -289,8 +303,11 @@ class Links:
         return len(self.i)
 
     def conductances(self, values, kt_i, kt_j):
-        """(L,) W/K from the conductor values (C,) and (k t) of both ends' materials (L,);
-        numpy or JAX arrays."""
+        """
+        Return (L,) W/K from the conductor values (C,) and (k t) of both ends' materials (L,).
+
+        The arrays may be numpy or JAX arrays.
+        """
         v = values[self.conductor]
         return self.geom * v / (1.0 + v * (self.half_i / kt_i + self.half_j / kt_j))
 
@@ -344,14 +361,17 @@ def _links(sc: Spacecraft, nodalization: tuple) -> Links:
 
 
 def conductor_links(sc: Spacecraft, nodalization=None) -> Links:
-    """The conductor links of ``sc`` at ``nodalization`` (default dense; any n). Cached."""
+    """Return the conductor links of ``sc`` at ``nodalization`` (default dense; any n). Cached."""
     nod = sc.dense_nodalization if nodalization is None else tuple(int(n) for n in nodalization)
     return _links(sc, nod)
 
 
 def max_links(sc: Spacecraft) -> int:
-    """An upper bound of ``len(conductor_links(sc, nod))`` over nodalizations up to dense
-    (the padded layout pads its links to it, so one bucket keeps one shape)."""
+    """
+    Return an upper bound of ``len(conductor_links(sc, nod))`` over nodalizations to dense.
+
+    The padded layout pads its links to it, so one bucket keeps one shape.
+    """
     total = 0
     for c in sc.conductors:
         if c.kind == 'contact':

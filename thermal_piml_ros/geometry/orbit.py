@@ -1,4 +1,5 @@
-"""Circular-orbit geometry in the nadir-pointing body frame.
+"""
+Circular-orbit geometry in the nadir-pointing body frame.
 
 Conventions (also in docs/radiation_environment.md):
 
@@ -79,8 +80,11 @@ def eclipse_half_angle_deg(env: Environment, beta_deg: float) -> float:
 
 
 def eclipse_fraction(env: Environment, beta_deg: float) -> float:
-    """Analytic fraction of the period in the cylindrical shadow:
-    ``acos(sqrt(h^2 + 2 R h) / ((R + h) cos beta)) / pi`` where defined, else 0."""
+    """
+    Return the analytic fraction of the period in the cylindrical shadow.
+
+    ``acos(sqrt(h^2 + 2 R h) / ((R + h) cos beta)) / pi`` where defined, else 0.
+    """
     return eclipse_half_angle_deg(env, beta_deg) / 180.0
 
 

@@ -1,4 +1,5 @@
-"""The spacecraft schema (SPEC section 3) as frozen dataclasses, and its error type.
+"""
+The spacecraft schema (SPEC section 3) as frozen dataclasses, and its error type.
 
 :class:`Spacecraft` holds materials, surfaces, node limits, solver settings and the
 environment, and defines the dense node ordering (SPEC section 4) once: surfaces in file
@@ -52,7 +53,7 @@ class Surface:
         return self.kind == 'rectangle'
 
     def node_count(self, n: int) -> int:
-        """Number of nodes at ``n`` nodes per dimension (n*n for 2D, n for 1D)."""
+        """Return the number of nodes at ``n`` nodes per dimension (n*n for 2D, n for 1D)."""
         return n * n if self.is_2d else n
 
     @property
@@ -76,7 +77,7 @@ class Surface:
 
     @property
     def normal(self) -> np.ndarray:
-        """Unit normal u x v of a rectangle (the radiating side for sides = 1)."""
+        """Return the unit normal u x v of a rectangle (the radiating side for sides = 1)."""
         c = np.cross(self.u, self.v)
         return c / np.linalg.norm(c)
 
@@ -87,7 +88,8 @@ CONTACT_MAX_GAP_M = 0.01    # default largest distance of a contact edge from th
 
 @dataclass(frozen=True)
 class Conductor:
-    """A conductor between surfaces (SPEC section 3, ``conductors``).
+    """
+    A conductor between surfaces (SPEC section 3, ``conductors``).
 
     kind 'contact': along the edge of ``a`` that lies on (within ``max_gap`` of) ``b``,
     or the other way round; ``conductance`` in W/m/K per metre of contact line.

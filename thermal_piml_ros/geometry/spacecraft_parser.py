@@ -1,4 +1,5 @@
-"""Spacecraft files: the SPEC section 3 schema, loaded and validated.
+"""
+Spacecraft files: the SPEC section 3 schema, loaded and validated.
 
 A spacecraft file is YAML in SI units. :func:`load_spacecraft` returns a frozen
 :class:`Spacecraft`; every validation error is a :class:`SpacecraftError` whose
@@ -262,7 +263,7 @@ def _conductor(i: int, data: Any, surfaces: tuple, nd: int) -> Conductor:
 
 
 def _conductors(data: Any, surfaces: tuple, nd: int) -> tuple:
-    """The ``conductors`` list (optional): validated, unique names, contacts that touch."""
+    """Parse the ``conductors`` list (optional): validated, unique names, contacts that touch."""
     if data is None:
         return ()
     if not isinstance(data, list):
@@ -277,7 +278,7 @@ def _conductors(data: Any, surfaces: tuple, nd: int) -> tuple:
 
 
 def _dissipation(data: Any, surfaces: tuple) -> dict:
-    """The ``dissipation`` mapping (optional): surface name -> constant internal power, W."""
+    """Parse the ``dissipation`` mapping (optional): surface name -> constant internal power, W."""
     if data is None:
         return {}
     data = _mapping(data, 'dissipation')
@@ -374,10 +375,12 @@ _CACHE: dict = {}
 
 
 def load_spacecraft(path: str | pathlib.Path | None = None) -> Spacecraft:
-    """Load and validate a spacecraft YAML file (default: ``config/spacecraft.yaml``).
+    """
+    Load and validate a spacecraft YAML file (default: ``config/spacecraft.yaml``).
 
     The file is read with the limits of :mod:`thermal_piml_ros.common.safe_read` (a regular
-    file of at most 4 MiB of UTF-8, nesting and aliases bounded)."""
+    file of at most 4 MiB of UTF-8, nesting and aliases bounded).
+    """
     path = pathlib.Path(path) if path else DEFAULT_SPACECRAFT
     what = 'spacecraft file'
     text = read_text(path, what, error=SpacecraftError)

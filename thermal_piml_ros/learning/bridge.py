@@ -1,4 +1,5 @@
-"""Calling JAX functions from PyTorch autograd (the JAX <-> PyTorch bridge).
+"""
+Calling JAX functions from PyTorch autograd (the JAX <-> PyTorch bridge).
 
 One ``torch.autograd.Function`` (:class:`_JaxVjp`, defined once at import) runs
 any JAX function wrapped in a :class:`JaxFunction`:
@@ -35,13 +36,16 @@ import torch
 
 
 def to_jax(t: torch.Tensor):
-    """A torch tensor as a JAX array (DLPack; zero-copy where the layout allows)."""
+    """Convert a torch tensor to a JAX array (DLPack; zero-copy where the layout allows)."""
     return jnp.from_dlpack(t.detach().contiguous())
 
 
 def to_torch(a) -> torch.Tensor:
-    """A JAX array as a torch tensor (DLPack, then cloned: JAX buffers are immutable and
-    torch may write into a gradient in place)."""
+    """
+    Convert a JAX array to a torch tensor (DLPack, then cloned).
+
+    Cloned because JAX buffers are immutable and torch may write into a gradient in place.
+    """
     return torch.from_dlpack(a).clone()
 
 
@@ -55,7 +59,8 @@ class _Handle:
 
 
 class JaxFunction:
-    """A JAX function made callable on torch tensors, differentiable through ``jax.vjp``.
+    """
+    A JAX function made callable on torch tensors, differentiable through ``jax.vjp``.
 
     ``fn(*args)`` takes JAX arrays (and pass-through constants) and returns one array or a
     tuple of arrays. Jitted variants are cached per differentiation mask (which tensor

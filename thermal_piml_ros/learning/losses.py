@@ -1,4 +1,5 @@
-"""The training loss of the transfer networks (SPEC section 2), in PyTorch.
+"""
+The training loss of the transfer networks (SPEC section 2), in PyTorch.
 
 ``L = L_m + L_c`` with
 

@@ -1,4 +1,5 @@
-"""The gradient through the discrete nodalization: a per-surface separable relaxation.
+"""
+The gradient through the discrete nodalization: a per-surface separable relaxation.
 
 The problem. A node count is an integer; the solver's prediction is a step
 function of it, and the paper reports "extremely shallow gradients" between
@@ -79,7 +80,8 @@ def bracket(nodes: torch.Tensor, n_min: int, n_max: int):
 
 
 def _blend(w, shift, pred_lo, pred_hi, surface_of):
-    """JAX: per-surface blend of two dense predictions plus a per-surface shift.
+    """
+    JAX: per-surface blend of two dense predictions plus a per-surface shift.
 
     w, shift: (B, S); pred_lo, pred_hi: (B, N_d) K; surface_of: (N_d,) int.
     """
@@ -91,7 +93,8 @@ relaxed_blend = JaxFunction(_blend, name='relaxed_blend')
 
 
 def coupling_groups(physics: PhysicsSolver, n_groups: int) -> np.ndarray:
-    """(S,) group of every surface such that strongly coupled surfaces are apart.
+    """
+    (S,) group of every surface such that strongly coupled surfaces are apart.
 
     Coupling of surfaces s, t: the radiative exchange area sum_{i in s, j in t} A_i F_ij of
     the dense mesh. Greedy local search for a maximum ``n_groups``-cut (deterministic).
@@ -126,7 +129,8 @@ def coupling_groups(physics: PhysicsSolver, n_groups: int) -> np.ndarray:
 
 
 class RelaxedNodalization:
-    """Relaxed (training) and rounded (inference) predictions at network-chosen counts.
+    """
+    Relaxed (training) and rounded (inference) predictions at network-chosen counts.
 
     ``n_groups`` (default 1: the two-solve estimator of the module docstring): the
     surfaces are split into groups with :func:`coupling_groups`; the ``hi`` solve is then
@@ -154,7 +158,8 @@ class RelaxedNodalization:
         return lo, hi, w
 
     def __call__(self, nodes: torch.Tensor, T0, Q, shift: torch.Tensor | None = None):
-        """Relaxed dense prediction (B, N_d) float64 tensor, differentiable in nodes, shift.
+        """
+        Relaxed dense prediction (B, N_d) float64 tensor, differentiable in nodes, shift.
 
         nodes: (B, S) continuous counts; T0, Q: (B, N_d) numpy; shift: (B, S) K or None.
         """
@@ -191,7 +196,8 @@ class RelaxedNodalization:
 
 
 def rollout_function(physics: PhysicsSolver, nodalization, horizon_s: float | None = None):
-    """A torch-callable, differentiable solve at one nodalization (through the bridge).
+    """
+    Build a torch-callable, differentiable solve at one nodalization (through the bridge).
 
     Returns ``(f, net)`` with ``f(T0_i, Q_i) -> T_i``: internal-order (P,) or (B, P)
     tensors (``net.to_internal``), reverse-mode differentiable through every explicit

@@ -1,4 +1,5 @@
-"""Evaluation of every model on the held-out (odd) orbits: metrics, figures, a Markdown report.
+"""
+Evaluation of every model on the held-out (odd) orbits: metrics, figures, a Markdown report.
 
 For each data source in the dataset (``python``: HF recordings; ``td``: the
 **synthetic TD-format dataset** written by the reference solver) the six

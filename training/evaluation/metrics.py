@@ -38,7 +38,8 @@ class ModelResult:
 
 
 def time_model(model: ThermalModel, T0, Q, n: int = TIMING_SAMPLES) -> float:
-    """Median wall time (ms) of one single-sample prediction, after warm-up.
+    """
+    Median wall time (ms) of one single-sample prediction, after warm-up.
 
     The warm-up predicts the same ``n`` samples once, so compiles and the one-time
     assembly of a nodalization's network (cached by the solver) are not timed.

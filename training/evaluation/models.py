@@ -37,7 +37,8 @@ class LfIncrementModel(ThermalModel):
 
 def build_models(physics: PhysicsSolver, source: str, checkpoints: dict | None = None,
                  models_dir=None):
-    """{name: model} for every contract model that can be built; {name: reason} for the rest.
+    """
+    {name: model} for every contract model that can be built; {name: reason} for the rest.
 
     Learned models come from ``checkpoints[name]`` or else the shipped file for ``source``
     (in ``models_dir`` when given, see
@@ -57,6 +58,10 @@ def build_models(physics: PhysicsSolver, source: str, checkpoints: dict | None =
 
 
 def residual_ann_checkpoint(source: str, models_dir=None) -> pathlib.Path:
-    """The ANN that predicts T - T0 (a reference row beyond the paper), if shipped."""
+    """
+    Return the path of the residual ANN's checkpoint (the file may not be shipped).
+
+    The ANN predicts T - T0 (a reference row beyond the paper).
+    """
     name = f'ann_residual_{source}.pt'
     return pathlib.Path(models_dir) / name if models_dir else shipped('models', name)

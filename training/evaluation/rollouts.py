@@ -8,7 +8,7 @@ from thermal_piml_ros.training.dataset_format import Dataset
 
 
 def pick_orbit(test: Dataset, beta: float = 45.0) -> int:
-    """The held-out orbit whose beta is nearest to ``beta``."""
+    """Pick the held-out orbit whose beta is nearest to ``beta``."""
     orbits = np.unique(test.orbit)
     betas = np.array([test.beta_deg[test.orbit == o][0] for o in orbits])
     return int(orbits[np.argmin(np.abs(betas - beta))])
@@ -16,7 +16,8 @@ def pick_orbit(test: Dataset, beta: float = 45.0) -> int:
 
 def orbit_rollout(physics: PhysicsSolver, models: dict, test: Dataset, orbit: int,
                   max_steps: int | None = None) -> dict | None:
-    """Chain 50 s predictions over one orbit from the orbit's first sample; truth: HF rollout.
+    """
+    Chain 50 s predictions over one orbit from the orbit's first sample; truth: HF rollout.
 
     Returns {'time_s': (M,), 'truth': (M, N), name: (M, N) predictions} or None when the
     orbit loads cannot be computed.
