@@ -14,10 +14,9 @@ import subprocess
 import sys
 
 import numpy as np
-import yaml
-
 from thermal_piml_ros.geometry.mesh import radiating_areas
 from thermal_piml_ros.geometry.spacecraft_parser import DEFAULT_SPACECRAFT, parse_spacecraft
+import yaml
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
 FIXTURES_DIR = REPO_ROOT / 'test' / 'fixtures'

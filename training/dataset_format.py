@@ -15,8 +15,8 @@ Metadata (JSON string under ``meta``): spacecraft_sha256, spacecraft_name, horiz
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
+import json
 
 import numpy as np
 

@@ -31,9 +31,9 @@ Spin-up, fast:
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass, field
 import math
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -41,7 +41,7 @@ from thermal_piml_ros.common.constants import SIGMA
 from thermal_piml_ros.geometry.mesh import node_mesh, radiating_areas
 from thermal_piml_ros.geometry.orbit import orbit_period_s
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
-from thermal_piml_ros.physics.embedded_model import T_STABILITY_FLOOR, PhysicsSolver
+from thermal_piml_ros.physics.embedded_model import PhysicsSolver, T_STABILITY_FLOOR
 from thermal_piml_ros.physics.network import (conduction_matrix, material_table, max_stable_dt,
                                               stability_rows)
 from thermal_piml_ros.radiation.gebhart import gebhart_conductances
@@ -178,7 +178,7 @@ class SimInfo:
 
 
 def spin_up_solver(hf: PhysicsSolver, plan: OrbitPlan, T_max: float) -> PhysicsSolver:
-    """Return the same network with the largest convenient stable explicit step (<= DT_SPIN_MAX)."""
+    """Return the same network at the largest convenient stable explicit step (<= DT_SPIN_MAX)."""
     sc = hf.sc
     net = hf.network(sc.dense_nodalization, 'fixed')
     limit = max_stable_dt(stability_rows(net.op), max(T_max, T_STABILITY_FLOOR))

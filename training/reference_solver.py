@@ -45,13 +45,13 @@ mesh (dense-cell means); the last fine orbit is the export.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import math
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
 from scipy.integrate import solve_ivp
+import scipy.sparse as sp
 
 from thermal_piml_ros.common.constants import SIGMA
 from thermal_piml_ros.geometry import orbit

@@ -15,12 +15,11 @@ import pathlib
 import sys
 import threading
 
-import yaml
-
 from thermal_piml_ros.common.io_utils import patched_environ
 from thermal_piml_ros.geometry.spacecraft import SpacecraftError
 from thermal_piml_ros.geometry.spacecraft_parser import (DEFAULT_SPACECRAFT, load_spacecraft,
                                                          parse_spacecraft)
+import yaml
 
 
 def progress(total: int, desc: str, unit: str):

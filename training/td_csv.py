@@ -31,11 +31,11 @@ round-trip form (or a requested format), text cells verbatim.
 from __future__ import annotations
 
 import csv
+from dataclasses import dataclass
 import io
 import math
 import pathlib
 import re
-from dataclasses import dataclass
 
 import numpy as np
 

@@ -18,17 +18,16 @@ a map of a few thermistor nodes is imported as it is, and the unmapped nodes are
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import pathlib
 import re
-from dataclasses import dataclass, field
 
 import numpy as np
-import yaml
-
 from thermal_piml_ros.common.io_utils import atomic_path
 from thermal_piml_ros.common.safe_read import load_yaml, read_text
-from thermal_piml_ros.training.td_csv import (TDExport, TDFormatError, check_unit, node_key,
+from thermal_piml_ros.training.td_csv import (check_unit, node_key, TDExport, TDFormatError,
                                               to_kelvin)
+import yaml
 
 # ----------------------------------------------------------------------------- node map
 

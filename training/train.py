@@ -28,25 +28,24 @@ LR schedule, epoch) -- the data order of every epoch is a function of
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass, field
 import math
 import pathlib
 import sys
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
-import torch
-
 from thermal_piml_ros.learning.losses import PimlLoss
 from thermal_piml_ros.learning.nodalization_relaxation import RelaxedNodalization
 from thermal_piml_ros.models.ann import AnnConfig, AnnNet
-from thermal_piml_ros.models.checkpoints import (CheckpointError, build_network, check_checkpoint,
+from thermal_piml_ros.models.checkpoints import (build_network, check_checkpoint, CheckpointError,
                                                  read_checkpoint, save_checkpoint)
 from thermal_piml_ros.models.piml import chosen_nodalizations
-from thermal_piml_ros.models.transfer_net import Featurizer, TransferNet, default_config
+from thermal_piml_ros.models.transfer_net import default_config, Featurizer, TransferNet
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 from thermal_piml_ros.training.dataset_format import Dataset
 from thermal_piml_ros.training.train_settings import TrainSettings
+import torch
 
 
 # ----------------------------------------------------------------------------- data
@@ -175,7 +174,7 @@ class _PimlTask(_Task):
                          'nodes': float(np.median(self._totals(nodes.detach())))}
 
     def finalize(self, net) -> dict:
-        """Return the nodalizations the best network chooses on the training split (for warm-up)."""
+        """Return the nodalizations the best network picks on the training split (for warm-up)."""
         nods, counts = chosen_nodalizations(net, self.f_train)
         return {'nodalizations': nods, 'nodalization_counts': counts}
 

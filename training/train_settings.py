@@ -57,13 +57,14 @@ class TrainSettings:
 
 PRESETS = {
     # tests: seconds
-    'tiny': dict(epochs=2, ann_epochs=2, batch_size=8, hidden=(16, 16), ann_hidden=(16,),
-                 lr=3e-3, warmup_steps=1, max_train_samples=24, val_fraction=0.25),
+    'tiny': {'epochs': 2, 'ann_epochs': 2, 'batch_size': 8, 'hidden': (16, 16),
+             'ann_hidden': (16,), 'lr': 3e-3, 'warmup_steps': 1, 'max_train_samples': 24,
+             'val_fraction': 0.25},
     # the quick end-to-end path (generate -> dataset -> train -> evaluate <= 10 min)
-    'quick': dict(epochs=12, ann_epochs=400, batch_size=32, hidden=(128, 128, 128),
-                  ann_hidden=(128, 128), lr=3e-3, warmup_steps=10),
+    'quick': {'epochs': 12, 'ann_epochs': 400, 'batch_size': 32, 'hidden': (128, 128, 128),
+              'ann_hidden': (128, 128), 'lr': 3e-3, 'warmup_steps': 10},
     # the shipped models
-    'default': dict(epochs=12, ann_epochs=300, batch_size=32),
+    'default': {'epochs': 12, 'ann_epochs': 300, 'batch_size': 32},
 }
 
 

@@ -14,12 +14,12 @@ CLI, the top layer, loads its subcommands that way).
 from __future__ import annotations
 
 import ast
+from collections import deque
 import dataclasses
 import pathlib
-from collections import deque
 
-import pytest
 from helpers import REPO_ROOT
+import pytest
 
 PACKAGE = 'thermal_piml_ros'
 

@@ -3,9 +3,9 @@ import logging
 import math
 import threading
 
+from helpers import make_spacecraft, rect
 import numpy as np
 import pytest
-from helpers import make_spacecraft, rect
 
 from thermal_piml_ros.geometry import orbit
 from thermal_piml_ros.radiation import cache

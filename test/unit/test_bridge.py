@@ -1,13 +1,12 @@
 """The JAX <-> PyTorch bridge: gradcheck in float64, strided tensors, None gradients."""
+from helpers import plate_spacecraft
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import torch
-from helpers import plate_spacecraft
-
-from thermal_piml_ros.learning.bridge import JaxFunction, _JaxVjp
+from thermal_piml_ros.learning.bridge import _JaxVjp, JaxFunction
 from thermal_piml_ros.learning.nodalization_relaxation import relaxed_blend, rollout_function
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+import torch
 
 
 def _t(*shape, seed=0):

@@ -1,17 +1,17 @@
 """Conductors between surfaces and internal dissipation: schema, links, closed forms."""
 import copy
 
-import numpy as np
-import pytest
 from helpers import default_data, synthetic_view_factors
 from hypothesis import given, settings
 from hypothesis import strategies as st
+import numpy as np
+import pytest
 
+from thermal_piml_ros.common.constants import SIGMA
 from thermal_piml_ros.geometry.mesh import conductor_links, node_mesh
+from thermal_piml_ros.geometry.mesh import radiating_areas
 from thermal_piml_ros.geometry.spacecraft import SpacecraftError
 from thermal_piml_ros.geometry.spacecraft_parser import parse_spacecraft
-from thermal_piml_ros.common.constants import SIGMA
-from thermal_piml_ros.geometry.mesh import radiating_areas
 from thermal_piml_ros.physics import explicit_solver
 from thermal_piml_ros.physics.conduction import LinkedStencil
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver

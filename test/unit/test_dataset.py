@@ -8,15 +8,14 @@ import json
 import pathlib
 import shutil
 
+from helpers import run_cli
+from helpers import TD_SPACECRAFT as FIX_SC
 import numpy as np
 import pytest
-import yaml
-from helpers import TD_SPACECRAFT as FIX_SC
-from helpers import run_cli
-
 from thermal_piml_ros.training import bags
 from thermal_piml_ros.training.dataset_format import load_dataset
 from thermal_piml_ros.training.td_csv import read_td_csv, to_kelvin
+import yaml
 
 CADENCE = 600
 

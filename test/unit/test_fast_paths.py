@@ -9,16 +9,15 @@ The fast inference paths equal the reference paths (float reassociation only).
 """
 import numpy as np
 import pytest
-import torch
-
 from thermal_piml_ros.estimation import forecast as F
 from thermal_piml_ros.estimation.model_set import default_orbit_loads
 from thermal_piml_ros.models import piml
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.physics import explicit_solver as solver
-from thermal_piml_ros.physics.embedded_model import (PhysicsSolver, _on_device, coarse_inputs,
-                                                     dense_output)
+from thermal_piml_ros.physics.embedded_model import (_on_device, coarse_inputs, dense_output,
+                                                     PhysicsSolver)
 from thermal_piml_ros.physics.network import build_network
+import torch
 
 REL = 1e-9
 N_STATES = 240
@@ -162,9 +161,9 @@ def reference_chain(model, T0, Q_seg, bounds, seg_bounds):
 def test_piml_a_forecast_equals_the_reference_chain(setup, states, monkeypatch):
     physics, model, loads = setup
     T0 = states[0][5]
-    args = dict(initial_temperatures_k=T0, beta_deg=30.0, orbit_angle_deg=40.0,
-                horizon_s=1270.0, output_interval_s=60.0, orbit_loads=loads, limits={},
-                want_dense=True)
+    args = {'initial_temperatures_k': T0, 'beta_deg': 30.0, 'orbit_angle_deg': 40.0,
+            'horizon_s': 1270.0, 'output_interval_s': 60.0, 'orbit_loads': loads, 'limits': {},
+            'want_dense': True}
     fast = F.forecast(model, **args)
     monkeypatch.setattr(F, '_chain_piml', reference_chain)
     ref = F.forecast(model, **args)

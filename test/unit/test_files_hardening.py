@@ -12,17 +12,16 @@ import os
 import shutil
 import stat
 
+from helpers import default_data, plate_spacecraft, run_cli, TD_FIXTURES
 import numpy as np
 import pytest
-import yaml
-from helpers import TD_FIXTURES, default_data, plate_spacecraft, run_cli
-
 from thermal_piml_ros.cli.main import main
 from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.common.io_utils import atomic_path, write_text_atomic
 from thermal_piml_ros.common.validation import check_dense
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft, parse_spacecraft
 from thermal_piml_ros.physics.physical_bounds import physical_bounds
+import yaml
 
 # ----------------------------------------------------------------------------- outputs
 
@@ -231,10 +230,10 @@ class _FakeModels:
 def _serve(models, **kw):
     from thermal_piml_ros.estimation.prediction_service import run_prediction
     n = models.physics.sc.n_dense
-    base = dict(model='hf', horizon_s=10.0, initial_temperatures_k=[280.0] * n,
-                loads_w=[0.1] * n, beta_deg=0.0, orbit_angle_deg=0.0, default_model='hf',
-                default_horizon_s=50.0, current_estimate=lambda: np.full(n, 280.0),
-                orbit_loads=lambda b, a: (np.zeros(n), False))
+    base = {'model': 'hf', 'horizon_s': 10.0, 'initial_temperatures_k': [280.0] * n,
+            'loads_w': [0.1] * n, 'beta_deg': 0.0, 'orbit_angle_deg': 0.0, 'default_model': 'hf',
+            'default_horizon_s': 50.0, 'current_estimate': lambda: np.full(n, 280.0),
+            'orbit_loads': lambda b, a: (np.zeros(n), False)}
     base.update(kw)
     return run_prediction(models, **base)
 

@@ -36,8 +36,9 @@ def setup(sc):
 
 def run(setup, model='lf', **kw):
     physics, loads, limits, T0, models = setup
-    args = dict(initial_temperatures_k=T0, beta_deg=0.0, orbit_angle_deg=0.0,
-                horizon_s=3000.0, output_interval_s=60.0, orbit_loads=loads, limits=limits)
+    args = {'initial_temperatures_k': T0, 'beta_deg': 0.0, 'orbit_angle_deg': 0.0,
+            'horizon_s': 3000.0, 'output_interval_s': 60.0, 'orbit_loads': loads,
+            'limits': limits}
     args.update(kw)
     return F.forecast(models[model], **args)
 
@@ -114,7 +115,7 @@ def test_first_error_crossing_equals_a_brute_force_hf_rollout(setup, sc):
 
 def test_overlapping_entries_add(setup, sc):
     bounds = np.array([0.0, 50.0, 100.0, 150.0])
-    kw = dict(beta_deg=10.0, angle0_deg=30.0, orbit_loads=setup[1])
+    kw = {'beta_deg': 10.0, 'angle0_deg': 30.0, 'orbit_loads': setup[1]}
     two = [F.ScheduleEntry(BENCH, 20.0, 120.0, 10.0), F.ScheduleEntry(BENCH, 20.0, 120.0, 30.0)]
     one = [F.ScheduleEntry(BENCH, 20.0, 120.0, 40.0)]
     none = F.piece_loads(sc, bounds, schedule=[], **kw)

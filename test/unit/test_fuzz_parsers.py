@@ -9,12 +9,12 @@ import copy
 import math
 import tempfile
 
-import numpy as np
-import pytest
-from helpers import TD_FIXTURES, default_data, plate_spacecraft
-from hypothesis import HealthCheck, given, settings
+from helpers import default_data, plate_spacecraft, TD_FIXTURES
+from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+import numpy as np
+import pytest
 
 from thermal_piml_ros.common import safe_read
 from thermal_piml_ros.common.validation import check_beta, check_dense, check_orbit_angle
@@ -22,7 +22,7 @@ from thermal_piml_ros.geometry.spacecraft import SpacecraftError
 from thermal_piml_ros.geometry.spacecraft_parser import DEFAULT_SPACECRAFT, parse_spacecraft
 from thermal_piml_ros.physics.physical_bounds import (check_loads, check_temperatures,
                                                       physical_bounds)
-from thermal_piml_ros.training.td_csv import TDExport, TDFormatError, read_td_csv, write_td_csv
+from thermal_piml_ros.training.td_csv import read_td_csv, TDExport, TDFormatError, write_td_csv
 
 FUZZ = settings(max_examples=60, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])

@@ -4,17 +4,16 @@ import math
 import subprocess
 import sys
 
+from helpers import cyl, default_data, make_spacecraft, rect
 import numpy as np
 import pytest
-import yaml
-from helpers import cyl, default_data, make_spacecraft, rect
-
 from thermal_piml_ros.geometry import orbit
 from thermal_piml_ros.geometry.spacecraft import SpacecraftError
 from thermal_piml_ros.geometry.spacecraft_parser import (DEFAULT_SPACECRAFT, load_spacecraft,
                                                          parse_spacecraft)
 from thermal_piml_ros.radiation.environment_loads import lit_fractions, solar_loads
 from thermal_piml_ros.radiation.view_factors import compute_view_factors
+import yaml
 
 ROOT = DEFAULT_SPACECRAFT.parent.parent
 S = 1361.0

@@ -2,11 +2,10 @@
 import math
 
 import numpy as np
-import torch
-
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
-from thermal_piml_ros.learning.losses import (PimlLoss, cost_loss, matching_loss, node_cost,
-                                              node_weights)
+from thermal_piml_ros.learning.losses import (cost_loss, matching_loss, node_cost, node_weights,
+                                              PimlLoss)
+import torch
 
 
 def test_node_weights_are_10_on_1d_surfaces_and_1_on_2d_surfaces():

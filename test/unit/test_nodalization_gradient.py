@@ -7,16 +7,15 @@ half-way between two integers, must have the sign of the *true discrete differen
 L(k + 1) - L(k) obtained from two hard solves -- and, without cross-surface radiation
 (exact separability), equal it.
 """
+from helpers import synthetic_view_factors
 import numpy as np
 import pytest
-import torch
-from helpers import synthetic_view_factors
-
 from thermal_piml_ros.learning.losses import PimlLoss
-from thermal_piml_ros.learning.nodalization_relaxation import RelaxedNodalization, bracket
+from thermal_piml_ros.learning.nodalization_relaxation import bracket, RelaxedNodalization
 from thermal_piml_ros.models.piml import round_nodes
 from thermal_piml_ros.physics.batch_solver import BatchSolver
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+import torch
 
 HORIZON = 5.0
 

@@ -2,10 +2,10 @@
 import math
 import os
 
+from helpers import make_spacecraft, rect, run_cli
+from helpers import REPO_ROOT as ROOT
 import numpy as np
 import pytest
-from helpers import REPO_ROOT as ROOT
-from helpers import make_spacecraft, rect, run_cli
 
 from thermal_piml_ros.geometry import orbit
 from thermal_piml_ros.geometry.spacecraft import Environment
@@ -191,7 +191,7 @@ def _cli(*args, env_cache):
 
 
 def plate_file(tmp_path, dense: int):
-    """Write a one-plate spacecraft file (0.2 m square, two-sided) with ``dense`` nodes per side."""
+    """Write a one-plate spacecraft file (0.2 m square, two-sided), ``dense`` nodes per side."""
     sc_file = tmp_path / 'plate.yaml'
     sc_file.write_text(
         'name: plate\n'

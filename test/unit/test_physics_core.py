@@ -1,19 +1,19 @@
 """Physics core against closed forms, flux conservation, gradients and compile counts."""
 import itertools
 
+from helpers import modified_default, plate_spacecraft, rod_spacecraft, synthetic_view_factors
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 import scipy.linalg
-from helpers import modified_default, plate_spacecraft, rod_spacecraft, synthetic_view_factors
 
 from thermal_piml_ros.common.constants import SIGMA
 from thermal_piml_ros.geometry.mesh import radiating_areas
 from thermal_piml_ros.physics import explicit_solver as solver
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
-from thermal_piml_ros.physics.network import (MaterialTable, build_network, conduction_matrix,
-                                              material_table)
+from thermal_piml_ros.physics.network import (build_network, conduction_matrix, material_table,
+                                              MaterialTable)
 from thermal_piml_ros.physics.resampling import (load_downsampler, temperature_downsampler,
                                                  upsampler)
 from thermal_piml_ros.radiation.gebhart import gebhart_conductances, net_radiation

@@ -2,10 +2,10 @@
 import json
 import math
 
+from helpers import default_data, run_cli
 import numpy as np
 import pytest
 import yaml
-from helpers import default_data, run_cli
 
 N = 830
 

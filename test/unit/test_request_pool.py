@@ -2,14 +2,14 @@
 import threading
 import time
 
+from helpers import REPO_ROOT
 import numpy as np
 import pytest
-from helpers import REPO_ROOT
 
 from thermal_piml_ros.estimation.batched_prediction import ComputeBudget, PredictionBatcher
 from thermal_piml_ros.estimation.model_set import ModelSet
 from thermal_piml_ros.estimation.prediction_service import PreparedPrediction, solve_prepared
-from thermal_piml_ros.estimation.request_pool import PoolBusy, RequestPool, default_workers
+from thermal_piml_ros.estimation.request_pool import default_workers, PoolBusy, RequestPool
 from thermal_piml_ros.physics.batch_solver import batch_shape
 from thermal_piml_ros.physics.explicit_solver import bucket_size
 

@@ -6,9 +6,9 @@ Fixtures (test/fixtures/td/) belong to a small two-surface spacecraft (a 3 x 3 p
 Fixture values are T = 20 + 1.5 k + 0.01 t (deg C) and Q = 0.25 + 0.05 k + 0.001 t (W) for
 dense node k at time t.
 """
+from helpers import TD_FIXTURES as FIX
 import numpy as np
 import pytest
-from helpers import TD_FIXTURES as FIX
 
 from thermal_piml_ros.training import td_csv as td
 from thermal_piml_ros.training import td_node_map as nm

@@ -2,11 +2,9 @@
 import json
 import pathlib
 
+from helpers import modified_default
 import numpy as np
 import pytest
-import torch
-from helpers import modified_default
-
 from thermal_piml_ros.cli.main import main as cli_main
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
 from thermal_piml_ros.models.checkpoints import (CheckpointError, load_checkpoint, read_checkpoint,
@@ -18,6 +16,7 @@ from thermal_piml_ros.training.evaluation.evaluate import evaluate
 from thermal_piml_ros.training.synthetic_samples import analytic_dataset
 from thermal_piml_ros.training.train import train_model
 from thermal_piml_ros.training.train_settings import settings_for
+import torch
 
 HORIZON_KEYS = ('mae_K', 'rmse_K', 'mae_by_surface_K', 'median_nodes', 'ms_per_sample')
 
@@ -101,7 +100,7 @@ def test_evaluate_writes_metrics_json_for_every_model(physics, dataset, trained,
     out = evaluate(physics, dataset, str(path), sources=['python'], checkpoints=ckpts,
                    json_path=js, rollout=False)
     data = json.loads(js.read_text())
-    assert set(('models', 'samples', 'dataset')) <= set(data)
+    assert {'models', 'samples', 'dataset'} <= set(data)
     assert set(data['models']) == {'piml-a', 'piml-as', 'ann', 'hf', 'lf', 'persistence'}
     for name, m in data['models'].items():
         assert set(HORIZON_KEYS) <= set(m), name

@@ -6,15 +6,15 @@ default ray count (``DEFAULT_RAYS`` per node) is cheap.
 """
 import math
 
+from helpers import cyl, make_spacecraft, rect
 import numpy as np
 import pytest
 
-from helpers import cyl, make_spacecraft, rect
-
 from thermal_piml_ros.geometry import orbit
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
-from thermal_piml_ros.radiation.view_factors import (DEFAULT_RAYS, EARTH_AZIMUTHS, EARTH_RINGS,
-                                                     compute_view_factors, surface_view_factors)
+from thermal_piml_ros.radiation.view_factors import (compute_view_factors, DEFAULT_RAYS,
+                                                     EARTH_AZIMUTHS, EARTH_RINGS,
+                                                     surface_view_factors)
 
 TOL = 0.01          # closed-form agreement required at the default ray count
 

@@ -115,8 +115,8 @@ def new_nodalization_ms(physics: PhysicsSolver, T0, Q, count: int = 12) -> float
     Return the median time of a first solve at a nodalization never seen before.
 
     Its padding bucket is already compiled: the time covers assembling the network and its
-    resampling matrices, then the solve. Candidates are PIML-like: the two largest 2D surfaces and every 1D surface at
-    min..min+2 nodes, the other surfaces at the minimum.
+    resampling matrices, then the solve. Candidates are PIML-like: the two largest 2D
+    surfaces and every 1D surface at min..min+2 nodes, the other surfaces at the minimum.
     """
     import itertools
 

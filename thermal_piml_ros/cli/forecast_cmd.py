@@ -7,13 +7,12 @@ The forecast runs along the orbit with
 """
 from __future__ import annotations
 
-
 import numpy as np
 
 from thermal_piml_ros.cli.common import case_spacecraft, emit_json, read_json
 from thermal_piml_ros.common.io_utils import atomic_path
 from thermal_piml_ros.common.paths import shipped
-from thermal_piml_ros.estimation.forecast import MAX_OUTPUTS, forecast, periodic_state
+from thermal_piml_ros.estimation.forecast import forecast, MAX_OUTPUTS, periodic_state
 from thermal_piml_ros.estimation.limits import limits_from_params_file
 from thermal_piml_ros.estimation.model_set import default_orbit_loads
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft

@@ -42,7 +42,7 @@ COMMANDS = {
                  'all models on the held-out orbits: report + plots'),
     'bench': ('thermal_piml_ros.cli.bench_cmd', 'timing of every model (JSON)'),
     'calibrate': ('thermal_piml_ros.cli.calibrate_cmd',
-                  'fit the spacecraft file\'s physical parameters to data (calibrated YAML)'),
+                  "fit the spacecraft file's physical parameters to data (calibrated YAML)"),
 }
 
 

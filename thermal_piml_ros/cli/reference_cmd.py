@@ -28,8 +28,6 @@ import re
 import sys
 import time
 
-import yaml
-
 from thermal_piml_ros.cli.common import (add_common_arguments, check_common, command_line, now_iso,
                                          preset_help, resolve)
 from thermal_piml_ros.common.io_utils import write_text_atomic
@@ -38,6 +36,7 @@ from thermal_piml_ros.training.orbit_tasks import csv_name, export_of, reference
 from thermal_piml_ros.training.task_pool import (default_workers, prepare_view_factors, run_tasks,
                                                  spacecraft_from_text, spacecraft_text)
 from thermal_piml_ros.training.td_csv import SYNTHETIC
+import yaml
 
 NOTE = (f'{SYNTHETIC}: written by the thermal_piml_ros reference solver '
         '(training/reference_solver.py), not by Thermal Desktop')

@@ -13,9 +13,9 @@ the SPEC section 4 order. Material properties enter later (see
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 import functools
 import math
-from dataclasses import dataclass
 
 import numpy as np
 

@@ -10,8 +10,8 @@ nodes along its axis. Files are read by :mod:`.spacecraft_parser`.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass, field
+import math
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -112,8 +112,8 @@ class Conductor:
 @dataclass(frozen=True)
 class NodeLimits:
     dense: int = 10
-    min: int = 2
-    max: int = 10
+    min: int = 2     # noqa: A003 -- public field: the spacecraft YAML key node_limits.min
+    max: int = 10    # noqa: A003 -- public field: the spacecraft YAML key node_limits.max
     kappa_lower: float = 38.0
     kappa_upper: float = 306.0
 

@@ -19,16 +19,15 @@ import pathlib
 from typing import Any, Mapping, Sequence
 
 import numpy as np
-import yaml
-
 from thermal_piml_ros.common.paths import shipped
 from thermal_piml_ros.common.safe_read import load_yaml, read_text
 from thermal_piml_ros.geometry.intersections import check_intersections
 from thermal_piml_ros.geometry.mesh import check_contacts
-from thermal_piml_ros.geometry.spacecraft import (CONDUCTOR_KINDS, CONTACT_MAX_GAP_M,
-                                                  MATERIAL_KEYS, Conductor, Environment, Material,
-                                                  NodeLimits, SolverSettings, Spacecraft,
-                                                  SpacecraftError, Surface)
+from thermal_piml_ros.geometry.spacecraft import (Conductor, CONDUCTOR_KINDS, CONTACT_MAX_GAP_M,
+                                                  Environment, Material, MATERIAL_KEYS, NodeLimits,
+                                                  SolverSettings, Spacecraft, SpacecraftError,
+                                                  Surface)
+import yaml
 
 DEFAULT_SPACECRAFT = shipped('config', 'spacecraft.yaml')
 

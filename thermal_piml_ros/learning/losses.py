@@ -22,9 +22,8 @@ pushes towards fewer nodes, and the matching loss decides where nodes pay.
 from __future__ import annotations
 
 import numpy as np
-import torch
-
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
+import torch
 
 WEIGHT_2D = 1.0
 WEIGHT_1D = 10.0

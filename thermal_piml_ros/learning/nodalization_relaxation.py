@@ -58,14 +58,13 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 import numpy as np
-import torch
-
 from thermal_piml_ros.geometry.mesh import radiating_areas
 from thermal_piml_ros.learning.bridge import JaxFunction
 from thermal_piml_ros.models.piml import round_nodes
 from thermal_piml_ros.physics import explicit_solver as solver
 from thermal_piml_ros.physics.batch_solver import BatchSolver
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+import torch
 
 
 def bracket(nodes: torch.Tensor, n_min: int, n_max: int):

@@ -37,7 +37,7 @@ from thermal_piml_ros.training.evaluation.figures import (fig_contours, fig_hist
                                                           fig_orbit_error, fig_rollout,
                                                           fig_surface_mae)
 from thermal_piml_ros.training.evaluation.metrics import run_model
-from thermal_piml_ros.training.evaluation.models import (LfIncrementModel, build_models,
+from thermal_piml_ros.training.evaluation.models import (build_models, LfIncrementModel,
                                                          residual_ann_checkpoint)
 from thermal_piml_ros.training.evaluation.report import markdown_report, source_label
 from thermal_piml_ros.training.evaluation.rollouts import orbit_rollout, pick_orbit

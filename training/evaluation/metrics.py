@@ -1,9 +1,9 @@
 """Error metrics and timings of one model on a test set (per sample, per surface, overall)."""
 from __future__ import annotations
 
+from dataclasses import dataclass
 import statistics
 import time
-from dataclasses import dataclass
 
 import numpy as np
 

@@ -21,7 +21,7 @@ def markdown_report(results: dict, dataset_path: str, sc) -> str:
                   f'{", ".join(map(str, res["orbits"]))})', '']
         if source == 'td':
             lines += ['All numbers and figures in this section are on the **synthetic '
-                      'TD-format dataset** (the package\'s reference solver, not Thermal '
+                      "TD-format dataset** (the package's reference solver, not Thermal "
                       'Desktop).', '']
         rng = res.get('training_beta_range_deg')
         lines += ['| model | MAE (K) | RMSE (K) | MAE inside the training beta range (K) | '
@@ -37,7 +37,7 @@ def markdown_report(results: dict, dataset_path: str, sc) -> str:
         if rng:
             n_in = res['samples_in_training_beta_range']
             lines += ['', f'"Inside the training beta range": the {n_in} held-out samples whose '
-                      f'beta lies within the training orbits\' [{rng[0]:g}, {rng[1]:g}] deg '
+                      f"beta lies within the training orbits' [{rng[0]:g}, {rng[1]:g}] deg "
                       '(the others are an extrapolation in beta).']
         if res.get('unavailable'):
             why = '; '.join(f'{k}: {v}' for k, v in res['unavailable'].items())
