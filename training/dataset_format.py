@@ -1,4 +1,5 @@
-"""The sample file: one ``.npz`` holding every sample and its metadata.
+"""
+The sample file: one ``.npz`` holding every sample and its metadata.
 
 A sample is (initial dense temperatures, dense loads at that time, dense
 temperatures after the horizon) plus orbit number, beta and orbit angle
@@ -14,8 +15,8 @@ Metadata (JSON string under ``meta``): spacecraft_sha256, spacecraft_name, horiz
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
+import json
 
 import numpy as np
 

@@ -1,25 +1,27 @@
-"""Files, parsers and the CLI never lie (issue 15, items 2, 6, 7, 8, 9, 11): output writers
-refuse devices and FIFOs, inputs are read with size, type and depth limits, spacecraft values
-outside their physical ranges are refused naming the key, the predict CLI and the service
-check inputs and outputs with the one validator, bags and datasets refuse corrupt or
-non-physical data naming the file, row and column."""
+"""
+Files, parsers and the CLI never lie (issue 15, items 2, 6, 7, 8, 9, 11).
+
+Output writers refuse devices and FIFOs, inputs are read with size, type and depth limits,
+spacecraft values outside their physical ranges are refused naming the key, the predict
+CLI and the service check inputs and outputs with the one validator, bags and datasets
+refuse corrupt or non-physical data naming the file, row and column.
+"""
 import copy
 import json
 import os
 import shutil
 import stat
 
+from helpers import default_data, plate_spacecraft, run_cli, TD_FIXTURES
 import numpy as np
 import pytest
-import yaml
-from helpers import TD_FIXTURES, default_data, plate_spacecraft, run_cli
-
 from thermal_piml_ros.cli.main import main
 from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.common.io_utils import atomic_path, write_text_atomic
 from thermal_piml_ros.common.validation import check_dense
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft, parse_spacecraft
 from thermal_piml_ros.physics.physical_bounds import physical_bounds
+import yaml
 
 # ----------------------------------------------------------------------------- outputs
 
@@ -228,10 +230,10 @@ class _FakeModels:
 def _serve(models, **kw):
     from thermal_piml_ros.estimation.prediction_service import run_prediction
     n = models.physics.sc.n_dense
-    base = dict(model='hf', horizon_s=10.0, initial_temperatures_k=[280.0] * n,
-                loads_w=[0.1] * n, beta_deg=0.0, orbit_angle_deg=0.0, default_model='hf',
-                default_horizon_s=50.0, current_estimate=lambda: np.full(n, 280.0),
-                orbit_loads=lambda b, a: (np.zeros(n), False))
+    base = {'model': 'hf', 'horizon_s': 10.0, 'initial_temperatures_k': [280.0] * n,
+            'loads_w': [0.1] * n, 'beta_deg': 0.0, 'orbit_angle_deg': 0.0, 'default_model': 'hf',
+            'default_horizon_s': 50.0, 'current_estimate': lambda: np.full(n, 280.0),
+            'orbit_loads': lambda b, a: (np.zeros(n), False)}
     base.update(kw)
     return run_prediction(models, **base)
 
@@ -254,8 +256,11 @@ def test_the_service_uses_the_same_input_and_output_checks():
 
 
 def test_lf_from_absolute_zero_does_not_undershoot():
-    """The cause: the cubic spline up-sampler overshoots a peaked coarse field (one hot
-    corner) below its smallest value; from 0 K that was below absolute zero."""
+    """
+    The cause: the cubic spline up-sampler undershoots a peaked coarse field's smallest value.
+
+    The field has one hot corner; from 0 K the undershoot was below absolute zero.
+    """
     from thermal_piml_ros.physics.embedded_model import dense_output
     from thermal_piml_ros.physics.resampling import upsampler
     sc = plate_spacecraft(dense=8)

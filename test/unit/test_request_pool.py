@@ -2,20 +2,20 @@
 import threading
 import time
 
+from helpers import REPO_ROOT
 import numpy as np
 import pytest
-from helpers import REPO_ROOT
 
 from thermal_piml_ros.estimation.batched_prediction import ComputeBudget, PredictionBatcher
 from thermal_piml_ros.estimation.model_set import ModelSet
 from thermal_piml_ros.estimation.prediction_service import PreparedPrediction, solve_prepared
-from thermal_piml_ros.estimation.request_pool import PoolBusy, RequestPool, default_workers
+from thermal_piml_ros.estimation.request_pool import default_workers, PoolBusy, RequestPool
 from thermal_piml_ros.physics.batch_solver import batch_shape
 from thermal_piml_ros.physics.explicit_solver import bucket_size
 
 
 def blocked_pool(**kw):
-    """A one-worker pool whose worker is held by a first request until ``gate`` is set."""
+    """Start a one-worker pool whose worker is held by a first request until ``gate`` is set."""
     pool = RequestPool(workers=1, **kw)
     gate = threading.Event()
     first = pool.submit('hold', lambda _: gate.wait(5.0), None)

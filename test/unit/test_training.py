@@ -2,11 +2,9 @@
 import json
 import pathlib
 
+from helpers import modified_default
 import numpy as np
 import pytest
-import torch
-from helpers import modified_default
-
 from thermal_piml_ros.cli.main import main as cli_main
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
 from thermal_piml_ros.models.checkpoints import (CheckpointError, load_checkpoint, read_checkpoint,
@@ -18,6 +16,7 @@ from thermal_piml_ros.training.evaluation.evaluate import evaluate
 from thermal_piml_ros.training.synthetic_samples import analytic_dataset
 from thermal_piml_ros.training.train import train_model
 from thermal_piml_ros.training.train_settings import settings_for
+import torch
 
 HORIZON_KEYS = ('mae_K', 'rmse_K', 'mae_by_surface_K', 'median_nodes', 'ms_per_sample')
 
@@ -101,7 +100,7 @@ def test_evaluate_writes_metrics_json_for_every_model(physics, dataset, trained,
     out = evaluate(physics, dataset, str(path), sources=['python'], checkpoints=ckpts,
                    json_path=js, rollout=False)
     data = json.loads(js.read_text())
-    assert set(('models', 'samples', 'dataset')) <= set(data)
+    assert {'models', 'samples', 'dataset'} <= set(data)
     assert set(data['models']) == {'piml-a', 'piml-as', 'ann', 'hf', 'lf', 'persistence'}
     for name, m in data['models'].items():
         assert set(HORIZON_KEYS) <= set(m), name
@@ -167,8 +166,12 @@ def test_bad_checkpoints_are_refused_in_one_line(physics, trained, tmp_path):
 
 def test_checkpoint_records_chosen_nodalizations_and_warm_up_builds_them(physics, dataset,
                                                                          trained):
-    """The catalogue holds exactly the rounded nodalizations the saved network picks on its
-    training split, most frequent first; warm_up assembles their networks."""
+    """
+    The catalogue holds the nodalizations the saved network picks; warm_up assembles them.
+
+    Exactly the rounded nodalizations it picks on its training split, most frequent first;
+    warm_up assembles their networks.
+    """
     from collections import Counter
 
     from thermal_piml_ros.training.train import train_val_split

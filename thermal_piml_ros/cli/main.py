@@ -1,4 +1,5 @@
-"""`thermal-piml`: the package's one console script.
+"""
+`thermal-piml`: the package's one console script.
 
 Each subcommand lives in its own module, which defines ``add_arguments(parser)``
 and ``run(args) -> int``; this file only lists them (SPEC section 9). Any
@@ -41,7 +42,7 @@ COMMANDS = {
                  'all models on the held-out orbits: report + plots'),
     'bench': ('thermal_piml_ros.cli.bench_cmd', 'timing of every model (JSON)'),
     'calibrate': ('thermal_piml_ros.cli.calibrate_cmd',
-                  'fit the spacecraft file\'s physical parameters to data (calibrated YAML)'),
+                  "fit the spacecraft file's physical parameters to data (calibrated YAML)"),
 }
 
 
