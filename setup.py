@@ -34,7 +34,7 @@ setup(
     maintainer_email='thermal-piml@example.com',
     description='Physics-informed ML spacecraft thermal prediction for ROS 2 Jazzy.',
     license='Apache-2.0',
-    tests_require=['pytest'],
+    extras_require={'test': ['pytest']},
     entry_points={
         'console_scripts': [
             'thermal-piml = thermal_piml_ros.cli.main:main',

@@ -74,23 +74,49 @@ BAG_VERSION = 9                  # rosbag2 metadata version Jazzy writes
 READ_VERSIONS = tuple(range(1, 10))   # every version up to Jazzy's (Humble writes 5)
 ROS_DISTRO = 'jazzy'
 
-_MSG_DIRS = (
-    pathlib.Path(__file__).resolve().parent.parent / 'interfaces' / PKG / 'msg',
-)
+_SOURCE_MSG_DIR = pathlib.Path(__file__).resolve().parent.parent / 'interfaces' / PKG / 'msg'
 
 
 class BagError(ValueError):
     """A bag is missing, incomplete, corrupt or inconsistent (one-line message)."""
 
 
-def _msg_dir() -> pathlib.Path:
-    """The interface package's msg/ directory: the source tree, else the installed share/."""
+def _ament_msg_dir() -> pathlib.Path | None:
+    """Return the msg/ directory of the interface package in the ament index, or None."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+    except ImportError:          # rosbags-only setups: no ROS Python packages
+        return None
+    try:
+        return pathlib.Path(get_package_share_directory(PKG)) / 'msg'
+    except (LookupError, OSError, ValueError):   # not indexed, AMENT_PREFIX_PATH unset
+        return None
+
+
+def msg_dir_candidates() -> list:
+    """Return where the interface package's .msg files are looked for, in order.
+
+    The ament index first (``AMENT_PREFIX_PATH``: a colcon install space, a ROS install,
+    the venv of ``scripts/setup.sh``), then the source tree, then ``sys.prefix/share``.
+    """
     import sys
-    for d in _MSG_DIRS + (pathlib.Path(sys.prefix) / 'share' / PKG / 'msg',):
+    found = _ament_msg_dir()
+    dirs = [found] if found is not None else []
+    for d in (_SOURCE_MSG_DIR, pathlib.Path(sys.prefix) / 'share' / PKG / 'msg'):
+        if d not in dirs:
+            dirs.append(d)
+    return dirs
+
+
+def msg_dir() -> pathlib.Path:
+    """Return the interface package's msg/ directory (the first of msg_dir_candidates)."""
+    dirs = msg_dir_candidates()
+    for d in dirs:
         if (d / 'ThermalState.msg').is_file():
             return d
-    raise BagError(f'cannot find the {PKG} .msg files (looked in {_MSG_DIRS[0]} and '
-                   f'{sys.prefix}/share/{PKG}/msg)')
+    raise BagError(f'cannot find the {PKG} .msg files: {PKG} is not in the ament index '
+                   f'(AMENT_PREFIX_PATH) and not in {", ".join(map(str, dirs))}; source the '
+                   'install space (install/setup.bash) or run scripts/setup.sh')
 
 
 @functools.lru_cache(maxsize=1)
@@ -99,7 +125,7 @@ def typestore():
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
     store = get_typestore(Stores.ROS2_JAZZY)
     types = {}
-    d = _msg_dir()
+    d = msg_dir()
     for name in ('ThermalLoads', 'ThermalState', 'OrbitState'):
         types.update(get_types_from_msg((d / f'{name}.msg').read_text(), f'{PKG}/msg/{name}'))
     store.register(types)

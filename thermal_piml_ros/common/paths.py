@@ -14,7 +14,9 @@ def share_roots() -> list:
     roots = []
     if (_SOURCE_ROOT / 'config' / 'spacecraft.yaml').exists():
         roots.append(_SOURCE_ROOT)
-    prefixes = [sys.prefix] + os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
+    # Install prefixes in ament index order (a colcon install space overlays the venv),
+    # then the interpreter's own prefix.
+    prefixes = os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) + [sys.prefix]
     for prefix in prefixes:
         if prefix:
             share = pathlib.Path(prefix) / 'share' / PACKAGE
