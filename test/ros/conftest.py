@@ -54,16 +54,17 @@ class NodeProcess:
     """``python -m thermal_piml_ros.node.estimator_node`` in its own process."""
 
     def __init__(self, env: dict, params: dict | None = None,
-                 params_file: pathlib.Path | str | None = PARAMS_FILE, ros_args=()):
+                 params_file: pathlib.Path | str | None = PARAMS_FILE, ros_args=(),
+                 executable=(PY, '-m', 'thermal_piml_ros.node.estimator_node'), cwd=REPO):
         self.log = tempfile.NamedTemporaryFile('w+', prefix='thermal_estimator_',
                                                suffix='.log', delete=False)
-        cmd = [PY, '-m', 'thermal_piml_ros.node.estimator_node', '--ros-args', *ros_args]
+        cmd = [*executable, '--ros-args', *ros_args]
         if params_file:
             cmd += ['--params-file', str(params_file)]
         for k, v in (params or {}).items():
             cmd += ['-p', f'{k}:={v}']
         self.cmd = cmd
-        self.proc = subprocess.Popen(cmd, env=env, cwd=REPO, stdout=self.log,
+        self.proc = subprocess.Popen(cmd, env=env, cwd=cwd, stdout=self.log,
                                      stderr=subprocess.STDOUT)
         self.returncode = None
         self.stop_seconds = None
@@ -261,9 +262,10 @@ def local_dds_environ(domain_id: int):
 
 @contextlib.contextmanager
 def start_running_node(env: dict, domain_id: int, params: dict | None = None,
-                       startup_timeout: float = 150.0, clock: bool = False):
-    """Start a node process and a client; yield (node, client); always stop both."""
-    node = NodeProcess(env, params)
+                       startup_timeout: float = 150.0, clock: bool = False,
+                       node: NodeProcess | None = None):
+    """Start a node process (or take ``node``) and a client; yield both; always stop both."""
+    node = NodeProcess(env, params) if node is None else node
     client = None
     try:
         with local_dds_environ(domain_id):
@@ -317,10 +319,13 @@ def node_params_file() -> pathlib.Path:
 def running_node(ros_env, ros_domain_id):
     """``with running_node(params, clock=False) as (node, client):`` a node process
     (:class:`NodeProcess`) and an rclpy client (:class:`RosClient`) on this module's domain;
-    both are stopped when the block ends."""
+    both are stopped when the block ends. ``env=`` replaces the environment and further
+    keywords go to :class:`NodeProcess` (``executable=``, ``params_file=``, ``cwd=``)."""
     def start(params: dict | None = None, *, startup_timeout: float = 150.0,
-              clock: bool = False):
-        return start_running_node(ros_env, ros_domain_id, params,
+              clock: bool = False, env: dict | None = None, **node_options):
+        env = ros_env if env is None else env
+        node = NodeProcess(env, params, **node_options) if node_options else None
+        return start_running_node(env, ros_domain_id, params, node=node,
                                   startup_timeout=startup_timeout, clock=clock)
     return start
 
