@@ -94,7 +94,8 @@ def _ament_msg_dir() -> pathlib.Path | None:
 
 
 def msg_dir_candidates() -> list:
-    """Return where the interface package's .msg files are looked for, in order.
+    """
+    Return where the interface package's .msg files are looked for, in order.
 
     The ament index first (``AMENT_PREFIX_PATH``: a colcon install space, a ROS install,
     the venv of ``scripts/setup.sh``), then the source tree, then ``sys.prefix/share``.

@@ -38,7 +38,7 @@ COLCON_BUILD = ['colcon', 'build', '--base-paths', 'src', f'src/{PKG}/interfaces
                 '--event-handlers', 'console_direct-', '--cmake-args', '-DBUILD_TESTING=OFF']
 PY_DIR = f'python{sys.version_info.major}.{sys.version_info.minor}'
 
-PROBE = '''
+PROBE = """
 import json
 import thermal_piml_ros
 from ament_index_python.packages import get_package_share_directory
@@ -47,7 +47,7 @@ from thermal_piml_ros.training import bags
 print(json.dumps({'package': thermal_piml_ros.__file__, 'msg_dir': str(bags.msg_dir()),
                   'spacecraft': str(shipped('config', 'spacecraft.yaml')),
                   'sensor_msgs': get_package_share_directory('sensor_msgs')}))
-'''
+"""
 
 
 def copy_checkout(dest: pathlib.Path) -> int:
@@ -81,8 +81,11 @@ def build_env() -> dict:
 
 
 def install_env(ws: pathlib.Path, domain_id: int) -> dict:
-    """Return the environment after ``source install/setup.bash`` (and, for the wheels,
-    the venv appended to AMENT_PREFIX_PATH), with local DDS."""
+    """
+    Return the environment after ``source install/setup.bash``, with local DDS.
+
+    For the wheels, the venv is appended to ``AMENT_PREFIX_PATH`` after sourcing.
+    """
     base = dict(os.environ)
     script = 'source install/setup.bash'
     if WHEELS:          # a fresh shell: nothing of the build's prefix paths

@@ -346,3 +346,40 @@ def test_read_topics_refuses_a_wrong_type_in_one_line(tmp_path):
                                             r'thermal_piml_interfaces/msg/ThermalLoads, '
                                             r'expected .*OrbitState'):
         bags.read_topics(tmp_path / 'b', {bags.TOPIC_LOADS: (bags.TYPE_ORBIT,)})
+
+
+def _fake_prefix(root, with_msgs=True):
+    """Make an install prefix with the interface package in its ament index."""
+    index = root / 'share' / 'ament_index' / 'resource_index' / 'packages'
+    index.mkdir(parents=True)
+    (index / bags.PKG).write_text('')
+    msg = root / 'share' / bags.PKG / 'msg'
+    msg.mkdir(parents=True)
+    if with_msgs:
+        (msg / 'ThermalState.msg').write_text('float64[] temperatures_k\n')
+    return msg
+
+
+def test_msg_files_come_from_the_ament_index_first(tmp_path, monkeypatch):
+    msg = _fake_prefix(tmp_path / 'overlay')
+    monkeypatch.setenv('AMENT_PREFIX_PATH', str(tmp_path / 'overlay'))
+    assert bags.msg_dir() == msg
+    assert bags.msg_dir_candidates()[0] == msg
+    # An indexed package without the .msg files: the next place that has them.
+    monkeypatch.setenv('AMENT_PREFIX_PATH', str(tmp_path / 'empty'))
+    _fake_prefix(tmp_path / 'empty', with_msgs=False)
+    assert bags.msg_dir() != tmp_path / 'empty' / 'share' / bags.PKG / 'msg'
+    assert (bags.msg_dir() / 'ThermalState.msg').is_file()
+
+
+def test_msg_files_missing_everywhere_is_one_line(tmp_path, monkeypatch):
+    import sys
+    monkeypatch.delenv('AMENT_PREFIX_PATH', raising=False)
+    monkeypatch.setattr(bags, '_SOURCE_MSG_DIR', tmp_path / 'src' / 'msg')
+    monkeypatch.setattr(sys, 'prefix', str(tmp_path / 'venv'))
+    with pytest.raises(bags.BagError) as info:
+        bags.msg_dir()
+    text = str(info.value)
+    assert '\n' not in text
+    assert 'not in the ament index (AMENT_PREFIX_PATH)' in text
+    assert str(tmp_path / 'src' / 'msg') in text and str(tmp_path / 'venv') in text

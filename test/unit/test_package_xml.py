@@ -10,7 +10,6 @@ and its key to package.xml. A declared key that nothing imports must be in
 ``NOT_IMPORTED`` with the reason.
 """
 import ast
-import pathlib
 import re
 import sys
 
@@ -161,7 +160,7 @@ def test_the_checker_finds_undeclared_imports():
               '        pass\n')
     names = imported_modules(source)
     assert names == {'os', 'numpy', 'rclpy', 'foo_bar'}
-    imports = {n: 'x.py' for n in names - {'os'}}
+    imports = dict.fromkeys(names - {'os'}, 'x.py')
     problems = undeclared(imports, {'python3-numpy'})
     assert problems == ['foo_bar (imported by x.py) has no rosdep key in IMPORT_KEYS',
                         'rclpy (imported by x.py): rclpy is not declared']
