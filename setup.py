@@ -7,11 +7,12 @@ package_name = 'thermal_piml_ros'
 
 
 def tree(src):
-    """data_files entries that install every file under src into share/<pkg>/<src>."""
+    """Return data_files entries that install every file under src into share/<pkg>/<src>."""
     out = {}
     for path in glob.glob(os.path.join(src, '**', '*'), recursive=True):
         if os.path.isfile(path):
-            out.setdefault(os.path.join('share', package_name, os.path.dirname(path)), []).append(path)
+            share = os.path.join('share', package_name, os.path.dirname(path))
+            out.setdefault(share, []).append(path)
     return sorted(out.items())
 
 
