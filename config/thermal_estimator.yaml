@@ -1,10 +1,16 @@
 # Parameters of the thermal_estimator node (thermal_piml_ros), standard ROS 2 layout.
 #   python -m thermal_piml_ros.node.estimator_node --ros-args --params-file config/thermal_estimator.yaml
 #   ros2 run thermal_piml_ros thermal_estimator --ros-args --params-file <share>/config/thermal_estimator.yaml
+# Keyed /** (every node, any namespace, any node name), so the file still applies under
+# -r __ns:=/sat1 or a renamed node (-r __node:=...); a plain `thermal_estimator:` key
+# matches /thermal_estimator only. /**/thermal_estimator: would limit it to nodes named
+# thermal_estimator in any namespace. Do not set one name under both keys: rcl merges the
+# files key by key, so the key order decides, not the file order. -p after it wins.
 # Every parameter is described in docs/ros_node.md (and by `ros2 param describe`).
-# Unknown names and out-of-range values stop the node at start with a message naming them.
+# Out-of-range values stop the node at start with a message naming them; names the node
+# does not know (other nodes' parameters in a shared file) are ignored with one warning.
 # Relative paths are looked up in the working directory, then the package share directory.
-thermal_estimator:
+/**:
   ros__parameters:
     spacecraft_file: config/spacecraft.yaml
 
@@ -16,6 +22,8 @@ thermal_estimator:
       piml_a: models/piml_a.pt
       piml_as: models/piml_as.pt
       ann: models/ann_python.pt    # models/ann_td.pt: ANN trained on the synthetic TD-format data
+
+    frame_id: base_link            # TF frame of ~/thermal_state (REP-105 body frame)
 
     # ---------------------------------------------------------------- rates, horizon, inputs
     publish_rate_hz: 10.0          # ~/thermal_state and estimator update

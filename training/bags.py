@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import yaml
 
+from thermal_piml_ros.common.constants import BODY_FRAME_ID
 from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.common.io_utils import check_output_file
 from thermal_piml_ros.common.safe_read import load_yaml, read_text
@@ -66,7 +67,7 @@ TOPICS = {TOPIC_LOADS: TYPE_LOADS, TOPIC_TEMPERATURES: TYPE_STATE, TOPIC_ORBIT: 
 STORAGES = ('mcap', 'sqlite3')
 EPOCH_S = 1_700_000_000          # stamp of the first record of every bag (2023-11-14 22:13 UTC)
 EPOCH_NS = EPOCH_S * 1_000_000_000
-FRAME_ID = 'spacecraft'
+FRAME_ID = BODY_FRAME_ID          # the node's frame_id default (REP-105)
 CUSTOM_PREFIX = 'thermal_piml.'
 CHECKSUM_KEY = CUSTOM_PREFIX + 'storage_sha256'   # "file:sha256 ..." of the storage files
 MAX_METADATA_BYTES = 1024 * 1024

@@ -54,12 +54,13 @@ class NodeProcess:
     """``python -m thermal_piml_ros.node.estimator_node`` in its own process."""
 
     def __init__(self, env: dict, params: dict | None = None,
-                 params_file: pathlib.Path | str | None = PARAMS_FILE, ros_args=()):
+                 params_file: pathlib.Path | str | None = PARAMS_FILE, ros_args=(),
+                 extra_params_files=()):
         self.log = tempfile.NamedTemporaryFile('w+', prefix='thermal_estimator_',
                                                suffix='.log', delete=False)
         cmd = [PY, '-m', 'thermal_piml_ros.node.estimator_node', '--ros-args', *ros_args]
-        if params_file:
-            cmd += ['--params-file', str(params_file)]
+        for path in ([params_file] if params_file else []) + list(extra_params_files):
+            cmd += ['--params-file', str(path)]
         for k, v in (params or {}).items():
             cmd += ['-p', f'{k}:={v}']
         self.cmd = cmd
@@ -114,6 +115,7 @@ class RosClient:
         from thermal_piml_interfaces.srv import PredictTemperatures
 
         self.rclpy = rclpy
+        self.node_path = node
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
@@ -225,7 +227,7 @@ class RosClient:
         """SetParameters on the node; returns the list of SetParametersResult."""
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
-        cli = self.node.create_client(SetParameters, f'{NODE}/set_parameters')
+        cli = self.node.create_client(SetParameters, f'{self.node_path}/set_parameters')
         try:
             assert cli.wait_for_service(timeout_sec=timeout)
             req = SetParameters.Request(parameters=[
@@ -237,6 +239,32 @@ class RosClient:
                 time.sleep(0.01)
             assert future.done(), 'set_parameters timed out'
             return future.result().results
+        finally:
+            self.node.destroy_client(cli)
+
+    def get_parameters(self, names, timeout: float = 10.0) -> dict:
+        """GetParameters on the node; returns {name: python value} (None when not set)."""
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+        cli = self.node.create_client(GetParameters, f'{self.node_path}/get_parameters')
+        try:
+            assert cli.wait_for_service(timeout_sec=timeout)
+            future = cli.call_async(GetParameters.Request(names=list(names)))
+            self.wait_for(future.done, timeout, 'get_parameters')
+            return {n: parameter_value_to_python(v)
+                    for n, v in zip(names, future.result().values)}
+        finally:
+            self.node.destroy_client(cli)
+
+    def list_parameters(self, timeout: float = 10.0) -> list:
+        """ListParameters on the node (every name, recursively)."""
+        from rcl_interfaces.srv import ListParameters
+        cli = self.node.create_client(ListParameters, f'{self.node_path}/list_parameters')
+        try:
+            assert cli.wait_for_service(timeout_sec=timeout)
+            future = cli.call_async(ListParameters.Request())
+            self.wait_for(future.done, timeout, 'list_parameters')
+            return list(future.result().result.names)
         finally:
             self.node.destroy_client(cli)
 
@@ -261,13 +289,16 @@ def local_dds_environ(domain_id: int):
 
 @contextlib.contextmanager
 def start_running_node(env: dict, domain_id: int, params: dict | None = None,
-                       startup_timeout: float = 150.0, clock: bool = False):
-    """Start a node process and a client; yield (node, client); always stop both."""
-    node = NodeProcess(env, params)
+                       startup_timeout: float = 150.0, clock: bool = False,
+                       namespace: str = '', extra_params_files=()):
+    """Start a node process (under ``namespace``, with the shipped parameter file and then
+    ``extra_params_files``) and a client; yield (node, client); always stop both."""
+    ros_args = ('-r', f'__ns:={namespace}') if namespace else ()
+    node = NodeProcess(env, params, ros_args=ros_args, extra_params_files=extra_params_files)
     client = None
     try:
         with local_dds_environ(domain_id):
-            client = RosClient(domain_id)
+            client = RosClient(domain_id, node=f'{namespace}{NODE}')
             if clock:
                 client.start_clock()
             end = time.monotonic() + startup_timeout
@@ -317,11 +348,13 @@ def node_params_file() -> pathlib.Path:
 def running_node(ros_env, ros_domain_id):
     """``with running_node(params, clock=False) as (node, client):`` a node process
     (:class:`NodeProcess`) and an rclpy client (:class:`RosClient`) on this module's domain;
-    both are stopped when the block ends."""
+    both are stopped when the block ends. ``namespace='/sat1'`` starts it under a
+    namespace; ``extra_params_files`` are passed after the shipped parameter file."""
     def start(params: dict | None = None, *, startup_timeout: float = 150.0,
-              clock: bool = False):
+              clock: bool = False, namespace: str = '', extra_params_files=()):
         return start_running_node(ros_env, ros_domain_id, params,
-                                  startup_timeout=startup_timeout, clock=clock)
+                                  startup_timeout=startup_timeout, clock=clock,
+                                  namespace=namespace, extra_params_files=extra_params_files)
     return start
 
 

@@ -75,7 +75,8 @@ from thermal_piml_ros.radiation.beta_grid import BetaGrid
 NODE_NAME = 'thermal_estimator'
 CHECKPOINT_PARAMS = {'piml-a': 'checkpoints.piml_a', 'piml-as': 'checkpoints.piml_as',
                      'ann': 'checkpoints.ann'}
-STATE_FRAME = 'body'
+# QoS of every topic and service, chosen once (docs/ros_node.md, "QoS"). All volatile:
+# nothing is latched, a late joiner waits one period for the next message.
 # Service QoS: the default history of 10 lets Fast DDS drop responses under bursts from
 # several clients (all responses go through one writer; docs/ros_node.md, "Serving").
 SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -84,6 +85,16 @@ SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
 # best-effort publishers, e.g. a driver using SensorDataQoS), depth 100 for bursts.
 SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                         reliability=ReliabilityPolicy.BEST_EFFORT)
+# Loads and orbit state: best effort too (each message supersedes the one before, so a
+# sample lost under load costs nothing), keep last 10.
+INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.BEST_EFFORT)
+# ~/thermal_state and /diagnostics: reliable (offered reliable matches reliable and
+# best-effort subscribers), keep last 10 (the rclpy default; 1 s of states at 10 Hz).
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE)
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                             reliability=ReliabilityPolicy.RELIABLE)
 
 
 def f64(x) -> array.array:
@@ -129,7 +140,7 @@ class ThermalEstimatorNode(Node):
     """The ``thermal_estimator`` node (see the module docstring)."""
 
     def __init__(self, **kwargs):
-        super().__init__(NODE_NAME, **kwargs)
+        super().__init__(NODE_NAME, **{**parameters.NODE_OPTIONS, **kwargs})
         t_start = time.perf_counter()
         self.values, self.sc, rows = parameters.declare_parameters(self, load_spacecraft)
         self.rows = parameters.rows_by_name(rows)
@@ -197,11 +208,11 @@ class ThermalEstimatorNode(Node):
         # ---------------------------------------------------------------- ROS entities
         self.state_group = MutuallyExclusiveCallbackGroup()
         self.service_group = ReentrantCallbackGroup()
-        self.state_pub = self.create_publisher(ThermalState, '~/thermal_state', 10)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(ThermalLoads, '~/thermal_loads', self.loads_callback, 10,
-                                 callback_group=self.state_group)
-        self.create_subscription(OrbitState, '~/orbit_state', self.orbit_callback, 10,
+        self.state_pub = self.create_publisher(ThermalState, '~/thermal_state', STATE_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        self.create_subscription(ThermalLoads, '~/thermal_loads', self.loads_callback,
+                                 INPUT_QOS, callback_group=self.state_group)
+        self.create_subscription(OrbitState, '~/orbit_state', self.orbit_callback, INPUT_QOS,
                                  callback_group=self.state_group)
         self.create_subscription(Temperature, '~/measured_temperatures',
                                  self.measurement_callback, SENSOR_QOS,
@@ -441,7 +452,7 @@ class ThermalEstimatorNode(Node):
             return
         msg = ThermalState()
         msg.header.stamp = now.to_msg()
-        msg.header.frame_id = STATE_FRAME
+        msg.header.frame_id = self.values['frame_id']
         msg.model = self.models.in_use(self.values['estimator_model'])
         msg.surface_names = self.surface_names
         msg.nodalization = i32(snap['nodalization'])

@@ -13,6 +13,14 @@ on every runtime change (``ros2 param set``: an invalid value is rejected and
 the node keeps its old value). Rows marked ``read_only`` are fixed after start
 (rclpy refuses changes to them).
 
+The node is created with :data:`NODE_OPTIONS`: rclpy then declares every
+override it was given (params files, ``-p``) with the given value, so
+:func:`declare_parameters` sees them through the public API (``has_parameter``,
+``get_parameter``, ``list_parameters``), checks each given value before the row
+is declared with its descriptor, and finds the names the table does not know.
+Those are logged in one warning and undeclared (a shared ``/**:`` file may carry
+other nodes' parameters); they do not stop the node.
+
 This module imports ROS message types only inside :func:`descriptor` and
 :func:`declare_parameters`, so the table and the checks are usable without ROS.
 """
@@ -27,7 +35,7 @@ from dataclasses import dataclass
 from typing import Any, Mapping
 
 from thermal_piml_ros.common import paths
-from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
+from thermal_piml_ros.common.constants import BODY_FRAME_ID, DEFAULT_TEMPERATURE_K
 from thermal_piml_ros.estimation.limits import DEFAULT_LIMITS
 from thermal_piml_ros.geometry.spacecraft import MATERIAL_KEYS, Spacecraft
 from thermal_piml_ros.models.names import MODEL_NAMES, PHYSICS_MODELS
@@ -58,6 +66,7 @@ class Param:
     read_only: bool = False
     integer: bool = False
     range_from: Any = None      # (spacecraft) -> (lo, hi): a range the spacecraft decides
+    check: Any = None           # (value) -> problem or None: a further check of the row
 
     @property
     def spacecraft_ranged(self) -> bool:
@@ -87,6 +96,17 @@ def _surface_limit_default(sc: Spacecraft, key: tuple, values: Mapping) -> float
     return float(values[f'default_limits.{key[1]}'])
 
 
+def frame_id_problem(value: str) -> str | None:
+    """Why ``value`` is not a usable TF frame id (None when it is)."""
+    if not value:
+        return 'must not be empty'
+    if value.startswith('/'):
+        return f"must not start with '/' (tf2 frame ids are relative), got {_shown(value)}"
+    if any(c.isspace() or not c.isprintable() for c in value):
+        return f'must not contain whitespace or control characters, got {_shown(value)}'
+    return None
+
+
 _MAT_RANGES = {'emissivity': (0.0, 1.0, False, 'IR emissivity (0..1)'),
                'absorptivity': (0.0, 1.0, False, 'solar absorptivity (0..1)'),
                'specific_heat': (0.0, 1.0e5, True, 'specific heat, J/kg/K (> 0)'),
@@ -113,6 +133,11 @@ PARAMETERS = (
     Param('checkpoints.ann', 'models/ann_python.pt',
           'Checkpoint of ann (models/ann_td.pt: the ANN trained on the synthetic TD-format '
           'dataset).', read_only=True),
+    # --------------------------------------------------------------- frames
+    Param('frame_id', BODY_FRAME_ID,
+          'TF frame of ~/thermal_state (header.frame_id): the spacecraft body, REP-105 '
+          'base_link by default (the bags of thermal-piml generate use the same default).',
+          check=frame_id_problem),
     # --------------------------------------------------------------- rates and horizon
     Param('publish_rate_hz', 10.0, 'Rate of ~/thermal_state and of the estimator update, Hz.',
           lo=0.1, hi=100.0),
@@ -253,7 +278,7 @@ def value_problem(p: Param, value: Any) -> str | None:
             return f'must be a string, got {_shown(value)}'
         if p.choices and value not in p.choices:
             return f'must be one of {", ".join(p.choices)}, got {_shown(value)}'
-        return None
+        return p.check(value) if p.check else None
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return f'must be a number, got {_shown(value)}'
     if p.integer and not isinstance(value, int):
@@ -269,7 +294,7 @@ def value_problem(p: Param, value: Any) -> str | None:
         return f'must be {">" if p.lo_open else ">="} {p.lo:g}{why}, got {x:g}'
     if p.hi is not None and x > p.hi:
         return f'must be <= {p.hi:g}{why}, got {x:g}'
-    return None
+    return p.check(value) if p.check else None
 
 
 def cross_problems(values: Mapping, surface_names) -> list:
@@ -372,36 +397,77 @@ def descriptor(p: Param):
     return d
 
 
+#: Node keyword arguments :func:`declare_parameters` relies on: rclpy declares every
+#: override it was given (``--params-file``, ``-p``), so the given names and values are
+#: read with the public parameter API.
+NODE_OPTIONS = {'automatically_declare_parameters_from_overrides': True}
+#: Parameters rclpy declares on every node (not in the table, not unknown).
+ROS_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+ROS_PARAMETER_PREFIXES = ('qos_overrides.',)
+MAX_NAMES_SHOWN = 10
+
+
 def _declare(node, rows, values: dict) -> None:
-    """Declare ``rows`` on ``node`` (each once), collecting the effective values."""
+    """Declare ``rows`` on ``node`` (each once), collecting the effective values.
+
+    A row given as an override is already declared by rclpy (:data:`NODE_OPTIONS`):
+    its value is checked, then the row is declared again with its descriptor.
+    """
     from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-    overrides = getattr(node, '_parameter_overrides', {}) or {}
     for p in rows:
         default = float(p.default) if isinstance(p.default, float) else p.default
-        value, ignore = default, False
-        if p.name in overrides:
-            given = overrides[p.name].value
-            problem = value_problem(p, given)
+        value, given = default, node.has_parameter(p.name)
+        if given:
+            value = node.get_parameter(p.name).value
+            problem = value_problem(p, value)
             if problem:
                 raise ParameterError(f"parameter '{p.name}': {problem}")
-            if isinstance(default, float) and isinstance(given, int):
-                value, ignore = float(given), True     # accept 10 for 10.0
+            if isinstance(default, float):
+                value = float(value)                    # accept 10 for 10.0
+            node.undeclare_parameter(p.name)
         try:
-            param = node.declare_parameter(p.name, value, descriptor(p), ignore_override=ignore)
+            param = node.declare_parameter(p.name, value, descriptor(p), ignore_override=given)
         except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
             raise ParameterError(f"parameter '{p.name}': {exc}") from None
         values[p.name] = param.value
 
 
+def unknown_names(names, known) -> list:
+    """Sorted ``names`` that are neither in ``known`` nor rclpy's own parameters."""
+    return sorted(n for n in names if n not in known and n not in ROS_PARAMETERS
+                  and not n.startswith(ROS_PARAMETER_PREFIXES))
+
+
+def unknown_warning(unknown) -> str:
+    """The one-line warning naming the ignored parameters (at most MAX_NAMES_SHOWN)."""
+    shown = ', '.join(unknown[:MAX_NAMES_SHOWN])
+    if len(unknown) > MAX_NAMES_SHOWN:
+        shown += f' (and {len(unknown) - MAX_NAMES_SHOWN} more)'
+    return (f'ignoring {len(unknown)} parameter(s) that thermal_estimator does not know '
+            f'(a shared params file may hold other nodes\' parameters; the table is in '
+            f'docs/ros_node.md): {shown}')
+
+
+def _drop_unknown(node, known) -> None:
+    """Undeclare the overrides the table does not know, with one warning naming them."""
+    from rcl_interfaces.srv import ListParameters
+    names = node.list_parameters([], ListParameters.Request.DEPTH_RECURSIVE).names
+    unknown = unknown_names(names, known)
+    for name in unknown:
+        node.undeclare_parameter(name)
+    if unknown:
+        node.get_logger().warning(unknown_warning(unknown))
+
+
 def declare_parameters(node, load_spacecraft) -> tuple:
     """Declare every parameter of the table on ``node`` and validate them.
 
-    ``load_spacecraft(path) -> Spacecraft`` loads the file named by ``spacecraft_file``.
-    Returns (values dict, spacecraft with the overrides applied). Raises
-    :class:`ParameterError` naming the first bad parameter (also for parameters in
-    the params file that the table does not know).
+    ``node`` is created with :data:`NODE_OPTIONS`. ``load_spacecraft(path) ->
+    Spacecraft`` loads the file named by ``spacecraft_file``. Returns (values dict,
+    spacecraft with the overrides applied, rows). Raises :class:`ParameterError`
+    naming the first bad parameter; overrides the table does not know are undeclared
+    with one warning naming them.
     """
-    before = set(getattr(node, '_parameters', {}) or {})
     values: dict = {}
     rows1 = phase1_rows()
     _declare(node, rows1, values)
@@ -414,12 +480,7 @@ def declare_parameters(node, load_spacecraft) -> tuple:
     rows2 = expanded_rows(sc_file, values)
     _declare(node, rows2, values)
     check_values(rows1 + rows2, values, sc_file.surface_names)
-    overrides = getattr(node, '_parameter_overrides', {}) or {}
-    known = set(values) | before
-    unknown = sorted(n for n in overrides if n not in known and not n.startswith('qos_overrides.'))
-    if unknown:
-        raise ParameterError(f"parameter '{unknown[0]}': unknown parameter of thermal_estimator "
-                             f'(see docs/ros_node.md for the table)')
+    _drop_unknown(node, values)
     sc = apply_spacecraft_overrides(sc_file, values)
     if sc is not sc_file:     # materials moved the physical bounds: check those ranges again
         check_values([p for p in expanded_rows(sc, values) if p.spacecraft_ranged], values)
