@@ -75,6 +75,14 @@ def test_sim_time_drives_stamps(ros):
 
 
 @pytest.mark.ros
+def test_the_state_frame_is_base_link_by_default(ros):
+    """REP-105 body frame, the same as in the bags of ``generate`` (test/unit/test_bags.py)."""
+    _, client = ros
+    state = client.wait_for(client.latest_state, 20.0, 'thermal_state')
+    assert state.header.frame_id == 'base_link'
+
+
+@pytest.mark.ros
 def test_scenario_warn_then_error_on_one_surface_only(ros):
     """Measurements drive gimbal_1 into its warn margin, then past its max limit."""
     _, client = ros

@@ -89,8 +89,12 @@ def test_the_state_frame_follows_the_frame_id_parameter(ros):
 
 @pytest.mark.ros
 def test_best_effort_loads_and_orbit_reach_the_estimator(ros):
-    """Publishers with SensorDataQoS (best effort) are matched: orbit state, then loads
-    become the estimator's loads source (a reliable-only subscription would see neither)."""
+    """
+    Match publishers with SensorDataQoS (best effort) on both inputs.
+
+    Orbit state, then loads become the estimator's loads source (a reliable-only
+    subscription would see neither).
+    """
     from rclpy.qos import qos_profile_sensor_data
     _, client = ros
     base = f'{NS}/thermal_estimator'

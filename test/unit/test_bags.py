@@ -57,6 +57,7 @@ def test_generated_bags_decode_with_rosbags_and_rclpy(generated, storage):
                 counts[conn.topic] += 1
                 assert msg.header.stamp.sec == ours.header.stamp.sec
                 assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == stamp
+                assert msg.header.frame_id == ours.header.frame_id == 'base_link'   # as live
                 if conn.topic == bags.TOPIC_TEMPERATURES:
                     np.testing.assert_array_equal(msg.temperatures_k, rec.temperatures_k[i])
                     assert list(msg.surface_names) == sc.surface_names

@@ -1,4 +1,5 @@
-"""The thermal_estimator node's parameters: one table, declared once, validated in one place.
+"""
+The thermal_estimator node's parameters: one table, declared once, validated in one place.
 
 Every parameter is a row of :data:`PARAMETERS`. Rows whose name holds
 ``{material}`` or ``{surface}`` are templates, expanded once per material /
@@ -27,11 +28,11 @@ This module imports ROS message types only inside :func:`descriptor` and
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 import hashlib
 import math
 import os
 import pathlib
-from dataclasses import dataclass
 from typing import Any, Mapping
 
 from thermal_piml_ros.common import paths
@@ -49,7 +50,8 @@ class ParameterError(ValueError):
 
 @dataclass(frozen=True)
 class Param:
-    """One parameter row.
+    """
+    One parameter row.
 
     ``default`` is the value used when the params file does not set it; for
     template rows it is a callable ``(spacecraft, key, values) -> default``.
@@ -266,7 +268,7 @@ def phase1_rows() -> list:
 # ============================================================================ checks
 
 def _shown(value: Any, limit: int = 60) -> str:
-    """repr of a value, cut to ``limit`` characters (a huge value is not echoed back)."""
+    """Show ``repr(value)`` cut to ``limit`` characters (a huge value is not echoed back)."""
     text = repr(value)
     return text if len(text) <= limit else f'{text[:limit]}... ({len(text)} characters)'
 
@@ -334,9 +336,13 @@ def check_values(rows, values: Mapping, surface_names=()) -> None:
 # ============================================================================ spacecraft
 
 def resolve_path(path: str) -> pathlib.Path:
-    """Absolute path of ``path``: as given when absolute; else the first that exists of
-    the working directory and the shipped-file roots (source tree, installed share/);
-    else the working-directory one."""
+    """
+    Resolve ``path`` to an absolute path.
+
+    As given when absolute; else the first that exists of the working directory and
+    the shipped-file roots (source tree, installed share/); else the working-directory
+    one.
+    """
     p = pathlib.Path(os.path.expanduser(str(path)))
     if p.is_absolute():
         return p
@@ -348,7 +354,8 @@ def resolve_path(path: str) -> pathlib.Path:
 
 
 def apply_spacecraft_overrides(sc: Spacecraft, values: Mapping) -> Spacecraft:
-    """The spacecraft with material properties and node limits taken from ``values``.
+    """
+    Return the spacecraft with material properties and node limits taken from ``values``.
 
     When anything differs from the file, the content hash changes too, so on-disk
     caches keyed by it (view factors, orbit loads) are not reused for other materials.
@@ -408,7 +415,8 @@ MAX_NAMES_SHOWN = 10
 
 
 def _declare(node, rows, values: dict) -> None:
-    """Declare ``rows`` on ``node`` (each once), collecting the effective values.
+    """
+    Declare ``rows`` on ``node`` (each once), collecting the effective values.
 
     A row given as an override is already declared by rclpy (:data:`NODE_OPTIONS`):
     its value is checked, then the row is declared again with its descriptor.
@@ -439,12 +447,12 @@ def unknown_names(names, known) -> list:
 
 
 def unknown_warning(unknown) -> str:
-    """The one-line warning naming the ignored parameters (at most MAX_NAMES_SHOWN)."""
+    """Word the one-line warning naming the ignored parameters (at most MAX_NAMES_SHOWN)."""
     shown = ', '.join(unknown[:MAX_NAMES_SHOWN])
     if len(unknown) > MAX_NAMES_SHOWN:
         shown += f' (and {len(unknown) - MAX_NAMES_SHOWN} more)'
     return (f'ignoring {len(unknown)} parameter(s) that thermal_estimator does not know '
-            f'(a shared params file may hold other nodes\' parameters; the table is in '
+            f"(a shared params file may hold other nodes' parameters; the table is in "
             f'docs/ros_node.md): {shown}')
 
 
@@ -460,7 +468,8 @@ def _drop_unknown(node, known) -> None:
 
 
 def declare_parameters(node, load_spacecraft) -> tuple:
-    """Declare every parameter of the table on ``node`` and validate them.
+    """
+    Declare every parameter of the table on ``node`` and validate them.
 
     ``node`` is created with :data:`NODE_OPTIONS`. ``load_spacecraft(path) ->
     Spacecraft`` loads the file named by ``spacecraft_file``. Returns (values dict,
