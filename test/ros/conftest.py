@@ -1,4 +1,5 @@
-"""Fixtures of the ROS tests: a real node process, real clients, DDS on loopback.
+"""
+Fixtures of the ROS tests: a real node process, real clients, DDS on loopback.
 
 Every test module here gets its own ``ROS_DOMAIN_ID`` (fixture ``ros_domain_id``:
 1..101, derived from the pid and the module name) and, for the whole module, the
@@ -21,9 +22,8 @@ import tempfile
 import threading
 import time
 
-import pytest
 from helpers import REPO_ROOT as REPO
-
+import pytest
 from thermal_piml_ros.common.io_utils import patched_environ
 
 PARAMS_FILE = REPO / 'config' / 'thermal_estimator.yaml'
@@ -32,13 +32,13 @@ PY = sys.executable
 
 
 def domain_id_for(module_name: str) -> int:
-    """A ROS_DOMAIN_ID in 1..101 for one test module of this pytest process."""
+    """Pick a ROS_DOMAIN_ID in 1..101 for one test module of this pytest process."""
     salt = sum((i + 1) * ord(c) for i, c in enumerate(module_name))
     return 1 + (os.getpid() * 13 + salt) % 101
 
 
 def child_env(domain_id: int) -> dict:
-    """The whole current environment plus the local-DDS settings and the repo on PYTHONPATH."""
+    """Return the current environment plus the local-DDS settings, the repo on PYTHONPATH."""
     env = dict(os.environ)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['ROS_DOMAIN_ID'] = str(domain_id)
@@ -184,8 +184,11 @@ class RosClient:
         return None
 
     def latest_diagnostics(self, after: float = 0.0, prefix: str = 'thermal_estimator:'):
-        """The newest /diagnostics array from the node (received after ``after``) as
-        {status name: Status}, or None."""
+        """
+        Return the newest /diagnostics array from the node, or None.
+
+        Only arrays received after ``after`` count; the result is {status name: Status}.
+        """
         from thermal_piml_ros.node.diagnostics import from_msg
         with self.lock:
             for t, m in reversed(self.diagnostics):
@@ -224,7 +227,7 @@ class RosClient:
         self._clock_stop = stop
 
     def set_parameters(self, values: dict, timeout: float = 10.0):
-        """SetParameters on the node; returns the list of SetParametersResult."""
+        """Call SetParameters on the node; returns the list of SetParametersResult."""
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
         cli = self.node.create_client(SetParameters, f'{self.node_path}/set_parameters')
@@ -243,7 +246,7 @@ class RosClient:
             self.node.destroy_client(cli)
 
     def get_parameters(self, names, timeout: float = 10.0) -> dict:
-        """GetParameters on the node; returns {name: python value} (None when not set)."""
+        """Call GetParameters on the node; returns {name: python value} (None: not set)."""
         from rcl_interfaces.srv import GetParameters
         from rclpy.parameter import parameter_value_to_python
         cli = self.node.create_client(GetParameters, f'{self.node_path}/get_parameters')
@@ -257,7 +260,7 @@ class RosClient:
             self.node.destroy_client(cli)
 
     def list_parameters(self, timeout: float = 10.0) -> list:
-        """ListParameters on the node (every name, recursively)."""
+        """Call ListParameters on the node (every name, recursively)."""
         from rcl_interfaces.srv import ListParameters
         cli = self.node.create_client(ListParameters, f'{self.node_path}/list_parameters')
         try:
@@ -291,8 +294,12 @@ def local_dds_environ(domain_id: int):
 def start_running_node(env: dict, domain_id: int, params: dict | None = None,
                        startup_timeout: float = 150.0, clock: bool = False,
                        namespace: str = '', extra_params_files=()):
-    """Start a node process (under ``namespace``, with the shipped parameter file and then
-    ``extra_params_files``) and a client; yield (node, client); always stop both."""
+    """
+    Start a node process and a client; yield (node, client); always stop both.
+
+    The node runs under ``namespace`` with the shipped parameter file, then
+    ``extra_params_files``.
+    """
     ros_args = ('-r', f'__ns:={namespace}') if namespace else ()
     node = NodeProcess(env, params, ros_args=ros_args, extra_params_files=extra_params_files)
     client = None
@@ -321,7 +328,7 @@ def start_running_node(env: dict, domain_id: int, params: dict | None = None,
 
 @pytest.fixture(scope='module')
 def ros_domain_id(request) -> int:
-    """This test module's ROS_DOMAIN_ID."""
+    """Give this test module's ROS_DOMAIN_ID."""
     return domain_id_for(request.module.__name__)
 
 
@@ -334,22 +341,26 @@ def local_dds(ros_domain_id):
 
 @pytest.fixture(scope='module')
 def ros_env(ros_domain_id) -> dict:
-    """The environment for child processes (node, CLI, client scripts) of this module."""
+    """Give the environment of child processes (node, CLI, client scripts) of this module."""
     return child_env(ros_domain_id)
 
 
 @pytest.fixture(scope='session')
 def node_params_file() -> pathlib.Path:
-    """The shipped parameter file of the node (config/thermal_estimator.yaml)."""
+    """Give the shipped parameter file of the node (config/thermal_estimator.yaml)."""
     return PARAMS_FILE
 
 
 @pytest.fixture(scope='module')
 def running_node(ros_env, ros_domain_id):
-    """``with running_node(params, clock=False) as (node, client):`` a node process
-    (:class:`NodeProcess`) and an rclpy client (:class:`RosClient`) on this module's domain;
-    both are stopped when the block ends. ``namespace='/sat1'`` starts it under a
-    namespace; ``extra_params_files`` are passed after the shipped parameter file."""
+    """
+    Start a node process and a client on this module's domain, as a context manager.
+
+    ``with running_node(params, clock=False) as (node, client):`` gives a
+    :class:`NodeProcess` and a :class:`RosClient`; both are stopped when the block ends.
+    ``namespace='/sat1'`` starts it under a namespace; ``extra_params_files`` are passed
+    after the shipped parameter file.
+    """
     def start(params: dict | None = None, *, startup_timeout: float = 150.0,
               clock: bool = False, namespace: str = '', extra_params_files=()):
         return start_running_node(ros_env, ros_domain_id, params,
@@ -360,8 +371,11 @@ def running_node(ros_env, ros_domain_id):
 
 @pytest.fixture(scope='module')
 def run_client_script(ros_env):
-    """``run_client_script(code, timeout=60)``: a short Python client script as its own
-    process on this module's domain (returns the CompletedProcess)."""
+    """
+    Run a short Python client script as its own process on this module's domain.
+
+    ``run_client_script(code, timeout=60)`` returns the CompletedProcess.
+    """
     def run(code: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
         return subprocess.run([PY, '-c', code], env=ros_env, cwd=REPO, capture_output=True,
                               text=True, timeout=timeout)
@@ -377,8 +391,12 @@ class NamespacedNodeProcess(NodeProcess):
 
 @pytest.fixture(scope='module')
 def namespaced_node(ros_env):
-    """``with namespaced_node('/sat1', params) as node:`` a node process under a namespace
-    (stopped when the block ends); the caller waits for what it needs."""
+    """
+    Start a node process under a namespace, as a context manager.
+
+    ``with namespaced_node('/sat1', params) as node:``; the node is stopped when the
+    block ends; the caller waits for what it needs.
+    """
     @contextlib.contextmanager
     def start(namespace: str, params: dict | None = None):
         node = NamespacedNodeProcess(ros_env, namespace, params)

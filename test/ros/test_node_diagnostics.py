@@ -1,4 +1,5 @@
-"""/diagnostics, fallback, limits scenario, parameters and sim time of thermal_estimator.
+"""
+/diagnostics, fallback, limits scenario, parameters and sim time of thermal_estimator.
 
 The ROS tests share one node process started with a corrupt piml-a checkpoint
 (fallback path), the persistence model as estimator (the estimate changes only
@@ -13,9 +14,8 @@ import subprocess
 import sys
 import time
 
-import pytest
 from helpers import REPO_ROOT
-
+import pytest
 from thermal_piml_ros.estimation.limits import ERROR, OK, WARN
 
 SIM_START = 1000.0
@@ -136,8 +136,11 @@ def test_orbit_state_becomes_the_loads_source(ros):
 
 @pytest.mark.ros
 def test_best_effort_sensor_readings_reach_the_estimator(ros):
-    """A driver publishing with SensorDataQoS (best effort) is matched: its readings are
-    applied (a reliable-only subscription would be incompatible and apply none)."""
+    """
+    Match a driver publishing with SensorDataQoS (best effort): its readings are applied.
+
+    A reliable-only subscription would be incompatible and apply none.
+    """
     from rclpy.qos import qos_profile_sensor_data
     _, client = ros
     pub = client.node.create_publisher(client.Temperature,
@@ -194,11 +197,15 @@ def test_sigint_stops_the_node_with_exit_0_within_2s(ros):
 
 @pytest.mark.ros
 def test_invalid_params_file_exits_naming_the_parameter(tmp_path, ros_env, node_params_file):
+    """
+    Stop the node on a bad value of a known parameter, naming it.
+
+    Unknown names only warn (test/ros/test_node_namespace.py).
+    """
     text = node_params_file.read_text()
     cases = {
         'publish_rate_hz': text.replace('publish_rate_hz: 10.0', 'publish_rate_hz: -5.0'),
         'materials.main.emissivity': text.replace('emissivity: 0.82', 'emissivity: 1.5'),
-        'publish_rte_hz': text.replace('publish_rate_hz: 10.0', 'publish_rte_hz: 10.0'),
         'limits.gimbal_1': text.replace('gimbal_1:      {min_k: 213.15',
                                         'gimbal_1:      {min_k: 413.15'),
     }

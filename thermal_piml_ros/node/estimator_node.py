@@ -1,4 +1,5 @@
-"""rclpy node ``thermal_estimator``: prediction service, estimator topic and /diagnostics.
+"""
+The rclpy node ``thermal_estimator``: prediction service, estimator topic, /diagnostics.
 
 Interface (SPEC section 8, docs/ros_node.md):
 
@@ -39,10 +40,10 @@ import sys
 import threading
 import time
 
-import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
@@ -58,10 +59,10 @@ from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.common.jax_setup import configure_jax
 from thermal_piml_ros.estimation.batched_prediction import ComputeBudget, PredictionBatcher
 from thermal_piml_ros.estimation.deadline import DeadlineMonitor
-from thermal_piml_ros.estimation.forecast import run_forecast, warm_up_forecast
 from thermal_piml_ros.estimation.estimator import EstimatorConfig, ThermalEstimator
-from thermal_piml_ros.estimation.limits import SurfaceLimits, check_limits
-from thermal_piml_ros.estimation.model_set import ModelSet, default_orbit_loads
+from thermal_piml_ros.estimation.forecast import run_forecast, warm_up_forecast
+from thermal_piml_ros.estimation.limits import check_limits, SurfaceLimits
+from thermal_piml_ros.estimation.model_set import default_orbit_loads, ModelSet
 from thermal_piml_ros.estimation.prediction_service import prepare_prediction, solve_prepared
 from thermal_piml_ros.estimation.request_pool import RequestPool
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
@@ -107,8 +108,7 @@ def i32(x) -> array.array:
 
 
 class RosLogHandler(logging.Handler):
-    """Forwards the core's ``logging`` records (cache misses, grid progress) to the node's
-    logger."""
+    """Forward the core's ``logging`` records (cache misses, grid progress) to the node."""
 
     def __init__(self, logger):
         super().__init__(logging.INFO)
@@ -244,8 +244,11 @@ class ThermalEstimatorNode(Node):
             f'(calibrated {1e9 * self.budget.seconds_per_node_step:.1f} ns per node-step)')
 
     def _compute_grid_in_background(self) -> None:
-        """The beta-grid tables missing from the disk cache, computed once at low CPU
-        priority (then loaded as far as the cache cap allows)."""
+        """
+        Compute the beta-grid tables missing from the disk cache, once, at low CPU priority.
+
+        They are then loaded as far as the cache cap allows.
+        """
         missing = self._grid_missing
         if not missing:
             return
@@ -275,9 +278,13 @@ class ThermalEstimatorNode(Node):
 
     # ------------------------------------------------------------------ settings
     def _start_estimator(self) -> ThermalEstimator:
-        """The estimator, after the start-up checks: the initial temperature within the
-        physical bounds and the estimator model able to propagate by one update period
-        (else :class:`parameters.ParameterError`, naming the parameter)."""
+        """
+        Build the estimator, after the start-up checks.
+
+        The initial temperature must be within the physical bounds and the estimator
+        model able to propagate by one update period (else
+        :class:`parameters.ParameterError`, naming the parameter).
+        """
         v = self.values
         est_model, _ = self.models.get(v['estimator_model'])
         try:
@@ -291,7 +298,7 @@ class ThermalEstimatorNode(Node):
         except ValueError as exc:
             raise parameters.ParameterError(
                 f"parameter 'estimator_model': {self.models.in_use(v['estimator_model'])} "
-                f"{one_line(exc)}") from None
+                f'{one_line(exc)}') from None
         return est
 
     def _estimator_config(self) -> EstimatorConfig:
@@ -412,7 +419,8 @@ class ThermalEstimatorNode(Node):
 
     # ------------------------------------------------------------------ periodic
     def update_callback(self) -> None:
-        """Propagate the estimate to the node clock and publish ~/thermal_state.
+        """
+        Propagate the estimate to the node clock and publish ~/thermal_state.
 
         A divergent propagation keeps the last good estimate (ERROR, counted); a clamped
         one is a WARN; a state that fails the physical-bounds check is never published.
@@ -464,8 +472,12 @@ class ThermalEstimatorNode(Node):
         self.deadlines.record(now_s, time.perf_counter() - t0)
 
     def diagnostics_callback(self) -> None:
-        """Publish /diagnostics (on the steady clock: it goes on when the node clock stops,
-        e.g. ``use_sim_time`` without /clock, and then reports the estimator as STALE)."""
+        """
+        Publish /diagnostics, on the steady clock.
+
+        It goes on when the node clock stops (e.g. ``use_sim_time`` without /clock) and
+        then reports the estimator as STALE.
+        """
         now = self.get_clock().now()
         now_s = now.nanoseconds * 1e-9
         with self.lock:
@@ -523,9 +535,13 @@ class ThermalEstimatorNode(Node):
         return solve_prepared(self.models, prep)
 
     def executor_threads(self) -> int:
-        """Executor threads: every request the pool may hold (queued or running) can block
-        one while it waits for its answer, and the estimator's callbacks still find free
-        ones (the pool refuses beyond ``service.max_pending``)."""
+        """
+        Count the executor threads the node needs.
+
+        Every request the pool may hold (queued or running) can block one while it waits
+        for its answer, and the estimator's callbacks still find free ones (the pool
+        refuses beyond ``service.max_pending``).
+        """
         return self.pool.max_pending + self.pool.workers + 4
 
     def predict_callback(self, request, response):
@@ -568,8 +584,11 @@ class ThermalEstimatorNode(Node):
         return response
 
     def forecast_callback(self, request, response):
-        """~/forecast_temperatures: request -> :func:`run_forecast` -> response; every failure
-        is an answer with success = false and one line."""
+        """
+        Answer ~/forecast_temperatures: request -> :func:`run_forecast` -> response.
+
+        Every failure is an answer with success = false and one line.
+        """
         response.surface_names = self.surface_names
         try:
             if request.use_current_orbit:
@@ -660,9 +679,12 @@ def main(args=None) -> int:
 
 
 def _exit_if_callbacks_still_running(rc: int) -> None:
-    """End the process now when executor threads are still busy (e.g. a request with a
-    six-hour horizon): the interpreter would otherwise join them, and a stop must take
-    well under 2 s. Their answers could not be sent any more anyway."""
+    """
+    End the process now when executor threads are still busy.
+
+    E.g. a request with a six-hour horizon: the interpreter would otherwise join them,
+    and a stop must take well under 2 s. Their answers could not be sent any more anyway.
+    """
     busy = [t for t in threading.enumerate()
             if t is not threading.main_thread() and t.is_alive() and not t.daemon]
     if busy:
