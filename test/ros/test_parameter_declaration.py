@@ -8,7 +8,10 @@ or by node name, ``-p`` overrides, a namespace.
 from __future__ import annotations
 
 import contextlib
+import subprocess
+import sys
 
+from helpers import REPO_ROOT
 import pytest
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
 from thermal_piml_ros.node import parameters
@@ -90,3 +93,25 @@ def test_a_node_without_the_options_still_gets_the_file_values(declared):
     values, node, _ = declared(None, '-p', 'frame_id:=sat_body', options={})
     assert values['frame_id'] == 'sat_body'
     assert values['limits.optical_bench.max_k'] == 318.15
+
+
+@pytest.mark.ros
+def test_an_empty_list_in_a_shared_file_is_no_crash(ros_env, node_params_file, tmp_path):
+    """
+    Fall back to declaration without automatic overrides when rclpy cannot declare one.
+
+    rclpy cannot declare an empty list (no type) automatically: the node is created
+    without that option and still validates the rows (a bad value: exit 2 naming it).
+    """
+    shared = tmp_path / 'shared.yaml'
+    shared.write_text(yaml.safe_dump({'/**': {'ros__parameters': {
+        'plugins': [], 'publish_rate_hz': -5.0}}}))
+    r = subprocess.run(
+        [sys.executable, '-m', 'thermal_piml_ros.node.estimator_node', '--ros-args',
+         '--params-file', str(node_params_file), '--params-file', str(shared)],
+        cwd=REPO_ROOT, env=ros_env, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stderr[-1000:]
+    lines = [x for x in r.stderr.splitlines() if x.strip()]
+    assert any('[WARN]' in x and 'parameter names are not checked' in x for x in lines)
+    assert lines[-1].startswith("thermal_estimator: error: parameter 'publish_rate_hz'")
+    assert 'Traceback' not in r.stderr and 'PARAMETER_NOT_SET' not in r.stderr

@@ -146,7 +146,7 @@ def test_orbit_states_outside_their_ranges_are_counted(sc, hf):
 
 def test_the_innovation_gate_is_on_by_default_with_the_documented_threshold(sc):
     cfg = yaml.safe_load((REPO_ROOT / 'config' / 'thermal_estimator.yaml').read_text())
-    tuning = cfg['thermal_estimator']['ros__parameters']['estimator']
+    tuning = cfg['/**']['ros__parameters']['estimator']
     row = parameters.rows_by_name(parameters.phase1_rows())['estimator.innovation_gate_sigma']
     assert EstimatorConfig().innovation_gate_sigma == row.default == 5.0
     assert tuning['innovation_gate_sigma'] == 5.0

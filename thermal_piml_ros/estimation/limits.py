@@ -103,7 +103,8 @@ def limits_from_params_file(path, surface_names: Sequence[str]) -> dict:
                 params = value.get('ros__parameters')
                 break
     if not isinstance(params, dict):
-        raise ValueError(f'params file {p}: no "thermal_estimator: ros__parameters:" section')
+        raise ValueError(f'params file {p}: no "/**: ros__parameters:" (or '
+                         f'"thermal_estimator: ros__parameters:") section')
     fields = ('min_k', 'max_k', 'warn_margin_k')
 
     def read(where: str, group, base: SurfaceLimits) -> SurfaceLimits:

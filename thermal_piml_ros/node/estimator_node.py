@@ -140,7 +140,15 @@ class ThermalEstimatorNode(Node):
     """The ``thermal_estimator`` node (see the module docstring)."""
 
     def __init__(self, **kwargs):
-        super().__init__(NODE_NAME, **{**parameters.NODE_OPTIONS, **kwargs})
+        options = {**parameters.NODE_OPTIONS, **kwargs}
+        try:
+            super().__init__(NODE_NAME, **options)
+        except ValueError as exc:     # an override rclpy cannot declare: an empty list
+            if not options['automatically_declare_parameters_from_overrides']:
+                raise
+            raise parameters.OverridesNotDeclarable(one_line(exc)) from None
+        if not options['automatically_declare_parameters_from_overrides']:
+            self.get_logger().warning(parameters.UNCHECKED_WARNING)
         t_start = time.perf_counter()
         self.values, self.sc, rows = parameters.declare_parameters(self, load_spacecraft)
         self.rows = parameters.rows_by_name(rows)
@@ -642,6 +650,19 @@ class ThermalEstimatorNode(Node):
         return response
 
 
+def create_node() -> ThermalEstimatorNode:
+    """
+    Create the node, with the overrides declared automatically where rclpy can.
+
+    Without them (an override is an empty list, which rclpy cannot declare) the node
+    still starts, with one warning that unknown names go unreported.
+    """
+    try:
+        return ThermalEstimatorNode()
+    except parameters.OverridesNotDeclarable:
+        return ThermalEstimatorNode(automatically_declare_parameters_from_overrides=False)
+
+
 def main(args=None) -> int:
     """Console script ``thermal_estimator``: exit 0 on SIGINT/SIGTERM, 2 on bad parameters."""
     limit_blas_threads()
@@ -655,7 +676,7 @@ def main(args=None) -> int:
     executor = None
     rc = 0
     try:
-        node = ThermalEstimatorNode()
+        node = create_node()
         executor = MultiThreadedExecutor(num_threads=node.executor_threads())
         rclpy.spin(node, executor=executor)
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -20,7 +20,10 @@ override it was given (params files, ``-p``) with the given value, so
 ``get_parameter``, ``list_parameters``), checks each given value before the row
 is declared with its descriptor, and finds the names the table does not know.
 Those are logged in one warning and undeclared (a shared ``/**:`` file may carry
-other nodes' parameters); they do not stop the node.
+other nodes' parameters); they do not stop the node. rclpy cannot declare an
+override whose value is an empty list (it has no type): then the node is created
+without :data:`NODE_OPTIONS`, rclpy applies the overrides as each row is declared,
+and unknown names go unreported (:data:`UNCHECKED_WARNING`).
 
 This module imports ROS message types only inside :func:`descriptor` and
 :func:`declare_parameters`, so the table and the checks are usable without ROS.
@@ -46,6 +49,10 @@ from thermal_piml_ros.physics.physical_bounds import physical_bounds
 
 class ParameterError(ValueError):
     """An invalid parameter value; the message starts with the parameter's name."""
+
+
+class OverridesNotDeclarable(RuntimeError):
+    """rclpy could not declare the overrides automatically (an empty list has no type)."""
 
 
 @dataclass(frozen=True)
@@ -411,6 +418,9 @@ NODE_OPTIONS = {'automatically_declare_parameters_from_overrides': True}
 #: Parameters rclpy declares on every node (not in the table, not unknown).
 ROS_PARAMETERS = ('use_sim_time', 'start_type_description_service')
 ROS_PARAMETER_PREFIXES = ('qos_overrides.',)
+UNCHECKED_WARNING = ('parameter names are not checked: the overrides are not declared '
+                     'automatically (rclpy cannot declare one that is an empty list), so '
+                     'names thermal_estimator does not know are ignored unreported')
 MAX_NAMES_SHOWN = 10
 
 
