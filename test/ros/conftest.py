@@ -1,4 +1,5 @@
-"""Fixtures of the ROS tests: a real node process, real clients, DDS on loopback.
+"""
+Fixtures of the ROS tests: a real node process, real clients, DDS on loopback.
 
 Every test module here gets its own ``ROS_DOMAIN_ID`` (fixture ``ros_domain_id``:
 1..101, derived from the pid and the module name) and, for the whole module, the
@@ -21,9 +22,8 @@ import tempfile
 import threading
 import time
 
-import pytest
 from helpers import REPO_ROOT as REPO
-
+import pytest
 from thermal_piml_ros.common.io_utils import patched_environ
 
 PARAMS_FILE = REPO / 'config' / 'thermal_estimator.yaml'
@@ -32,13 +32,13 @@ PY = sys.executable
 
 
 def domain_id_for(module_name: str) -> int:
-    """A ROS_DOMAIN_ID in 1..101 for one test module of this pytest process."""
+    """Pick a ROS_DOMAIN_ID in 1..101 for one test module of this pytest process."""
     salt = sum((i + 1) * ord(c) for i, c in enumerate(module_name))
     return 1 + (os.getpid() * 13 + salt) % 101
 
 
 def child_env(domain_id: int) -> dict:
-    """The whole current environment plus the local-DDS settings and the repo on PYTHONPATH."""
+    """Return the current environment plus the local-DDS settings, the repo on PYTHONPATH."""
     env = dict(os.environ)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env['ROS_DOMAIN_ID'] = str(domain_id)
@@ -55,12 +55,13 @@ class NodeProcess:
 
     def __init__(self, env: dict, params: dict | None = None,
                  params_file: pathlib.Path | str | None = PARAMS_FILE, ros_args=(),
-                 executable=(PY, '-m', 'thermal_piml_ros.node.estimator_node'), cwd=REPO):
+                 executable=(PY, '-m', 'thermal_piml_ros.node.estimator_node'), cwd=REPO,
+                 extra_params_files=()):
         self.log = tempfile.NamedTemporaryFile('w+', prefix='thermal_estimator_',
                                                suffix='.log', delete=False)
         cmd = [*executable, '--ros-args', *ros_args]
-        if params_file:
-            cmd += ['--params-file', str(params_file)]
+        for path in ([params_file] if params_file else []) + list(extra_params_files):
+            cmd += ['--params-file', str(path)]
         for k, v in (params or {}).items():
             cmd += ['-p', f'{k}:={v}']
         self.cmd = cmd
@@ -115,6 +116,7 @@ class RosClient:
         from thermal_piml_interfaces.srv import PredictTemperatures
 
         self.rclpy = rclpy
+        self.node_path = node
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id,
                    signal_handler_options=SignalHandlerOptions.NO)
@@ -183,8 +185,11 @@ class RosClient:
         return None
 
     def latest_diagnostics(self, after: float = 0.0, prefix: str = 'thermal_estimator:'):
-        """The newest /diagnostics array from the node (received after ``after``) as
-        {status name: Status}, or None."""
+        """
+        Return the newest /diagnostics array from the node, or None.
+
+        Only arrays received after ``after`` count; the result is {status name: Status}.
+        """
         from thermal_piml_ros.node.diagnostics import from_msg
         with self.lock:
             for t, m in reversed(self.diagnostics):
@@ -223,10 +228,10 @@ class RosClient:
         self._clock_stop = stop
 
     def set_parameters(self, values: dict, timeout: float = 10.0):
-        """SetParameters on the node; returns the list of SetParametersResult."""
+        """Call SetParameters on the node; returns the list of SetParametersResult."""
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
-        cli = self.node.create_client(SetParameters, f'{NODE}/set_parameters')
+        cli = self.node.create_client(SetParameters, f'{self.node_path}/set_parameters')
         try:
             assert cli.wait_for_service(timeout_sec=timeout)
             req = SetParameters.Request(parameters=[
@@ -238,6 +243,32 @@ class RosClient:
                 time.sleep(0.01)
             assert future.done(), 'set_parameters timed out'
             return future.result().results
+        finally:
+            self.node.destroy_client(cli)
+
+    def get_parameters(self, names, timeout: float = 10.0) -> dict:
+        """Call GetParameters on the node; returns {name: python value} (None: not set)."""
+        from rcl_interfaces.srv import GetParameters
+        from rclpy.parameter import parameter_value_to_python
+        cli = self.node.create_client(GetParameters, f'{self.node_path}/get_parameters')
+        try:
+            assert cli.wait_for_service(timeout_sec=timeout)
+            future = cli.call_async(GetParameters.Request(names=list(names)))
+            self.wait_for(future.done, timeout, 'get_parameters')
+            return {n: parameter_value_to_python(v)
+                    for n, v in zip(names, future.result().values)}
+        finally:
+            self.node.destroy_client(cli)
+
+    def list_parameters(self, timeout: float = 10.0) -> list:
+        """Call ListParameters on the node (every name, recursively)."""
+        from rcl_interfaces.srv import ListParameters
+        cli = self.node.create_client(ListParameters, f'{self.node_path}/list_parameters')
+        try:
+            assert cli.wait_for_service(timeout_sec=timeout)
+            future = cli.call_async(ListParameters.Request())
+            self.wait_for(future.done, timeout, 'list_parameters')
+            return list(future.result().result.names)
         finally:
             self.node.destroy_client(cli)
 
@@ -263,13 +294,21 @@ def local_dds_environ(domain_id: int):
 @contextlib.contextmanager
 def start_running_node(env: dict, domain_id: int, params: dict | None = None,
                        startup_timeout: float = 150.0, clock: bool = False,
-                       node: NodeProcess | None = None):
-    """Start a node process (or take ``node``) and a client; yield both; always stop both."""
-    node = NodeProcess(env, params) if node is None else node
+                       node: NodeProcess | None = None, namespace: str = '',
+                       extra_params_files=()):
+    """
+    Start a node process (or take ``node``) and a client; yield both; always stop both.
+
+    The node runs under ``namespace`` with the shipped parameter file, then
+    ``extra_params_files``.
+    """
+    if node is None:
+        ros_args = ('-r', f'__ns:={namespace}') if namespace else ()
+        node = NodeProcess(env, params, ros_args=ros_args, extra_params_files=extra_params_files)
     client = None
     try:
         with local_dds_environ(domain_id):
-            client = RosClient(domain_id)
+            client = RosClient(domain_id, node=f'{namespace}{NODE}')
             if clock:
                 client.start_clock()
             end = time.monotonic() + startup_timeout
@@ -292,7 +331,7 @@ def start_running_node(env: dict, domain_id: int, params: dict | None = None,
 
 @pytest.fixture(scope='module')
 def ros_domain_id(request) -> int:
-    """This test module's ROS_DOMAIN_ID."""
+    """Give this test module's ROS_DOMAIN_ID."""
     return domain_id_for(request.module.__name__)
 
 
@@ -305,35 +344,45 @@ def local_dds(ros_domain_id):
 
 @pytest.fixture(scope='module')
 def ros_env(ros_domain_id) -> dict:
-    """The environment for child processes (node, CLI, client scripts) of this module."""
+    """Give the environment of child processes (node, CLI, client scripts) of this module."""
     return child_env(ros_domain_id)
 
 
 @pytest.fixture(scope='session')
 def node_params_file() -> pathlib.Path:
-    """The shipped parameter file of the node (config/thermal_estimator.yaml)."""
+    """Give the shipped parameter file of the node (config/thermal_estimator.yaml)."""
     return PARAMS_FILE
 
 
 @pytest.fixture(scope='module')
 def running_node(ros_env, ros_domain_id):
-    """``with running_node(params, clock=False) as (node, client):`` a node process
-    (:class:`NodeProcess`) and an rclpy client (:class:`RosClient`) on this module's domain;
-    both are stopped when the block ends. ``env=`` replaces the environment and further
-    keywords go to :class:`NodeProcess` (``executable=``, ``params_file=``, ``cwd=``)."""
+    """
+    Start a node process and a client on this module's domain, as a context manager.
+
+    ``with running_node(params, clock=False) as (node, client):`` gives a
+    :class:`NodeProcess` and a :class:`RosClient`; both are stopped when the block ends.
+    ``namespace='/sat1'`` starts it under a namespace; ``extra_params_files`` are passed
+    after the shipped parameter file. ``env=`` replaces the environment and further
+    keywords go to :class:`NodeProcess` (``executable=``, ``params_file=``, ``cwd=``).
+    """
     def start(params: dict | None = None, *, startup_timeout: float = 150.0,
-              clock: bool = False, env: dict | None = None, **node_options):
+              clock: bool = False, env: dict | None = None, namespace: str = '',
+              extra_params_files=(), **node_options):
         env = ros_env if env is None else env
         node = NodeProcess(env, params, **node_options) if node_options else None
         return start_running_node(env, ros_domain_id, params, node=node,
-                                  startup_timeout=startup_timeout, clock=clock)
+                                  startup_timeout=startup_timeout, clock=clock,
+                                  namespace=namespace, extra_params_files=extra_params_files)
     return start
 
 
 @pytest.fixture(scope='module')
 def run_client_script(ros_env):
-    """``run_client_script(code, timeout=60)``: a short Python client script as its own
-    process on this module's domain (returns the CompletedProcess)."""
+    """
+    Run a short Python client script as its own process on this module's domain.
+
+    ``run_client_script(code, timeout=60)`` returns the CompletedProcess.
+    """
     def run(code: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
         return subprocess.run([PY, '-c', code], env=ros_env, cwd=REPO, capture_output=True,
                               text=True, timeout=timeout)
@@ -349,8 +398,12 @@ class NamespacedNodeProcess(NodeProcess):
 
 @pytest.fixture(scope='module')
 def namespaced_node(ros_env):
-    """``with namespaced_node('/sat1', params) as node:`` a node process under a namespace
-    (stopped when the block ends); the caller waits for what it needs."""
+    """
+    Start a node process under a namespace, as a context manager.
+
+    ``with namespaced_node('/sat1', params) as node:``; the node is stopped when the
+    block ends; the caller waits for what it needs.
+    """
     @contextlib.contextmanager
     def start(namespace: str, params: dict | None = None):
         node = NamespacedNodeProcess(ros_env, namespace, params)

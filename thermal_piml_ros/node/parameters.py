@@ -1,4 +1,5 @@
-"""The thermal_estimator node's parameters: one table, declared once, validated in one place.
+"""
+The thermal_estimator node's parameters: one table, declared once, validated in one place.
 
 Every parameter is a row of :data:`PARAMETERS`. Rows whose name holds
 ``{material}`` or ``{surface}`` are templates, expanded once per material /
@@ -13,21 +14,32 @@ on every runtime change (``ros2 param set``: an invalid value is rejected and
 the node keeps its old value). Rows marked ``read_only`` are fixed after start
 (rclpy refuses changes to them).
 
+The node is created with :data:`NODE_OPTIONS`: rclpy then declares every
+override it was given (params files, ``-p``) with the given value, so
+:func:`declare_parameters` sees them through the public API (``has_parameter``,
+``get_parameter``, ``list_parameters``), checks each given value before the row
+is declared with its descriptor, and finds the names the table does not know.
+Those are logged in one warning and undeclared (a shared ``/**:`` file may carry
+other nodes' parameters); they do not stop the node. rclpy cannot declare an
+override whose value is an empty list (it has no type): then the node is created
+without :data:`NODE_OPTIONS`, rclpy applies the overrides as each row is declared,
+and unknown names go unreported (:data:`UNCHECKED_WARNING`).
+
 This module imports ROS message types only inside :func:`descriptor` and
 :func:`declare_parameters`, so the table and the checks are usable without ROS.
 """
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 import hashlib
 import math
 import os
 import pathlib
-from dataclasses import dataclass
 from typing import Any, Mapping
 
 from thermal_piml_ros.common import paths
-from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
+from thermal_piml_ros.common.constants import BODY_FRAME_ID, DEFAULT_TEMPERATURE_K
 from thermal_piml_ros.estimation.limits import DEFAULT_LIMITS
 from thermal_piml_ros.geometry.spacecraft import MATERIAL_KEYS, Spacecraft
 from thermal_piml_ros.models.names import MODEL_NAMES, PHYSICS_MODELS
@@ -39,9 +51,14 @@ class ParameterError(ValueError):
     """An invalid parameter value; the message starts with the parameter's name."""
 
 
+class OverridesNotDeclarable(RuntimeError):
+    """rclpy could not declare the overrides automatically (an empty list has no type)."""
+
+
 @dataclass(frozen=True)
 class Param:
-    """One parameter row.
+    """
+    One parameter row.
 
     ``default`` is the value used when the params file does not set it; for
     template rows it is a callable ``(spacecraft, key, values) -> default``.
@@ -58,6 +75,7 @@ class Param:
     read_only: bool = False
     integer: bool = False
     range_from: Any = None      # (spacecraft) -> (lo, hi): a range the spacecraft decides
+    check: Any = None           # (value) -> problem or None: a further check of the row
 
     @property
     def spacecraft_ranged(self) -> bool:
@@ -87,6 +105,17 @@ def _surface_limit_default(sc: Spacecraft, key: tuple, values: Mapping) -> float
     return float(values[f'default_limits.{key[1]}'])
 
 
+def frame_id_problem(value: str) -> str | None:
+    """Why ``value`` is not a usable TF frame id (None when it is)."""
+    if not value:
+        return 'must not be empty'
+    if value.startswith('/'):
+        return f"must not start with '/' (tf2 frame ids are relative), got {_shown(value)}"
+    if any(c.isspace() or not c.isprintable() for c in value):
+        return f'must not contain whitespace or control characters, got {_shown(value)}'
+    return None
+
+
 _MAT_RANGES = {'emissivity': (0.0, 1.0, False, 'IR emissivity (0..1)'),
                'absorptivity': (0.0, 1.0, False, 'solar absorptivity (0..1)'),
                'specific_heat': (0.0, 1.0e5, True, 'specific heat, J/kg/K (> 0)'),
@@ -113,6 +142,11 @@ PARAMETERS = (
     Param('checkpoints.ann', 'models/ann_python.pt',
           'Checkpoint of ann (models/ann_td.pt: the ANN trained on the synthetic TD-format '
           'dataset).', read_only=True),
+    # --------------------------------------------------------------- frames
+    Param('frame_id', BODY_FRAME_ID,
+          'TF frame of ~/thermal_state (header.frame_id): the spacecraft body, REP-105 '
+          'base_link by default (the bags of thermal-piml generate use the same default).',
+          check=frame_id_problem),
     # --------------------------------------------------------------- rates and horizon
     Param('publish_rate_hz', 10.0, 'Rate of ~/thermal_state and of the estimator update, Hz.',
           lo=0.1, hi=100.0),
@@ -241,7 +275,7 @@ def phase1_rows() -> list:
 # ============================================================================ checks
 
 def _shown(value: Any, limit: int = 60) -> str:
-    """repr of a value, cut to ``limit`` characters (a huge value is not echoed back)."""
+    """Show ``repr(value)`` cut to ``limit`` characters (a huge value is not echoed back)."""
     text = repr(value)
     return text if len(text) <= limit else f'{text[:limit]}... ({len(text)} characters)'
 
@@ -253,7 +287,7 @@ def value_problem(p: Param, value: Any) -> str | None:
             return f'must be a string, got {_shown(value)}'
         if p.choices and value not in p.choices:
             return f'must be one of {", ".join(p.choices)}, got {_shown(value)}'
-        return None
+        return p.check(value) if p.check else None
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return f'must be a number, got {_shown(value)}'
     if p.integer and not isinstance(value, int):
@@ -269,7 +303,7 @@ def value_problem(p: Param, value: Any) -> str | None:
         return f'must be {">" if p.lo_open else ">="} {p.lo:g}{why}, got {x:g}'
     if p.hi is not None and x > p.hi:
         return f'must be <= {p.hi:g}{why}, got {x:g}'
-    return None
+    return p.check(value) if p.check else None
 
 
 def cross_problems(values: Mapping, surface_names) -> list:
@@ -309,9 +343,13 @@ def check_values(rows, values: Mapping, surface_names=()) -> None:
 # ============================================================================ spacecraft
 
 def resolve_path(path: str) -> pathlib.Path:
-    """Absolute path of ``path``: as given when absolute; else the first that exists of
-    the working directory and the shipped-file roots (source tree, installed share/);
-    else the working-directory one."""
+    """
+    Resolve ``path`` to an absolute path.
+
+    As given when absolute; else the first that exists of the working directory and
+    the shipped-file roots (source tree, installed share/); else the working-directory
+    one.
+    """
     p = pathlib.Path(os.path.expanduser(str(path)))
     if p.is_absolute():
         return p
@@ -323,7 +361,8 @@ def resolve_path(path: str) -> pathlib.Path:
 
 
 def apply_spacecraft_overrides(sc: Spacecraft, values: Mapping) -> Spacecraft:
-    """The spacecraft with material properties and node limits taken from ``values``.
+    """
+    Return the spacecraft with material properties and node limits taken from ``values``.
 
     When anything differs from the file, the content hash changes too, so on-disk
     caches keyed by it (view factors, orbit loads) are not reused for other materials.
@@ -372,36 +411,82 @@ def descriptor(p: Param):
     return d
 
 
+#: Node keyword arguments :func:`declare_parameters` relies on: rclpy declares every
+#: override it was given (``--params-file``, ``-p``), so the given names and values are
+#: read with the public parameter API.
+NODE_OPTIONS = {'automatically_declare_parameters_from_overrides': True}
+#: Parameters rclpy declares on every node (not in the table, not unknown).
+ROS_PARAMETERS = ('use_sim_time', 'start_type_description_service')
+ROS_PARAMETER_PREFIXES = ('qos_overrides.',)
+UNCHECKED_WARNING = ('parameter names are not checked: the overrides are not declared '
+                     'automatically (rclpy cannot declare one that is an empty list), so '
+                     'names thermal_estimator does not know are ignored unreported')
+MAX_NAMES_SHOWN = 10
+
+
 def _declare(node, rows, values: dict) -> None:
-    """Declare ``rows`` on ``node`` (each once), collecting the effective values."""
+    """
+    Declare ``rows`` on ``node`` (each once), collecting the effective values.
+
+    A row given as an override is already declared by rclpy (:data:`NODE_OPTIONS`):
+    its value is checked, then the row is declared again with its descriptor.
+    """
     from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-    overrides = getattr(node, '_parameter_overrides', {}) or {}
     for p in rows:
         default = float(p.default) if isinstance(p.default, float) else p.default
-        value, ignore = default, False
-        if p.name in overrides:
-            given = overrides[p.name].value
-            problem = value_problem(p, given)
+        value, given = default, node.has_parameter(p.name)
+        if given:
+            value = node.get_parameter(p.name).value
+            problem = value_problem(p, value)
             if problem:
                 raise ParameterError(f"parameter '{p.name}': {problem}")
-            if isinstance(default, float) and isinstance(given, int):
-                value, ignore = float(given), True     # accept 10 for 10.0
+            if isinstance(default, float):
+                value = float(value)                    # accept 10 for 10.0
+            node.undeclare_parameter(p.name)
         try:
-            param = node.declare_parameter(p.name, value, descriptor(p), ignore_override=ignore)
+            param = node.declare_parameter(p.name, value, descriptor(p), ignore_override=given)
         except (InvalidParameterTypeException, InvalidParameterValueException) as exc:
             raise ParameterError(f"parameter '{p.name}': {exc}") from None
         values[p.name] = param.value
 
 
-def declare_parameters(node, load_spacecraft) -> tuple:
-    """Declare every parameter of the table on ``node`` and validate them.
+def unknown_names(names, known) -> list:
+    """Sorted ``names`` that are neither in ``known`` nor rclpy's own parameters."""
+    return sorted(n for n in names if n not in known and n not in ROS_PARAMETERS
+                  and not n.startswith(ROS_PARAMETER_PREFIXES))
 
-    ``load_spacecraft(path) -> Spacecraft`` loads the file named by ``spacecraft_file``.
-    Returns (values dict, spacecraft with the overrides applied). Raises
-    :class:`ParameterError` naming the first bad parameter (also for parameters in
-    the params file that the table does not know).
+
+def unknown_warning(unknown) -> str:
+    """Word the one-line warning naming the ignored parameters (at most MAX_NAMES_SHOWN)."""
+    shown = ', '.join(unknown[:MAX_NAMES_SHOWN])
+    if len(unknown) > MAX_NAMES_SHOWN:
+        shown += f' (and {len(unknown) - MAX_NAMES_SHOWN} more)'
+    return (f'ignoring {len(unknown)} parameter(s) that thermal_estimator does not know '
+            f"(a shared params file may hold other nodes' parameters; the table is in "
+            f'docs/ros_node.md): {shown}')
+
+
+def _drop_unknown(node, known) -> None:
+    """Undeclare the overrides the table does not know, with one warning naming them."""
+    from rcl_interfaces.srv import ListParameters
+    names = node.list_parameters([], ListParameters.Request.DEPTH_RECURSIVE).names
+    unknown = unknown_names(names, known)
+    for name in unknown:
+        node.undeclare_parameter(name)
+    if unknown:
+        node.get_logger().warning(unknown_warning(unknown))
+
+
+def declare_parameters(node, load_spacecraft) -> tuple:
     """
-    before = set(getattr(node, '_parameters', {}) or {})
+    Declare every parameter of the table on ``node`` and validate them.
+
+    ``node`` is created with :data:`NODE_OPTIONS`. ``load_spacecraft(path) ->
+    Spacecraft`` loads the file named by ``spacecraft_file``. Returns (values dict,
+    spacecraft with the overrides applied, rows). Raises :class:`ParameterError`
+    naming the first bad parameter; overrides the table does not know are undeclared
+    with one warning naming them.
+    """
     values: dict = {}
     rows1 = phase1_rows()
     _declare(node, rows1, values)
@@ -414,12 +499,7 @@ def declare_parameters(node, load_spacecraft) -> tuple:
     rows2 = expanded_rows(sc_file, values)
     _declare(node, rows2, values)
     check_values(rows1 + rows2, values, sc_file.surface_names)
-    overrides = getattr(node, '_parameter_overrides', {}) or {}
-    known = set(values) | before
-    unknown = sorted(n for n in overrides if n not in known and not n.startswith('qos_overrides.'))
-    if unknown:
-        raise ParameterError(f"parameter '{unknown[0]}': unknown parameter of thermal_estimator "
-                             f'(see docs/ros_node.md for the table)')
+    _drop_unknown(node, values)
     sc = apply_spacecraft_overrides(sc_file, values)
     if sc is not sc_file:     # materials moved the physical bounds: check those ranges again
         check_values([p for p in expanded_rows(sc, values) if p.spacecraft_ranged], values)
