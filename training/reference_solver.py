@@ -239,6 +239,13 @@ class LoadTable:
     period_s: float
     edges_deg: tuple = ()     # eclipse entry / exit angles
 
+    @classmethod
+    def constant(cls, loads, period_s: float) -> 'LoadTable':
+        """Return a table that gives the dense ``loads`` (N_d,) W at every time."""
+        Q = np.asarray(loads, float)
+        return cls(angles_deg=np.array([0.0, 180.0]), loads=np.stack([Q, Q]),
+                   eclipse=np.zeros(2, bool), period_s=float(period_s))
+
     def angle(self, t_s):
         return np.mod(np.asarray(t_s, float) * 360.0 / self.period_s, 360.0)
 

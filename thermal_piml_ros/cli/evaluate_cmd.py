@@ -6,11 +6,16 @@ Examples::
     thermal-piml evaluate                                   # data/dataset.npz (built if missing)
     thermal-piml evaluate --source python --json metrics.json
     thermal-piml evaluate --report models/report            # report.md, PNGs, metrics.json
+    thermal-piml evaluate --ood-only --json ood.json        # only the OOD suite (faster)
 
 ``--json`` writes ``{"models": {NAME: {"mae_K", "rmse_K", "mae_by_surface_K",
-"median_nodes", "ms_per_sample"}}, "samples", "dataset", ...}`` for the first
+"median_nodes", "ms_per_sample"}}, "samples", "dataset", "ood": {"cases": {CASE:
+{"description", "models": {NAME: {"mae_K", "rmse_K", "surface_max_err_K",
+"surface_min_err_K"}}, "worse_than_lf", ...}}, "summary", ...}, ...}`` for the first
 evaluated source (python when present) and every source under ``sources``.
-Every number of the ``td`` source is on the *synthetic TD-format dataset*.
+Every number of the ``td`` source is on the *synthetic TD-format dataset*. The
+out-of-distribution suite (``ood``, training/evaluation/ood.py) runs by default;
+``--no-ood`` skips it, ``--ood-only`` runs only it.
 """
 from __future__ import annotations
 
@@ -37,6 +42,11 @@ def add_arguments(p) -> None:
         p.add_argument(f'--{name}', dest=name.replace('-', '_'), default=None, metavar='CKPT',
                        help=f'checkpoint of {name} (default: the shipped one'
                             + (', by source' if name == 'ann' else '') + ')')
+    ood = p.add_mutually_exclusive_group()
+    ood.add_argument('--no-ood', action='store_true',
+                     help='skip the out-of-distribution suite')
+    ood.add_argument('--ood-only', action='store_true',
+                     help='run only the out-of-distribution suite (not the held-out orbits)')
     add_spacecraft_argument(p)
 
 
@@ -55,12 +65,23 @@ def run(args) -> int:
         print(f'evaluate: {msg}', file=sys.stderr, flush=True)
     out = evaluate(physics, ds, str(path), sources=[args.source] if args.source else None,
                    checkpoints=ckpts, report_dir=args.report, json_path=args.json,
-                   progress=progress, models_dir=args.models_dir)
+                   progress=progress, models_dir=args.models_dir,
+                   in_distribution=not args.ood_only, ood=not args.no_ood)
     for source, res in out['sources'].items():
-        print(f'{res["dataset_label"]}: {res["samples"]} held-out samples')
-        for name, m in res['models'].items():
-            print(f'  {name:12s} MAE {m["mae_K"]:.4f} K  RMSE {m["rmse_K"]:.4f} K  '
-                  f'median nodes {m["median_nodes"]:.0f}  {m["ms_per_sample"]:.2f} ms/sample')
+        if 'models' in res:
+            print(f'{res["dataset_label"]}: {res["samples"]} held-out samples')
+            for name, m in res['models'].items():
+                print(f'  {name:12s} MAE {m["mae_K"]:.4f} K  RMSE {m["rmse_K"]:.4f} K  '
+                      f'median nodes {m["median_nodes"]:.0f}  '
+                      f'{m["ms_per_sample"]:.2f} ms/sample')
+        if 'ood' in res:
+            ood = res['ood']
+            print(f'{res["dataset_label"]}: out-of-distribution suite, {len(ood["cases"])} '
+                  f'cases (truth: {ood["truth"]})')
+            for name, m in ood['summary'].items():
+                mean = '-' if m['mean_mae_K'] is None else f'{m["mean_mae_K"]:.4f}'
+                print(f'  {name:12s} mean MAE {mean} K  worse than lf in {m["worse_than_lf"]} '
+                      f'of {m["cases"] + m["failed"]} cases  failed {m["failed"]}')
         for name, why in res.get('unavailable', {}).items():
             print(f'  {name:12s} not evaluated: {why}')
     return 0

@@ -21,6 +21,12 @@ Also beyond the contract, as references in ``reference_models`` (not in
 that PIML uses (:func:`thermal_piml_ros.physics.embedded_model.dense_output`),
 so that PIML's gain from adaptation can be told apart from its gain from the
 output form.
+
+Beyond the held-out orbits, the out-of-distribution suite (:mod:`.ood`, ``ood`` in the
+JSON and its own section of the report): planner-like requests (hot and cold starts,
+dissipation steps, a load drop, a strong local load, horizons to 30 min, whole orbits)
+against HF (python) or the reference solver (td). ``in_distribution=False`` runs only
+the suite, ``ood=False`` only the held-out orbits.
 """
 from __future__ import annotations
 
@@ -39,20 +45,44 @@ from thermal_piml_ros.training.evaluation.figures import (fig_contours, fig_hist
 from thermal_piml_ros.training.evaluation.metrics import run_model
 from thermal_piml_ros.training.evaluation.models import (build_models, LfIncrementModel,
                                                          residual_ann_checkpoint)
+from thermal_piml_ros.training.evaluation.ood import run_ood
 from thermal_piml_ros.training.evaluation.report import markdown_report, source_label
 from thermal_piml_ros.training.evaluation.rollouts import orbit_rollout, pick_orbit
 
 
 def evaluate_source(physics: PhysicsSolver, ds: Dataset, source: str, checkpoints=None,
                     report_dir=None, rollout: bool = True, progress=None,
-                    models_dir=None) -> dict:
-    """Metrics (and figures, when ``report_dir`` is given) for one data source."""
-    sc = physics.sc
-    test = ds.by_source(source).split('test')
+                    models_dir=None, in_distribution: bool = True, ood: bool = True,
+                    orbit_loads=None, ood_suite=None) -> dict:
+    """
+    Metrics (and figures, when ``report_dir`` is given) for one data source.
+
+    ``in_distribution``: the held-out orbits (``models``, ...); ``ood``: the
+    out-of-distribution suite (``ood``, :mod:`.ood`; ``orbit_loads`` and ``ood_suite``,
+    the keyword arguments of :func:`.ood.build_cases`, go to it).
+    """
+    data = ds.by_source(source)
+    test = data.split('test')
     if len(test) == 0:
         raise ValueError(f'dataset has no held-out (odd-orbit) samples of source {source!r}')
-    label = source_label(source)
     models, missing = build_models(physics, source, checkpoints, models_dir)
+    out = {'source': source, 'dataset_label': source_label(source), 'unavailable': missing}
+    if in_distribution:
+        out.update(held_out_metrics(physics, ds, source, models, report_dir, rollout, progress,
+                                    models_dir))
+    if ood:
+        out['ood'] = run_ood(physics, data, source, models, orbit_loads=orbit_loads,
+                             suite=ood_suite, progress=progress)
+    return out
+
+
+def held_out_metrics(physics: PhysicsSolver, ds: Dataset, source: str, models: dict,
+                     report_dir=None, rollout: bool = True, progress=None,
+                     models_dir=None) -> dict:
+    """Metrics of ``models`` on the held-out orbits of ``source`` (and the figures)."""
+    sc = physics.sc
+    test = ds.by_source(source).split('test')
+    label = source_label(source)
     results = {}
     for name, model in models.items():
         if progress:
@@ -68,8 +98,7 @@ def evaluate_source(physics: PhysicsSolver, ds: Dataset, source: str, checkpoint
     if residual.exists():
         ref['ann-residual'] = run_model(model_from_checkpoint('ann', physics, residual),
                                         test).metrics(sc, test.T_target, test.orbit, in_range)
-    out = {'models': metrics, 'reference_models': ref, 'unavailable': missing,
-           'samples': int(len(test)), 'source': source, 'dataset_label': label,
+    out = {'models': metrics, 'reference_models': ref, 'samples': int(len(test)),
            'samples_in_training_beta_range': int(in_range.sum()),
            'training_beta_range_deg': [float(train_betas.min()), float(train_betas.max())]
            if len(train_betas) else None,
@@ -119,7 +148,14 @@ def evaluate_source(physics: PhysicsSolver, ds: Dataset, source: str, checkpoint
 
 def evaluate(physics: PhysicsSolver, ds: Dataset, dataset_path: str, sources=None,
              checkpoints=None, report_dir=None, json_path=None, progress=None,
-             rollout: bool = True, models_dir=None) -> dict:
+             rollout: bool = True, models_dir=None, in_distribution: bool = True,
+             ood: bool = True, orbit_loads=None, ood_suite=None) -> dict:
+    """
+    Evaluate every source: the held-out orbits and (``ood``) the out-of-distribution suite.
+
+    Returns (and writes to ``json_path``) the first source's ``models`` and ``ood`` at the
+    top level and every source under ``sources``.
+    """
     sc = physics.sc
     if ds.meta.get('spacecraft_sha256') not in (None, sc.sha256):
         raise ValueError('dataset was made for another spacecraft (sha256 '
@@ -130,12 +166,22 @@ def evaluate(physics: PhysicsSolver, ds: Dataset, dataset_path: str, sources=Non
         if s not in present:
             raise ValueError(f'dataset has no samples of source {s!r} '
                              f'(has: {", ".join(present) or "none"})')
+    if not (in_distribution or ood):
+        raise ValueError('nothing to evaluate: both the held-out orbits and the OOD suite are '
+                         'off')
     results = {s: evaluate_source(physics, ds, s, checkpoints, report_dir, rollout=rollout,
-                                  progress=progress, models_dir=models_dir) for s in sources}
+                                  progress=progress, models_dir=models_dir,
+                                  in_distribution=in_distribution, ood=ood,
+                                  orbit_loads=orbit_loads, ood_suite=ood_suite)
+               for s in sources}
     main = results[sources[0]]
-    out = {'models': main['models'], 'samples': main['samples'], 'dataset': str(dataset_path),
-           'source': sources[0], 'dataset_label': main['dataset_label'],
-           'spacecraft_sha256': sc.sha256, 'sources': results}
+    out = {'dataset': str(dataset_path), 'source': sources[0],
+           'dataset_label': main['dataset_label'], 'spacecraft_sha256': sc.sha256,
+           'sources': results}
+    if in_distribution:
+        out.update(models=main['models'], samples=main['samples'])
+    if ood:
+        out['ood'] = main['ood']
     out = to_jsonable(out)
     if report_dir is not None:
         d = pathlib.Path(report_dir)

@@ -17,6 +17,10 @@ def markdown_report(results: dict, dataset_path: str, sc) -> str:
              f'held-out odd orbits; horizon {sc.solver.horizon:g} s.', '']
     for source, res in results.items():
         label = res['dataset_label']
+        if 'models' not in res:          # the OOD suite only
+            lines += [f'## {label}', '']
+            lines += ood_section(res['ood'], source)
+            continue
         lines += [f'## {label} ({res["samples"]} held-out samples, orbits '
                   f'{", ".join(map(str, res["orbits"]))})', '']
         if source == 'td':
@@ -67,6 +71,74 @@ def markdown_report(results: dict, dataset_path: str, sc) -> str:
             for key, fname in res['figures'].items():
                 lines += [f'![{captions.get(key, key)} -- {label}]({fname})', '']
         lines.append('')
+        if 'ood' in res:
+            lines += ood_section(res['ood'], source)
     lines += ['Timing: median wall time of one single-sample prediction after warm-up on '
               'this machine (the physics models include down/up-sampling).', '']
     return '\n'.join(lines)
+
+
+def _cell(m: dict, key: str, worse: bool) -> str:
+    if 'failed' in m:
+        return '**failed**'
+    text = f'{m[key]:.3f}'
+    return f'**{text}**' if worse else text
+
+
+def ood_section(ood: dict, source: str) -> list:
+    """Return the Markdown lines of the out-of-distribution suite of one source."""
+    cases = ood['cases']
+    names = list(ood['summary'])
+    lines = ['### Out-of-distribution suite (beyond the held-out orbits)', '',
+             f'Truth: {ood["truth"]}. Step cases hold their loads (and dissipation) and are '
+             f'compared at {", ".join(f"{h:g}" for h in ood["horizons_s"])} s; orbit cases '
+             f'follow the orbit and are compared every {ood["output_interval_s"]:g} s. '
+             'Learned models chain their 50 s horizon; hf and lf step to the horizon. '
+             '**Bold**: worse than lf on that case.', '']
+    if source == 'td':
+        lines += ['These cases are run against the reference solver of the **synthetic '
+                  'TD-format dataset**, with the models trained on it.', '']
+    check = ood.get('distribution_check')
+    head = '| case | ' + ' | '.join(names) + ' |'
+    sep = '| --- | ' + ' | '.join('---' for _ in names) + ' |'
+    extra = ' training distance |' if check else ''
+    lines += ['MAE (K):', '', head + extra, sep + (' --- |' if check else '')]
+    for case, c in cases.items():
+        row = f'| {case} | ' + ' | '.join(
+            _cell(c['models'][n], 'mae_K', n in c['worse_than_lf']) for n in names) + ' |'
+        if check:
+            row += f' {c["training_distance"]:.1f}' + \
+                ('' if c['outside_training'] else ' (inside)') + ' |'
+        lines.append(row)
+    lines += ['', 'Error of the surface extremes, worst over surfaces (and rows): '
+              '|max pred - max truth| / |min pred - min truth| (K):', '', head, sep]
+    for case, c in cases.items():
+        lines.append(f'| {case} | ' + ' | '.join(
+            '**failed**' if 'failed' in c['models'][n] else
+            f'{c["models"][n]["surface_max_err_K"]:.2f} / '
+            f'{c["models"][n]["surface_min_err_K"]:.2f}' for n in names) + ' |')
+    lines += ['', '| model | mean MAE (K) | worst MAE (K) | cases worse than lf | failed | '
+              'worst surface-max error (K) | worst surface-min error (K) |',
+              '| --- | --- | --- | --- | --- | --- | --- |']
+    for n, m in ood['summary'].items():
+        def f(key):
+            return '-' if m[key] is None else f'{m[key]:.3f}'
+        lines.append(f'| {n} | {f("mean_mae_K")} | {f("max_mae_K")} | {m["worse_than_lf"]} '
+                     f'of {m["cases"] + m["failed"]} | {m["failed"]} | '
+                     f'{f("max_surface_max_err_K")} | {f("max_surface_min_err_K")} |')
+    lines += ['', 'The cases:', '']
+    seen = set()
+    for case, c in cases.items():
+        if c['scenario'] not in seen:
+            seen.add(c['scenario'])
+            text = c['description'].rsplit('; ', 1)[0] if not c['orbit'] else c['description']
+            lines.append(f'* `{c["scenario"]}`: {text}.')
+    if ood.get('skipped'):
+        lines += [''] + [f'* not run, `{k}`: {v}' for k, v in ood['skipped'].items()]
+    if check:
+        lines += ['', f'Training distance: {check["method"]} (the held-out samples: median '
+                  f'{check["heldout_median_distance"]:.2f}, largest '
+                  f'{check["heldout_max_distance"]:.2f}; {check["training_samples"]} training '
+                  'samples).']
+    lines.append('')
+    return lines
