@@ -98,7 +98,7 @@ def test_evaluate_writes_metrics_json_for_every_model(physics, dataset, trained,
     js = tmp_path / 'metrics.json'
     ckpts = {'piml-a': trained['piml-a'], 'piml-as': trained['piml-as'], 'ann': trained['ann']}
     out = evaluate(physics, dataset, str(path), sources=['python'], checkpoints=ckpts,
-                   json_path=js, rollout=False)
+                   json_path=js, rollout=False, ood=False)
     data = json.loads(js.read_text())
     assert {'models', 'samples', 'dataset'} <= set(data)
     assert set(data['models']) == {'piml-a', 'piml-as', 'ann', 'hf', 'lf', 'persistence'}

@@ -231,7 +231,7 @@ def _start_state(physics: PhysicsSolver, start: Start, orbit_loads: Callable,
 
 def build_cases(physics: PhysicsSolver, orbit_loads: Callable, *, horizons=HORIZONS_S,
                 step_cases=STEP_CASES, orbit_cases=ORBIT_CASES,
-                periodic: Callable = periodic_state) -> tuple:
+                periodic: Callable = periodic_state, orbit_horizon: float | None = None) -> tuple:
     """
     Return (cases, skipped): the concrete :class:`Case` list and {name: one-line reason}.
 
@@ -239,6 +239,7 @@ def build_cases(physics: PhysicsSolver, orbit_loads: Callable, *, horizons=HORIZ
     :param horizons: the step cases' horizons, s: multiples of the 50 s segment.
     :param periodic: (physics, beta, angle, orbit_loads) -> (N,) start state
         (default :func:`~thermal_piml_ros.estimation.forecast.periodic_state`).
+    :param orbit_horizon: the orbit cases' horizon, s (default :func:`orbit_horizon_s`).
 
     A case the spacecraft cannot take (a state or load outside its physical bounds) is
     skipped with the reason, not run.
@@ -246,10 +247,12 @@ def build_cases(physics: PhysicsSolver, orbit_loads: Callable, *, horizons=HORIZ
     sc = physics.sc
     seg = sc.solver.horizon
     horizons = tuple(float(h) for h in horizons)
-    for h in horizons:
-        if not (h > 0 and abs(h / seg - round(h / seg)) < 1e-9):
-            raise ValueError(f'OOD horizons must be positive multiples of the {seg:g} s '
-                             f'segment, got {h:g}')
+    h_orbit = orbit_horizon_s(sc) if orbit_horizon is None else float(orbit_horizon)
+    for h in horizons + ((h_orbit,) if orbit_cases else ()):
+        if not (0 < h <= orbit_period_s(sc.environment) and
+                abs(h / seg - round(h / seg)) < 1e-9):
+            raise ValueError(f'OOD horizons must be multiples of the {seg:g} s segment '
+                             f'within one orbit, got {h:g}')
     starts = {}
     cases, skipped = [], {}
     for spec, is_orbit in [(c, False) for c in step_cases] + [(c, True) for c in orbit_cases]:
@@ -258,7 +261,6 @@ def build_cases(physics: PhysicsSolver, orbit_loads: Callable, *, horizons=HORIZ
                 starts[spec.start] = _start_state(physics, spec.start, orbit_loads, periodic)
             T0 = check_temperatures(f'OOD case {spec.name} start', starts[spec.start], sc)
             surface = pick_surface(sc, spec.surface, T0) if spec.surface else None
-            h_orbit = orbit_horizon_s(sc)
             schedule = ()
             if spec.dissipation_w:
                 schedule = (ScheduleEntry(surface, 0.0, h_orbit if is_orbit else max(horizons),
@@ -409,8 +411,8 @@ def run_suite(physics: PhysicsSolver, models: dict, orbit_loads: Callable, truth
         for name, model in models.items():
             try:
                 states[name] = run_case(model, full, orbit_loads)
-            except ValueError as exc:
-                states[name] = one_line(exc)
+            except ValueError as exc:      # e.g. a chained state left the physical bounds
+                states[name] = f'forecast failed: {one_line(exc)}'
         for case in group:
             sel = np.searchsorted(rows, np.round(case.rows_s, 6))
             entry = {}

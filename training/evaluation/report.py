@@ -101,7 +101,8 @@ def ood_section(ood: dict, source: str) -> list:
     check = ood.get('distribution_check')
     head = '| case | ' + ' | '.join(names) + ' |'
     sep = '| --- | ' + ' | '.join('---' for _ in names) + ' |'
-    extra = ' training distance |' if check else ''
+    extra = (f' training distance (held-out samples: up to '
+             f'{check["heldout_max_distance"]:.2f}) |') if check else ''
     lines += ['MAE (K):', '', head + extra, sep + (' --- |' if check else '')]
     for case, c in cases.items():
         row = f'| {case} | ' + ' | '.join(
