@@ -51,7 +51,9 @@ dissipation included) to the nearest training sample; the yardstick is the large
 distance among the held-out (odd-orbit) samples, which lie between training orbits. A
 case is ``outside_training`` when its distance exceeds that yardstick.
 ``loads_beyond_training_W`` adds how far a surface's total load lies outside that
-surface's training range, the largest over surfaces (0: inside).
+surface's training range, the largest over surfaces (0: inside), and
+``node_loads_beyond_training_W`` how far a dense node's load exceeds the largest that
+node had in training.
 """
 from __future__ import annotations
 
@@ -510,6 +512,7 @@ def distribution_check(sc: Spacecraft, train, heldout, cases, orbit_loads: Calla
     off = sc.offsets(sc.dense_nodalization)
     q_train = np.add.reduceat(train.Q, off[:-1], axis=1)
     q_lo, q_hi = q_train.min(axis=0), q_train.max(axis=0)
+    node_hi = train.Q.max(axis=0)
     out = {}
     for case in cases:
         Q0 = case.start_loads(sc, orbit_loads)
@@ -517,7 +520,9 @@ def distribution_check(sc: Spacecraft, train, heldout, cases, orbit_loads: Calla
         q = np.add.reduceat(Q0, off[:-1])
         beyond = np.maximum(q - q_hi, 0.0) + np.maximum(q_lo - q, 0.0)
         out[case.name] = {'training_distance': d, 'outside_training': bool(d > yardstick),
-                          'loads_beyond_training_W': float(beyond.max())}
+                          'loads_beyond_training_W': float(beyond.max()),
+                          'node_loads_beyond_training_W': float(np.max(np.maximum(
+                              Q0 - node_hi, 0.0)))}
     return {'method': 'Mahalanobis distance to the nearest training sample in per-surface '
                       'features (min, max, mean start temperature; total load); outside when '
                       'farther than every held-out sample', 'heldout_max_distance': yardstick,
