@@ -202,3 +202,21 @@ def test_bad_ood_options_are_refused(physics, orbit, capsys):
     with pytest.raises(SystemExit):
         cli_main(['evaluate', '--ood-only', '--no-ood'])
     assert 'not allowed with argument' in capsys.readouterr().err
+
+
+def test_reference_truth_agrees_with_hf_and_carries_the_dissipation(physics, orbit):
+    """The td truth (BDF, here on the dense mesh) from the same start, loads and schedule."""
+    cases, _ = ood.build_cases(physics, orbit.loads, periodic=orbit.state, horizons=(50.0,),
+                               step_cases=STEP, orbit_cases=())
+    ref = ood.ReferenceTruth(physics.sc, physics.view_factors, refine=1)
+    hf = ood.HfTruth(physics)
+    for case in cases:
+        a, b = ref.states(case, orbit.loads), hf.states(case, orbit.loads)
+        assert a.shape == b.shape == (1, physics.sc.n_dense)
+        change = np.mean(np.abs(b - case.T0))
+        assert np.mean(np.abs(a - b)) < 0.002 * change, case.name
+    inst = next(c for c in cases if c.scenario == 'instrument_on')
+    bare = ood.Case(**dict(vars(inst), schedule=()))
+    bench = physics.sc.dense_slices()[physics.sc.surface_index('optical_bench')]
+    gain = ref.states(inst, orbit.loads)[0, bench] - ref.states(bare, orbit.loads)[0, bench]
+    assert np.all(gain > 0)
