@@ -141,10 +141,10 @@ STEP_CASES = (
 )
 ORBIT_CASES = (
     CaseSpec('orbit_hot_start', f'uniform {HOT_START_K:g} K start at orbit noon, beta '
-             f'{BETA_DEG:g} deg; one orbit ({{horizon}} s) with the loads following the orbit',
+             f'{BETA_DEG:g} deg; {{horizon}} with the loads following the orbit',
              Start('uniform', HOT_START_K), (BETA_DEG, 0.0)),
-    CaseSpec('orbit_instrument', f'periodic state of beta {BETA_DEG:g} deg at orbit noon; one '
-             f'orbit ({{horizon}} s) with the loads following the orbit plus {INSTRUMENT_W:g} W '
+    CaseSpec('orbit_instrument', f'periodic state of beta {BETA_DEG:g} deg at orbit noon; '
+             f'{{horizon}} with the loads following the orbit plus {INSTRUMENT_W:g} W '
              'on {surface} throughout', Start('periodic', 0.0, BETA_DEG, 0.0), (BETA_DEG, 0.0),
              INSTRUMENT_SURFACE, dissipation_w=INSTRUMENT_W),
 )
@@ -276,7 +276,9 @@ def build_cases(physics: PhysicsSolver, orbit_loads: Callable, *, horizons=HORIZ
                     base[nodes] += spec.patch_w / len(nodes)
                 check_loads(f'OOD case {spec.name} loads', base + schedule_power(sc, schedule),
                             sc)
-            text = spec.what.format(surface=surface, patch=patch_text, horizon=f'{h_orbit:g}')
+            span = f'one orbit ({h_orbit:g} s)' if h_orbit == orbit_horizon_s(sc) else \
+                f'{h_orbit:g} s of the orbit'
+            text = spec.what.format(surface=surface, patch=patch_text, horizon=span)
         except ValueError as exc:
             skipped[spec.name] = one_line(exc)
             continue
