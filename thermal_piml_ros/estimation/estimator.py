@@ -43,6 +43,32 @@ locked out, ``reacquire_count`` consecutive gated readings of one sensor that ag
 with each other (spread at most ``2 gate sqrt(R)``) are believed: the surface's
 covariance grows by ``y^2 rho`` (``y``: the innovation) and the last one is applied, so
 the sensor node and, by ``rho``, its neighbours move to it (counted in ``reacquired``).
+
+*Stamps.* Every input (reading, loads, orbit state) is applied at its stamp, the clock
+time it describes (``header.stamp``: for ``sensor_msgs/Temperature`` when the temperature
+was measured), by one rule (:meth:`ThermalEstimator.input_time`):
+
+* a zero stamp (unset) means the time of receipt;
+* a stamp later than the receipt by at most ``max_clock_skew_s`` (default 0.5 s) is
+  clock skew between the machines: the input is applied at the receipt time; later than
+  that it is refused (counted in ``rejected_future_stamp``);
+* a stamp before the estimate's time (a late input) is applied *at its stamp* when it
+  is at most ``max_delay_s`` (default 5 s) old: the estimator rolls back to the snapshot
+  before the stamp in its short history (:mod:`.input_history`), applies the input there
+  and replays the later propagations and inputs up to the current time (counted in
+  ``late_inputs``, the solver steps of the replays in ``replayed_steps``). Older: refused
+  (``rejected_too_late``). A late input thus costs at most ``max_delay_s`` of
+  re-propagation (50 solver steps of 0.1 s at the defaults) plus the later readings;
+  the history holds one state snapshot per ``max(dt, max_delay_s / 50)`` of clock time.
+  ``max_delay_s`` 0 turns the history off (inputs older than the estimate are refused).
+
+The result does not depend on the order of arrival: the history applies inputs in the
+order of (stamp, kind, reading), so a reading delivered late gives the same estimate as
+the same reading delivered on time. The receipt time is kept only for staleness
+(:meth:`ThermalEstimator.last_input_s`, the input age in /diagnostics). A clock that goes
+back or jumps beyond ``max_gap_s``, and :meth:`~ThermalEstimator.reset`, clear the
+history. Counters count each input once, at its delivery (a replay does not count the
+inputs it re-applies again).
 """
 from __future__ import annotations
 
@@ -57,6 +83,7 @@ from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
 from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.common.validation import check_beta, check_orbit_angle
 from thermal_piml_ros.estimation.covariance import SurfaceCovariance
+from thermal_piml_ros.estimation.input_history import InputHistory
 from thermal_piml_ros.estimation.model_set import default_orbit_loads
 from thermal_piml_ros.geometry.mesh import dense_mesh
 from thermal_piml_ros.geometry.orbit import orbit_period_s
@@ -81,6 +108,8 @@ class EstimatorConfig:
     reacquire_count: int = 5                 # consistent gated readings that are believed
     input_timeout_s: float = 5.0             # loads older than this give way to orbit loads
     max_gap_s: float = 600.0                 # longer clock jumps re-anchor without integrating
+    max_clock_skew_s: float = 0.5            # stamps this far ahead of receipt: applied now
+    max_delay_s: float = 5.0                 # late inputs this old are applied at their stamp
     max_variance_k2: float = 1.0e4
     min_variance_k2: float = 1.0e-6
 
@@ -112,6 +141,10 @@ class EstimatorCounters:
     resets: int = 0                   # divergent propagations (estimate kept at last good)
     clock_resets: int = 0
     gap_skips: int = 0
+    rejected_future_stamp: int = 0    # inputs stamped beyond max_clock_skew_s in the future
+    rejected_too_late: int = 0        # inputs stamped more than max_delay_s before the estimate
+    late_inputs: int = 0              # inputs applied at their stamp by a replay
+    replayed_steps: int = 0           # solver steps those replays re-ran
     last_error: str = ''
     errors: int = 0                   # propagation errors (= resets)
 
@@ -164,6 +197,10 @@ class ThermalEstimator:
         self.last_measurement_s: float | None = None
         self.loads_source = 'none'
         self._gated: dict = {}                 # node -> consecutive gated readings (K)
+        self.last_receipt_s: float | None = None
+        self.history = InputHistory()
+        self._seq = 0
+        self.history.clear(None, None)
 
     @property
     def P(self) -> np.ndarray:
@@ -190,6 +227,7 @@ class ThermalEstimator:
         self._gated.clear()
         self.time_s = time_s
         self._carry_s = 0.0
+        self._clear_history()
 
     def set_loads(self, loads_w, stamp_s: float) -> None:
         """Dense absorbed loads (W) received at clock time ``stamp_s``; loads outside the
@@ -199,8 +237,12 @@ class ThermalEstimator:
         except ValueError:
             self.counters.rejected_loads += 1
             raise
-        self.Q = Q.copy()
-        self.loads_stamp_s = float(stamp_s)
+        self._set_loads(Q.copy(), float(stamp_s))
+        self._clear_history()
+
+    def _set_loads(self, Q: np.ndarray, stamp_s: float) -> None:
+        self.Q = Q
+        self.loads_stamp_s = stamp_s
         self.loads_source = 'loads'
 
     def check_orbit(self, beta_deg: float, orbit_angle_deg: float) -> tuple:
@@ -219,14 +261,26 @@ class ThermalEstimator:
         ``loads_w``: its loads if already evaluated (``orbit_loads(beta, angle)[0]``);
         otherwise they are evaluated here (slow on the first call for a new beta).
         """
+        fix, Q = self._orbit_input(beta_deg, orbit_angle_deg, stamp_s, orbit_number,
+                                   in_eclipse, loads_w)
+        self._set_orbit(fix, Q)
+        self._clear_history()
+
+    def _orbit_input(self, beta_deg, orbit_angle_deg, stamp_s, orbit_number, in_eclipse,
+                     loads_w) -> tuple:
+        """Validated (OrbitFix, its loads); ValueError counted in ``rejected_orbit``."""
         b, a = self.check_orbit(beta_deg, orbit_angle_deg)
         Q = self.orbit_loads(b, a)[0] if loads_w is None else loads_w
         try:
-            self._orbit_Q = check_loads('orbit loads', np.asarray(Q, float), self.sc)
+            Q = check_loads('orbit loads', np.asarray(Q, float), self.sc)
         except ValueError:
             self.counters.rejected_orbit += 1
             raise
-        self.orbit = OrbitFix(float(stamp_s), int(orbit_number), b, a, bool(in_eclipse))
+        return OrbitFix(float(stamp_s), int(orbit_number), b, a, bool(in_eclipse)), Q
+
+    def _set_orbit(self, fix: OrbitFix, Q: np.ndarray) -> None:
+        self._orbit_Q = Q
+        self.orbit = fix
 
     def orbit_angle_at(self, t_s: float) -> float:
         """Orbit angle (deg) of the latest orbit state propagated to clock time ``t_s``."""
@@ -250,10 +304,12 @@ class ThermalEstimator:
         return Q, 'orbit'
 
     def last_input_s(self) -> float | None:
-        """Clock time of the latest loads, orbit or measurement input (None: none yet)."""
+        """Clock time of the latest loads, orbit or measurement input (None: none yet): the
+        receipt time of inputs given to the ``receive_*`` methods (their stamps may be
+        older), the stamp of those set directly."""
         stamps = [s for s in (self.loads_stamp_s,
                               self.orbit.stamp_s if self.orbit else None,
-                              self.last_measurement_s) if s is not None]
+                              self.last_measurement_s, self.last_receipt_s) if s is not None]
         return max(stamps) if stamps else None
 
     # ------------------------------------------------------------------ propagation
@@ -266,6 +322,22 @@ class ThermalEstimator:
         t_s = float(t_s)
         if not math.isfinite(t_s):
             raise ValueError(f'clock time {t_s!r} is not finite')
+        if self.time_s is not None and t_s == self.time_s:
+            return 0
+        if (self.time_s is None or not self._history_on() or t_s < self.time_s
+                or t_s - self.time_s > self.config.max_gap_s):
+            n = self._propagate(t_s)
+            self._clear_history()
+            return n
+        entry = self.history.append(InputHistory.key(t_s, ('propagate', t_s), 0),
+                                    ('propagate', t_s))
+        n = self._propagate(t_s)
+        if self.history.wants_snapshot(t_s, self._snapshot_interval_s()):
+            self.history.keep_snapshot(entry, self._save())
+        self.history.prune(t_s, self.config.max_delay_s)
+        return n
+
+    def _propagate(self, t_s: float) -> int:
         if self.time_s is None:
             self.time_s = t_s
             return 0
@@ -384,7 +456,17 @@ class ThermalEstimator:
         Returns the innovation (K). Raises ValueError (counted) for a reading outside the
         physical bounds, an invalid variance or a gated outlier.
         """
-        cfg = self.config
+        z, v = self._check_reading(value_k, variance_k2)
+        try:
+            y = self._correct(int(node), z, v)
+        finally:
+            self._clear_history()       # a direct update is not in the history
+        if stamp_s is not None:
+            self.last_measurement_s = float(stamp_s)
+        return y
+
+    def _check_reading(self, value_k, variance_k2) -> tuple:
+        """(value K, variance K^2) of a valid reading; ValueError (counted) otherwise."""
         b = self.bounds
         z = float(value_k)
         if not (math.isfinite(z) and b.min_measurement_k <= z <= b.max_k):
@@ -395,8 +477,11 @@ class ThermalEstimator:
         if not (math.isfinite(v) and v >= 0):
             raise self._reject('rejected_bounds', f'measurement variance {v!r} K^2 is not '
                                                   f'a finite value >= 0')
+        return z, v
+
+    def _correct(self, k: int, z: float, v: float) -> float:
+        cfg = self.config
         R = v if v > 0 else cfg.measurement_variance_k2
-        k = int(node)
         y = z - self.T[k]
         S = self.cov.variance(k) + R
         gate = cfg.innovation_gate_sigma
@@ -417,9 +502,158 @@ class ThermalEstimator:
         b = self.bounds
         self.T[sl] = np.clip(self.T[sl] + gain * y, b.min_measurement_k, b.max_k)
         self.counters.measurements += 1
-        if stamp_s is not None:
-            self.last_measurement_s = float(stamp_s)
         return y
+
+    # ------------------------------------------------------------------ stamped inputs
+    def input_time(self, stamp_s: float, receipt_s: float) -> float:
+        """Clock time at which an input stamped ``stamp_s`` and received at ``receipt_s``
+        is applied (the rule of the module docstring); ValueError when it is refused (the
+        caller counts it against its input kind)."""
+        cfg = self.config
+        stamp, receipt = float(stamp_s), float(receipt_s)
+        if not math.isfinite(stamp) or not math.isfinite(receipt):
+            raise ValueError(f'stamp {stamp!r} s or receipt time {receipt!r} s is not finite')
+        if stamp == 0.0:
+            return receipt
+        if stamp > receipt:
+            if stamp - receipt > cfg.max_clock_skew_s:
+                self.counters.rejected_future_stamp += 1
+                raise ValueError(f'future_stamp: stamped {stamp - receipt:.3g} s after its '
+                                 f'receipt (max_clock_skew_s {cfg.max_clock_skew_s:g} s)')
+            return receipt
+        if self.time_s is not None and stamp < self.time_s:
+            start = self.history.start_s() if self._history_on() else self.time_s
+            if (self.time_s - stamp > cfg.max_delay_s or start is None or stamp < start):
+                self.counters.rejected_too_late += 1
+                raise ValueError(f'too_late: stamped {self.time_s - stamp:.3g} s before the '
+                                 f'estimate (max_delay_s {cfg.max_delay_s:g} s)')
+        return stamp
+
+    def receive_measurement(self, node: int, value_k: float, variance_k2: float,
+                            stamp_s: float, receipt_s: float) -> float:
+        """Kalman update with a reading measured at ``stamp_s`` (see :meth:`correct` and the
+        module docstring, "Stamps"); returns the innovation (K). Refusals raise ValueError
+        and are counted."""
+        try:
+            t = self.input_time(stamp_s, receipt_s)
+        except ValueError:
+            self.counters.rejected_measurements += 1
+            raise
+        z, v = self._check_reading(value_k, variance_k2)
+        y = self._apply_at(t, ('measure', int(node), z, v))
+        self.last_measurement_s = t
+        self.last_receipt_s = float(receipt_s)
+        return y
+
+    def receive_loads(self, loads_w, stamp_s: float, receipt_s: float) -> None:
+        """Dense loads (W) that hold from clock time ``stamp_s`` on (the stamp rule of the
+        module docstring); refusals raise ValueError, counted in ``rejected_loads``."""
+        try:
+            t = self.input_time(stamp_s, receipt_s)
+            Q = check_loads('loads_w', np.asarray(loads_w, float).reshape(-1), self.sc)
+        except ValueError:
+            self.counters.rejected_loads += 1
+            raise
+        self._apply_at(t, ('loads', Q.copy(), t))
+        self.last_receipt_s = float(receipt_s)
+
+    def receive_orbit(self, beta_deg: float, orbit_angle_deg: float, stamp_s: float,
+                      receipt_s: float, orbit_number: int = 0, in_eclipse: bool = False,
+                      loads_w=None) -> None:
+        """Orbit state at clock time ``stamp_s`` (the stamp rule; see :meth:`set_orbit`);
+        refusals raise ValueError, counted in ``rejected_orbit``."""
+        try:
+            t = self.input_time(stamp_s, receipt_s)
+        except ValueError:
+            self.counters.rejected_orbit += 1
+            raise
+        fix, Q = self._orbit_input(beta_deg, orbit_angle_deg, t, orbit_number, in_eclipse,
+                                   loads_w)
+        self._apply_at(t, ('orbit', fix, Q))
+        self.last_receipt_s = float(receipt_s)
+
+    def _history_on(self) -> bool:
+        return self.config.max_delay_s > 0
+
+    def _snapshot_interval_s(self) -> float:
+        return max(self.dt, self.config.max_delay_s / 50.0)
+
+    def _apply(self, op: tuple):
+        kind = op[0]
+        if kind == 'propagate':
+            return self._propagate(op[1])
+        if kind == 'loads':
+            return self._set_loads(op[1], op[2])
+        if kind == 'orbit':
+            return self._set_orbit(op[1], op[2])
+        return self._correct(op[1], op[2], op[3])
+
+    def _apply_at(self, t: float, op: tuple):
+        """Apply ``op`` at clock time ``t`` (already checked by :meth:`input_time`)."""
+        if self.time_s is None:
+            self.propagate_to(t)
+        if not self._history_on():
+            if t > self.time_s:
+                self.propagate_to(t)
+            return self._apply(op)
+        self._seq += 1
+        key = InputHistory.key(t, op, self._seq)
+        if t > self.time_s or (t == self.time_s and self.history.is_last(key)):
+            self.propagate_to(t)
+            self.history.append(key, op)
+            return self._apply(op)
+        return self._replay_with(key, op)
+
+    def _replay_with(self, key: tuple, op: tuple):
+        """Insert a late ``op`` in the history, roll back and replay to the current time."""
+        first, new = self.history.insert(key, op)
+        j, snap = self.history.rollback_point(first)
+        self._restore(snap)
+        real, scratch = self.counters, EstimatorCounters()
+        result, error = None, None
+        try:
+            for entry in self.history.entries[j + 1:]:
+                self.counters = real if entry is new else scratch
+                try:
+                    out = self._apply(entry.op)
+                except ValueError as exc:
+                    if entry is new:
+                        error = exc
+                    continue
+                if entry is new:
+                    result = out
+                if entry.snapshot is not None:
+                    entry.snapshot = self._save()
+        finally:
+            self.counters = real
+        real.late_inputs += 1
+        real.replayed_steps += scratch.steps
+        if error is not None:
+            raise error
+        return result
+
+    def _save(self) -> tuple:
+        """Everything an input or a propagation changes (a snapshot of the history)."""
+        return (self.T.copy(), [b.copy() for b in self.cov.blocks], self.Q, self.time_s,
+                self._carry_s, self.loads_stamp_s, self.loads_source, self.orbit,
+                self._orbit_Q, {k: list(v) for k, v in self._gated.items()},
+                self.nodalization, self.last_measurement_s)
+
+    def _restore(self, snap: tuple) -> None:
+        (T, blocks, self.Q, self.time_s, self._carry_s, self.loads_stamp_s,
+         self.loads_source, self.orbit, self._orbit_Q, gated, self.nodalization,
+         self.last_measurement_s) = snap
+        self.T = T.copy()
+        self.cov.blocks = [b.copy() for b in blocks]
+        self._gated = {k: list(v) for k, v in gated.items()}
+
+    def _clear_history(self) -> None:
+        """Start the history afresh from the current state (after a direct update, a reset
+        or a clock jump: what came before cannot be replayed)."""
+        if self._history_on() and self.time_s is not None:
+            self.history.clear(self._save(), self.time_s)
+        else:
+            self.history.clear(None, None)
 
     # ------------------------------------------------------------------ output
     def stats(self) -> tuple:

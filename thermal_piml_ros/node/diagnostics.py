@@ -95,6 +95,9 @@ class HealthInfo:
     reacquired: int = 0
     rejected_loads: int = 0
     rejected_orbit: int = 0
+    rejected_future_stamp: int = 0            # inputs stamped beyond the clock-skew bound
+    rejected_too_late: int = 0                # inputs older than max_delay_s
+    late_inputs: int = 0                      # late inputs applied at their stamp (replays)
     inputs_rejected_recent: int = 0           # refused inputs since the last status
     clamps: int = 0
     clamps_recent: int = 0
@@ -170,6 +173,9 @@ def health_status(h: HealthInfo, prefix: str, hardware_id: str) -> Status:
         ('measurements_reacquired', str(h.reacquired)),
         ('loads_rejected', str(h.rejected_loads)),
         ('orbit_rejected', str(h.rejected_orbit)),
+        ('inputs_rejected_future_stamp', str(h.rejected_future_stamp)),
+        ('inputs_rejected_too_late', str(h.rejected_too_late)),
+        ('inputs_applied_late', str(h.late_inputs)),
         ('state_clamps', str(h.clamps)),
         ('propagation_resets', str(h.resets)),
         ('states_withheld', str(h.withheld_states)),

@@ -293,7 +293,9 @@ class ThermalEstimatorNode(Node):
             innovation_gate_sigma=v['estimator.innovation_gate_sigma'],
             reacquire_count=v['estimator.reacquire_count'],
             input_timeout_s=v['input_timeout_s'],
-            max_gap_s=v['estimator.max_gap_s'])
+            max_gap_s=v['estimator.max_gap_s'],
+            max_clock_skew_s=v['estimator.max_clock_skew_s'],
+            max_delay_s=v['estimator.max_delay_s'])
 
     def _surface_limits(self) -> dict:
         v = self.values
@@ -351,20 +353,19 @@ class ThermalEstimatorNode(Node):
             f'{n}={self.values[n]}' for n in sorted(changed)))
 
     # ------------------------------------------------------------------ inputs
-    def _stamp_s(self, header, now_s: float) -> float:
-        """The message stamp when it is set and near the node clock, else the receipt time."""
-        t = header.stamp.sec + 1e-9 * header.stamp.nanosec
-        if t <= 0 or abs(now_s - t) > self.values['estimator.max_gap_s']:
-            return now_s
-        return min(t, now_s)
+    @staticmethod
+    def _stamp_s(header) -> float:
+        """``header.stamp`` in seconds (0: unset); the estimator applies its stamp rule."""
+        return header.stamp.sec + 1e-9 * header.stamp.nanosec
 
     def loads_callback(self, msg: ThermalLoads) -> None:
-        """Dense loads; refused (counted in /diagnostics) outside the physical bounds."""
+        """Dense loads from their stamp on; refused (counted in /diagnostics) outside the
+        physical bounds or the stamp bounds."""
         now = self.clock_s()
         try:
             with self.lock:
-                self.estimator.propagate_to(now)
-                self.estimator.set_loads(np.asarray(msg.loads_w, float), now)
+                self.estimator.receive_loads(np.asarray(msg.loads_w, float),
+                                             self._stamp_s(msg.header), now)
         except (ValueError, TypeError) as exc:      # counted by set_loads
             self.get_logger().warning(f'~/thermal_loads ignored: {one_line(exc)}',
                                       throttle_duration_sec=5.0)
@@ -374,25 +375,24 @@ class ThermalEstimatorNode(Node):
         try:
             with self.lock:
                 beta, angle = self.estimator.check_orbit(msg.beta_deg, msg.orbit_angle_deg)
-            stamp = self._stamp_s(msg.header, now)
             Q, _ = self.orbit_loads(beta, angle)          # outside the lock (slow once per beta)
             with self.lock:
-                self.estimator.propagate_to(now)
-                self.estimator.set_orbit(beta, angle, stamp, msg.orbit_number, msg.in_eclipse,
-                                         loads_w=Q)
+                self.estimator.receive_orbit(beta, angle, self._stamp_s(msg.header), now,
+                                             msg.orbit_number, msg.in_eclipse, loads_w=Q)
         except (ValueError, TypeError) as exc:      # counted by check_orbit / set_orbit
             self.get_logger().warning(f'~/orbit_state ignored: {one_line(exc)}',
                                       throttle_duration_sec=5.0)
 
     def measurement_callback(self, msg: Temperature) -> None:
-        """A point reading in degrees Celsius; refusals are counted by the estimator."""
+        """A point reading in degrees Celsius, applied at its stamp (the estimator's stamp
+        rule); refusals are counted by the estimator."""
         now = self.clock_s()
         with self.lock:
             try:
                 node = self.estimator.parse_frame_id(msg.header.frame_id)
-                self.estimator.propagate_to(now)
-                self.estimator.correct(node, msg.temperature + KELVIN_OFFSET, msg.variance,
-                                       stamp_s=now)
+                self.estimator.receive_measurement(node, msg.temperature + KELVIN_OFFSET,
+                                                   msg.variance, self._stamp_s(msg.header),
+                                                   now)
                 return
             except ValueError as exc:
                 error = exc
@@ -492,6 +492,8 @@ class ThermalEstimatorNode(Node):
             rejected_frames=c.rejected_frames, rejected_bounds=c.rejected_bounds,
             rejected_gate=c.rejected_gate, reacquired=c.reacquired,
             rejected_loads=c.rejected_loads, rejected_orbit=c.rejected_orbit,
+            rejected_future_stamp=c.rejected_future_stamp,
+            rejected_too_late=c.rejected_too_late, late_inputs=c.late_inputs,
             inputs_rejected_recent=rejected - self._rejected_at_diag,
             clamps=c.clamps, clamps_recent=c.clamps - self._clamps_at_diag, resets=c.resets,
             withheld_states=self.withheld_states,

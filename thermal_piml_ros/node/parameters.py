@@ -146,6 +146,13 @@ PARAMETERS = (
     Param('estimator.max_gap_s', 600.0,
           'Clock jumps longer than this re-anchor the estimate without integrating, s.',
           lo=0.0, hi=MAX_HORIZON_S, lo_open=True),
+    Param('estimator.max_clock_skew_s', 0.5,
+          'An input stamped up to this far after its receipt (clock skew) is applied at the '
+          'receipt time; later stamps are refused (future_stamp), s.', lo=0.0, hi=60.0),
+    Param('estimator.max_delay_s', 5.0,
+          'An input stamped up to this long before the estimate is applied at its stamp '
+          '(roll back and replay); older ones are refused (too_late), s (0: no replay).',
+          lo=0.0, hi=60.0),
     # --------------------------------------------------------------- serving
     Param('service.workers', 0,
           'Compute threads of the request pool (0: one per core).',
