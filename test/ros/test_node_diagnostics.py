@@ -3,7 +3,8 @@
 The ROS tests share one node process started with a corrupt piml-a checkpoint
 (fallback path), the persistence model as estimator (the estimate changes only
 through the test's measurements, so levels are deterministic), 5 Hz
-diagnostics and ``use_sim_time`` with /clock published by the test. The pure
+diagnostics, ``use_sim_time`` with /clock published by the test and a sensor table of
+one sensor (``tc_bench_01``: optical_bench, dense index 12). The pure
 status building (no ROS graph) is tested in test/unit/test_node_diagnostics_status.py.
 """
 from __future__ import annotations
@@ -33,7 +34,8 @@ def corrupt_checkpoint(tmp_path_factory):
 def ros(corrupt_checkpoint, running_node):
     params = {'checkpoints.piml_a': str(corrupt_checkpoint), 'default_model': 'piml-a',
               'estimator_model': 'persistence', 'diagnostics_rate_hz': 5.0,
-              'use_sim_time': 'true'}
+              'use_sim_time': 'true', 'sensors.names': '[tc_bench_01]',
+              'sensors.tc_bench_01.surface': 'optical_bench', 'sensors.tc_bench_01.index': 12}
     with running_node(params, clock=True) as (node, client):
         yield node, client
 
@@ -175,6 +177,56 @@ def test_runtime_parameter_updates_are_validated(ros):
         'warn_margin_K') == '5', 10.0, 'new warn margin in /diagnostics', after=t)
     assert d[EST].value('default_model') == 'hf'
     assert node.alive()
+
+
+def _counters(d) -> dict:
+    keys = ('measurements_applied', 'inputs_applied_late', 'inputs_rejected_too_late',
+            'inputs_rejected_future_stamp', 'measurements_rejected_frame')
+    return {k: int(d[EST].value(k)) for k in keys}
+
+
+@pytest.mark.ros
+def test_readings_are_applied_at_their_stamps_and_the_sensor_table_maps_frames(ros):
+    """A reading stamped 1.5 s back (a delayed message) is applied at its stamp (rolled back
+    and replayed: counted as applied late); 30 s back is too late, 10 s ahead a future
+    stamp, both refused; a sensor-table frame is applied. The receipt-time code applied
+    all three stamped readings and refused the table frame."""
+    _, client = ros
+    bench = 500                                      # optical_bench: dense nodes 500..599
+
+    def send(frame: str, offset_s: float | None, node: int) -> None:
+        state = client.latest_state()
+        msg = client.Temperature()
+        msg.header.frame_id = frame
+        if offset_s is not None:                     # None: stamp unset (= receipt)
+            ns = state.header.stamp.sec * 10 ** 9 + state.header.stamp.nanosec
+            ns += int(offset_s * 1e9)
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 10 ** 9)
+        msg.temperature = float(state.temperatures_k[node]) - 273.15   # inside the gate
+        msg.variance = 0.25
+        client.temp_pub.publish(msg)
+
+    def after_sending(frame, offset_s, node, grown: str, what: str) -> tuple:
+        t = time.monotonic()
+        before = _counters(client.wait_for(lambda: client.latest_diagnostics(after=t), 20.0,
+                                           '/diagnostics'))
+
+        def done():
+            send(frame, offset_s, node)
+            d = client.latest_diagnostics(after=time.monotonic() - 0.5)
+            return d if d is not None and _counters(d)[grown] > before[grown] else None
+        return before, _counters(client.wait_for(done, 20.0, what))
+
+    client.wait_for(client.latest_state, 20.0, 'a state')
+    b, a = after_sending('main_1/44', -1.5, 44, 'inputs_applied_late', 'a late reading')
+    assert a['measurements_applied'] > b['measurements_applied']
+    for offset, counter in ((-30.0, 'inputs_rejected_too_late'),
+                            (10.0, 'inputs_rejected_future_stamp')):
+        b, a = after_sending('main_1/44', offset, 44, counter, counter)
+        assert a['measurements_applied'] == b['measurements_applied'], counter
+    b, a = after_sending('tc_bench_01', None, bench + 12, 'measurements_applied',
+                         'a reading of tc_bench_01')
+    assert a['measurements_rejected_frame'] == b['measurements_rejected_frame']
 
 
 @pytest.mark.ros

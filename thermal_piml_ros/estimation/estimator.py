@@ -73,7 +73,6 @@ inputs it re-applies again).
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass
 from typing import Callable
 
@@ -85,6 +84,7 @@ from thermal_piml_ros.common.validation import check_beta, check_orbit_angle
 from thermal_piml_ros.estimation.covariance import SurfaceCovariance
 from thermal_piml_ros.estimation.input_history import InputHistory
 from thermal_piml_ros.estimation.model_set import default_orbit_loads
+from thermal_piml_ros.estimation.sensor_table import SensorTable
 from thermal_piml_ros.geometry.mesh import dense_mesh
 from thermal_piml_ros.geometry.orbit import orbit_period_s
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
@@ -93,7 +93,6 @@ from thermal_piml_ros.physics.physical_bounds import (check_loads, check_tempera
                                                       physical_bounds)
 
 DIVERGENCE_FACTOR = 2.0     # a propagated node above this times max_k: divergent, not clamped
-FRAME_INDEX = re.compile(r'0|[1-9][0-9]{0,8}')   # ASCII digits, no sign, '_' or leading zero
 
 
 @dataclass
@@ -162,11 +161,14 @@ class ThermalEstimator:
       orbit_loads: (beta_deg, orbit_angle_deg) -> ((N,) loads W, in_eclipse); default
         from the precompute module.
       positions: (N, 3) dense node centres (default: the spacecraft's dense mesh).
+      sensors: the sensor table (:mod:`.sensor_table`; default: none, frames
+        ``<surface>/<index>`` only).
     """
 
     def __init__(self, sc: Spacecraft, model, config: EstimatorConfig | None = None,
                  initial_temperature_k: float = DEFAULT_TEMPERATURE_K,
-                 orbit_loads: Callable | None = None, positions: np.ndarray | None = None):
+                 orbit_loads: Callable | None = None, positions: np.ndarray | None = None,
+                 sensors: SensorTable | None = None):
         self.sc = sc
         self.model = model
         self.config = config or EstimatorConfig()
@@ -180,6 +182,7 @@ class ThermalEstimator:
         self.positions = np.asarray(positions, float)
         self.slices = sc.dense_slices()
         self.surface_names = list(sc.surface_names)
+        self.sensors = sensors or SensorTable(self.surface_names, self.slices)
         self.counters = EstimatorCounters()
         self.T = self._check_state(np.full(self.n, float(initial_temperature_k)),
                                    'initial_temperature_k')
@@ -412,37 +415,19 @@ class ThermalEstimator:
 
     # ------------------------------------------------------------------ correction
     def parse_frame_id(self, frame_id: str) -> int:
-        """Dense node index of a sensor ``'<surface>/<index within the surface>'``.
+        """Dense node index of the sensor of a reading's ``frame_id``.
 
-        Strict: the surface name as in the spacecraft file, one '/', and the index in
-        ASCII digits without sign, '_', spaces or leading zeros. Refusals are counted.
+        The sensor table first (:mod:`.sensor_table`), else the fallback
+        ``'<surface>/<index within the surface>'`` (strict: the surface name as in the
+        spacecraft file, one '/', and the index in ASCII digits without sign, '_', spaces
+        or leading zeros). Refusals are counted.
         """
         try:
-            return self._parse_frame_id(frame_id)
+            return self.sensors.node_of(frame_id)
         except ValueError:
             self.counters.rejected_frames += 1
             self.counters.rejected_measurements += 1
             raise
-
-    def _parse_frame_id(self, frame_id: str) -> int:
-        text = str(frame_id)
-        shown = repr(text[:80] + ('...' if len(text) > 80 else ''))
-        surface, sep, idx = text.rpartition('/')
-        if not sep or not surface:
-            raise ValueError(f'frame_id {shown}: expected "<surface>/<dense index>"')
-        if surface not in self.surface_names:
-            raise ValueError(f'frame_id {shown}: unknown surface {surface[:40]!r}')
-        s = self.surface_names.index(surface)
-        sl = self.slices[s]
-        if not FRAME_INDEX.fullmatch(idx):
-            raise ValueError(f'frame_id {shown}: index {idx[:20]!r} is not a plain decimal '
-                             f'integer')
-        k = int(idx)
-        count = sl.stop - sl.start
-        if not 0 <= k < count:
-            raise ValueError(f'frame_id {shown}: index {k} outside 0..{count - 1} '
-                             f'(dense nodes of {surface})')
-        return sl.start + k
 
     def _reject(self, counter: str, message: str):
         setattr(self.counters, counter, getattr(self.counters, counter) + 1)

@@ -8,7 +8,9 @@ Interface (SPEC section 8, docs/ros_node.md):
   ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at ``diagnostics_rate_hz``;
 * subscribes ``~/thermal_loads`` (ThermalLoads), ``~/orbit_state`` (OrbitState)
   and ``~/measured_temperatures`` (sensor_msgs/Temperature, degrees Celsius as
-  that message defines, ``header.frame_id = '<surface>/<dense index>'``).
+  that message defines, ``header.frame_id`` a sensor of the sensor table
+  ``sensors.*``, or ``'<surface>/<dense index>'``), each applied at its ``header.stamp``
+  (the estimator's stamp rule: :mod:`thermal_piml_ros.estimation.estimator`).
 
 The node is a thin shell: the estimator, the request handling and the limit
 checks live in :mod:`thermal_piml_ros.estimation.estimator`, the parameter table in
@@ -157,6 +159,7 @@ class ThermalEstimatorNode(Node):
         self.loads_grid = BetaGrid(self.sc, v['orbit_loads.beta_step_deg']).install()
         self.orbit_loads = default_orbit_loads(self.sc)
         self.bounds = physical_bounds(self.sc)
+        self.sensors = parameters.sensor_table(v, self.sc)
         self.estimator = self._start_estimator()
         self.limits = self._surface_limits()
         self.lock = threading.Lock()           # guards self.estimator
@@ -228,7 +231,8 @@ class ThermalEstimatorNode(Node):
             f'ready in {time.perf_counter() - t_start:.1f} s: spacecraft {self.sc.name} '
             f'({self.sc.n_dense} dense nodes), default model {v["default_model"]} '
             f'(in use: {self.models.in_use(v["default_model"])}), estimator '
-            f'{self.models.in_use(v["estimator_model"])}; warm-up: {warm}; request pool '
+            f'{self.models.in_use(v["estimator_model"])}; {self.sensors.describe()}; '
+            f'warm-up: {warm}; request pool '
             f'{self.pool.workers} thread(s), budget {v["service.max_compute_s"]:g} s '
             f'(calibrated {1e9 * self.budget.seconds_per_node_step:.1f} ns per node-step)')
 
@@ -271,7 +275,8 @@ class ThermalEstimatorNode(Node):
         est_model, _ = self.models.get(v['estimator_model'])
         try:
             est = ThermalEstimator(self.sc, est_model, self._estimator_config(),
-                                   v['initial_temperature_k'], orbit_loads=self.orbit_loads)
+                                   v['initial_temperature_k'], orbit_loads=self.orbit_loads,
+                                   sensors=self.sensors)
         except ValueError as exc:
             raise parameters.ParameterError(
                 f"parameter 'initial_temperature_k': {one_line(exc)}") from None

@@ -3,7 +3,9 @@
 Every parameter is a row of :data:`PARAMETERS`. Rows whose name holds
 ``{material}`` or ``{surface}`` are templates, expanded once per material /
 surface of the spacecraft file (their defaults come from that file, or from
-``default_limits.*`` for the surface limits). The node declares the static
+``default_limits.*`` for the surface limits); rows with ``{sensor}`` are expanded
+once per name of ``sensors.names`` (the sensor table,
+:mod:`thermal_piml_ros.estimation.sensor_table`). The node declares the static
 rows first, loads the spacecraft named by ``spacecraft_file``, then declares
 the expanded rows (see :func:`declare_parameters`).
 
@@ -29,6 +31,8 @@ from typing import Any, Mapping
 from thermal_piml_ros.common import paths
 from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
 from thermal_piml_ros.estimation.limits import DEFAULT_LIMITS
+from thermal_piml_ros.estimation.sensor_table import (SensorTable, SensorTableError,
+                                                      check_sensor_names, parse_sensor_table)
 from thermal_piml_ros.geometry.spacecraft import MATERIAL_KEYS, Spacecraft
 from thermal_piml_ros.models.names import MODEL_NAMES, PHYSICS_MODELS
 from thermal_piml_ros.physics.embedded_model import MAX_HORIZON_S
@@ -58,6 +62,7 @@ class Param:
     read_only: bool = False
     integer: bool = False
     range_from: Any = None      # (spacecraft) -> (lo, hi): a range the spacecraft decides
+    array_of: type | None = None    # str / float: a string or double array (default a tuple)
 
     @property
     def spacecraft_ranged(self) -> bool:
@@ -153,6 +158,19 @@ PARAMETERS = (
           'An input stamped up to this long before the estimate is applied at its stamp '
           '(roll back and replay); older ones are refused (too_late), s (0: no replay).',
           lo=0.0, hi=60.0),
+    # --------------------------------------------------------------- sensor table
+    Param('sensors.names', (),
+          'Sensor frames of the sensor table (a Temperature header.frame_id); each has '
+          'sensors.<name>.surface and .index or .position_m. Frames not listed may be '
+          '"<surface>/<dense index>".', read_only=True, array_of=str),
+    Param('sensors.{sensor}.surface', '', 'Surface the sensor is on.', read_only=True),
+    Param('sensors.{sensor}.index', -1,
+          'Dense index of the sensor within its surface (-1: given by position_m).',
+          lo=-1, hi=10 ** 6, integer=True, read_only=True),
+    Param('sensors.{sensor}.position_m', (),
+          'Position of the sensor on its surface, [x, y, z] m in the spacecraft frame (the '
+          'dense cell of the surface holding it; within half a cell of the surface).',
+          read_only=True, array_of=float),
     # --------------------------------------------------------------- serving
     Param('service.workers', 0,
           'Compute threads of the request pool (0: one per core).',
@@ -227,6 +245,10 @@ def expanded_rows(sc: Spacecraft, values: Mapping) -> list:
         elif '{material}' in p.name:
             prop = p.name.rsplit('.', 1)[1]
             names = [(p.name.format(material=m), (m, prop)) for m in sc.materials]
+        elif '{sensor}' in p.name:
+            prop = p.name.rsplit('.', 1)[1]
+            names = [(p.name.format(sensor=n), (n, prop))
+                     for n in values.get('sensors.names') or ()]
         else:
             prop = p.name.rsplit('.', 1)[1]
             names = [(p.name.format(surface=s), (s, prop)) for s in sc.surface_names]
@@ -255,6 +277,8 @@ def _shown(value: Any, limit: int = 60) -> str:
 
 def value_problem(p: Param, value: Any) -> str | None:
     """Why ``value`` is invalid for row ``p`` (None when valid)."""
+    if p.array_of is not None:
+        return _array_problem(p, value)
     if isinstance(p.default, str):
         if not isinstance(value, str):
             return f'must be a string, got {_shown(value)}'
@@ -277,6 +301,44 @@ def value_problem(p: Param, value: Any) -> str | None:
     if p.hi is not None and x > p.hi:
         return f'must be <= {p.hi:g}{why}, got {x:g}'
     return None
+
+
+def _array_problem(p: Param, value: Any) -> str | None:
+    """Why ``value`` is not a valid string / double array (None, unset, is valid)."""
+    if value is None:
+        return None
+    if isinstance(value, (str, bytes)) or not isinstance(value, (list, tuple)):
+        return f'must be a list, got {_shown(value)}'
+    if p.array_of is str:
+        if not all(isinstance(v, str) for v in value):
+            return f'must be a list of strings, got {_shown(value)}'
+        return None
+    if not all(not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+               for v in value):
+        return f'must be a list of finite numbers, got {_shown(value)}'
+    return None
+
+
+def initial_value(p: Param):
+    """The value a row is declared with: its default, or for an empty array its type
+    (rclpy cannot tell the type of an empty list; the value is then unset, None)."""
+    if p.array_of is not None:
+        if p.default:
+            return list(p.default)
+        from rclpy.parameter import Parameter
+        return (Parameter.Type.STRING_ARRAY if p.array_of is str
+                else Parameter.Type.DOUBLE_ARRAY)
+    return float(p.default) if isinstance(p.default, float) else p.default
+
+
+def sensor_table(values: Mapping, sc: Spacecraft) -> SensorTable:
+    """The node's sensor table from its ``sensors.*`` parameters (ParameterError naming the
+    first bad one)."""
+    try:
+        return parse_sensor_table(sc, {k: v for k, v in values.items()
+                                       if k.startswith('sensors.')})
+    except SensorTableError as exc:
+        raise ParameterError(str(exc)) from None
 
 
 def cross_problems(values: Mapping, surface_names) -> list:
@@ -384,7 +446,7 @@ def _declare(node, rows, values: dict) -> None:
     from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
     overrides = getattr(node, '_parameter_overrides', {}) or {}
     for p in rows:
-        default = float(p.default) if isinstance(p.default, float) else p.default
+        default = initial_value(p)
         value, ignore = default, False
         if p.name in overrides:
             given = overrides[p.name].value
@@ -413,6 +475,10 @@ def declare_parameters(node, load_spacecraft) -> tuple:
     rows1 = phase1_rows()
     _declare(node, rows1, values)
     check_values(rows1, values)
+    try:
+        check_sensor_names(values)      # before they become parameter names
+    except SensorTableError as exc:
+        raise ParameterError(str(exc)) from None
     path = resolve_path(values['spacecraft_file'])
     try:
         sc_file = load_spacecraft(path)
