@@ -62,6 +62,7 @@ PKG = 'thermal_piml_interfaces'
 TYPE_LOADS = f'{PKG}/msg/ThermalLoads'
 TYPE_STATE = f'{PKG}/msg/ThermalState'
 TYPE_ORBIT = f'{PKG}/msg/OrbitState'
+TYPE_TEMPERATURE = 'sensor_msgs/msg/Temperature'     # a sensor's reading, degrees Celsius
 TOPICS = {TOPIC_LOADS: TYPE_LOADS, TOPIC_TEMPERATURES: TYPE_STATE, TOPIC_ORBIT: TYPE_ORBIT}
 STORAGES = ('mcap', 'sqlite3')
 EPOCH_S = 1_700_000_000          # stamp of the first record of every bag (2023-11-14 22:13 UTC)
@@ -124,6 +125,16 @@ class OrbitRecording:
 
     def __len__(self) -> int:
         return len(self.time_s)
+
+
+def header(stamp_ns: int, frame_id: str = FRAME_ID):
+    """A std_msgs/Header (of the bag typestore) stamped ``stamp_ns`` (ns since the epoch)."""
+    store = typestore()
+    ns = int(stamp_ns)
+    return store.types['std_msgs/msg/Header'](
+        stamp=store.types['builtin_interfaces/msg/Time'](sec=ns // 1_000_000_000,
+                                                         nanosec=ns % 1_000_000_000),
+        frame_id=str(frame_id))
 
 
 def _stamp(store, t_s: float):

@@ -136,21 +136,24 @@ class BagTopics:
     """Which topics of a recording give what: ``truth`` dense temperatures
     (ThermalState), ``loads`` (ThermalLoads), ``orbit`` (OrbitState)."""
 
-    truth: str
+    truth: str | None
     loads: str
     orbit: str
     truth_is_estimate: bool = False     # the node's own ~/thermal_state taken as truth
     max_gap_s: float = 900.0
     sample_times: str = 'grid'          # 'grid': every cadence; 'truth': truth messages
+    truth_sensors: str | None = None    # sensor_msgs/Temperature readings as (sparse) truth
 
 
 def bag_topics(preset: str = 'generate', namespace: str = '', truth: str | None = None,
                loads: str | None = None, orbit: str | None = None,
                truth_from_estimate: bool = False, max_gap_s: float = 900.0,
-               sample_times: str | None = None) -> BagTopics:
+               sample_times: str | None = None, truth_sensors: str | None = None
+               ) -> BagTopics:
     """The topics of ``preset`` (training/presets/topics.yaml, ``{ns}`` = ``namespace``),
-    with the given topic names on top. Ground truth must be explicit: a truth topic, or
-    ``truth_from_estimate`` with a preset that names the node's estimate."""
+    with the given topic names on top. Ground truth must be explicit: a truth topic,
+    ``truth_sensors`` (a sensor_msgs/Temperature topic: sparse truth, sample times on the
+    grid), or ``truth_from_estimate`` with a preset that names the node's estimate."""
     from thermal_piml_ros.training.presets import load_preset
     table = load_preset('topics')
     if preset not in table or not isinstance(table[preset], dict):
@@ -161,6 +164,23 @@ def bag_topics(preset: str = 'generate', namespace: str = '', truth: str | None 
          table[preset].items()}
     if not (math.isfinite(max_gap_s) and max_gap_s > 0):
         raise DatasetError(f'--max-gap must be > 0 s, got {max_gap_s:g}')
+    if truth_sensors is not None:
+        if truth is not None or truth_from_estimate:
+            raise DatasetError('--truth-sensors excludes --truth-topic and '
+                               '--truth-from-estimate')
+        if not isinstance(truth_sensors, str) or not truth_sensors.startswith('/'):
+            raise DatasetError(f'--truth-sensors {truth_sensors!r}: must be an absolute '
+                               f'topic name')
+        if sample_times == 'truth':
+            raise DatasetError('--sample-times truth needs a dense truth topic; sensor '
+                               'readings are sampled on the grid')
+        for what, name in (('loads', loads or p.get('loads')),
+                           ('orbit', orbit or p.get('orbit'))):
+            if not isinstance(name, str) or not name.startswith('/'):
+                raise DatasetError(f'{what} topic {name!r}: must be an absolute topic name')
+        return BagTopics(truth=None, loads=loads or p['loads'], orbit=orbit or p['orbit'],
+                         max_gap_s=float(max_gap_s), sample_times='grid',
+                         truth_sensors=truth_sensors)
     if truth_from_estimate:
         if truth is not None:
             raise DatasetError('--truth-topic and --truth-from-estimate exclude each other')
@@ -269,12 +289,10 @@ def _dense(path, series, attr: str, sc, check) -> np.ndarray:
     return arr
 
 
-def bag_part(path, sc, topics: BagTopics, cadence_s: float) -> BagPart:
-    """Read one bag and resample its topics onto sample times every ``cadence_s`` (see the
-    module docstring); raises :class:`DatasetError` / BagError (one line) on bad input."""
+def _read_series(path, sc, wanted: dict, calibration: bool = False) -> tuple:
+    """(series, other topics) of the ``wanted`` topics of one bag, each present and not
+    empty; the bag's spacecraft hash must be ``sc``'s (``calibration``: any)."""
     from thermal_piml_ros.training import bags
-    wanted = {topics.truth: (bags.TYPE_STATE,), topics.loads: (bags.TYPE_LOADS,),
-              topics.orbit: (bags.TYPE_ORBIT,)}
     series, others, custom = bags.read_topics(path, wanted)
     for topic in wanted:
         if topic not in series:
@@ -283,10 +301,41 @@ def bag_part(path, sc, topics: BagTopics, cadence_s: float) -> BagPart:
         if not len(series[topic]):
             raise DatasetError(f'bag {path}: topic {topic} has no messages')
     sha = custom.get('spacecraft_sha256')
-    if sha and sha != sc.sha256:
+    if sha and sha != sc.sha256 and not calibration:
         raise DatasetError(f'bag {path}: recorded for spacecraft '
                            f'{custom.get("spacecraft_name", "?")} ({sha[:12]}), not '
                            f'{sc.name} ({sc.sha256[:12]}); pass the matching --spacecraft')
+    return series, others
+
+
+def _check_orbit_messages(path, orbit) -> None:
+    for k, m in enumerate(orbit.messages):
+        try:
+            check_beta(float(m.beta_deg), f'{orbit.topic} beta_deg')
+        except ValueError as exc:
+            raise DatasetError(f'bag {path}: message {k + 1}: {exc}') from None
+
+
+def _held_orbit(orbit, to: np.ndarray, s: np.ndarray, gap: float, sc) -> tuple:
+    """(orbit number, beta, orbit angle, ok) at the sample times ``s``: the last orbit
+    state held, its angle advanced along the circular orbit."""
+    orb = np.array([[m.orbit_number, m.beta_deg, m.orbit_angle_deg] for m in orbit.messages],
+                   float)
+    held, ok_o = resample(to, np.column_stack([orb, to]), s, gap, 'hold')
+    period = orbit_period_s(sc.environment)
+    advanced = held[:, 2] + 360.0 * (s - held[:, 3]) / period     # deg past the held state
+    angle = np.mod(advanced, 360.0)
+    orbit_number = held[:, 0] + np.floor(advanced / 360.0)       # a held state may roll over
+    return orbit_number, held[:, 1], angle, ok_o
+
+
+def bag_part(path, sc, topics: BagTopics, cadence_s: float) -> BagPart:
+    """Read one bag and resample its topics onto sample times every ``cadence_s`` (see the
+    module docstring); raises :class:`DatasetError` / BagError (one line) on bad input."""
+    from thermal_piml_ros.training import bags
+    wanted = {topics.truth: (bags.TYPE_STATE,), topics.loads: (bags.TYPE_LOADS,),
+              topics.orbit: (bags.TYPE_ORBIT,)}
+    series, others = _read_series(path, sc, wanted)
     truth, loads, orbit = (series[t] for t in (topics.truth, topics.loads, topics.orbit))
     names = next((list(m.surface_names) for m in truth.messages if len(m.surface_names)), [])
     if names and names != sc.surface_names:
@@ -294,11 +343,7 @@ def bag_part(path, sc, topics: BagTopics, cadence_s: float) -> BagPart:
                            f'not match the spacecraft\'s')
     T = _dense(path, truth, 'temperatures_k', sc, check_temperatures)
     Q = _dense(path, loads, 'loads_w', sc, check_loads)
-    for k, m in enumerate(orbit.messages):
-        try:
-            check_beta(float(m.beta_deg), f'{orbit.topic} beta_deg')
-        except ValueError as exc:
-            raise DatasetError(f'bag {path}: message {k + 1}: {exc}') from None
+    _check_orbit_messages(path, orbit)
     ref = int(min(s.time_ns[0] for s in (truth, loads, orbit)))
 
     def rel(s):
@@ -312,19 +357,13 @@ def bag_part(path, sc, topics: BagTopics, cadence_s: float) -> BagPart:
     s = sample_times(tt, start, end, cadence_s, topics.sample_times)
     T0, ok_t = resample(tt, T, s, gap, 'linear')
     Qs, ok_q = resample(tq, Q, s, gap, 'linear')
-    orb = np.array([[m.orbit_number, m.beta_deg, m.orbit_angle_deg] for m in orbit.messages],
-                   float)
-    held, ok_o = resample(to, np.column_stack([orb, to]), s, gap, 'hold')
+    orbit_number, beta, angle, ok_o = _held_orbit(orbit, to, s, gap, sc)
     ok = ok_t & ok_q & ok_o
     lost = [f'{int(np.sum(~bad))} sample times with a gap > {gap:g} s on {topic}'
             for bad, topic in ((ok_t, truth.topic), (ok_q, loads.topic), (ok_o, orbit.topic))
             if np.sum(~bad)]
-    period = orbit_period_s(sc.environment)
-    advanced = held[:, 2] + 360.0 * (s - held[:, 3]) / period     # deg past the held state
-    angle = np.mod(advanced, 360.0)
-    orbit_number = held[:, 0] + np.floor(advanced / 360.0)       # a held state may roll over
     samples = Samples(T0=T0[ok], Q=Qs[ok], T_target=None, orbit=orbit_number[ok].astype(int),
-                      beta_deg=held[ok, 1], orbit_angle_deg=angle[ok], time_s=s[ok] - start,
+                      beta_deg=beta[ok], orbit_angle_deg=angle[ok], time_s=s[ok] - start,
                       source='python')
     not_used = []
     if start > 0 or end < span:
@@ -340,15 +379,121 @@ def bag_part(path, sc, topics: BagTopics, cadence_s: float) -> BagPart:
     return BagPart(str(path), samples, set(samples.orbit.tolist()), note)
 
 
-def read_bags(bag_dir, sc, topics: BagTopics | None = None, cadence_s: float = 60.0) -> list:
-    """Every bag under ``bag_dir`` resampled (:func:`bag_part`), sorted by first orbit
-    number; two bags holding the same orbit number are an error."""
+def _sensor_readings(path, readings, table, sc) -> tuple:
+    """({dense node: (times ns (K,), K (K,))}, what was not used) of a Temperature topic."""
+    from thermal_piml_ros.common.constants import KELVIN_OFFSET
+    b = physical_bounds(sc)
+    per_node, unknown, bad = {}, {}, 0
+    for t, m in zip(readings.time_ns, readings.messages):
+        frame = str(m.header.frame_id)
+        try:
+            k = table.node_of(frame)
+        except ValueError:
+            unknown[frame] = unknown.get(frame, 0) + 1
+            continue
+        z = float(m.temperature) + KELVIN_OFFSET
+        if not (math.isfinite(z) and b.min_measurement_k <= z <= b.max_k):
+            bad += 1
+            continue
+        per_node.setdefault(k, {})[int(t)] = z           # one reading per node and time
+    if not per_node:
+        frames = ', '.join(sorted(unknown)[:3]) or 'none'
+        raise DatasetError(f'bag {path}: no reading of {readings.topic} maps to a dense node '
+                           f'(frames {frames}; give --sensor-table FILE or frames '
+                           f'"<surface>/<dense index>")')
+    out = {k: (np.array(sorted(v), np.int64), np.array([v[t] for t in sorted(v)]))
+           for k, v in sorted(per_node.items())}
+    lost = []
+    if unknown:
+        shown = ', '.join(f'{f[:40]!r} ({n})' for f, n in sorted(unknown.items())[:3])
+        more = f' and {len(unknown) - 3} more' if len(unknown) > 3 else ''
+        lost.append(f'{sum(unknown.values())} readings of frames not in the sensor table '
+                    f'({shown}{more})')
+    if bad:
+        lost.append(f'{bad} readings outside the physical bounds {b.describe()}')
+    return out, lost
+
+
+def sensor_part(path, sc, topics: BagTopics, table, cadence_s: float, horizon_s: float,
+                calibration: bool = False) -> BagPart:
+    """Samples of one bag whose truth is sparse: the ``sensor_msgs/Temperature`` readings
+    of ``topics.truth_sensors`` mapped by the sensor ``table``
+    (:mod:`thermal_piml_ros.estimation.sensor_table`).
+
+    Each sensor's readings (its own rate) are interpolated linearly onto the sample times
+    ``t`` and ``t + horizon_s`` (no more than ``max_gap_s`` between two readings); T0 and
+    the target are those readings, NaN at unobserved nodes (no HF target: the target is
+    measured). Loads and orbit are resampled as for a dense truth. A sample where no node
+    is observed at both times is dropped.
+    """
+    from thermal_piml_ros.training import bags
+    wanted = {topics.truth_sensors: (bags.TYPE_TEMPERATURE,),
+              topics.loads: (bags.TYPE_LOADS,), topics.orbit: (bags.TYPE_ORBIT,)}
+    series, others = _read_series(path, sc, wanted, calibration)
+    readings, loads, orbit = (series[t] for t in (topics.truth_sensors, topics.loads,
+                                                  topics.orbit))
+    per_node, lost = _sensor_readings(path, readings, table, sc)
+    Q = _dense(path, loads, 'loads_w', sc, check_loads)
+    _check_orbit_messages(path, orbit)
+    ref = int(min(readings.time_ns[0], loads.time_ns[0], orbit.time_ns[0]))
+    tq, to = (loads.time_ns - ref) / 1e9, (orbit.time_ns - ref) / 1e9
+    nodes = {k: ((t - ref) / 1e9, z) for k, (t, z) in per_node.items()}
+    first = min(t[0] for t, _ in nodes.values())
+    last = max(t[-1] for t, _ in nodes.values())
+    gap = topics.max_gap_s
+    start = max(tq[0], to[0], first)
+    end = min(tq[-1], to[-1] + gap, last - horizon_s)
+    span = max(tq[-1], to[-1], last) - min(tq[0], to[0], first)
+    s = sample_times(None, start, end, cadence_s, 'grid')
+    T0 = np.full((len(s), sc.n_dense), np.nan)
+    Tt = np.full((len(s), sc.n_dense), np.nan)
+    for k, (t, z) in nodes.items():
+        for out, at in ((T0, s), (Tt, s + horizon_s)):
+            v, ok = resample(t, z, at, gap, 'linear')
+            out[ok, k] = v[ok]
+    Qs, ok_q = resample(tq, Q, s, gap, 'linear')
+    orbit_number, beta, angle, ok_o = _held_orbit(orbit, to, s, gap, sc)
+    seen = np.isfinite(T0).any(axis=1) & np.isfinite(Tt).any(axis=1)
+    ok = ok_q & ok_o & seen
+    lost += [f'{int(np.sum(~good))} sample times {why}'
+             for good, why in ((ok_q, f'with a gap > {gap:g} s on {loads.topic}'),
+                               (ok_o, f'with a gap > {gap:g} s on {orbit.topic}'),
+                               (seen, 'with no sensor reading within the gap'))
+             if np.sum(~good)]
+    if others:
+        lost.append('topics ' + ', '.join(sorted(others)))
+    samples = Samples(T0=T0[ok], Q=Qs[ok], T_target=Tt[ok], orbit=orbit_number[ok].astype(int),
+                      beta_deg=beta[ok], orbit_angle_deg=angle[ok], time_s=s[ok] - start,
+                      source='sensors')
+    observed = int((np.isfinite(samples.T0) & np.isfinite(samples.T_target)).any(axis=0).sum())
+    note = (f'bag {path}: {len(samples)} samples every {cadence_s:g} s from {span:g} s of '
+            f'recording; truth: {len(readings)} readings on {readings.topic} at {len(nodes)} '
+            f'nodes ({observed} of {sc.n_dense} observed in the samples), targets the '
+            f'readings one horizon later; not used: '
+            f'{"; ".join(lost) if lost else "nothing"}')
+    return BagPart(str(path), samples, set(samples.orbit.tolist()), note)
+
+
+def read_bags(bag_dir, sc, topics: BagTopics | None = None, cadence_s: float = 60.0,
+              sensors=None, horizon_s: float | None = None, calibration: bool = False) -> list:
+    """Every bag under ``bag_dir`` resampled (:func:`bag_part`, or :func:`sensor_part` when
+    the truth is a sensor topic: ``sensors`` is then the sensor table, default frames
+    ``<surface>/<index>`` only), sorted by first orbit number; two bags holding the same
+    orbit number are an error."""
     from thermal_piml_ros.training.bags import list_bags
     topics = topics or bag_topics()
     paths = list_bags(bag_dir)
     if not paths:
         raise DatasetError(f'bag directory {bag_dir}: no rosbag2 bags in it')
-    parts = [bag_part(p, sc, topics, cadence_s) for p in paths]
+    if topics.truth_sensors:
+        if sensors is None:
+            from thermal_piml_ros.estimation.sensor_table import SensorTable
+            sensors = SensorTable(sc.surface_names, sc.dense_slices())
+        horizon = float(sc.solver.horizon if horizon_s is None else horizon_s)
+        parts = [sensor_part(p, sc, topics, sensors, cadence_s, horizon, calibration)
+                 for p in paths]
+    else:
+        parts = [bag_part(p, sc, topics, cadence_s) for p in paths]
     seen = {}
     for part in parts:
         for number in sorted(part.orbits):
@@ -360,13 +505,16 @@ def read_bags(bag_dir, sc, topics: BagTopics | None = None, cadence_s: float = 6
 
 
 def bag_samples(parts: list, n_dense: int) -> Samples:
-    """The samples of every bag, concatenated (targets still to compute)."""
+    """The samples of every bag, concatenated (targets still to compute, unless the truth
+    is a sensor topic: then they are the readings)."""
     parts = [p.samples for p in parts if len(p.samples)]
     if not parts:
         return _empty(n_dense, 'python')
-    return Samples(*(np.concatenate([getattr(p, k) for p in parts]) if k != 'T_target'
-                     else None for k in ('T0', 'Q', 'T_target', 'orbit', 'beta_deg',
-                                         'orbit_angle_deg', 'time_s')), source='python')
+    measured = all(p.T_target is not None for p in parts)
+    return Samples(*(np.concatenate([getattr(p, k) for p in parts])
+                     if k != 'T_target' or measured else None
+                     for k in ('T0', 'Q', 'T_target', 'orbit', 'beta_deg',
+                               'orbit_angle_deg', 'time_s')), source=parts[0].source)
 
 
 def hf_targets(hf, T0: np.ndarray, Q: np.ndarray, horizon_s: float, progress=None) -> np.ndarray:

@@ -7,7 +7,10 @@ held-out (test) split, as in the paper.
 
 Arrays (S samples, N dense nodes):
   T0 (S, N) K, Q (S, N) W, T_target (S, N) K, orbit (S,) int, beta_deg (S,),
-  orbit_angle_deg (S,), time_s (S,), source (S,) str ('python' | 'td').
+  orbit_angle_deg (S,), time_s (S,), source (S,) str ('python' | 'td' | 'sensors').
+  Samples of source ``sensors`` (``dataset --truth-sensors``) hold NaN in T0 and
+  T_target at the nodes no sensor observes: only ``calibrate`` reads such a file
+  (:func:`load_dataset` with ``unobserved=True``); everything else refuses it.
 Metadata (JSON string under ``meta``): spacecraft_sha256, spacecraft_name, horizon_s,
   sources, created_by (the command line), created_at, n_dense, surface_names,
   synthetic_td (True when TD samples come from the reference solver).
@@ -66,7 +69,20 @@ def save_dataset(path, ds: Dataset) -> None:
             np.savez(fh, meta=np.array(json.dumps(ds.meta)), **arrays)
 
 
-def load_dataset(path) -> Dataset:
+def load_dataset(path, unobserved: bool = False) -> Dataset:
+    """The dataset of ``path`` (ValueError: one line); one with unobserved (NaN) nodes only
+    when ``unobserved`` (the calibration path)."""
+    ds = _load(path)
+    if not unobserved:
+        bad = ~(np.isfinite(ds.T0).all(axis=1) & np.isfinite(ds.T_target).all(axis=1))
+        if bad.any():
+            raise ValueError(f'dataset {path}: {int(bad.sum())} of {len(ds)} samples have '
+                             f'unobserved (NaN) nodes (sensor readings as truth): usable by '
+                             f'calibrate, not here')
+    return ds
+
+
+def _load(path) -> Dataset:
     try:
         with np.load(path, allow_pickle=False) as z:
             missing = [k for k in ARRAYS + ('meta',) if k not in z.files]

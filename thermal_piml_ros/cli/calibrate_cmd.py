@@ -2,8 +2,10 @@
 
 Data: ``--td DIR`` (TD-format CSV exports with their node map and cases, as ``dataset``
 reads them; a node map may cover only some nodes), ``--bags DIR`` (rosbag2 recordings;
-targets are the recording's own state one horizon later) or ``--dataset FILE`` (a sample
-file from ``dataset``). The fit (:mod:`thermal_piml_ros.learning.calibration`) runs on
+targets are the recording's own state one horizon later; with ``--truth-sensors TOPIC``
+any recording whose truth is thermistor readings, ``sensor_msgs/Temperature`` mapped by
+``--sensor-table``, NaN at the nodes no sensor observes) or ``--dataset FILE`` (a sample
+file from ``dataset``, sensor truth included). The fit (:mod:`thermal_piml_ros.learning.calibration`) runs on
 the even orbits and is checked on the odd ones (or, with one orbit parity only, on the
 last quarter of every orbit). ``--out`` writes the calibrated spacecraft YAML, ``--json``
 the report. Every input is checked before the fit; on any error nothing is written.
@@ -26,12 +28,34 @@ def add_arguments(p) -> None:
     src.add_argument('--td', metavar='DIR',
                      help='TD-format CSV exports + node_map.yaml (+ cases.yaml), as "dataset" '
                           'reads them; the node map may cover only some nodes')
-    src.add_argument('--bags', metavar='DIR', help='rosbag2 recordings (from "generate")')
+    src.add_argument('--bags', metavar='DIR',
+                     help='rosbag2 recordings: from "generate", or with --truth-sensors any '
+                          'recording with sensor readings, loads and orbit state')
     src.add_argument('--dataset', metavar='FILE', help='a sample file from "dataset"')
     p.add_argument('--node-map', default=None, metavar='FILE',
                    help='node-map YAML for --td (default: DIR/node_map.yaml)')
     p.add_argument('--td-unit', default=None, choices=('C', 'K', 'F'),
                    help='temperature unit of the TD exports (default: the node map\'s)')
+    p.add_argument('--truth-sensors', default=None, metavar='TOPIC',
+                   help='--bags: fit to the sensor_msgs/Temperature readings of TOPIC (e.g. '
+                        'NS/thermal_estimator/measured_temperatures), each sensor at its own '
+                        'rate, mapped by --sensor-table')
+    p.add_argument('--sensor-table', default=None, metavar='FILE',
+                   help='sensor table YAML in the node\'s parameter form (sensors.names, '
+                        'sensors.<name>.surface, .index or .position_m) (default: frames '
+                        '"<surface>/<dense index>")')
+    p.add_argument('--topics', default='node', metavar='SET',
+                   help='topic set of --truth-sensors recordings (training/presets/topics.yaml; '
+                        'default: node)')
+    p.add_argument('--namespace', default='', metavar='NS',
+                   help='namespace of the recorded node for --topics node, e.g. /sat1')
+    p.add_argument('--loads-topic', default=None, metavar='TOPIC',
+                   help='ThermalLoads topic of --truth-sensors recordings (default: the set\'s)')
+    p.add_argument('--orbit-topic', default=None, metavar='TOPIC',
+                   help='OrbitState topic of --truth-sensors recordings (default: the set\'s)')
+    p.add_argument('--max-gap', type=float, default=900.0, metavar='S',
+                   help='largest gap between two readings of a sensor (or loads / orbit '
+                        'messages) that a sample is interpolated across (default: 900)')
     p.add_argument('--cadence', type=float, default=60.0, metavar='S',
                    help='seconds between samples taken from --td / --bags (default: 60)')
     p.add_argument('--free', required=True, metavar='LIST',
@@ -109,6 +133,27 @@ def recording_samples(recordings, cadence_s: float, horizon_s: float) -> dict:
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
+def sensor_samples(args, sc, cadence_s: float, horizon_s: float) -> dict:
+    """Samples of ``--bags`` recordings whose truth is the sensor readings of
+    ``--truth-sensors`` (dataset_builder.sensor_part): NaN at unobserved nodes."""
+    from thermal_piml_ros.estimation.sensor_table import load_sensor_table
+    from thermal_piml_ros.training import dataset_builder as db
+    topics = db.bag_topics(args.topics, args.namespace, None, args.loads_topic,
+                           args.orbit_topic, False, float(args.max_gap), None,
+                           args.truth_sensors)
+    table = load_sensor_table(args.sensor_table, sc) if args.sensor_table else None
+    parts = db.read_bags(args.bags, sc, topics, cadence_s, sensors=table, horizon_s=horizon_s,
+                         calibration=True)
+    s = db.bag_samples(parts, sc.n_dense)
+    if not len(s):
+        raise ValueError('--bags: no samples from the sensor readings: '
+                         + ' | '.join(p.note for p in parts))
+    how = table.describe() if table is not None else 'frames "<surface>/<dense index>"'
+    print(f'calibrate: truth: sensor readings of {topics.truth_sensors} ({how}) in '
+          f'{len(parts)} bag(s), {len(s)} samples', file=sys.stderr)
+    return dict(T0=s.T0, Q=s.Q, T_target=s.T_target, orbit=s.orbit, time_s=s.time_s)
+
+
 def read_data(args, sc, cadence_s: float | None = None) -> dict:
     """(T0, Q, T_target, orbit, time_s) of the chosen source, checked against ``sc``
     (samples every ``cadence_s``, default ``--cadence``; a dataset keeps its own)."""
@@ -116,9 +161,13 @@ def read_data(args, sc, cadence_s: float | None = None) -> dict:
     if not args.cadence > 0:
         raise ValueError(f'--cadence must be > 0 s, got {args.cadence:g}')
     cadence = args.cadence if cadence_s is None else cadence_s
+    if (args.truth_sensors or args.sensor_table) and not args.bags:
+        raise ValueError('--truth-sensors / --sensor-table need --bags DIR')
+    if args.sensor_table and not args.truth_sensors:
+        raise ValueError('--sensor-table needs --truth-sensors TOPIC')
     if args.dataset:
         from thermal_piml_ros.training.dataset_format import load_dataset
-        ds = load_dataset(args.dataset)
+        ds = load_dataset(args.dataset, unobserved=True)
         _same_spacecraft(sc, ds.meta.get('n_dense', ds.T0.shape[1]),
                          ds.meta.get('surface_names'), f'--dataset {args.dataset}')
         if abs(float(ds.meta.get('horizon_s', horizon)) - horizon) > 1e-9:
@@ -130,6 +179,8 @@ def read_data(args, sc, cadence_s: float | None = None) -> dict:
         src = db.td_source(args.td, args.node_map)
         s = db.td_samples(src, sc, cadence, horizon, unit=args.td_unit, calibration=True)
         data = dict(T0=s.T0, Q=s.Q, T_target=s.T_target, orbit=s.orbit, time_s=s.time_s)
+    elif args.truth_sensors:
+        data = sensor_samples(args, sc, cadence, horizon)
     else:
         from thermal_piml_ros.training import dataset_builder as db
         data = recording_samples(db.read_orbit_recordings(args.bags, sc, calibration=True),

@@ -42,6 +42,15 @@ def add_arguments(p) -> None:
     p.add_argument('--truth-topic', default=None, metavar='TOPIC',
                    help='ground truth: dense temperatures (thermal_piml_interfaces/ThermalState) '
                         'of a simulator')
+    p.add_argument('--truth-sensors', default=None, metavar='TOPIC',
+                   help='ground truth: sparse sensor readings (sensor_msgs/Temperature, e.g. '
+                        'the node\'s recorded NS/thermal_estimator/measured_temperatures) '
+                        'mapped by --sensor-table; unobserved nodes are NaN and the target is '
+                        'the readings one horizon later (for calibrate, not train)')
+    p.add_argument('--sensor-table', default=None, metavar='FILE',
+                   help='sensor table YAML in the node\'s parameter form (sensors.names, '
+                        'sensors.<name>.surface, .index or .position_m; a ROS parameter file '
+                        'works too) (default: frames "<surface>/<dense index>" only)')
     p.add_argument('--truth-from-estimate', action='store_true',
                    help='take the node\'s own ~/thermal_state as ground truth (warned: the '
                         'model then learns the estimator, not the spacecraft)')
@@ -96,14 +105,20 @@ def run(args) -> int:
 
     # 1. read and check every input
     recordings = []
+    if args.sensor_table and not args.truth_sensors:
+        raise ValueError('--sensor-table needs --truth-sensors TOPIC')
     if bag_dir:
         topics = db.bag_topics(opt['topics'], args.namespace, args.truth_topic,
                                args.loads_topic, args.orbit_topic, args.truth_from_estimate,
-                               float(opt['max_gap']), args.sample_times)
+                               float(opt['max_gap']), args.sample_times, args.truth_sensors)
         if topics.truth_is_estimate:
             print(f'thermal-piml dataset: warning: ground truth is the node\'s own estimate '
                   f'({topics.truth}), not a measurement or a simulator', file=sys.stderr)
-        recordings = db.read_bags(bag_dir, sc, topics, cadence)
+        table = None
+        if args.sensor_table:
+            from thermal_piml_ros.estimation.sensor_table import load_sensor_table
+            table = load_sensor_table(args.sensor_table, sc)
+        recordings = db.read_bags(bag_dir, sc, topics, cadence, sensors=table)
         if not any(len(r.samples) for r in recordings):
             raise ValueError('no samples from the bags: ' + ' | '.join(
                 r.note for r in recordings))
@@ -125,12 +140,18 @@ def run(args) -> int:
         for r in recordings:
             print(f'dataset: {r.note}', file=sys.stdout)
         bs = db.bag_samples(recordings, sc.n_dense)
-        hf = PhysicsSolver(sc)
-        bar = progress(len(bs), 'HF targets', 'sample')
-        try:
-            bs.T_target = db.hf_targets(hf, bs.T0, bs.Q, horizon, progress=bar.update)
-        finally:
-            bar.close()
+        if topics.truth_sensors:
+            how = table.describe() if table is not None else 'frames "<surface>/<index>"'
+            print(f'dataset: truth: sensor readings of {topics.truth_sensors} ({how}); '
+                  f'unobserved nodes NaN, targets the readings one horizon later (usable '
+                  f'by calibrate, not by train)', file=sys.stdout)
+        else:
+            hf = PhysicsSolver(sc)
+            bar = progress(len(bs), 'HF targets', 'sample')
+            try:
+                bs.T_target = db.hf_targets(hf, bs.T0, bs.Q, horizon, progress=bar.update)
+            finally:
+                bar.close()
         parts.insert(0, bs)
     t_hf = time.perf_counter() - t1
 
@@ -144,7 +165,11 @@ def run(args) -> int:
         'cadence_s': cadence, 'split': 'even orbit numbers: train; odd: test (held out)',
         'bags': str(bag_dir) if bag_dir else None, 'td': str(td_dir) if td_dir else None,
         'bag_topics': dataclasses.asdict(topics) if bag_dir else None,
-        'bag_target': 'embedded HF solver from the recorded state, loads held for the horizon',
+        'bag_target': ('the sensor readings one horizon later (NaN at unobserved nodes)'
+                       if bag_dir and topics.truth_sensors else
+                       'embedded HF solver from the recorded state, loads held for the '
+                       'horizon'),
+        'sensor_table': args.sensor_table,
         'td_target': 'the export\'s own temperatures one horizon later',
     }
     if src is not None:
@@ -159,7 +184,8 @@ def run(args) -> int:
                           'total': round(time.perf_counter() - t0, 3)}
     save_dataset(out, ds)
     desc = ', '.join(f'{s}: {c["train"]} train / {c["test"]} test' for s, c in counts.items())
-    label = {'python': 'bags', 'td': SYNTHETIC if synthetic else 'TD'}
+    label = {'python': 'bags', 'sensors': 'bag sensor readings',
+             'td': SYNTHETIC if synthetic else 'TD'}
     used = ' + '.join(label[s] for s in sources)
     print(f'dataset: {len(ds)} samples ({desc}) from {used}, horizon {horizon:g} s -> {out} '
           f'({time.perf_counter() - t0:.1f} s)', file=sys.stdout)
