@@ -131,3 +131,21 @@ def test_any_arrival_order_gives_the_time_ordered_estimate(sc, hf, draws, rnd):
     arrived = run(sc, hf, shuffled, [], T0 + 5.0, delays=delays)
     np.testing.assert_allclose(arrived.T, ordered.T, rtol=0, atol=1e-9)
     np.testing.assert_allclose(arrived.P, ordered.P, rtol=0, atol=1e-9)
+
+
+def test_turning_the_history_off_and_on_at_runtime_starts_it_afresh(sc, hf):
+    est = make(sc, hf)
+    node = sc.dense_slices()[0].start
+    for k in range(5):
+        est.propagate_to(T0 + TICK * k)
+    est.config.max_delay_s = 0.0
+    est.propagate_to(T0 + 0.5)
+    with pytest.raises(ValueError, match='too_late'):
+        est.receive_measurement(node, 291.0, 0.0, T0 + 0.45, T0 + 0.5)
+    est.config.max_delay_s = 5.0
+    with pytest.raises(ValueError, match='too_late'):      # before the history's start
+        est.receive_measurement(node, 291.0, 0.0, T0 + 0.45, T0 + 0.5)
+    for k in range(6, 10):
+        est.propagate_to(T0 + TICK * k)
+    est.receive_measurement(node, 291.0, 0.0, T0 + 0.75, T0 + 0.9)
+    assert est.counters.late_inputs == 1 and est.time_s == pytest.approx(T0 + 0.9)

@@ -332,6 +332,8 @@ class ThermalEstimator:
             n = self._propagate(t_s)
             self._clear_history()
             return n
+        if self.history.base is None:           # the history was off until now
+            self._clear_history()
         entry = self.history.append(InputHistory.key(t_s, ('propagate', t_s), 0),
                                     ('propagate', t_s))
         n = self._propagate(t_s)
@@ -581,6 +583,8 @@ class ThermalEstimator:
             if t > self.time_s:
                 self.propagate_to(t)
             return self._apply(op)
+        if self.history.base is None:           # the history was off until now
+            self._clear_history()
         self._seq += 1
         key = InputHistory.key(t, op, self._seq)
         if t > self.time_s or (t == self.time_s and self.history.is_last(key)):
