@@ -128,7 +128,7 @@ class OrbitRecording:
 
 
 def header(stamp_ns: int, frame_id: str = FRAME_ID):
-    """A std_msgs/Header (of the bag typestore) stamped ``stamp_ns`` (ns since the epoch)."""
+    """Return a std_msgs/Header of the bag typestore stamped ``stamp_ns`` (ns, epoch)."""
     store = typestore()
     ns = int(stamp_ns)
     return store.types['std_msgs/msg/Header'](

@@ -5,7 +5,8 @@ temperatures at t + horizon) with its orbit number, beta, orbit angle and time
 (:mod:`thermal_piml_ros.training.dataset_format`). Even orbit numbers are the training split, odd
 ones the held-out split.
 
-* **Bags** (source ``python``): any rosbag2 recording (``generate``, ``record``,
+* **Bags** (source ``python``; ``sensors`` with a sensor truth, see :func:`sensor_part`):
+  any rosbag2 recording (``generate``, ``record``,
   ``ros2 bag record``) with a ground-truth ThermalState topic, a ThermalLoads and an
   OrbitState topic (:class:`BagTopics`, presets in ``training/presets/topics.yaml``).
   Message times are ``header.stamp`` (else the bag's receive time). Sample times
@@ -290,8 +291,12 @@ def _dense(path, series, attr: str, sc, check) -> np.ndarray:
 
 
 def _read_series(path, sc, wanted: dict, calibration: bool = False) -> tuple:
-    """(series, other topics) of the ``wanted`` topics of one bag, each present and not
-    empty; the bag's spacecraft hash must be ``sc``'s (``calibration``: any)."""
+    """
+    Read the ``wanted`` topics of one bag: (series, other topics).
+
+    Each must be present and not empty; the bag's spacecraft hash must be ``sc``'s
+    (``calibration``: any).
+    """
     from thermal_piml_ros.training import bags
     series, others, custom = bags.read_topics(path, wanted)
     for topic in wanted:
@@ -317,8 +322,11 @@ def _check_orbit_messages(path, orbit) -> None:
 
 
 def _held_orbit(orbit, to: np.ndarray, s: np.ndarray, gap: float, sc) -> tuple:
-    """(orbit number, beta, orbit angle, ok) at the sample times ``s``: the last orbit
-    state held, its angle advanced along the circular orbit."""
+    """
+    Return (orbit number, beta, orbit angle, ok) at the sample times ``s``.
+
+    The last orbit state held, its angle advanced along the circular orbit.
+    """
     orb = np.array([[m.orbit_number, m.beta_deg, m.orbit_angle_deg] for m in orbit.messages],
                    float)
     held, ok_o = resample(to, np.column_stack([orb, to]), s, gap, 'hold')
@@ -330,8 +338,12 @@ def _held_orbit(orbit, to: np.ndarray, s: np.ndarray, gap: float, sc) -> tuple:
 
 
 def bag_part(path, sc, topics: BagTopics, cadence_s: float) -> BagPart:
-    """Read one bag and resample its topics onto sample times every ``cadence_s`` (see the
-    module docstring); raises :class:`DatasetError` / BagError (one line) on bad input."""
+    """
+    Read one bag and resample its topics onto sample times every ``cadence_s``.
+
+    See the module docstring; raises :class:`DatasetError` / BagError (one line) on bad
+    input.
+    """
     from thermal_piml_ros.training import bags
     wanted = {topics.truth: (bags.TYPE_STATE,), topics.loads: (bags.TYPE_LOADS,),
               topics.orbit: (bags.TYPE_ORBIT,)}
@@ -380,7 +392,7 @@ def bag_part(path, sc, topics: BagTopics, cadence_s: float) -> BagPart:
 
 
 def _sensor_readings(path, readings, table, sc) -> tuple:
-    """({dense node: (times ns (K,), K (K,))}, what was not used) of a Temperature topic."""
+    """Group a Temperature topic's readings by node: ({node: (ns, K)}, what was not used)."""
     from thermal_piml_ros.common.constants import KELVIN_OFFSET
     b = physical_bounds(sc)
     per_node, unknown, bad = {}, {}, 0
@@ -416,9 +428,11 @@ def _sensor_readings(path, readings, table, sc) -> tuple:
 
 def sensor_part(path, sc, topics: BagTopics, table, cadence_s: float, horizon_s: float,
                 calibration: bool = False) -> BagPart:
-    """Samples of one bag whose truth is sparse: the ``sensor_msgs/Temperature`` readings
-    of ``topics.truth_sensors`` mapped by the sensor ``table``
-    (:mod:`thermal_piml_ros.estimation.sensor_table`).
+    """
+    Read the samples of one bag whose truth is sparse sensor readings.
+
+    The ``sensor_msgs/Temperature`` readings of ``topics.truth_sensors`` are mapped by
+    the sensor ``table`` (:mod:`thermal_piml_ros.estimation.sensor_table`).
 
     Each sensor's readings (its own rate) are interpolated linearly onto the sample times
     ``t`` and ``t + horizon_s`` (no more than ``max_gap_s`` between two readings); T0 and
@@ -476,10 +490,13 @@ def sensor_part(path, sc, topics: BagTopics, table, cadence_s: float, horizon_s:
 
 def read_bags(bag_dir, sc, topics: BagTopics | None = None, cadence_s: float = 60.0,
               sensors=None, horizon_s: float | None = None, calibration: bool = False) -> list:
-    """Every bag under ``bag_dir`` resampled (:func:`bag_part`, or :func:`sensor_part` when
-    the truth is a sensor topic: ``sensors`` is then the sensor table, default frames
-    ``<surface>/<index>`` only), sorted by first orbit number; two bags holding the same
-    orbit number are an error."""
+    """
+    Read every bag under ``bag_dir``, sorted by first orbit number.
+
+    Each resampled by :func:`bag_part`, or by :func:`sensor_part` when the truth is a
+    sensor topic (``sensors`` is then the sensor table, default frames
+    ``<surface>/<index>`` only). Two bags holding the same orbit number are an error.
+    """
     from thermal_piml_ros.training.bags import list_bags
     topics = topics or bag_topics()
     paths = list_bags(bag_dir)
@@ -505,8 +522,12 @@ def read_bags(bag_dir, sc, topics: BagTopics | None = None, cadence_s: float = 6
 
 
 def bag_samples(parts: list, n_dense: int) -> Samples:
-    """The samples of every bag, concatenated (targets still to compute, unless the truth
-    is a sensor topic: then they are the readings)."""
+    """
+    Concatenate the samples of every bag.
+
+    Targets are still to compute, unless the truth is a sensor topic: then they are the
+    readings.
+    """
     parts = [p.samples for p in parts if len(p.samples)]
     if not parts:
         return _empty(n_dense, 'python')

@@ -70,8 +70,11 @@ def save_dataset(path, ds: Dataset) -> None:
 
 
 def load_dataset(path, unobserved: bool = False) -> Dataset:
-    """The dataset of ``path`` (ValueError: one line); one with unobserved (NaN) nodes only
-    when ``unobserved`` (the calibration path)."""
+    """
+    Load the dataset of ``path`` (ValueError: one line).
+
+    One with unobserved (NaN) nodes only when ``unobserved`` (the calibration path).
+    """
     ds = _load(path)
     if not unobserved:
         bad = ~(np.isfinite(ds.T0).all(axis=1) & np.isfinite(ds.T_target).all(axis=1))

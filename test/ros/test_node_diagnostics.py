@@ -187,10 +187,14 @@ def _counters(d) -> dict:
 
 @pytest.mark.ros
 def test_readings_are_applied_at_their_stamps_and_the_sensor_table_maps_frames(ros):
-    """A reading stamped 1.5 s back (a delayed message) is applied at its stamp (rolled back
+    """
+    Check that readings are applied at their stamps and table frames are mapped.
+
+    A reading stamped 1.5 s back (a delayed message) is applied at its stamp (rolled back
     and replayed: counted as applied late); 30 s back is too late, 10 s ahead a future
     stamp, both refused; a sensor-table frame is applied. The receipt-time code applied
-    all three stamped readings and refused the table frame."""
+    all three stamped readings and refused the table frame.
+    """
     _, client = ros
     bench = 500                                      # optical_bench: dense nodes 500..599
 

@@ -1,9 +1,9 @@
 """Inputs applied at their stamps: clock skew, late readings replayed, arrival order."""
 from __future__ import annotations
 
+from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
 
 from thermal_piml_ros.estimation.estimator import EstimatorConfig, ThermalEstimator
 from thermal_piml_ros.models.registry import create_model
@@ -27,7 +27,8 @@ def make(sc, hf, **kw):
 
 
 def run(sc, hf, readings, loads, end_s, delays=None):
-    """Ticks from T0 to ``end_s``; each input arrives ``delay`` after its stamp.
+    """
+    Tick from T0 to ``end_s``; each input arrives ``delay`` after its stamp.
 
     ``readings``: (stamp, node, K); ``loads``: (stamp, W per node). Inputs arriving at one
     time are delivered in the order given. Returns the estimator after the last tick.
@@ -116,11 +117,15 @@ def test_readings_older_than_the_delay_bound_are_refused(sc, hf):
                           st.floats(0.0, 2.5)), min_size=2, max_size=6),
        st.randoms(use_true_random=False))
 def test_any_arrival_order_gives_the_time_ordered_estimate(sc, hf, draws, rnd):
-    """Readings (stamp tick, sensor, offset K, delay s) arriving in any order within the
-    delay bound give the estimate of the time-ordered sequence. The replay re-runs the
-    same float operations in the same order (ties broken by node and value, not arrival),
-    so the results agree to rounding: 1e-9 K is far below any physical meaning and far
-    above 0, which the test meets exactly in practice."""
+    """
+    Check that readings arriving in any order give the time-ordered estimate.
+
+    Readings (stamp tick, sensor, offset K, delay s) arrive in any order within the
+    delay bound. The replay re-runs the same float operations in the same order (ties
+    broken by node and value, not arrival), so the results agree to rounding: 1e-9 K is
+    far below any physical meaning and far above 0, which the test meets exactly in
+    practice.
+    """
     nodes = [sc.dense_slices()[s].start + 5 * s for s in range(4)]
     readings = [(T0 + TICK * tick + 0.037, nodes[s], 290.0 + z) for tick, s, z, _ in draws]
     order = list(range(len(readings)))

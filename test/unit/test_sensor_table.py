@@ -1,20 +1,24 @@
 """The sensor table: sensor frames to dense nodes, from parameters or a YAML file."""
 from __future__ import annotations
 
+from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
 
 from thermal_piml_ros.estimation.estimator import ThermalEstimator
-from thermal_piml_ros.estimation.sensor_table import (SensorTableError, load_sensor_table,
-                                                      parse_sensor_table, surface_tolerance_m)
+from thermal_piml_ros.estimation.sensor_table import (load_sensor_table, parse_sensor_table,
+                                                      SensorTableError, surface_tolerance_m)
 from thermal_piml_ros.geometry.mesh import cylinder_frame, dense_mesh
 from thermal_piml_ros.node import parameters
 
 
 def on_surface(sc, node: int, offset=(0.0, 0.0), out_m: float = 0.0) -> list:
-    """A point of the surface of dense ``node``: its cell centre moved by ``offset``
-    (fractions of a cell along u, v / the axis) and ``out_m`` off the surface."""
+    """
+    Return a point of the surface of dense ``node``.
+
+    Its cell centre moved by ``offset`` (fractions of a cell along u, v / the axis) and
+    ``out_m`` off the surface.
+    """
     mesh = dense_mesh(sc)
     s = int(mesh.surface_of[node])
     surf, n = sc.surfaces[s], sc.dense_nodalization[s]
@@ -30,7 +34,7 @@ def on_surface(sc, node: int, offset=(0.0, 0.0), out_m: float = 0.0) -> list:
 
 
 def table(**rows) -> dict:
-    """Flat parameters of a table: table(tc1={'surface': ..., 'index': 3}, ...)."""
+    """Return the flat parameters of a table of ``rows`` (name: its fields)."""
     out = {'sensors.names': list(rows)}
     for name, fields in rows.items():
         out.update({f'sensors.{name}.{k}': v for k, v in fields.items()})

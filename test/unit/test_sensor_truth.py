@@ -1,4 +1,5 @@
-"""Sensor readings as ground truth: a recording of 20 thermistors -> dataset -> calibrate.
+"""
+Sensor readings as ground truth: a recording of 20 thermistors -> dataset -> calibrate.
 
 The recording is an HF rollout of two plates whose emissivity is 0.70 (the file says
 0.80), read by 20 of the 50 dense nodes' sensors, each at its own rate, with the node's
@@ -8,17 +9,16 @@ from __future__ import annotations
 
 import json
 
+from helpers import run_cli
 import numpy as np
 import pytest
-import yaml
-from helpers import run_cli
-
 from thermal_piml_ros.cli.main import main
 from thermal_piml_ros.geometry.mesh import dense_mesh
 from thermal_piml_ros.geometry.spacecraft_parser import parse_spacecraft
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 from thermal_piml_ros.training import bags
 from thermal_piml_ros.training.dataset_format import load_dataset
+import yaml
 
 NS = '/sat1'
 SENSORS = f'{NS}/thermal_estimator/measured_temperatures'

@@ -5,7 +5,8 @@ reads them; a node map may cover only some nodes), ``--bags DIR`` (rosbag2 recor
 targets are the recording's own state one horizon later; with ``--truth-sensors TOPIC``
 any recording whose truth is thermistor readings, ``sensor_msgs/Temperature`` mapped by
 ``--sensor-table``, NaN at the nodes no sensor observes) or ``--dataset FILE`` (a sample
-file from ``dataset``, sensor truth included). The fit (:mod:`thermal_piml_ros.learning.calibration`) runs on
+file from ``dataset``, sensor truth included). The fit
+(:mod:`thermal_piml_ros.learning.calibration`) runs on
 the even orbits and is checked on the odd ones (or, with one orbit parity only, on the
 last quarter of every orbit). ``--out`` writes the calibrated spacecraft YAML, ``--json``
 the report. Every input is checked before the fit; on any error nothing is written.
@@ -41,7 +42,7 @@ def add_arguments(p) -> None:
                         'NS/thermal_estimator/measured_temperatures), each sensor at its own '
                         'rate, mapped by --sensor-table')
     p.add_argument('--sensor-table', default=None, metavar='FILE',
-                   help='sensor table YAML in the node\'s parameter form (sensors.names, '
+                   help="sensor table YAML in the node's parameter form (sensors.names, "
                         'sensors.<name>.surface, .index or .position_m) (default: frames '
                         '"<surface>/<dense index>")')
     p.add_argument('--topics', default='node', metavar='SET',
@@ -50,9 +51,9 @@ def add_arguments(p) -> None:
     p.add_argument('--namespace', default='', metavar='NS',
                    help='namespace of the recorded node for --topics node, e.g. /sat1')
     p.add_argument('--loads-topic', default=None, metavar='TOPIC',
-                   help='ThermalLoads topic of --truth-sensors recordings (default: the set\'s)')
+                   help="ThermalLoads topic of --truth-sensors recordings (default: the set's)")
     p.add_argument('--orbit-topic', default=None, metavar='TOPIC',
-                   help='OrbitState topic of --truth-sensors recordings (default: the set\'s)')
+                   help="OrbitState topic of --truth-sensors recordings (default: the set's)")
     p.add_argument('--max-gap', type=float, default=900.0, metavar='S',
                    help='largest gap between two readings of a sensor (or loads / orbit '
                         'messages) that a sample is interpolated across (default: 900)')
@@ -134,8 +135,12 @@ def recording_samples(recordings, cadence_s: float, horizon_s: float) -> dict:
 
 
 def sensor_samples(args, sc, cadence_s: float, horizon_s: float) -> dict:
-    """Samples of ``--bags`` recordings whose truth is the sensor readings of
-    ``--truth-sensors`` (dataset_builder.sensor_part): NaN at unobserved nodes."""
+    """
+    Read the samples of ``--bags`` recordings whose truth is sensor readings.
+
+    The readings of ``--truth-sensors`` (dataset_builder.sensor_part): NaN at unobserved
+    nodes.
+    """
     from thermal_piml_ros.estimation.sensor_table import load_sensor_table
     from thermal_piml_ros.training import dataset_builder as db
     topics = db.bag_topics(args.topics, args.namespace, None, args.loads_topic,
@@ -151,7 +156,8 @@ def sensor_samples(args, sc, cadence_s: float, horizon_s: float) -> dict:
     how = table.describe() if table is not None else 'frames "<surface>/<dense index>"'
     print(f'calibrate: truth: sensor readings of {topics.truth_sensors} ({how}) in '
           f'{len(parts)} bag(s), {len(s)} samples', file=sys.stderr)
-    return dict(T0=s.T0, Q=s.Q, T_target=s.T_target, orbit=s.orbit, time_s=s.time_s)
+    return {'T0': s.T0, 'Q': s.Q, 'T_target': s.T_target, 'orbit': s.orbit,
+            'time_s': s.time_s}
 
 
 def read_data(args, sc, cadence_s: float | None = None) -> dict:

@@ -44,11 +44,11 @@ def add_arguments(p) -> None:
                         'of a simulator')
     p.add_argument('--truth-sensors', default=None, metavar='TOPIC',
                    help='ground truth: sparse sensor readings (sensor_msgs/Temperature, e.g. '
-                        'the node\'s recorded NS/thermal_estimator/measured_temperatures) '
+                        "the node's recorded NS/thermal_estimator/measured_temperatures) "
                         'mapped by --sensor-table; unobserved nodes are NaN and the target is '
                         'the readings one horizon later (for calibrate, not train)')
     p.add_argument('--sensor-table', default=None, metavar='FILE',
-                   help='sensor table YAML in the node\'s parameter form (sensors.names, '
+                   help="sensor table YAML in the node's parameter form (sensors.names, "
                         'sensors.<name>.surface, .index or .position_m; a ROS parameter file '
                         'works too) (default: frames "<surface>/<dense index>" only)')
     p.add_argument('--truth-from-estimate', action='store_true',

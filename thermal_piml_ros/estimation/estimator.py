@@ -271,7 +271,7 @@ class ThermalEstimator:
 
     def _orbit_input(self, beta_deg, orbit_angle_deg, stamp_s, orbit_number, in_eclipse,
                      loads_w) -> tuple:
-        """Validated (OrbitFix, its loads); ValueError counted in ``rejected_orbit``."""
+        """Return the validated (OrbitFix, its loads); refusals count in rejected_orbit."""
         b, a = self.check_orbit(beta_deg, orbit_angle_deg)
         Q = self.orbit_loads(b, a)[0] if loads_w is None else loads_w
         try:
@@ -307,9 +307,12 @@ class ThermalEstimator:
         return Q, 'orbit'
 
     def last_input_s(self) -> float | None:
-        """Clock time of the latest loads, orbit or measurement input (None: none yet): the
-        receipt time of inputs given to the ``receive_*`` methods (their stamps may be
-        older), the stamp of those set directly."""
+        """
+        Return the clock time of the latest input (None: none yet).
+
+        Loads, orbit state or measurement: the receipt time of inputs given to the
+        ``receive_*`` methods (their stamps may be older), the stamp of those set directly.
+        """
         stamps = [s for s in (self.loads_stamp_s,
                               self.orbit.stamp_s if self.orbit else None,
                               self.last_measurement_s, self.last_receipt_s) if s is not None]
@@ -493,9 +496,13 @@ class ThermalEstimator:
 
     # ------------------------------------------------------------------ stamped inputs
     def input_time(self, stamp_s: float, receipt_s: float) -> float:
-        """Clock time at which an input stamped ``stamp_s`` and received at ``receipt_s``
-        is applied (the rule of the module docstring); ValueError when it is refused (the
-        caller counts it against its input kind)."""
+        """
+        Return the clock time at which an input is applied (the stamp rule).
+
+        The input is stamped ``stamp_s`` and received at ``receipt_s`` (the rule of the
+        module docstring); ValueError when it is refused (the caller counts it against its
+        input kind).
+        """
         cfg = self.config
         stamp, receipt = float(stamp_s), float(receipt_s)
         if not math.isfinite(stamp) or not math.isfinite(receipt):
@@ -518,9 +525,12 @@ class ThermalEstimator:
 
     def receive_measurement(self, node: int, value_k: float, variance_k2: float,
                             stamp_s: float, receipt_s: float) -> float:
-        """Kalman update with a reading measured at ``stamp_s`` (see :meth:`correct` and the
-        module docstring, "Stamps"); returns the innovation (K). Refusals raise ValueError
-        and are counted."""
+        """
+        Apply a reading measured at ``stamp_s`` (a Kalman update at its stamp).
+
+        See :meth:`correct` and the module docstring, "Stamps"; returns the innovation (K).
+        Refusals raise ValueError and are counted.
+        """
         try:
             t = self.input_time(stamp_s, receipt_s)
         except ValueError:
@@ -533,8 +543,12 @@ class ThermalEstimator:
         return y
 
     def receive_loads(self, loads_w, stamp_s: float, receipt_s: float) -> None:
-        """Dense loads (W) that hold from clock time ``stamp_s`` on (the stamp rule of the
-        module docstring); refusals raise ValueError, counted in ``rejected_loads``."""
+        """
+        Apply dense loads (W) that hold from clock time ``stamp_s`` on.
+
+        The stamp rule of the module docstring; refusals raise ValueError, counted in
+        ``rejected_loads``.
+        """
         try:
             t = self.input_time(stamp_s, receipt_s)
             Q = check_loads('loads_w', np.asarray(loads_w, float).reshape(-1), self.sc)
@@ -547,8 +561,12 @@ class ThermalEstimator:
     def receive_orbit(self, beta_deg: float, orbit_angle_deg: float, stamp_s: float,
                       receipt_s: float, orbit_number: int = 0, in_eclipse: bool = False,
                       loads_w=None) -> None:
-        """Orbit state at clock time ``stamp_s`` (the stamp rule; see :meth:`set_orbit`);
-        refusals raise ValueError, counted in ``rejected_orbit``."""
+        """
+        Apply the orbit state at clock time ``stamp_s``.
+
+        The stamp rule; see :meth:`set_orbit`. Refusals raise ValueError, counted in
+        ``rejected_orbit``.
+        """
         try:
             t = self.input_time(stamp_s, receipt_s)
         except ValueError:
@@ -637,8 +655,11 @@ class ThermalEstimator:
         self._gated = {k: list(v) for k, v in gated.items()}
 
     def _clear_history(self) -> None:
-        """Start the history afresh from the current state (after a direct update, a reset
-        or a clock jump: what came before cannot be replayed)."""
+        """
+        Start the history afresh from the current state.
+
+        After a direct update, a reset or a clock jump: what came before cannot be replayed.
+        """
         if self._history_on() and self.time_s is not None:
             self.history.clear(self._save(), self.time_s)
         else:

@@ -88,8 +88,12 @@ class InputHistory:
         self._last_snapshot_s = entry.t
 
     def insert(self, key: tuple, op: tuple) -> tuple:
-        """Insert an operation at its place (with the propagation to its time when the log
-        has none); returns (index of the first inserted entry, the new entry)."""
+        """
+        Insert an operation at its place in the log.
+
+        With it goes the propagation to its time when the log has none. Returns (index
+        of the first inserted entry, the new entry).
+        """
         keys = [e.key for e in self.entries]
         i = bisect.bisect_right(keys, key)
         t = key[0]
@@ -104,8 +108,11 @@ class InputHistory:
         return first, entry
 
     def rollback_point(self, index: int) -> tuple:
-        """(index of the entry whose snapshot to restore, or -1 for the base; the snapshot)
-        for a replay that starts before entry ``index``."""
+        """
+        Find the snapshot a replay starting before entry ``index`` restores.
+
+        Returns (index of the entry holding it, -1 for the base; the snapshot).
+        """
         for j in range(index - 1, -1, -1):
             if self.entries[j].snapshot is not None:
                 return j, self.entries[j].snapshot

@@ -26,9 +26,9 @@ the surface>`` (the documented fallback, :func:`frame_node`); anything else is r
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import re
-from dataclasses import dataclass
 from typing import Mapping
 
 import numpy as np
@@ -68,9 +68,13 @@ def _shown(value, limit: int = 40) -> str:
 
 
 def frame_node(surface_names, slices, frame_id: str) -> int:
-    """Dense node of a frame ``'<surface>/<index within the surface>'``, strictly: the
-    surface as in the spacecraft file, one '/', the index in ASCII digits without sign,
-    '_', spaces or leading zeros. ValueError (one line, naming the frame) otherwise."""
+    """
+    Return the dense node of a frame ``'<surface>/<index within the surface>'``.
+
+    Strictly: the surface as in the spacecraft file, one '/', the index in ASCII digits
+    without sign, '_', spaces or leading zeros. ValueError (one line, naming the frame)
+    otherwise.
+    """
     text = str(frame_id)
     shown = repr(text[:80] + ('...' if len(text) > 80 else ''))
     surface, sep, idx = text.rpartition('/')
@@ -135,14 +139,18 @@ def flatten(doc, prefix: str = '') -> dict:
 
 
 def surface_tolerance_m(surface, n: int) -> float:
-    """How far a sensor position may lie from its surface: half the smaller side of a dense
-    cell (``n`` cells per dimension; along the axis for a cylinder), m."""
+    """
+    Return how far a sensor position may lie from its surface, m.
+
+    Half the smaller side of a dense cell (``n`` cells per dimension; along the axis for
+    a cylinder).
+    """
     side = min(surface.length_u, surface.length_v) if surface.is_2d else surface.length
     return 0.5 * float(side) / n
 
 
 def check_sensor_names(values: Mapping) -> list:
-    """The names of ``sensors.names`` (SensorTableError: not unique name tokens)."""
+    """Return the names of ``sensors.names`` (SensorTableError: not unique name tokens)."""
     key = f'{PREFIX}.names'
     names = values.get(key)
     if names is None:
@@ -167,10 +175,12 @@ def _is_number(x) -> bool:
 
 
 def parse_sensor_table(sc, values: Mapping) -> SensorTable:
-    """The table of the flat parameters ``values`` (``sensors.*`` keys; other keys are
-    ignored) for spacecraft ``sc``; :class:`SensorTableError` names the first bad one.
+    """
+    Return the sensor table of the flat parameters ``values`` for spacecraft ``sc``.
 
-    ``sensors.<name>.index`` -1 and ``position_m`` [] (or absent / None) are "not given".
+    ``values`` holds ``sensors.*`` keys (other keys are ignored); a
+    :class:`SensorTableError` names the first bad one. ``sensors.<name>.index`` -1 and
+    ``position_m`` [] (or absent / None) are "not given".
     """
     names = check_sensor_names(values)
     listed = set(names)
@@ -221,9 +231,10 @@ def parse_sensor_table(sc, values: Mapping) -> SensorTable:
         params, dist = surface_params(surf, p[None, :])
         tol = surface_tolerance_m(surf, n)
         if not dist[0] <= tol:
-            raise SensorTableError(f'{base}.position_m', f'{_shown([round(float(x), 6) for x in pos])} is off '
-                                   f'{surface}: {dist[0]:.3g} m from it, more than half a '
-                                   f'dense cell ({tol:.3g} m)')
+            shown = _shown([round(float(x), 6) for x in pos])
+            raise SensorTableError(f'{base}.position_m', f'{shown} is off {surface}: '
+                                   f'{dist[0]:.3g} m from it, more than half a dense cell '
+                                   f'({tol:.3g} m)')
         k = int(cell_of(surf, n, params)[0])
         rows.append(Sensor(name, surface, k, sl.start + k, tuple(float(x) for x in p),
                            float(dist[0])))
@@ -231,8 +242,12 @@ def parse_sensor_table(sc, values: Mapping) -> SensorTable:
 
 
 def sensor_values(doc) -> dict:
-    """The flat ``sensors.*`` parameters of a YAML document: a mapping with a ``sensors``
-    key, or a ROS 2 parameter file (``<node or /**>: {ros__parameters: {sensors: ...}}``)."""
+    """
+    Return the flat ``sensors.*`` parameters of a YAML document.
+
+    The document is a mapping with a ``sensors`` key, or a ROS 2 parameter file
+    (``<node or /**>: {ros__parameters: {sensors: ...}}``).
+    """
     if not isinstance(doc, Mapping):
         raise ValueError('sensor table: expected a mapping with a "sensors" key')
     if PREFIX in doc:
@@ -247,8 +262,7 @@ def sensor_values(doc) -> dict:
 
 
 def load_sensor_table(path, sc) -> SensorTable:
-    """The sensor table of a YAML file in the node's parameter form (ValueError: one line
-    naming the file)."""
+    """Load the sensor table of a YAML file in the node's parameter form (see above)."""
     from thermal_piml_ros.common.safe_read import load_yaml, read_text
     try:
         doc = load_yaml(read_text(path, 'sensor table'), str(path))

@@ -364,8 +364,11 @@ class ThermalEstimatorNode(Node):
         return header.stamp.sec + 1e-9 * header.stamp.nanosec
 
     def loads_callback(self, msg: ThermalLoads) -> None:
-        """Dense loads from their stamp on; refused (counted in /diagnostics) outside the
-        physical bounds or the stamp bounds."""
+        """
+        Apply dense loads from their stamp on.
+
+        Refused (counted in /diagnostics) outside the physical bounds or the stamp bounds.
+        """
         now = self.clock_s()
         try:
             with self.lock:
@@ -389,8 +392,11 @@ class ThermalEstimatorNode(Node):
                                       throttle_duration_sec=5.0)
 
     def measurement_callback(self, msg: Temperature) -> None:
-        """A point reading in degrees Celsius, applied at its stamp (the estimator's stamp
-        rule); refusals are counted by the estimator."""
+        """
+        Apply a point reading in degrees Celsius at its stamp.
+
+        The estimator's stamp rule; refusals are counted by the estimator.
+        """
         now = self.clock_s()
         with self.lock:
             try:

@@ -31,8 +31,8 @@ from typing import Any, Mapping
 from thermal_piml_ros.common import paths
 from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
 from thermal_piml_ros.estimation.limits import DEFAULT_LIMITS
-from thermal_piml_ros.estimation.sensor_table import (SensorTable, SensorTableError,
-                                                      check_sensor_names, parse_sensor_table)
+from thermal_piml_ros.estimation.sensor_table import (check_sensor_names, parse_sensor_table,
+                                                      SensorTable, SensorTableError)
 from thermal_piml_ros.geometry.spacecraft import MATERIAL_KEYS, Spacecraft
 from thermal_piml_ros.models.names import MODEL_NAMES, PHYSICS_MODELS
 from thermal_piml_ros.physics.embedded_model import MAX_HORIZON_S
@@ -320,8 +320,12 @@ def _array_problem(p: Param, value: Any) -> str | None:
 
 
 def initial_value(p: Param):
-    """The value a row is declared with: its default, or for an empty array its type
-    (rclpy cannot tell the type of an empty list; the value is then unset, None)."""
+    """
+    Return the value a row is declared with.
+
+    Its default, or for an empty array its type (rclpy cannot tell the type of an empty
+    list; the value is then unset, None).
+    """
     if p.array_of is not None:
         if p.default:
             return list(p.default)
@@ -332,8 +336,7 @@ def initial_value(p: Param):
 
 
 def sensor_table(values: Mapping, sc: Spacecraft) -> SensorTable:
-    """The node's sensor table from its ``sensors.*`` parameters (ParameterError naming the
-    first bad one)."""
+    """Return the sensor table of the ``sensors.*`` parameters (ParameterError: bad one)."""
     try:
         return parse_sensor_table(sc, {k: v for k, v in values.items()
                                        if k.startswith('sensors.')})
