@@ -50,7 +50,11 @@ def diag_where(client, predicate, timeout, what, after=0.0):
 @pytest.mark.ros
 def test_fallback_is_warn_naming_the_reason(ros, corrupt_checkpoint):
     _, client = ros
-    d = diag_where(client, lambda d: EST in d, 20.0, 'estimator status')
+    # a status after the first sim-time state: one from before the node's first /clock
+    # (or its first update, on a loaded machine) is rightly STALE
+    client.wait_for(client.latest_state, 30.0, 'a state')
+    t = time.monotonic()
+    d = diag_where(client, lambda d: EST in d, 20.0, 'estimator status', after=t)
     est = d[EST]
     assert est.level == WARN
     assert 'piml-a' in est.message and 'fallback' in est.message

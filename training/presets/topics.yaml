@@ -15,4 +15,4 @@ node:                           # a recording of the running node (`thermal-piml
   estimate: '{ns}/thermal_estimator/thermal_state'
   loads: '{ns}/thermal_estimator/thermal_loads'
   orbit: '{ns}/thermal_estimator/orbit_state'
-  sensors: '{ns}/thermal_estimator/measured_temperatures'   # recorded, not used for samples
+  sensors: '{ns}/thermal_estimator/measured_temperatures'   # truth only via --truth-sensors
