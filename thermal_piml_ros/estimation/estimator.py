@@ -1,4 +1,5 @@
-"""The thermal state estimator (no ROS): :class:`ThermalEstimator`, the dense estimate.
+"""
+The thermal state estimator (no ROS): :class:`ThermalEstimator`, the dense estimate.
 
 The node (:mod:`thermal_piml_ros.node.estimator_node`) propagates it on a timer and
 corrects it with every measurement; it is plain Python and tested without ROS.
@@ -72,8 +73,8 @@ inputs it re-applies again).
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 from typing import Callable
 
 import numpy as np
@@ -149,20 +150,22 @@ class EstimatorCounters:
 
 
 class ThermalEstimator:
-    """Dense temperature estimate, propagated with a model and corrected by point sensors.
+    """
+    Dense temperature estimate, propagated with a model and corrected by point sensors.
 
     Not thread-safe: the caller serialises access (the node holds a lock).
 
-    Args:
-      sc: the spacecraft.
-      model: object with ``predict(T0 (N,), Q (N,), horizon_s) -> Prediction``.
-      config: :class:`EstimatorConfig`.
-      initial_temperature_k: uniform initial estimate, K (within the physical bounds).
-      orbit_loads: (beta_deg, orbit_angle_deg) -> ((N,) loads W, in_eclipse); default
-        from the precompute module.
-      positions: (N, 3) dense node centres (default: the spacecraft's dense mesh).
-      sensors: the sensor table (:mod:`.sensor_table`; default: none, frames
-        ``<surface>/<index>`` only).
+    Arguments (in order):
+
+    * ``sc``: the spacecraft;
+    * ``model``: object with ``predict(T0 (N,), Q (N,), horizon_s) -> Prediction``;
+    * ``config``: :class:`EstimatorConfig`;
+    * ``initial_temperature_k``: uniform initial estimate, K (within the physical bounds);
+    * ``orbit_loads``: (beta_deg, orbit_angle_deg) -> ((N,) loads W, in_eclipse); default
+      from the precompute module;
+    * ``positions``: (N, 3) dense node centres (default: the spacecraft's dense mesh);
+    * ``sensors``: the sensor table (:mod:`.sensor_table`; default: none, frames
+      ``<surface>/<index>`` only).
     """
 
     def __init__(self, sc: Spacecraft, model, config: EstimatorConfig | None = None,
@@ -212,7 +215,7 @@ class ThermalEstimator:
 
     # ------------------------------------------------------------------ inputs
     def _check_state(self, T, what: str) -> np.ndarray:
-        """A dense state within [min_measurement_k, max_k] (ValueError otherwise)."""
+        """Return a dense state within [min_measurement_k, max_k] (else ValueError)."""
         T = check_temperatures(what, np.asarray(T, float).reshape(-1), self.sc)
         b = self.bounds
         if np.any(T < b.min_measurement_k):
@@ -233,8 +236,12 @@ class ThermalEstimator:
         self._clear_history()
 
     def set_loads(self, loads_w, stamp_s: float) -> None:
-        """Dense absorbed loads (W) received at clock time ``stamp_s``; loads outside the
-        physical bounds raise ValueError and are counted in ``rejected_loads``."""
+        """
+        Set dense absorbed loads (W) received at clock time ``stamp_s``.
+
+        Loads outside the physical bounds raise ValueError and are counted in
+        ``rejected_loads``.
+        """
         try:
             Q = check_loads('loads_w', np.asarray(loads_w, float).reshape(-1), self.sc)
         except ValueError:
@@ -249,8 +256,11 @@ class ThermalEstimator:
         self.loads_source = 'loads'
 
     def check_orbit(self, beta_deg: float, orbit_angle_deg: float) -> tuple:
-        """Validated (beta, orbit angle in [0, 360)) in degrees; raises ValueError and
-        counts it in ``rejected_orbit``."""
+        """
+        Validate (beta, orbit angle in [0, 360)) in degrees.
+
+        Raises ValueError and counts it in ``rejected_orbit``.
+        """
         try:
             return check_beta(beta_deg), check_orbit_angle(orbit_angle_deg)
         except (ValueError, TypeError, OverflowError) as exc:
@@ -259,7 +269,8 @@ class ThermalEstimator:
 
     def set_orbit(self, beta_deg: float, orbit_angle_deg: float, stamp_s: float,
                   orbit_number: int = 0, in_eclipse: bool = False, loads_w=None) -> None:
-        """Orbit state at clock time ``stamp_s``.
+        """
+        Set the orbit state at clock time ``stamp_s``.
 
         ``loads_w``: its loads if already evaluated (``orbit_loads(beta, angle)[0]``);
         otherwise they are evaluated here (slow on the first call for a new beta).
@@ -293,7 +304,7 @@ class ThermalEstimator:
                 + 360.0 * (t_s - self.orbit.stamp_s) / self.period_s) % 360.0
 
     def loads_at(self, t_s: float) -> tuple:
-        """(loads (N,), source) used to propagate at clock time ``t_s``."""
+        """Return (loads (N,), source) used to propagate at clock time ``t_s``."""
         fresh = (self.loads_stamp_s is not None
                  and t_s - self.loads_stamp_s <= self.config.input_timeout_s)
         if fresh or self.orbit is None:
@@ -320,7 +331,8 @@ class ThermalEstimator:
 
     # ------------------------------------------------------------------ propagation
     def propagate_to(self, t_s: float) -> int:
-        """Advance the estimate to clock time ``t_s`` (s); returns the solver steps taken.
+        """
+        Advance the estimate to clock time ``t_s`` (s); return the solver steps taken.
 
         A divergent propagation (module docstring) leaves the estimate at the last good
         one and is counted (``resets``, ``errors``, ``last_error``); it does not raise.
@@ -382,7 +394,7 @@ class ThermalEstimator:
         return n
 
     def _accept_propagation(self, T) -> np.ndarray:
-        """The propagated state clamped to the bounds; ValueError when it is divergent."""
+        """Return the propagated state clamped to the bounds (ValueError: divergent)."""
         b = self.bounds
         T = np.asarray(T, float).reshape(-1)
         if T.shape != (self.n,):
@@ -407,8 +419,11 @@ class ThermalEstimator:
         self.cov.grow(cfg.process_noise_k2_per_s * max(seconds, 0.0), cfg.correlation_length_m)
 
     def check_model(self, horizon_s: float) -> None:
-        """Raise ValueError when the model cannot propagate the estimate by ``horizon_s``
-        (a start-up check: one propagation of the initial estimate under zero loads)."""
+        """
+        Raise ValueError when the model cannot propagate the estimate by ``horizon_s``.
+
+        A start-up check: one propagation of the initial estimate under zero loads.
+        """
         steps = max(1, int(round(horizon_s / self.dt)))
         try:
             pred = self.model.predict(self.T, np.zeros(self.n), steps * self.dt)
@@ -420,7 +435,8 @@ class ThermalEstimator:
 
     # ------------------------------------------------------------------ correction
     def parse_frame_id(self, frame_id: str) -> int:
-        """Dense node index of the sensor of a reading's ``frame_id``.
+        """
+        Return the dense node index of the sensor of a reading's ``frame_id``.
 
         The sensor table first (:mod:`.sensor_table`), else the fallback
         ``'<surface>/<index within the surface>'`` (strict: the surface name as in the
@@ -441,7 +457,8 @@ class ThermalEstimator:
 
     def correct(self, node: int, value_k: float, variance_k2: float = 0.0,
                 stamp_s: float | None = None) -> float:
-        """Kalman update with measurement ``value_k`` (K) of dense node ``node``.
+        """
+        Kalman-update the estimate with measurement ``value_k`` (K) of dense node ``node``.
 
         Returns the innovation (K). Raises ValueError (counted) for a reading outside the
         physical bounds, an invalid variance or a gated outlier.
