@@ -21,7 +21,10 @@ ones the held-out split.
   every bag gets one line saying what was not used and why. The target is the
   embedded HF solver run for the horizon from T0 with Q held constant (one batched
   :meth:`PhysicsSolver.solve` over all samples). Ground truth is explicit: the node's
-  own estimate is used only when asked (``truth_is_estimate``).
+  own estimate is used only when asked (``truth_is_estimate``). Sparse truth: the
+  readings of a ``sensor_msgs/Temperature`` topic (``truth_sensors``) mapped by the
+  sensor table, NaN at unobserved nodes, targets the readings themselves
+  (:func:`sensor_part`).
 * **TD exports** (source ``td``): sample times ``t_first + k cadence`` with
   ``t + horizon <= t_last``; T0 and the target are the export's own temperatures at
   t and t + horizon (rows where they fall on rows, else monotone cubic (PCHIP)
