@@ -9,7 +9,9 @@ Interface (SPEC section 8, docs/ros_node.md):
   ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) at ``diagnostics_rate_hz``;
 * subscribes ``~/thermal_loads`` (ThermalLoads), ``~/orbit_state`` (OrbitState)
   and ``~/measured_temperatures`` (sensor_msgs/Temperature, degrees Celsius as
-  that message defines, ``header.frame_id = '<surface>/<dense index>'``).
+  that message defines, ``header.frame_id`` a sensor of the sensor table
+  ``sensors.*``, or ``'<surface>/<dense index>'``), each applied at its ``header.stamp``
+  (the estimator's stamp rule: :mod:`thermal_piml_ros.estimation.estimator`).
 
 The node is a thin shell: the estimator, the request handling and the limit
 checks live in :mod:`thermal_piml_ros.estimation.estimator`, the parameter table in
@@ -176,6 +178,7 @@ class ThermalEstimatorNode(Node):
         self.loads_grid = BetaGrid(self.sc, v['orbit_loads.beta_step_deg']).install()
         self.orbit_loads = default_orbit_loads(self.sc)
         self.bounds = physical_bounds(self.sc)
+        self.sensors = parameters.sensor_table(v, self.sc)
         self.estimator = self._start_estimator()
         self.limits = self._surface_limits()
         self.lock = threading.Lock()           # guards self.estimator
@@ -247,7 +250,8 @@ class ThermalEstimatorNode(Node):
             f'ready in {time.perf_counter() - t_start:.1f} s: spacecraft {self.sc.name} '
             f'({self.sc.n_dense} dense nodes), default model {v["default_model"]} '
             f'(in use: {self.models.in_use(v["default_model"])}), estimator '
-            f'{self.models.in_use(v["estimator_model"])}; warm-up: {warm}; request pool '
+            f'{self.models.in_use(v["estimator_model"])}; {self.sensors.describe()}; '
+            f'warm-up: {warm}; request pool '
             f'{self.pool.workers} thread(s), budget {v["service.max_compute_s"]:g} s '
             f'(calibrated {1e9 * self.budget.seconds_per_node_step:.1f} ns per node-step)')
 
@@ -297,7 +301,8 @@ class ThermalEstimatorNode(Node):
         est_model, _ = self.models.get(v['estimator_model'])
         try:
             est = ThermalEstimator(self.sc, est_model, self._estimator_config(),
-                                   v['initial_temperature_k'], orbit_loads=self.orbit_loads)
+                                   v['initial_temperature_k'], orbit_loads=self.orbit_loads,
+                                   sensors=self.sensors)
         except ValueError as exc:
             raise parameters.ParameterError(
                 f"parameter 'initial_temperature_k': {one_line(exc)}") from None
@@ -319,7 +324,9 @@ class ThermalEstimatorNode(Node):
             innovation_gate_sigma=v['estimator.innovation_gate_sigma'],
             reacquire_count=v['estimator.reacquire_count'],
             input_timeout_s=v['input_timeout_s'],
-            max_gap_s=v['estimator.max_gap_s'])
+            max_gap_s=v['estimator.max_gap_s'],
+            max_clock_skew_s=v['estimator.max_clock_skew_s'],
+            max_delay_s=v['estimator.max_delay_s'])
 
     def _surface_limits(self) -> dict:
         v = self.values
@@ -377,20 +384,22 @@ class ThermalEstimatorNode(Node):
             f'{n}={self.values[n]}' for n in sorted(changed)))
 
     # ------------------------------------------------------------------ inputs
-    def _stamp_s(self, header, now_s: float) -> float:
-        """The message stamp when it is set and near the node clock, else the receipt time."""
-        t = header.stamp.sec + 1e-9 * header.stamp.nanosec
-        if t <= 0 or abs(now_s - t) > self.values['estimator.max_gap_s']:
-            return now_s
-        return min(t, now_s)
+    @staticmethod
+    def _stamp_s(header) -> float:
+        """``header.stamp`` in seconds (0: unset); the estimator applies its stamp rule."""
+        return header.stamp.sec + 1e-9 * header.stamp.nanosec
 
     def loads_callback(self, msg: ThermalLoads) -> None:
-        """Dense loads; refused (counted in /diagnostics) outside the physical bounds."""
+        """
+        Apply dense loads from their stamp on.
+
+        Refused (counted in /diagnostics) outside the physical bounds or the stamp bounds.
+        """
         now = self.clock_s()
         try:
             with self.lock:
-                self.estimator.propagate_to(now)
-                self.estimator.set_loads(np.asarray(msg.loads_w, float), now)
+                self.estimator.receive_loads(np.asarray(msg.loads_w, float),
+                                             self._stamp_s(msg.header), now)
         except (ValueError, TypeError) as exc:      # counted by set_loads
             self.get_logger().warning(f'~/thermal_loads ignored: {one_line(exc)}',
                                       throttle_duration_sec=5.0)
@@ -400,25 +409,27 @@ class ThermalEstimatorNode(Node):
         try:
             with self.lock:
                 beta, angle = self.estimator.check_orbit(msg.beta_deg, msg.orbit_angle_deg)
-            stamp = self._stamp_s(msg.header, now)
             Q, _ = self.orbit_loads(beta, angle)          # outside the lock (slow once per beta)
             with self.lock:
-                self.estimator.propagate_to(now)
-                self.estimator.set_orbit(beta, angle, stamp, msg.orbit_number, msg.in_eclipse,
-                                         loads_w=Q)
+                self.estimator.receive_orbit(beta, angle, self._stamp_s(msg.header), now,
+                                             msg.orbit_number, msg.in_eclipse, loads_w=Q)
         except (ValueError, TypeError) as exc:      # counted by check_orbit / set_orbit
             self.get_logger().warning(f'~/orbit_state ignored: {one_line(exc)}',
                                       throttle_duration_sec=5.0)
 
     def measurement_callback(self, msg: Temperature) -> None:
-        """A point reading in degrees Celsius; refusals are counted by the estimator."""
+        """
+        Apply a point reading in degrees Celsius at its stamp.
+
+        The estimator's stamp rule; refusals are counted by the estimator.
+        """
         now = self.clock_s()
         with self.lock:
             try:
                 node = self.estimator.parse_frame_id(msg.header.frame_id)
-                self.estimator.propagate_to(now)
-                self.estimator.correct(node, msg.temperature + KELVIN_OFFSET, msg.variance,
-                                       stamp_s=now)
+                self.estimator.receive_measurement(node, msg.temperature + KELVIN_OFFSET,
+                                                   msg.variance, self._stamp_s(msg.header),
+                                                   now)
                 return
             except ValueError as exc:
                 error = exc
@@ -523,6 +534,8 @@ class ThermalEstimatorNode(Node):
             rejected_frames=c.rejected_frames, rejected_bounds=c.rejected_bounds,
             rejected_gate=c.rejected_gate, reacquired=c.reacquired,
             rejected_loads=c.rejected_loads, rejected_orbit=c.rejected_orbit,
+            rejected_future_stamp=c.rejected_future_stamp,
+            rejected_too_late=c.rejected_too_late, late_inputs=c.late_inputs,
             inputs_rejected_recent=rejected - self._rejected_at_diag,
             clamps=c.clamps, clamps_recent=c.clamps - self._clamps_at_diag, resets=c.resets,
             withheld_states=self.withheld_states,
