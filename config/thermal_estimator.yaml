@@ -42,6 +42,16 @@
       innovation_gate_sigma: 5.0     # refuse readings > 5 sigma off the estimate (0: accept all)
       reacquire_count: 5             # ...unless this many in a row agree (0: never)
       max_gap_s: 600.0               # longer clock jumps re-anchor the estimate
+      max_clock_skew_s: 0.5          # inputs stamped later than this ahead of the clock: refused
+      max_delay_s: 5.0               # late inputs up to this old are applied at their stamp
+
+    # ---------------------------------------------------------------- sensor table
+    # header.frame_id of a sensor_msgs/Temperature reading -> surface and dense node
+    # (docs/ros_node.md, "Sensor table"); frames not listed may be '<surface>/<index>'.
+    # sensors:
+    #   names: [tc_bench_01, tc_panel_03]
+    #   tc_bench_01: {surface: optical_bench, index: 12}
+    #   tc_panel_03: {surface: main_1, position_m: [0.5, 0.1, -0.2]}
 
     # ---------------------------------------------------------------- serving (docs/ros_node.md)
     service:

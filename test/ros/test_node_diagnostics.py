@@ -226,15 +226,28 @@ def test_readings_are_applied_at_their_stamps_and_the_sensor_table_maps_frames(r
         client.temp_pub.publish(msg)
 
     def after_sending(frame, offset_s, node, grown: str, what: str) -> tuple:
-        t = time.monotonic()
-        before = _counters(client.wait_for(lambda: client.latest_diagnostics(after=t), 20.0,
-                                           '/diagnostics'))
+        # The counters before: from a status built after the readings of the previous step
+        # (sent while polling for its counter) were all handled.
+        before = settled_counters()
 
         def done():
             send(frame, offset_s, node)
             d = client.latest_diagnostics(after=time.monotonic() - 0.5)
             return d if d is not None and _counters(d)[grown] > before[grown] else None
         return before, _counters(client.wait_for(done, 20.0, what))
+
+    def settled_counters() -> dict:
+        def same_twice():
+            t = time.monotonic()
+            first = client.wait_for(lambda: client.latest_diagnostics(after=t), 20.0,
+                                    '/diagnostics')
+            time.sleep(0.5)
+            t = time.monotonic()
+            second = client.wait_for(lambda: client.latest_diagnostics(after=t), 20.0,
+                                     '/diagnostics')
+            c1, c2 = _counters(first), _counters(second)
+            return c2 if c1 == c2 else None
+        return client.wait_for(same_twice, 30.0, 'settled counters')
 
     client.wait_for(client.latest_state, 20.0, 'a state')
     b, a = after_sending('main_1/44', -1.5, 44, 'inputs_applied_late', 'a late reading')
