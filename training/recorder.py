@@ -1,4 +1,5 @@
-"""Record ROS 2 topics into a rosbag2 bag as ``ros2 bag record`` would (rclpy + rosbags).
+"""
+Record ROS 2 topics into a rosbag2 bag as ``ros2 bag record`` would (rclpy + rosbags).
 
 For setups without ``ros2 bag`` (the PyPI-wheel install): an rclpy node subscribes to the
 requested topics as they appear in the graph (polled, like rosbag2's topic discovery) and
@@ -24,11 +25,11 @@ definition goes into the bag); a topic of another type is left out and named at 
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import importlib
 import queue
 import threading
 import time
-from dataclasses import dataclass, field
 
 from thermal_piml_ros.training import bags
 
@@ -48,7 +49,7 @@ class RecordResult:
 
 
 def _qos_to_rosbags(profile):
-    """An rclpy QoSProfile (as discovered) -> rosbags Qos (for offered_qos_profiles)."""
+    """Convert an rclpy QoSProfile (as discovered) to a rosbags Qos (offered_qos_profiles)."""
     from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                     QosReliability, QosTime)
 
@@ -69,7 +70,7 @@ def _qos_to_rosbags(profile):
 
 
 def subscription_qos(offered: list):
-    """The QoS rosbag2 subscribes with, given the publishers' offered profiles."""
+    """Return the QoS rosbag2 subscribes with, given the publishers' offered profiles."""
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     reliable = bool(offered) and all(p.reliability == ReliabilityPolicy.RELIABLE
                                      for p in offered)
@@ -109,9 +110,13 @@ def check_topics(topics) -> list:
 def record(path, topics, *, storage: str = 'mcap', duration_s: float | None = None,
            use_sim_time: bool = False, stop: threading.Event | None = None,
            domain_id: int | None = None) -> RecordResult:
-    """Record ``topics`` into the bag directory ``path`` until ``duration_s`` (wall
-    seconds) have passed or ``stop`` is set (SIGINT in the ``record`` command); the bag is
-    complete and renamed onto ``path`` at the end, nothing is left on an error."""
+    """
+    Record ``topics`` into the bag directory ``path`` until ``duration_s`` or ``stop``.
+
+    Recording ends when ``duration_s`` (wall seconds) have passed or ``stop`` is set
+    (SIGINT in the ``record`` command); the bag is complete and renamed onto ``path`` at
+    the end, nothing is left on an error.
+    """
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter

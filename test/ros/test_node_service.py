@@ -1,4 +1,5 @@
-"""Acceptance tests of ~/predict_temperatures and ~/thermal_state over DDS (real processes).
+"""
+Acceptance tests of ~/predict_temperatures and ~/thermal_state over DDS (real processes).
 
 One node process (shipped params file) serves the whole module; the last test
 stops it with SIGINT. Select with ``pytest -m ros``.
@@ -12,9 +13,9 @@ import subprocess
 import sys
 import time
 
+from helpers import REPO_ROOT as REPO
 import numpy as np
 import pytest
-from helpers import REPO_ROOT as REPO
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(240)]
 
@@ -51,13 +52,14 @@ def physically_sensible(res, T0) -> None:
 
 
 def example_case():
-    """The shipped example: an HF orbit state and its loads (inside the training data)."""
+    """Return the shipped example: an HF orbit state and its loads (inside the training data)."""
     case = json.loads((REPO / 'config' / 'cases' / 'example_beta30.json').read_text())
     return np.asarray(case['initial_temperatures_K']), np.asarray(case['loads_W'])
 
 
 def test_round_trip_every_model_matches_cli(ros, tmp_path, ros_env):
-    """Every model answers; the answer equals `thermal-piml predict` of the same case.
+    """
+    Every model answers; the answer equals `thermal-piml predict` of the same case.
 
     A realistic state: the data-driven ANN is only meaningful inside its training data
     (far outside it, it returns hundreds of kelvin of error, as the report shows).
@@ -108,7 +110,7 @@ def test_round_trip_every_model_matches_cli(ros, tmp_path, ros_env):
 def test_empty_request_fields_use_default_model_horizon_estimate_and_orbit_loads(ros):
     _, client = ros
     T0, Q = case_arrays()
-    full = dict(initial_temperatures_k=T0.tolist(), loads_w=Q.tolist())
+    full = {'initial_temperatures_k': T0.tolist(), 'loads_w': Q.tolist()}
     # model "" -> node default; horizon 0 -> 50 s default
     a = client.call(model='', horizon_s=0.0, **full)
     b = client.call(model='piml-a', horizon_s=50.0, **full)
@@ -140,27 +142,29 @@ def test_empty_request_fields_use_default_model_horizon_estimate_and_orbit_loads
 
 
 BAD_REQUESTS = [
-    ('wrong length', dict(model='hf', initial_temperatures_k=[290.0] * 5, loads_w=[0.0] * 830),
-     'initial_temperatures_k'),
-    ('wrong loads length', dict(model='lf', initial_temperatures_k=[290.0] * 830,
-                                loads_w=[0.0] * 831), 'loads_w'),
-    ('NaN temperature', dict(model='hf', initial_temperatures_k=[290.0] * 829 + [math.nan],
-                             loads_w=[0.0] * 830), 'non-finite'),
-    ('NaN load', dict(model='hf', initial_temperatures_k=[290.0] * 830,
-                      loads_w=[math.nan] + [0.0] * 829), 'non-finite'),
-    ('negative kelvin', dict(model='lf', initial_temperatures_k=[-1.0] + [290.0] * 829,
-                             loads_w=[0.0] * 830), 'negative'),
-    ('unknown model', dict(model='magic', loads_w=[0.0] * 830), 'unknown model'),
-    ('negative horizon', dict(model='hf', horizon_s=-5.0, loads_w=[0.0] * 830), 'horizon_s'),
-    ('huge horizon', dict(model='hf', horizon_s=1e9, loads_w=[0.0] * 830), 'horizon_s'),
-    ('NaN horizon', dict(model='hf', horizon_s=math.nan, loads_w=[0.0] * 830), 'horizon_s'),
-    ('beta out of range', dict(model='hf', loads_w=[], beta_deg=120.0), 'beta_deg'),
+    ('wrong length', {'model': 'hf', 'initial_temperatures_k': [290.0] * 5,
+                      'loads_w': [0.0] * 830}, 'initial_temperatures_k'),
+    ('wrong loads length', {'model': 'lf', 'initial_temperatures_k': [290.0] * 830,
+                            'loads_w': [0.0] * 831}, 'loads_w'),
+    ('NaN temperature', {'model': 'hf', 'initial_temperatures_k': [290.0] * 829 + [math.nan],
+                         'loads_w': [0.0] * 830}, 'non-finite'),
+    ('NaN load', {'model': 'hf', 'initial_temperatures_k': [290.0] * 830,
+                  'loads_w': [math.nan] + [0.0] * 829}, 'non-finite'),
+    ('negative kelvin', {'model': 'lf', 'initial_temperatures_k': [-1.0] + [290.0] * 829,
+                         'loads_w': [0.0] * 830}, 'negative'),
+    ('unknown model', {'model': 'magic', 'loads_w': [0.0] * 830}, 'unknown model'),
+    ('negative horizon', {'model': 'hf', 'horizon_s': -5.0, 'loads_w': [0.0] * 830},
+     'horizon_s'),
+    ('huge horizon', {'model': 'hf', 'horizon_s': 1e9, 'loads_w': [0.0] * 830}, 'horizon_s'),
+    ('NaN horizon', {'model': 'hf', 'horizon_s': math.nan, 'loads_w': [0.0] * 830},
+     'horizon_s'),
+    ('beta out of range', {'model': 'hf', 'loads_w': [], 'beta_deg': 120.0}, 'beta_deg'),
 ]
 
 
 def test_bad_requests_are_refused_and_node_keeps_serving(ros):
     node, client = ros
-    good = dict(model='lf', initial_temperatures_k=[290.0] * 830, loads_w=[0.5] * 830)
+    good = {'model': 'lf', 'initial_temperatures_k': [290.0] * 830, 'loads_w': [0.5] * 830}
     for label, fields, expect in BAD_REQUESTS:
         res = client.call(**fields)
         assert not res.success, label
@@ -210,7 +214,7 @@ def test_loads_topic_drives_the_estimate(ros):
     assert abs(hot.surface_mean_k[m1] - start.surface_mean_k[m1]) < 1.0
 
 
-KILLED_CLIENT = r'''
+KILLED_CLIENT = r"""
 import sys, time, rclpy
 from thermal_piml_interfaces.srv import PredictTemperatures
 rclpy.init()
@@ -222,7 +226,7 @@ fut = cli.call_async(PredictTemperatures.Request(model='hf', horizon_s=3600.0,
 print('SENT', flush=True)
 rclpy.spin_until_future_complete(node, fut, timeout_sec=60)
 print('DONE', flush=True)
-'''
+"""
 
 
 def test_client_killed_mid_call_does_not_affect_node(ros, ros_env, run_client_script):
@@ -246,13 +250,16 @@ def test_client_killed_mid_call_does_not_affect_node(ros, ros_env, run_client_sc
     client.wait_for(lambda: client.latest_state(after=t), 10, 'thermal_state after the kill')
     assert node.alive()
     # A separate client process also still gets answers.
-    r = run_client_script(KILLED_CLIENT.replace("horizon_s=3600.0", "horizon_s=10.0"))
+    r = run_client_script(KILLED_CLIENT.replace('horizon_s=3600.0', 'horizon_s=10.0'))
     assert r.returncode == 0 and 'DONE' in r.stdout, r.stderr
 
 
 def test_load_benchmark_answers_every_request_and_writes_its_report(ros, tmp_path, ros_env):
-    """The load benchmark (short run, 2 client processes, staggered, and a forecast client
-    alongside) answers every request and writes its JSON report."""
+    """
+    Run the load benchmark briefly; it answers every request and writes its JSON report.
+
+    A short run: 2 client processes, staggered, and a forecast client alongside.
+    """
     out = tmp_path / 'load.json'
     r = subprocess.run([PY, '-m', 'thermal_piml_ros.node.load_test', '--no-start-node',
                         '--clients', '2', '--rate', '20', '--duration', '2', '--models', 'lf',
@@ -273,8 +280,12 @@ def test_load_benchmark_answers_every_request_and_writes_its_report(ros, tmp_pat
 
 
 def test_sigint_stops_node_with_exit_0_within_2s(ros):
-    """Also while a long request (6 h horizon, seconds of compute) is in flight (the
-    compute budget, which would refuse it at once, is lifted first)."""
+    """
+    Stop on SIGINT with exit 0 within 2 s, also while a long request is in flight.
+
+    The request has a 6 h horizon (seconds of compute); the compute budget, which would
+    refuse it at once, is lifted first.
+    """
     node, client = ros
     assert all(r.successful for r in client.set_parameters({'service.max_compute_s': 0.0}))
     client.client.call_async(client.Request(model='hf', horizon_s=21600.0,

@@ -1,4 +1,5 @@
-"""`thermal-piml record` of the running node becomes a dataset.
+"""
+`thermal-piml record` of the running node becomes a dataset.
 
 The node runs under a namespace (/sat1) with ``use_sim_time``; this test process is the
 hardware-in-the-loop simulator: it drives /clock at 500 simulated seconds per wall second
@@ -19,10 +20,10 @@ import sys
 import threading
 import time
 
+from helpers import REPO_ROOT as REPO
 import numpy as np
 import pytest
 import yaml
-from helpers import REPO_ROOT as REPO
 
 pytestmark = [pytest.mark.ros, pytest.mark.timeout(300)]
 
@@ -78,7 +79,7 @@ class Simulator:
         rng = np.random.default_rng(7)
         self.offset_k = rng.uniform(-5.0, 5.0, sc.n_dense)
         self.load_share = rng.uniform(0.01, 0.05, sc.n_dense)
-        self.published = {t: 0 for t in PERIODS}
+        self.published = dict.fromkeys(PERIODS, 0)
 
     # the simulated spacecraft (smooth, periodic, within the physical bounds)
     def truth_k(self, t: float) -> np.ndarray:
@@ -123,7 +124,7 @@ class Simulator:
         self.pubs['/clock'].publish(m)
 
     def run(self, end_s: float) -> None:
-        """Simulated time from START_S to ``end_s`` at SPEED; topics at their own rates."""
+        """Run simulated time from START_S to ``end_s`` at SPEED; topics at their own rates."""
         due = {topic: START_S for topic in PERIODS}
         w0 = time.monotonic()
         t = START_S
@@ -179,7 +180,7 @@ def recording(tmp_path_factory, namespaced_node, ros_env, ros_domain_id):
             wait(lambda: all(recorder_subscribes(sim.node, t)
                              for t in list(sim.pubs) + [f'{NODE}/thermal_state'])
                  and all(pub.get_subscription_count() > 0 for pub in sim.pubs.values())
-                 or rec.poll() is not None, 60, 'the recorder\'s subscriptions')
+                 or rec.poll() is not None, 60, "the recorder's subscriptions")
             assert rec.poll() is None, rec.communicate()[1]
             for _ in range(50):              # the recorder's clock is /clock before any data
                 sim.clock(START_S)
@@ -276,7 +277,7 @@ def test_the_recording_becomes_a_dataset(recording, tmp_path):
                 '--topics', 'node', '--namespace', NS, '--truth-from-estimate',
                 '--cadence', 600, '--out', est)
     assert r.returncode == 0, r.stderr
-    assert 'warning: ground truth is the node\'s own estimate' in r.stderr
+    assert "warning: ground truth is the node's own estimate" in r.stderr
     assert load_dataset(est).meta['bag_topics']['truth_is_estimate'] is True
 
 

@@ -1,9 +1,12 @@
-"""The /diagnostics status building of the node, without a ROS graph: surface limit
-statuses, the estimator health status, and the DiagnosticArray message round trip.
+"""
+The /diagnostics status building of the node, tested without a ROS graph.
+
+Surface limit statuses, the estimator health status, and the DiagnosticArray message
+round trip.
 
 (The same statuses published by a running node are tested in test/ros/test_node_diagnostics.py.)
 """
-from thermal_piml_ros.estimation.limits import ERROR, OK, STALE, WARN, SurfaceLimits, check_limits
+from thermal_piml_ros.estimation.limits import check_limits, ERROR, OK, STALE, SurfaceLimits, WARN
 from thermal_piml_ros.node import diagnostics
 
 
@@ -20,8 +23,9 @@ def test_surface_statuses_carry_the_limit_levels_and_values():
 
 
 def test_health_status_warns_on_fallback_stale_input_and_deadlines_errors_on_failure():
-    base = dict(default_model='piml-a', default_model_in_use='piml-a', estimator_model='hf',
-                estimator_model_in_use='hf', fallback_model='lf', input_age_s=0.5)
+    base = {'default_model': 'piml-a', 'default_model_in_use': 'piml-a',
+            'estimator_model': 'hf', 'estimator_model_in_use': 'hf', 'fallback_model': 'lf',
+            'input_age_s': 0.5}
     ok = diagnostics.health_status(diagnostics.HealthInfo(**base), 'n', 'sc')
     assert ok.level == OK and ok.name == 'n: estimator'
     fb = diagnostics.health_status(diagnostics.HealthInfo(
@@ -54,8 +58,9 @@ def test_statuses_round_trip_through_a_diagnostic_array_message():
 
 
 def _health(**kw):
-    base = dict(default_model='piml-a', default_model_in_use='piml-a', estimator_model='hf',
-                estimator_model_in_use='hf', fallback_model='lf', input_age_s=0.5)
+    base = {'default_model': 'piml-a', 'default_model_in_use': 'piml-a',
+            'estimator_model': 'hf', 'estimator_model_in_use': 'hf', 'fallback_model': 'lf',
+            'input_age_s': 0.5}
     return diagnostics.health_status(diagnostics.HealthInfo(**{**base, **kw}), 'n', 'sc')
 
 

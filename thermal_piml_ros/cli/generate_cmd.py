@@ -1,4 +1,5 @@
-"""`thermal-piml generate`: HF orbit simulations over a range of beta angles, one bag each.
+"""
+`thermal-piml generate`: HF orbit simulations over a range of beta angles, one bag each.
 
 Orbit k of ``--orbits N`` (0-based) flies at beta = ``beta_max * k / (N - 1)``
 (default 47 orbits, beta 0 to 90 deg in steps of 90/46 deg). Every orbit is spun up to

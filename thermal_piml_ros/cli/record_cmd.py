@@ -1,4 +1,5 @@
-"""`thermal-piml record`: record ROS 2 topics into a rosbag2 bag, as ``ros2 bag record`` would.
+"""
+`thermal-piml record`: record ROS 2 topics into a rosbag2 bag, as ``ros2 bag record`` would.
 
 For setups without ``ros2 bag``: ``thermal-piml record /a /b --out DIR`` or ``--node NS``
 (the running node's own topics under namespace NS, the ``node`` set of
@@ -32,7 +33,7 @@ def add_arguments(p) -> None:
 
 
 def node_topics(namespace: str) -> list:
-    """The topics of the ``node`` set of training/presets/topics.yaml under ``namespace``."""
+    """List the topics of the ``node`` set of training/presets/topics.yaml under ``namespace``."""
     from thermal_piml_ros.training.presets import load_preset
     ns = '/' + namespace.strip('/') if namespace.strip('/') else ''
     node = load_preset('topics')['node']
