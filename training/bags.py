@@ -1,4 +1,5 @@
-"""rosbag2 recordings of orbit simulations (written and read with ``rosbags``).
+"""
+rosbag2 recordings of orbit simulations (written and read with ``rosbags``).
 
 One bag per orbit. Every record time carries one message on each of three topics,
 all with the same ``header.stamp`` (and the same bag timestamp):
@@ -41,20 +42,19 @@ mcap chunk CRCs where a recorder wrote them (checked by the rosbags reader).
 from __future__ import annotations
 
 import contextlib
+from dataclasses import dataclass, field
 import functools
 import hashlib
 import pathlib
 import shutil
 import tempfile
-from dataclasses import dataclass, field
 
 import numpy as np
-import yaml
-
 from thermal_piml_ros.common.constants import BODY_FRAME_ID
 from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.common.io_utils import check_output_file
 from thermal_piml_ros.common.safe_read import load_yaml, read_text
+import yaml
 
 TOPIC_LOADS = '/thermal/loads'
 TOPIC_TEMPERATURES = '/thermal/temperatures'
@@ -124,7 +124,7 @@ def msg_dir() -> pathlib.Path:
 
 @functools.lru_cache(maxsize=1)
 def typestore():
-    """The rosbags Jazzy typestore with the package's own message types registered."""
+    """Return the rosbags Jazzy typestore with the package's own message types registered."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
     store = get_typestore(Stores.ROS2_JAZZY)
     types = {}
@@ -185,9 +185,12 @@ def _surface_stats(T: np.ndarray, offsets) -> tuple:
 
 @contextlib.contextmanager
 def _atomic_dir(path: pathlib.Path):
-    """Yield a fresh (non-existent) path in a temporary directory next to ``path``;
-    move it onto ``path`` on success, remove everything on failure. An existing ``path``
-    must be a directory or a regular file (never a device or FIFO)."""
+    """
+    Yield a fresh (non-existent) path in a temporary directory next to ``path``.
+
+    It is moved onto ``path`` on success, everything is removed on failure. An existing
+    ``path`` must be a directory or a regular file (never a device or FIFO).
+    """
     if path.exists() and not path.is_dir():
         check_output_file(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -203,8 +206,11 @@ def _atomic_dir(path: pathlib.Path):
 
 
 def default_qos():
-    """The QoS a default rclpy publisher offers (reliable, volatile, keep last 10), as
-    ``offered_qos_profiles`` of the topics ``generate`` writes."""
+    """
+    Return the QoS a default rclpy publisher offers (reliable, volatile, keep last 10).
+
+    It is the ``offered_qos_profiles`` of the topics ``generate`` writes.
+    """
     from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                     QosReliability, QosTime)
     zero = QosTime(0, 0)
@@ -214,9 +220,13 @@ def default_qos():
 
 @functools.lru_cache(maxsize=1)
 def _jazzy_writer_class():
-    """rosbags' Writer writing what Jazzy's rosbag2 writes: version 9, mcap channels with
-    ``topic_type_hash``, ``ros_distro: jazzy`` in the storage's embedded metadata too (the
-    mcap ``rosbag2`` record; the sqlite3 ``schema`` and ``metadata`` tables)."""
+    """
+    Return a rosbags Writer class that writes what Jazzy's rosbag2 writes.
+
+    Version 9, mcap channels with ``topic_type_hash``, ``ros_distro: jazzy`` in the
+    storage's embedded metadata too (the mcap ``rosbag2`` record; the sqlite3 ``schema`` and
+    ``metadata`` tables).
+    """
     from io import BytesIO
 
     from rosbags.rosbag2 import StoragePlugin, Writer
@@ -255,10 +265,14 @@ def _jazzy_writer_class():
 
 @contextlib.contextmanager
 def open_bag_writer(path, storage: str = 'mcap'):
-    """``with open_bag_writer(path, storage) as writer:`` a rosbags Writer (version 9, as
-    Jazzy's rosbag2 writes) into a temporary directory next to ``path``; on success
-    ``metadata.yaml`` gets ``ros_distro: jazzy`` and the SHA-256 of the storage files, and
-    the bag is renamed onto ``path``; on failure nothing is left."""
+    """
+    Open a rosbags Writer (version 9, as Jazzy's rosbag2 writes) for the bag ``path``.
+
+    ``with open_bag_writer(path, storage) as writer:`` writes into a temporary directory
+    next to ``path``; on success ``metadata.yaml`` gets ``ros_distro: jazzy`` and the
+    SHA-256 of the storage files, and the bag is renamed onto ``path``; on failure nothing
+    is left.
+    """
     from rosbags.rosbag2 import StoragePlugin
     if storage not in STORAGES:
         raise ValueError(f'storage must be one of {", ".join(STORAGES)}, got {storage!r}')
@@ -270,7 +284,8 @@ def open_bag_writer(path, storage: str = 'mcap'):
 
 
 def write_orbit_bag(path, rec: OrbitRecording, storage: str = 'mcap', offsets=None) -> None:
-    """Write one recording as a rosbag2 bag directory at ``path`` (atomically).
+    """
+    Write one recording as a rosbag2 bag directory at ``path`` (atomically).
 
     ``offsets`` (S + 1,) are the dense start index of every surface (for the
     per-surface statistics of ThermalState); default: one surface.
@@ -317,10 +332,13 @@ def _sha256(path: pathlib.Path) -> str:
 
 
 def _finish_metadata(bag: pathlib.Path) -> None:
-    """``ros_distro: jazzy`` (rosbags writes ``rosbags``) and the SHA-256 of every storage
-    file in ``custom_data`` of the closed bag's metadata.yaml (the rosbags mcap writer
-    leaves the chunk CRCs at 0 and sqlite3 has none, so a flipped payload byte is
-    otherwise not detected)."""
+    """
+    Set ``ros_distro`` and the storage files' SHA-256 in the closed bag's metadata.yaml.
+
+    ``ros_distro: jazzy`` (rosbags writes ``rosbags``) and the SHA-256 of every storage
+    file in ``custom_data`` (the rosbags mcap writer leaves the chunk CRCs at 0 and sqlite3
+    has none, so a flipped payload byte is otherwise not detected).
+    """
     meta_path = bag / 'metadata.yaml'
     meta = yaml.safe_load(meta_path.read_text())
     info = meta['rosbag2_bagfile_information']
@@ -334,8 +352,11 @@ def _finish_metadata(bag: pathlib.Path) -> None:
 
 
 def _read_metadata(path: pathlib.Path) -> dict:
-    """``rosbag2_bagfile_information`` of a bag's metadata.yaml (read bounded), else
-    :class:`BagError`: missing, not YAML, or not a rosbag2 metadata mapping."""
+    """
+    Return ``rosbag2_bagfile_information`` of a bag's metadata.yaml (read bounded).
+
+    Raises :class:`BagError` when it is missing, not YAML, or not a rosbag2 metadata mapping.
+    """
     meta_path = path / 'metadata.yaml'
     if not path.is_dir() or not meta_path.is_file():
         raise BagError(f'bag {path}: not a rosbag2 bag directory (no metadata.yaml)')
@@ -356,8 +377,11 @@ def _read_metadata(path: pathlib.Path) -> dict:
 
 
 def _verify_checksums(path: pathlib.Path, info: dict) -> None:
-    """Compare the storage files with the SHA-256 recorded at writing (when recorded;
-    mcap chunk CRCs, where a recorder wrote them, are checked by the rosbags reader)."""
+    """
+    Compare the storage files with the SHA-256 recorded at writing (when recorded).
+
+    mcap chunk CRCs, where a recorder wrote them, are checked by the rosbags reader.
+    """
     recorded = (info.get('custom_data') or {}).get(CHECKSUM_KEY)
     if recorded is None:
         return
@@ -379,7 +403,8 @@ def _custom_data(info: dict) -> dict:
 
 
 def read_orbit_bag(path, n_dense: int | None = None) -> OrbitRecording:
-    """Read and check one bag written by :func:`write_orbit_bag` (or an equivalent recorder).
+    """
+    Read and check one bag written by :func:`write_orbit_bag` (or an equivalent recorder).
 
     Raises :class:`BagError` naming the bag and what is wrong: not a bag, corrupt or
     truncated storage, a missing topic, a wrong message type, topics whose stamps do
@@ -466,7 +491,7 @@ class TopicSeries:
 
 
 def bag_info(path) -> dict:
-    """The checked ``rosbag2_bagfile_information`` of a bag (storage checksums verified)."""
+    """Return the checked ``rosbag2_bagfile_information`` of a bag (storage checksums verified)."""
     path = pathlib.Path(path)
     info = _read_metadata(path)
     _verify_checksums(path, info)
@@ -474,8 +499,10 @@ def bag_info(path) -> dict:
 
 
 def read_topics(path, wanted: dict) -> tuple:
-    """The topics ``wanted`` ({topic: (allowed message types, ...)}) of any rosbag2 bag
-    (version 8 or 9, mcap or sqlite3, any length, start and rates) as
+    """
+    Return the topics ``wanted`` ({topic: (allowed message types, ...)}) of any rosbag2 bag.
+
+    Any bag: version 8 or 9, mcap or sqlite3, any length, start and rates. The result is
     ``({topic: TopicSeries}, {other topic: type}, custom_data)``.
 
     A topic of ``wanted`` absent from the bag is absent from the result (the caller says
@@ -533,9 +560,13 @@ def _stack(path, topic, arrays, n_dense) -> np.ndarray:
 
 
 def list_bags(directory) -> list:
-    """Bag directories directly under ``directory`` (or ``directory`` itself when it holds a
-    metadata.yaml), sorted. Every visible subdirectory must be a bag: one without
-    metadata.yaml is an error, not skipped (its samples would be lost silently)."""
+    """
+    Return the bag directories directly under ``directory``, sorted.
+
+    ``directory`` itself is the one bag when it holds a metadata.yaml. Every visible
+    subdirectory must be a bag: one without metadata.yaml is an error, not skipped (its
+    samples would be lost silently).
+    """
     d = pathlib.Path(directory)
     if not d.is_dir():
         raise BagError(f'bag directory {d}: does not exist')

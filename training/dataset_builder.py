@@ -1,4 +1,5 @@
-"""Samples from bag recordings and Thermal Desktop exports (the ``dataset`` command's work).
+"""
+Samples from bag recordings and Thermal Desktop exports (the ``dataset`` command's work).
 
 A sample is (T0: dense temperatures at time t, Q: dense loads at t, T_target: dense
 temperatures at t + horizon) with its orbit number, beta, orbit angle and time
@@ -36,10 +37,10 @@ ones the held-out split.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import pathlib
 import re
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -81,10 +82,14 @@ def _empty(n: int, source: str) -> Samples:
 # ----------------------------------------------------------------------------- bags
 
 def read_orbit_recordings(bag_dir, sc, calibration: bool = False) -> list:
-    """Every bag under ``bag_dir`` as written by ``generate`` (one orbit each, every topic on
-    the same stamps: :func:`~thermal_piml_ros.training.bags.read_orbit_bag`), checked
-    against ``sc``; sorted by orbit number (``calibration``: the spacecraft hash may differ,
-    the surfaces may not). ``thermal-piml calibrate --bags`` reads these."""
+    """
+    Read every bag under ``bag_dir`` as written by ``generate``, checked against ``sc``.
+
+    One orbit each, every topic on the same stamps
+    (:func:`~thermal_piml_ros.training.bags.read_orbit_bag`); sorted by orbit number
+    (``calibration``: the spacecraft hash may differ, the surfaces may not).
+    ``thermal-piml calibrate --bags`` reads these.
+    """
     from thermal_piml_ros.training.bags import list_bags, read_orbit_bag
     paths = list_bags(bag_dir)
     if not paths:
@@ -99,7 +104,7 @@ def read_orbit_recordings(bag_dir, sc, calibration: bool = False) -> list:
                                f'{sc.name} ({sc.sha256[:12]}); pass the matching --spacecraft')
         if rec.surface_names and list(rec.surface_names) != sc.surface_names:
             raise DatasetError(f'bag {p}: surfaces {",".join(rec.surface_names[:3])}... do not '
-                               f'match the spacecraft\'s')
+                               f"match the spacecraft's")
         if len(rec) < 1:
             raise DatasetError(f'bag {p}: no records')
         check_recording_ranges(rec, sc, f'bag {p}')
@@ -116,8 +121,12 @@ TOPIC_T, TOPIC_Q = '/thermal/temperatures', '/thermal/loads'     # as in trainin
 
 
 def check_recording_ranges(rec, sc, where: str) -> None:
-    """A bag's temperatures and loads within the spacecraft's physical bounds and its beta
-    within [-90, 90] deg, else :class:`DatasetError` naming the bag, the record and the node."""
+    """
+    Check a bag's temperatures and loads against the physical bounds, and its beta angle.
+
+    Temperatures and loads must be within the spacecraft's physical bounds and beta within
+    [-90, 90] deg, else :class:`DatasetError` names the bag, the record and the node.
+    """
     try:
         check_beta(rec.beta_deg, 'beta_deg')
     except ValueError as exc:
@@ -137,8 +146,12 @@ SAMPLE_TIMES = ('grid', 'truth')
 
 @dataclass(frozen=True)
 class BagTopics:
-    """Which topics of a recording give what: ``truth`` dense temperatures
-    (ThermalState), ``loads`` (ThermalLoads), ``orbit`` (OrbitState)."""
+    """
+    Which topics of a recording give what.
+
+    ``truth`` dense temperatures (ThermalState), ``loads`` (ThermalLoads), ``orbit``
+    (OrbitState).
+    """
 
     truth: str | None
     loads: str
@@ -154,10 +167,14 @@ def bag_topics(preset: str = 'generate', namespace: str = '', truth: str | None 
                truth_from_estimate: bool = False, max_gap_s: float = 900.0,
                sample_times: str | None = None, truth_sensors: str | None = None
                ) -> BagTopics:
-    """The topics of ``preset`` (training/presets/topics.yaml, ``{ns}`` = ``namespace``),
-    with the given topic names on top. Ground truth must be explicit: a truth topic,
+    """
+    Return the topics of ``preset``, with the given topic names on top.
+
+    ``preset`` names a set of training/presets/topics.yaml (``{ns}`` = ``namespace``).
+    Ground truth must be explicit: a truth topic,
     ``truth_sensors`` (a sensor_msgs/Temperature topic: sparse truth, sample times on the
-    grid), or ``truth_from_estimate`` with a preset that names the node's estimate."""
+    grid), or ``truth_from_estimate`` with a preset that names the node's estimate.
+    """
     from thermal_piml_ros.training.presets import load_preset
     table = load_preset('topics')
     if preset not in table or not isinstance(table[preset], dict):
@@ -195,7 +212,7 @@ def bag_topics(preset: str = 'generate', namespace: str = '', truth: str | None 
     truth = truth or p.get('truth')
     if not truth:
         raise DatasetError(f'topic set {preset} has no ground-truth topic: give --truth-topic '
-                           f'(a simulator\'s ThermalState) or, knowingly, '
+                           f"(a simulator's ThermalState) or, knowingly, "
                            f'--truth-from-estimate')
     for what, name in (('truth', truth), ('loads', loads or p.get('loads')),
                        ('orbit', orbit or p.get('orbit'))):
@@ -212,11 +229,14 @@ def bag_topics(preset: str = 'generate', namespace: str = '', truth: str | None 
 
 def resample(times_s: np.ndarray, values: np.ndarray, t: np.ndarray, max_gap_s: float,
              how: str) -> tuple:
-    """``values`` (K, ...) given at increasing ``times_s`` (K,) at the times ``t``:
-    (resampled (len(t), ...), ok (len(t),) bool). A time within :data:`EXACT_S` of a message
-    takes that message. ``how = 'linear'``: between the two messages around ``t``, only
-    when they are at most ``max_gap_s`` apart; ``'hold'``: the last message at or before
-    ``t``, at most ``max_gap_s`` old. Elsewhere ``ok`` is False (the values are 0)."""
+    """
+    Resample ``values`` (K, ...) given at increasing ``times_s`` (K,) at the times ``t``.
+
+    Returns (resampled (len(t), ...), ok (len(t),) bool). A time within :data:`EXACT_S` of
+    a message takes that message. ``how = 'linear'``: between the two messages around
+    ``t``, only when they are at most ``max_gap_s`` apart; ``'hold'``: the last message at
+    or before ``t``, at most ``max_gap_s`` old. Elsewhere ``ok`` is False (the values are 0).
+    """
     times_s = np.asarray(times_s, float)
     values = np.asarray(values, float)
     t = np.asarray(t, float)
@@ -248,10 +268,14 @@ def resample(times_s: np.ndarray, values: np.ndarray, t: np.ndarray, max_gap_s: 
 
 def sample_times(truth_s: np.ndarray, start: float, end: float, cadence_s: float,
                  how: str = 'grid') -> np.ndarray:
-    """The sample times in [start, end]: ``'grid'``, every ``cadence_s`` from ``start``;
+    """
+    Return the sample times in [start, end], on a grid or at the truth's message times.
+
+    ``'grid'``, every ``cadence_s`` from ``start``;
     ``'truth'``, the truth's own message times thinned to about ``cadence_s`` apart (the
     next at least ``cadence_s`` minus half the median message spacing after the last one,
-    so regular records are taken every ``round(cadence / spacing)``)."""
+    so regular records are taken every ``round(cadence / spacing)``).
+    """
     if end < start:
         return np.zeros(0)
     if how == 'grid':
@@ -355,7 +379,7 @@ def bag_part(path, sc, topics: BagTopics, cadence_s: float) -> BagPart:
     names = next((list(m.surface_names) for m in truth.messages if len(m.surface_names)), [])
     if names and names != sc.surface_names:
         raise DatasetError(f'bag {path}: surfaces {",".join(names[:3])}... of {truth.topic} do '
-                           f'not match the spacecraft\'s')
+                           f"not match the spacecraft's")
     T = _dense(path, truth, 'temperatures_k', sc, check_temperatures)
     Q = _dense(path, loads, 'loads_w', sc, check_loads)
     _check_orbit_messages(path, orbit)
@@ -542,7 +566,7 @@ def bag_samples(parts: list, n_dense: int) -> Samples:
 
 
 def hf_targets(hf, T0: np.ndarray, Q: np.ndarray, horizon_s: float, progress=None) -> np.ndarray:
-    """The HF solver from T0 with Q held for the horizon, batched (B, N) -> (B, N)."""
+    """Solve HF from T0 with Q held for the horizon, batched (B, N) -> (B, N)."""
     nod = hf.sc.dense_nodalization
     out = np.empty_like(T0)
     for a in range(0, len(T0), BATCH):
@@ -596,7 +620,7 @@ def _beta(value, what: str) -> float:
 
 
 def td_source(td_dir, node_map=None) -> TDSource:
-    """The exports of a directory: from its ``cases.yaml`` manifest, else from the names."""
+    """Return the exports of a directory: from its ``cases.yaml`` manifest, else from the names."""
     d = pathlib.Path(td_dir)
     if not d.is_dir():
         raise DatasetError(f'TD directory {d}: does not exist')
@@ -652,7 +676,7 @@ def td_source(td_dir, node_map=None) -> TDSource:
 
 
 def _at_times(times: np.ndarray, values: np.ndarray, t: np.ndarray, kind: str) -> np.ndarray:
-    """values (R, N) at times t: exact on rows, else PCHIP ('cubic') or linear between rows."""
+    """Interpolate values (R, N) at times t: exact on rows, else PCHIP ('cubic') or linear."""
     from scipy.interpolate import PchipInterpolator
     out = np.empty((len(t), values.shape[1]))
     pos = np.searchsorted(times, t)
@@ -675,9 +699,13 @@ def _at_times(times: np.ndarray, values: np.ndarray, t: np.ndarray, kind: str) -
 
 
 def check_export_ranges(export, dense, node_map, unit: str, sc) -> None:
-    """An export's mapped temperatures and heat rates within the spacecraft's physical
-    bounds (:mod:`thermal_piml_ros.physics.physical_bounds`), else :class:`DatasetError`
-    naming the file, the row and the column (a cell of 1e6 C is not a spacecraft)."""
+    """
+    Check an export's mapped temperatures and heat rates against the physical bounds.
+
+    They must be within the spacecraft's physical bounds
+    (:mod:`thermal_piml_ros.physics.physical_bounds`), else :class:`DatasetError` names the
+    file, the row and the column (a cell of 1e6 C is not a spacecraft).
+    """
     b = physical_bounds(sc)
     name = export.path or 'export'
     checks = [('T', dense.temperatures_k, (dense.temperatures_k < b.min_k)
@@ -703,7 +731,8 @@ def check_export_ranges(export, dense, node_map, unit: str, sc) -> None:
 
 def td_samples(src: TDSource, sc, cadence_s: float, horizon_s: float, unit: str | None = None,
                progress=None, calibration: bool = False) -> Samples:
-    """Samples of every export at ``cadence_s``, targets one horizon later.
+    """
+    Return samples of every export at ``cadence_s``, targets one horizon later.
 
     ``calibration=True`` (``thermal-piml calibrate``): the exports may come from another
     version of the same geometry (their spacecraft hash is not compared; the node map

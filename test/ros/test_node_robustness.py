@@ -1,7 +1,10 @@
-"""The live thermal_estimator against malformed and extreme inputs (issue 15): a bounded fuzz
-of its topics with a few requests (the node stays up, every published temperature is
-physical, refusals are counted in /diagnostics), refused runtime parameter names,
-``use_sim_time`` without /clock reported as STALE, and start-up checks of the parameters.
+"""
+The live thermal_estimator against malformed and extreme inputs (issue 15).
+
+A bounded fuzz of its topics with a few requests (the node stays up, every published
+temperature is physical, refusals are counted in /diagnostics), refused runtime parameter
+names, ``use_sim_time`` without /clock reported as STALE, and start-up checks of the
+parameters.
 
 One node process on the shipped parameters (hf estimator, innovation gate on) with 5 Hz
 diagnostics; no /clock in this module.
@@ -15,9 +18,9 @@ import sys
 import threading
 import time
 
+from helpers import REPO_ROOT
 import numpy as np
 import pytest
-from helpers import REPO_ROOT
 
 from thermal_piml_ros.estimation.limits import STALE
 from thermal_piml_ros.physics.physical_bounds import physical_bounds
@@ -106,10 +109,10 @@ def test_fuzzed_inputs_leave_the_node_up_and_every_published_temperature_physica
     client.wait_for(lambda: published['count'] > 0, 20.0, 'a first ~/thermal_state')
     t = time.monotonic()
     sent = fuzz_messages(client, random.Random(15), 300)
-    requests = [dict(model='lf', horizon_s=10.0, beta_deg=30.0, orbit_angle_deg=90.0),
-                dict(model='hf', horizon_s=5.0),                      # from the estimate
-                dict(model='lf', horizon_s=-1.0),
-                dict(model='persistence', initial_temperatures_k=[math.nan] * N)]
+    requests = [{'model': 'lf', 'horizon_s': 10.0, 'beta_deg': 30.0, 'orbit_angle_deg': 90.0},
+                {'model': 'hf', 'horizon_s': 5.0},                      # from the estimate
+                {'model': 'lf', 'horizon_s': -1.0},
+                {'model': 'persistence', 'initial_temperatures_k': [math.nan] * N}]
     answers = [client.call(timeout=60.0, **r) for r in requests]
     assert [a.success for a in answers] == [True, True, False, False]
     status = estimator_status(

@@ -1,9 +1,13 @@
-"""Bags written by `generate`: rosbags AnyReader opens them and rclpy decodes every message
-into the interface package's Python types; reading refuses broken bags in one line."""
+"""
+Bags written by `generate`: read back by rosbags and rclpy; broken bags refused.
+
+rosbags AnyReader opens them and rclpy decodes every message into the interface package's
+Python types; reading refuses broken bags in one line.
+"""
+from helpers import run_cli
+from helpers import TD_SPACECRAFT as FIX_SC
 import numpy as np
 import pytest
-from helpers import TD_SPACECRAFT as FIX_SC
-from helpers import run_cli
 
 from thermal_piml_ros.training import bags
 
@@ -46,7 +50,7 @@ def test_generated_bags_decode_with_rosbags_and_rclpy(generated, storage):
         suffix = '.mcap' if storage == 'mcap' else '.db3'
         assert any(f.suffix == suffix for f in path.iterdir())
         rec = bags.read_orbit_bag(path, n_dense=sc.n_dense)
-        counts = {t: 0 for t in classes}
+        counts = dict.fromkeys(classes, 0)
         with AnyReader([path]) as reader:           # no typestore given: definitions in bag
             assert {c.topic: c.msgtype for c in reader.connections} == bags.TOPICS
             for conn, stamp, raw in reader.messages():
@@ -101,7 +105,7 @@ def test_write_read_round_trip_atomic(tmp_path, storage):
 
 
 def _bag_without(path, topic, storage='mcap'):
-    """A bag with every topic but ``topic`` (as another recorder might write)."""
+    """Write a bag with every topic but ``topic`` (as another recorder might write)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     store = bags.typestore()
     with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as w:
@@ -281,15 +285,14 @@ def test_bags_are_written_as_jazzy_rosbag2_writes_them(tmp_path, storage):
             ((version, text),) = db.execute(
                 'SELECT metadata_version, metadata FROM metadata').fetchall()
             assert version == 9 and yaml.safe_load(text)['ros_distro'] == 'jazzy'
-        assert {n: h for n, h in rows} == {t: store.hash_rihs01(m)
-                                           for t, m in bags.TOPICS.items()}
+        assert dict(rows) == {t: store.hash_rihs01(m) for t, m in bags.TOPICS.items()}
     # custom_data: the writer's keys and the SHA-256 of the storage file
     assert info['custom_data'][bags.CHECKSUM_KEY] == \
         f'{storage_file.name}:{bags._sha256(storage_file)}'
 
 
 def _version8_bag(path, rec):
-    """A bag as the rosbags writer wrote it before (version 8, ros_distro rosbags)."""
+    """Write a bag as the rosbags writer wrote it before (version 8, ros_distro rosbags)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     store = bags.typestore()
     with Writer(path, version=8, storage_plugin=StoragePlugin.MCAP) as w:

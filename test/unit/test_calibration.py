@@ -1,20 +1,23 @@
-"""thermal-piml calibrate: parameter selection, recovery through the solver, sparse data,
-the calibrated file, and bad input (one line, nothing written)."""
+"""
+Tests of thermal-piml calibrate.
+
+Parameter selection, recovery through the solver, sparse data, the calibrated file, and
+bad input (one line, nothing written).
+"""
 import json
 
+from helpers import synthetic_view_factors, TD_FIXTURES, TD_SPACECRAFT
 import numpy as np
 import pytest
-import yaml
-from helpers import TD_FIXTURES, TD_SPACECRAFT, synthetic_view_factors
-
 from thermal_piml_ros.cli.main import main
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft, parse_spacecraft
 from thermal_piml_ros.learning import calibration as cal
 from thermal_piml_ros.models.registry import create_model
-from thermal_piml_ros.physics.embedded_model import PhysicsSolver, default_view_factors
+from thermal_piml_ros.physics.embedded_model import default_view_factors, PhysicsSolver
 from thermal_piml_ros.training.dataset_format import Dataset, save_dataset
+from thermal_piml_ros.training.td_csv import read_td_csv, TDFormatError
 from thermal_piml_ros.training.td_node_map import export_dense, load_node_map
-from thermal_piml_ros.training.td_csv import TDFormatError, read_td_csv
+import yaml
 
 
 def plates(eps=0.8, thickness=0.002, h=30.0):
@@ -274,8 +277,11 @@ def test_a_dissipation_missing_from_the_file_is_recovered_from_zero():
 # ----------------------------------------------------------------------------- rollout objective
 
 def hf_chains(truth, vf, n_chains=2, n_segments=4, seed=3):
-    """Consecutive HF samples: each chain's segment k starts where segment k - 1 ended.
-    Returns the samples (T0, Q, T_target), their orbit (= chain) and start times."""
+    """
+    Consecutive HF samples: each chain's segment k starts where segment k - 1 ended.
+
+    Returns the samples (T0, Q, T_target), their orbit (= chain) and start times.
+    """
     rng = np.random.default_rng(seed)
     ps = PhysicsSolver(truth, view_factors=vf)
     T0s, Qs, Ts, orbit, time_s = [], [], [], [], []

@@ -1,14 +1,18 @@
-"""`dataset --bags` from recordings of the live system: any topic names (options and the
-node's topic set), topics at different rates, any length and start; every topic resampled
-onto the sample times (linear for temperatures and loads, hold for the orbit state) with
-the largest gap enforced; one line per bag saying what was not used; explicit ground truth."""
+"""
+`dataset --bags` from recordings of the live system.
 
-import numpy as np
-import pytest
-from helpers import TD_SPACECRAFT as FIX_SC
+Any topic names (options and the node's topic set), topics at different rates, any length
+and start; every topic resampled onto the sample times (linear for temperatures and loads,
+hold for the orbit state) with the largest gap enforced; one line per bag saying what was
+not used; explicit ground truth.
+"""
+
 from helpers import run_cli
+from helpers import TD_SPACECRAFT as FIX_SC
 from hypothesis import given, settings
 from hypothesis import strategies as st
+import numpy as np
+import pytest
 
 from thermal_piml_ros.training import bags
 from thermal_piml_ros.training import dataset_builder as db
@@ -92,8 +96,11 @@ def loads_w(sc, t):
 
 
 def write_recording(path, sc, duration_s, drop=None, bad_value=False, storage='mcap'):
-    """A recording of the live system: node topics under /sat1 at different rates, a
-    simulator's truth, an unrelated topic; ``drop`` = (t0, t1) leaves a truth gap."""
+    """
+    Write a recording of the live system; ``drop`` = (t0, t1) leaves a truth gap.
+
+    Node topics under /sat1 at different rates, a simulator's truth, an unrelated topic.
+    """
     from thermal_piml_ros.geometry.orbit import orbit_period_s
     store = bags.typestore()
     period = orbit_period_s(sc.environment)

@@ -8,8 +8,8 @@ import pytest
 
 from thermal_piml_ros.estimation.deadline import DeadlineMonitor
 from thermal_piml_ros.estimation.estimator import EstimatorConfig, ThermalEstimator
-from thermal_piml_ros.estimation.limits import (ERROR, OK, WARN, SurfaceLimits, check_limits,
-                                                limit_level)
+from thermal_piml_ros.estimation.limits import (check_limits, ERROR, limit_level, OK,
+                                                SurfaceLimits, WARN)
 from thermal_piml_ros.estimation.model_set import ModelSet
 from thermal_piml_ros.estimation.prediction_service import run_prediction
 from thermal_piml_ros.models.registry import create_model
@@ -214,10 +214,10 @@ def test_model_set_falls_back_with_reason(models):
 
 def request(models, sc, **kw):
     fake = kw.pop('fake', FakeOrbit(sc.n_dense))
-    base = dict(model='hf', horizon_s=10.0, initial_temperatures_k=np.full(sc.n_dense, 290.0),
-                loads_w=np.zeros(sc.n_dense), beta_deg=0.0, orbit_angle_deg=0.0,
-                default_model='lf', default_horizon_s=50.0,
-                current_estimate=lambda: np.full(sc.n_dense, 250.0), orbit_loads=fake)
+    base = {'model': 'hf', 'horizon_s': 10.0, 'initial_temperatures_k': np.full(sc.n_dense, 290.0),
+            'loads_w': np.zeros(sc.n_dense), 'beta_deg': 0.0, 'orbit_angle_deg': 0.0,
+            'default_model': 'lf', 'default_horizon_s': 50.0,
+            'current_estimate': lambda: np.full(sc.n_dense, 250.0), 'orbit_loads': fake}
     base.update(kw)
     return run_prediction(models, **base)
 
@@ -238,16 +238,16 @@ def test_run_prediction_fills_empty_fields_with_defaults(models, sc):
 
 
 @pytest.mark.parametrize('kw, word', [
-    (dict(model='magic'), 'unknown model'),
-    (dict(horizon_s=-1.0), 'horizon_s'),
-    (dict(horizon_s=math.nan), 'horizon_s'),
-    (dict(horizon_s=1e12), 'horizon_s'),
-    (dict(initial_temperatures_k=[290.0] * 3), 'initial_temperatures_k: expected 830'),
-    (dict(initial_temperatures_k=[math.nan] * 830), 'non-finite'),
-    (dict(initial_temperatures_k=[-5.0] * 830), 'negative kelvin'),
-    (dict(loads_w=[math.inf] * 830), 'loads_w: non-finite'),
-    (dict(loads_w=[], beta_deg=91.0), 'beta_deg'),
-    (dict(loads_w=[], orbit_angle_deg=math.nan), 'orbit_angle_deg'),
+    ({'model': 'magic'}, 'unknown model'),
+    ({'horizon_s': -1.0}, 'horizon_s'),
+    ({'horizon_s': math.nan}, 'horizon_s'),
+    ({'horizon_s': 1e12}, 'horizon_s'),
+    ({'initial_temperatures_k': [290.0] * 3}, 'initial_temperatures_k: expected 830'),
+    ({'initial_temperatures_k': [math.nan] * 830}, 'non-finite'),
+    ({'initial_temperatures_k': [-5.0] * 830}, 'negative kelvin'),
+    ({'loads_w': [math.inf] * 830}, 'loads_w: non-finite'),
+    ({'loads_w': [], 'beta_deg': 91.0}, 'beta_deg'),
+    ({'loads_w': [], 'orbit_angle_deg': math.nan}, 'orbit_angle_deg'),
 ])
 def test_run_prediction_refuses_bad_input(models, sc, kw, word):
     with pytest.raises(ValueError, match=word):

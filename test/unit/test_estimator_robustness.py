@@ -1,19 +1,20 @@
-"""The estimator against bad inputs (issue 15, items 1, 10, 11): physical bounds on readings,
-loads and the state, the innovation gate, a correction that cannot overshoot, divergent
-propagation, strict sensor frames, start-up checks; and Hypothesis properties: random
-reading sequences never leave the physical bounds, and the estimate recovers from outliers.
+"""
+The estimator against bad inputs (issue 15, items 1, 10, 11).
+
+Physical bounds on readings, loads and the state, the innovation gate, a correction that
+cannot overshoot, divergent propagation, strict sensor frames, start-up checks; and
+Hypothesis properties: random reading sequences never leave the physical bounds, and the
+estimate recovers from outliers.
 """
 from __future__ import annotations
 
 import math
 
+from helpers import REPO_ROOT
+from hypothesis import given, HealthCheck, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
-import yaml
-from helpers import REPO_ROOT
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
-
 from thermal_piml_ros.common.constants import KELVIN_OFFSET
 from thermal_piml_ros.estimation.covariance import SurfaceCovariance
 from thermal_piml_ros.estimation.estimator import EstimatorConfig, ThermalEstimator
@@ -22,6 +23,7 @@ from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.node import parameters
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 from thermal_piml_ros.physics.physical_bounds import physical_bounds
+import yaml
 
 C = KELVIN_OFFSET
 
@@ -81,8 +83,12 @@ def test_a_finite_outlier_then_a_normal_reading_keeps_the_surface_physical(sc, h
 
 
 def test_repeated_readings_do_not_overshoot_the_neighbours(sc, persistence):
-    """100 C then five 20 C readings drove neighbours to 9.6 K; now every node of the
-    surface stays within [prior, readings] (gate off, so every reading is applied)."""
+    """
+    Every node of the surface stays within [prior, readings] after repeated readings.
+
+    100 C then five 20 C readings drove neighbours to 9.6 K; now every node stays within
+    [prior, readings] (gate off, so every reading is applied).
+    """
     est = estimator(sc, persistence, innovation_gate_sigma=0.0)
     k = est.parse_frame_id('main_1/44')
     readings = [100.0 + C] + [20.0 + C] * 5
@@ -336,11 +342,15 @@ def run_readings(est, nodes, readings, t0=0.0, rate_hz=10.0):
        outliers=st.lists(st.tuples(st.integers(0, 999), OUTLIERS), min_size=1, max_size=150))
 def test_after_1000_readings_with_outliers_the_estimate_recovers(sc, persistence, truth,
                                                                  seed, outliers):
-    """Acceptance of issue 15: 1,000 readings of 8 sensors at 10 Hz, some replaced by
-    outliers (+-1e6 C, NaN, inf, anything finite); then every sensor reads clean values
-    for ``reacquire_count + 1`` readings (the stated recovery time: 6 readings of each
-    sensor, 4.8 s at 10 Hz over 8 sensors) and the estimate is within 1 K of the
-    outlier-free run's, and within the physical bounds all along."""
+    """
+    Acceptance of issue 15: after 1,000 readings with outliers the estimate recovers.
+
+    1,000 readings of 8 sensors at 10 Hz, some replaced by outliers (+-1e6 C, NaN, inf,
+    anything finite); then every sensor reads clean values for ``reacquire_count + 1``
+    readings (the stated recovery time: 6 readings of each sensor, 4.8 s at 10 Hz over 8
+    sensors) and the estimate is within 1 K of the outlier-free run's, and within the
+    physical bounds all along.
+    """
     noise = np.random.default_rng(seed).uniform(-1.0, 1.0, 1000)       # sensor noise, K
     clean = [(i % len(SENSORS), truth[i % len(SENSORS)] + noise[i]) for i in range(1000)]
     dirty = list(clean)

@@ -1,4 +1,5 @@
-"""`thermal-piml calibrate`: fit a spacecraft file's physical parameters to data.
+"""
+`thermal-piml calibrate`: fit a spacecraft file's physical parameters to data.
 
 Data: ``--td DIR`` (TD-format CSV exports with their node map and cases, as ``dataset``
 reads them; a node map may cover only some nodes), ``--bags DIR`` (rosbag2 recordings;
@@ -36,7 +37,7 @@ def add_arguments(p) -> None:
     p.add_argument('--node-map', default=None, metavar='FILE',
                    help='node-map YAML for --td (default: DIR/node_map.yaml)')
     p.add_argument('--td-unit', default=None, choices=('C', 'K', 'F'),
-                   help='temperature unit of the TD exports (default: the node map\'s)')
+                   help="temperature unit of the TD exports (default: the node map's)")
     p.add_argument('--truth-sensors', default=None, metavar='TOPIC',
                    help='--bags: fit to the sensor_msgs/Temperature readings of TOPIC (e.g. '
                         'NS/thermal_estimator/measured_temperatures), each sensor at its own '
@@ -80,14 +81,14 @@ def add_arguments(p) -> None:
     p.add_argument('--objective', default='sample', choices=('sample', 'rollout', 'both'),
                    help='sample: the error of every 50 s sample; rollout: the error along '
                         'chained rollouts over each export (long-term drift; samples one '
-                        'horizon apart, from --td / --bags, or the dataset\'s consecutive '
+                        "horizon apart, from --td / --bags, or the dataset's consecutive "
                         'samples); both: the two together (default: sample)')
     p.add_argument('--rollout-segments', type=int, default=None, metavar='K',
                    help='split each chained rollout into windows of K horizons (default: '
                         'each export whole)')
     p.add_argument('--fit-samples', type=int, default=None, metavar='N',
                    help='the optimizer sees at most N of the fitting samples, evenly spread '
-                        '(the Jacobian\'s cost is about samples x (1 + parameters) solves); '
+                        "(the Jacobian's cost is about samples x (1 + parameters) solves); "
                         'the errors are reported on all of them (default: all)')
     p.add_argument('--seed', type=int, default=0, help='seed of the sensor choice (default 0)')
     p.add_argument('--out', default=None, metavar='FILE', help='calibrated spacecraft YAML')
@@ -117,7 +118,7 @@ def _same_spacecraft(sc, n_dense, surface_names, what: str) -> None:
 
 
 def recording_samples(recordings, cadence_s: float, horizon_s: float) -> dict:
-    """Samples of recordings: the recorded state, then the recording one horizon later."""
+    """Return samples of recordings: the recorded state, then the recording one horizon later."""
     from thermal_piml_ros.training.dataset_builder import _at_times
     parts = []
     for rec in recordings:
@@ -125,10 +126,10 @@ def recording_samples(recordings, cadence_s: float, horizon_s: float) -> dict:
         if len(t) < 2 or t[-1] - t[0] < horizon_s:
             continue
         s = np.arange(t[0], t[-1] - horizon_s + 1e-9, cadence_s)
-        parts.append(dict(T0=_at_times(t, rec.temperatures_k, s, 'cubic'),
-                          Q=_at_times(t, rec.loads_w, s, 'linear'),
-                          T_target=_at_times(t, rec.temperatures_k, s + horizon_s, 'cubic'),
-                          orbit=np.full(len(s), rec.orbit_number), time_s=s - t[0]))
+        parts.append({'T0': _at_times(t, rec.temperatures_k, s, 'cubic'),
+                      'Q': _at_times(t, rec.loads_w, s, 'linear'),
+                      'T_target': _at_times(t, rec.temperatures_k, s + horizon_s, 'cubic'),
+                      'orbit': np.full(len(s), rec.orbit_number), 'time_s': s - t[0]})
     if not parts:
         raise ValueError('--bags: no recording is longer than the horizon')
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
@@ -161,8 +162,11 @@ def sensor_samples(args, sc, cadence_s: float, horizon_s: float) -> dict:
 
 
 def read_data(args, sc, cadence_s: float | None = None) -> dict:
-    """(T0, Q, T_target, orbit, time_s) of the chosen source, checked against ``sc``
-    (samples every ``cadence_s``, default ``--cadence``; a dataset keeps its own)."""
+    """
+    Return (T0, Q, T_target, orbit, time_s) of the chosen source, checked against ``sc``.
+
+    Samples every ``cadence_s`` (default ``--cadence``); a dataset keeps its own.
+    """
     horizon = float(sc.solver.horizon)
     if not args.cadence > 0:
         raise ValueError(f'--cadence must be > 0 s, got {args.cadence:g}')
@@ -178,13 +182,14 @@ def read_data(args, sc, cadence_s: float | None = None) -> dict:
                          ds.meta.get('surface_names'), f'--dataset {args.dataset}')
         if abs(float(ds.meta.get('horizon_s', horizon)) - horizon) > 1e-9:
             raise ValueError(f'--dataset {args.dataset}: horizon {ds.meta["horizon_s"]} s, the '
-                             f'spacecraft file\'s is {horizon:g} s')
-        data = dict(T0=ds.T0, Q=ds.Q, T_target=ds.T_target, orbit=ds.orbit, time_s=ds.time_s)
+                             f"spacecraft file's is {horizon:g} s")
+        data = {'T0': ds.T0, 'Q': ds.Q, 'T_target': ds.T_target, 'orbit': ds.orbit,
+                'time_s': ds.time_s}
     elif args.td:
         from thermal_piml_ros.training import dataset_builder as db
         src = db.td_source(args.td, args.node_map)
         s = db.td_samples(src, sc, cadence, horizon, unit=args.td_unit, calibration=True)
-        data = dict(T0=s.T0, Q=s.Q, T_target=s.T_target, orbit=s.orbit, time_s=s.time_s)
+        data = {'T0': s.T0, 'Q': s.Q, 'T_target': s.T_target, 'orbit': s.orbit, 'time_s': s.time_s}
     elif args.truth_sensors:
         data = sensor_samples(args, sc, cadence, horizon)
     else:
@@ -199,7 +204,7 @@ def read_data(args, sc, cadence_s: float | None = None) -> dict:
 
 
 def choose_sensors(sc, observed: np.ndarray, n: int, seed: int) -> np.ndarray:
-    """n node indices among those observed in every sample, spread over the surfaces."""
+    """Choose n node indices among those observed in every sample, spread over the surfaces."""
     always = np.flatnonzero(observed.all(axis=0))
     if not 1 <= n <= len(always):
         raise ValueError(f'--sensors {n}: must be within [1, {len(always)}] (nodes observed '
@@ -227,8 +232,12 @@ def observed_nodes(data: dict) -> np.ndarray:
 
 
 def fit_data(sc, data: dict, sensors: np.ndarray | None):
-    """The calibration samples of ``data`` (module calibration's FitData): observed where
-    finite (and at ``sensors`` only, when given), checked, unobserved T0 filled."""
+    """
+    Return the calibration samples of ``data`` (module calibration's FitData).
+
+    Observed where finite (and at ``sensors`` only, when given), checked, unobserved T0
+    filled.
+    """
     from thermal_piml_ros.learning import calibration as cal
     from thermal_piml_ros.physics.physical_bounds import check_loads, check_temperatures
     observed = observed_nodes(data)
@@ -244,8 +253,12 @@ def fit_data(sc, data: dict, sensors: np.ndarray | None):
 
 
 def chain_data(args, sc, sensors) -> tuple:
-    """(fitting, held-out) chained rollouts for ``--objective rollout|both``: samples one
-    horizon apart, chained per export, split like the samples (held-out part may be None)."""
+    """
+    Return (fitting, held-out) chained rollouts for ``--objective rollout|both``.
+
+    Samples one horizon apart, chained per export, split like the samples (held-out part
+    may be None).
+    """
     from thermal_piml_ros.learning import calibration as cal
     horizon = float(sc.solver.horizon)
     data = read_data(args, sc, cadence_s=horizon)
@@ -276,7 +289,7 @@ def split(data: dict, max_samples: int):
             sel = orbit == o
             late[sel] = t[sel] >= np.quantile(t[sel], 1.0 - HELDOUT_FRACTION)
         fit, held = np.flatnonzero(~late), np.flatnonzero(late)
-        how = f'each orbit\'s first {1 - HELDOUT_FRACTION:.0%} (fit), last ' \
+        how = f"each orbit's first {1 - HELDOUT_FRACTION:.0%} (fit), last " \
               f'{HELDOUT_FRACTION:.0%} (held out)'
 
     def spread(idx):

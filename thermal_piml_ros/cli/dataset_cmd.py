@@ -1,4 +1,5 @@
-"""`thermal-piml dataset`: samples from bags and/or TD exports, with the even/odd orbit split.
+"""
+`thermal-piml dataset`: samples from bags and/or TD exports, with the even/odd orbit split.
 
 Reads ``--bags DIR`` (rosbag2 recordings: from ``generate``, or of the live system from
 ``record`` / ``ros2 bag record`` with ``--topics node`` and an explicit ground truth) and/or
@@ -35,7 +36,7 @@ def add_arguments(p) -> None:
                    help=f'directory of rosbag2 bags from "generate" (default: {d["bags"]})')
     p.add_argument('--topics', default=None, metavar='SET',
                    help='topic set of the bags (training/presets/topics.yaml): generate '
-                        '(/thermal/...) or node (the running node\'s topics under '
+                        "(/thermal/...) or node (the running node's topics under "
                         f'--namespace) (default: {d["topics"]})')
     p.add_argument('--namespace', default='', metavar='NS',
                    help='namespace of the recorded node for --topics node, e.g. /sat1')
@@ -52,25 +53,25 @@ def add_arguments(p) -> None:
                         'sensors.<name>.surface, .index or .position_m; a ROS parameter file '
                         'works too) (default: frames "<surface>/<dense index>" only)')
     p.add_argument('--truth-from-estimate', action='store_true',
-                   help='take the node\'s own ~/thermal_state as ground truth (warned: the '
+                   help="take the node's own ~/thermal_state as ground truth (warned: the "
                         'model then learns the estimator, not the spacecraft)')
     p.add_argument('--loads-topic', default=None, metavar='TOPIC',
-                   help='ThermalLoads topic (default: the topic set\'s)')
+                   help="ThermalLoads topic (default: the topic set's)")
     p.add_argument('--orbit-topic', default=None, metavar='TOPIC',
-                   help='OrbitState topic (default: the topic set\'s)')
+                   help="OrbitState topic (default: the topic set's)")
     p.add_argument('--max-gap', type=float, default=None, metavar='S',
                    help='largest gap between messages that a sample is interpolated across '
                         f'or an orbit state held over (default: {d["max_gap"]:g} s)')
     p.add_argument('--sample-times', default=None, choices=('grid', 'truth'),
-                   help='grid: every --cadence s, interpolated; truth: on the truth topic\'s '
-                        'messages about --cadence apart (default: the topic set\'s)')
+                   help="grid: every --cadence s, interpolated; truth: on the truth topic's "
+                        "messages about --cadence apart (default: the topic set's)")
     p.add_argument('--td', default=None, metavar='DIR',
                    help='directory of Thermal Desktop CSV exports + node_map.yaml (+ cases.yaml) '
                         f'(default: {d["td"]})')
     p.add_argument('--node-map', default=None, metavar='FILE',
                    help='node-map YAML for the TD exports (default: DIR/node_map.yaml)')
     p.add_argument('--td-unit', default=None, choices=('C', 'K', 'F'),
-                   help='temperature unit of the TD exports (default: the node map\'s '
+                   help="temperature unit of the TD exports (default: the node map's "
                         'temperature_unit, else C)')
     p.add_argument('--out', default=None, metavar='FILE',
                    help=f'sample file to write (default: {d["out"]}; with --quick: {q["out"]})')
@@ -112,7 +113,7 @@ def run(args) -> int:
                                args.loads_topic, args.orbit_topic, args.truth_from_estimate,
                                float(opt['max_gap']), args.sample_times, args.truth_sensors)
         if topics.truth_is_estimate:
-            print(f'thermal-piml dataset: warning: ground truth is the node\'s own estimate '
+            print(f"thermal-piml dataset: warning: ground truth is the node's own estimate "
                   f'({topics.truth}), not a measurement or a simulator', file=sys.stderr)
         table = None
         if args.sensor_table:
@@ -170,7 +171,7 @@ def run(args) -> int:
                        'embedded HF solver from the recorded state, loads held for the '
                        'horizon'),
         'sensor_table': args.sensor_table,
-        'td_target': 'the export\'s own temperatures one horizon later',
+        'td_target': "the export's own temperatures one horizon later",
     }
     if src is not None:
         meta['td_note'] = ('synthetic TD-format dataset (reference solver, not Thermal Desktop)'

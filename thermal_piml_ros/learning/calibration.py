@@ -1,4 +1,5 @@
-"""Calibrating a spacecraft file from data: fit physical parameters through the solver.
+"""
+Calibrating a spacecraft file from data: fit physical parameters through the solver.
 
 The free parameters are named like the file's keys (``materials.main.emissivity``,
 ``conductors.bench_joint``, ``dissipation.optical_bench``); :func:`select_parameters`
@@ -16,10 +17,10 @@ Absorptivity is not a free parameter: it scales the absorbed loads, which are da
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 import fnmatch
 import math
 import time
-from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
@@ -30,8 +31,8 @@ from thermal_piml_ros.common.jax_setup import configure_jax
 from thermal_piml_ros.geometry.mesh import dense_mesh
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.physics import explicit_solver as solver
-from thermal_piml_ros.physics.network import (Couplings, MaterialTable, build_network,
-                                              couplings_table, material_table, max_stable_dt,
+from thermal_piml_ros.physics.network import (build_network, Couplings, couplings_table,
+                                              material_table, MaterialTable, max_stable_dt,
                                               stability_rows)
 
 FIT_MATERIAL_KEYS = ('emissivity', 'specific_heat', 'conductivity', 'density', 'thickness')
@@ -88,7 +89,8 @@ def _bound(text: str, item: str) -> float:
 
 
 def select_parameters(sc: Spacecraft, spec: str) -> list:
-    """Parameters named by ``spec``: comma-separated globs, each optionally ``=LO:HI``.
+    """
+    Parameters named by ``spec``: comma-separated globs, each optionally ``=LO:HI``.
 
     ``materials.*.emissivity,materials.main.thickness=0.005:0.02,conductors.*``. Bounds
     default to the schema's range; a given bound must hold the start value.
@@ -166,8 +168,11 @@ class _Samples:
 
 @dataclass
 class FitData(_Samples):
-    """Samples for the fit: T0, Q (S, N_d) and T_target (S, N_d) with ``observed`` (S, N_d)
-    True where a target value was measured (all True for full-field data)."""
+    """
+    Samples for the fit: T0, Q (S, N_d), T_target (S, N_d) and ``observed`` (S, N_d).
+
+    ``observed`` is True where a target value was measured (all True for full-field data).
+    """
 
     T0: np.ndarray
     Q: np.ndarray
@@ -176,8 +181,12 @@ class FitData(_Samples):
 
 
 def fill_unobserved(sc: Spacecraft, T: np.ndarray, observed: np.ndarray) -> np.ndarray:
-    """(S, N) temperatures with unobserved nodes set to their nearest observed node (same
-    surface first), so a sparse recording still gives the solver a whole initial field."""
+    """
+    Return (S, N) temperatures with unobserved nodes set to their nearest observed node.
+
+    An observed node on the same surface is preferred, so a sparse recording still gives
+    the solver a whole initial field.
+    """
     mesh = dense_mesh(sc)
     out = np.array(T, float)
     obs = np.asarray(observed, bool)
@@ -197,7 +206,8 @@ def fill_unobserved(sc: Spacecraft, T: np.ndarray, observed: np.ndarray) -> np.n
 
 @dataclass
 class ChainData(_Samples):
-    """Chained rollouts for the ``rollout`` objective: C chains of W segments of one horizon.
+    """
+    Chained rollouts for the ``rollout`` objective: C chains of W segments of one horizon.
 
     Chain c starts from T0[c] (C, N_d); segment k holds loads Q[c, k] (C, W, N_d) and ends
     at T_target[c, k], measured where ``observed[c, k]``; padded segments observe nothing.
@@ -209,8 +219,12 @@ class ChainData(_Samples):
     observed: np.ndarray
 
     def flat(self) -> FitData:
-        """The segments as (C W) samples (T0 is not each segment's start: use only the
-        targets and the mask, e.g. for :func:`errors`)."""
+        """
+        Return the segments as (C W) samples.
+
+        T0 is not each segment's start: use only the targets and the mask, e.g. for
+        :func:`errors`.
+        """
         n = self.T0.shape[-1]
         return FitData(np.repeat(self.T0, self.Q.shape[1], axis=0), self.Q.reshape(-1, n),
                        self.T_target.reshape(-1, n), self.observed.reshape(-1, n))
@@ -218,10 +232,13 @@ class ChainData(_Samples):
 
 def chain_samples(data: FitData, orbit, time_s, horizon_s: float,
                   segments: int | None = None) -> ChainData:
-    """Chains of the samples that follow each other: same orbit, each starting where the
-    previous one ends (``time_s`` one horizon apart). A chain starts from its first sample's
-    T0; ``segments`` splits every chain into windows of at most that many segments (None:
-    each chain whole, e.g. an export). Shorter windows are padded with unobserved segments.
+    """
+    Return the chains of the samples that follow each other.
+
+    Same orbit, each starting where the previous one ends (``time_s`` one horizon apart). A
+    chain starts from its first sample's T0; ``segments`` splits every chain into windows of
+    at most that many segments (None: each chain whole, e.g. an export). Shorter windows are
+    padded with unobserved segments.
     """
     orbit, t = np.asarray(orbit), np.asarray(time_s, float)
     order = np.lexsort((t, orbit))
@@ -261,12 +278,15 @@ OBJECTIVES = ('sample', 'rollout', 'both')
 
 
 class Objective:
-    """Residuals r(x) (HF minus data at observed nodes, K) of scaled parameters
-    x = value / scale, with a JAX forward-mode Jacobian.
+    """
+    Residuals r(x) of scaled parameters x = value / scale, with a JAX forward-mode Jacobian.
+
+    r is HF minus data at observed nodes, in K.
 
     ``objective``: 'sample' (the 50 s sample error of ``data``), 'rollout' (the error at
     the end of every segment of the chained rollouts ``chains``: long-term drift) or
-    'both' (the two residual vectors, one after the other)."""
+    'both' (the two residual vectors, one after the other).
+    """
 
     def __init__(self, sc: Spacecraft, params: list, view_factors, data: FitData,
                  n_steps: int | None = None, *, objective: str = 'sample',
@@ -352,10 +372,13 @@ class Objective:
         return self._residual_of(list(x * self.scale), T0, Q, T_target, weight)
 
     def _chunk_jacobian(self, x, T0, Q, T_target, weight):
-        """d residual / dx (rows, p): forward mode, all tangents of a group in one rollout
-        (``jacfwd`` vmaps them, so every step's products serve the group's tangents x the
-        chunk's samples); the parameters outside the group enter as constants, so their
-        tangents are structurally zero and cost nothing."""
+        """
+        Return d residual / dx (rows, p) in forward mode: a group's tangents in one rollout.
+
+        ``jacfwd`` vmaps the tangents, so every step's products serve the group's tangents x
+        the chunk's samples; the parameters outside the group enter as constants, so their
+        tangents are structurally zero and cost nothing.
+        """
         blocks = []
         for group in self.tangent_groups:
             def f(xg, group=group):
@@ -368,8 +391,11 @@ class Objective:
 
     @staticmethod
     def _chunks(data, size: int = CHUNK):
-        """(n_real, (T0, Q, T_target, weight)) of ``size`` samples or chains each (the last
-        padded by repeating its last entry with weight 0)."""
+        """
+        Yield (n_real, (T0, Q, T_target, weight)) of ``size`` samples or chains each.
+
+        The last is padded by repeating its last entry with weight 0.
+        """
         for a in range(0, len(data), size):
             b = min(len(data), a + size)
             pad = size - (b - a)
@@ -384,7 +410,7 @@ class Objective:
         return np.flatnonzero(w[:n_real].ravel() > 0)
 
     def _parts(self):
-        """The (data, chunk size) pairs whose residuals make up r(x)."""
+        """Return the (data, chunk size) pairs whose residuals make up r(x)."""
         parts = []
         if self.objective in ('sample', 'both'):
             parts.append((self.data, CHUNK))
@@ -473,7 +499,7 @@ class CalibrationResult:
         return {p.name: float(v) for p, v in zip(self.params, self.fitted)}
 
     def report(self) -> dict:
-        """The JSON report (keys as the issue lists them)."""
+        """Return the JSON report, with the keys as the issue lists them."""
         out = {
             'parameters': {p.name: {'start': p.start, 'fitted': float(v), 'stderr': float(e)}
                            for p, v, e in zip(self.params, self.fitted, self.stderr)},
@@ -492,14 +518,14 @@ LOSSES = ('linear', 'soft_l1')
 
 
 def loss_cost(r: np.ndarray, loss: str, f_scale: float) -> float:
-    """scipy least_squares' cost of residuals r: 0.5 sum rho((r / f)^2) f^2."""
+    """Return scipy least_squares' cost of residuals r: 0.5 sum rho((r / f)^2) f^2."""
     z = (np.asarray(r, float) / f_scale) ** 2
     rho = z if loss == 'linear' else 2.0 * (np.sqrt(1.0 + z) - 1.0)
     return float(0.5 * f_scale ** 2 * rho.sum())
 
 
 def spread_subset(n: int, k: int | None) -> np.ndarray:
-    """Indices of at most ``k`` of ``n`` samples, evenly spread (all when k is None)."""
+    """Return the indices of at most ``k`` of ``n`` samples, evenly spread (all when k is None)."""
     if k is None or k >= n:
         return np.arange(n)
     if k < 1:
@@ -513,7 +539,8 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
               objective: str = 'sample', chains: ChainData | None = None,
               heldout_chains: ChainData | None = None,
               fit_samples: int | None = None) -> CalibrationResult:
-    """Fit ``params`` to ``fit`` (see the module docstring); errors on ``heldout`` too.
+    """
+    Fit ``params`` to ``fit`` (see the module docstring); errors on ``heldout`` too.
 
     ``loss``: 'linear' (least squares) or 'soft_l1' (robust, about the absolute error for
     residuals above the start MAE; it weighs the bulk of the nodes over a few large
@@ -608,7 +635,7 @@ def _chain_errors(sc, obj: Objective, x0, x, chains: ChainData) -> dict:
 # ----------------------------------------------------------------------------- the file
 
 def calibrated_document(text: str, values: dict) -> dict:
-    """The spacecraft file's YAML document (``text``) with fitted ``values`` set."""
+    """Return the spacecraft file's YAML document (``text``) with fitted ``values`` set."""
     import yaml
     data = yaml.safe_load(text)
     for name, v in values.items():

@@ -1,4 +1,5 @@
-"""REP-107 diagnostics of the thermal_estimator node.
+"""
+REP-107 diagnostics of the thermal_estimator node.
 
 The statuses are built by pure functions into plain :class:`Status` records
 (testable without ROS); :func:`to_msg` turns them into a
@@ -23,7 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
-from thermal_piml_ros.estimation.limits import ERROR, LEVEL_NAMES, OK, STALE, WARN, LimitCheck
+from thermal_piml_ros.estimation.limits import ERROR, LEVEL_NAMES, LimitCheck, OK, STALE, WARN
 
 
 @dataclass(frozen=True)
@@ -109,7 +110,7 @@ class HealthInfo:
 
 
 def health_status(h: HealthInfo, prefix: str, hardware_id: str) -> Status:
-    """The estimator-health :class:`Status` (worst condition sets the level)."""
+    """Return the estimator-health :class:`Status` (worst condition sets the level)."""
     level, parts = OK, []
     if h.update_age_s is not None and h.update_age_s > h.stale_after_s:
         level = STALE
