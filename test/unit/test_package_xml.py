@@ -33,7 +33,9 @@ import pytest
 
 #: Top-level import name -> rosdep key (a ROS package name, or a rosdistro key).
 IMPORT_KEYS = {
+    'ament_flake8': 'ament_flake8',
     'ament_index_python': 'ament_index_python',
+    'ament_pep257': 'ament_pep257',
     'builtin_interfaces': 'builtin_interfaces',
     'diagnostic_msgs': 'diagnostic_msgs',
     'launch': 'launch',
@@ -62,10 +64,9 @@ IMPORT_KEYS = {
 
 #: Declared keys that no import statement names, and why they are declared.
 NOT_IMPORTED = {
-    'ament_copyright': 'the copyright check of the ament_python template',
-    'ament_flake8': 'the flake8 check of the ament_python template',
-    'ament_pep257': 'the docstring check of the ament_python template',
-    'python3-flake8': 'test/unit/test_flake8.py runs python -m flake8',
+    'ament_copyright': 'the copyright check of the ament_python template (no wheel here: '
+                       'test/unit/test_ament_lint.py checks what it checks)',
+    'python3-flake8': 'ament_flake8 runs flake8 (test/unit/test_ament_lint.py)',
     'python3-pytest-timeout': 'pytest plugin (pytest.ini: timeout)',
     'python3-colcon-common-extensions': 'test/ros/test_colcon_build.py runs colcon',
 }
