@@ -4,8 +4,10 @@ The fast inference paths equal the reference paths (float reassociation only).
 * PIML-A's one-call node choice (:class:`~thermal_piml_ros.models.transfer_net.TransferInference`)
   picks exactly the nodalization of the torch network, and falls back to torch near a
   rounding edge or after the weights changed;
-* so a whole PIML-A prediction, and a PIML-A forecast, equal the reference composition
-  (torch choice + padded solve, piece by piece) to 1e-9 relative, on a few hundred states.
+* so a whole PIML-A prediction equals the reference composition (torch choice + padded
+  solve) to 1e-9 relative, on a few hundred states, and a PIML-A forecast (one XLA call
+  per segment, :mod:`~thermal_piml_ros.physics.segment_solver`) the old piece-by-piece
+  chain to 1e-9 K.
 """
 import numpy as np
 import pytest
@@ -17,9 +19,11 @@ from thermal_piml_ros.physics import explicit_solver as solver
 from thermal_piml_ros.physics.embedded_model import (_on_device, coarse_inputs, dense_output,
                                                      PhysicsSolver)
 from thermal_piml_ros.physics.network import build_network
+from thermal_piml_ros.physics.segment_solver import separable_maps, solve_segment
 import torch
 
 REL = 1e-9
+ATOL_K = 1e-9           # float reassociation of the resampling (measured below 1e-12 K)
 N_STATES = 240
 
 
@@ -138,7 +142,12 @@ def test_piml_a_prediction_equals_the_reference_path(setup, states):
 
 
 def reference_chain(model, T0, Q_seg, bounds, seg_bounds):
-    """_chain_piml through torch and a freshly assembled padded network, piece by piece."""
+    """
+    PimlModel.chain_segments the old way, piece by piece.
+
+    Torch choice, a freshly assembled padded network, the resampling matrices in numpy,
+    one rollout per piece.
+    """
     sc = model.sc
     T, out, nods = np.asarray(T0, float), [], []
     for s in range(len(seg_bounds) - 1):
@@ -165,7 +174,35 @@ def test_piml_a_forecast_equals_the_reference_chain(setup, states, monkeypatch):
             'horizon_s': 1270.0, 'output_interval_s': 60.0, 'orbit_loads': loads, 'limits': {},
             'want_dense': True}
     fast = F.forecast(model, **args)
-    monkeypatch.setattr(F, '_chain_piml', reference_chain)
+    monkeypatch.setattr(model, 'chain_segments',
+                        lambda *a: reference_chain(model, *a))
     ref = F.forecast(model, **args)
     assert fast.nodalizations == ref.nodalizations
-    np.testing.assert_allclose(fast.temperatures_k, ref.temperatures_k, rtol=REL, atol=0)
+    np.testing.assert_allclose(fast.temperatures_k, ref.temperatures_k, rtol=0, atol=ATOL_K)
+
+
+@pytest.mark.parametrize('increment', [True, False])
+def test_segment_solve_equals_the_matrix_path_piece_by_piece(setup, states, sc, increment):
+    """One XLA call per segment (separable resampling) = numpy matrices + rollout per piece."""
+    physics, _, _ = setup
+    T0, Q = states
+    rng = np.random.default_rng(3)
+    lim = sc.node_limits
+    nods = [sc.dense_nodalization, (lim.min,) * len(sc.surfaces)] + [
+        tuple(int(n) for n in rng.integers(lim.min, lim.max + 1, len(sc.surfaces)))
+        for _ in range(4)]
+    for k, nod in enumerate(nods):
+        net = physics.padded_network(nod)
+        pieces = [[500], [100, 400], [7, 1, 0, 492]][k % 3]
+        fast = solve_segment(net, separable_maps(sc, nod, net.n_pad), T0[k], Q[k], pieces,
+                             increment)
+        T0c, Qc = coarse_inputs(sc, nod, T0[k], Q[k])
+        x, res = net.to_internal(T0c, 1.0), []
+        for n in pieces:
+            x = np.asarray(solver.rollout_jit(net.op, x, net.to_internal(Qc), n))
+            res.append(x)
+        ref = dense_output(sc, nod, T0[k], T0c, net.to_external(np.stack(res)), increment)
+        assert fast.shape == ref.shape == (len(pieces), sc.n_dense)
+        if nod == sc.dense_nodalization:        # the maps are the identity: exact
+            assert np.array_equal(fast, ref)
+        np.testing.assert_allclose(fast, ref, rtol=0, atol=ATOL_K)

@@ -17,7 +17,8 @@ eclipse edges, plus the scheduled power times the part of the segment it covers)
 * learned models (piml-a, piml-as, ann): segments of ``solver.horizon`` (50 s) from the
   start, the last one shorter; the transfer network picks one nodalization per segment.
   Output times inside a segment are states of the same segment solve
-  (:func:`_chain_piml`). The ann predicts 50 s only, so its output interval and horizon
+  (:meth:`PimlModel.chain_segments <thermal_piml_ros.models.piml.PimlModel.chain_segments>`,
+  one XLA call per segment). The ann predicts 50 s only, so its output interval and horizon
   must be multiples of 50 s.
 * fixed-nodalization physics models (hf, lf): segments of at most 50 s that also end at
   every eclipse entry / exit, every schedule start / end and every output time, so the
@@ -48,6 +49,7 @@ from thermal_piml_ros.geometry.mesh import surface_node_areas
 from thermal_piml_ros.geometry.orbit import eclipse_half_angle_deg, orbit_period_s
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.models.base import ThermalModel
+from thermal_piml_ros.models.names import PIML_MODELS
 from thermal_piml_ros.models.physical import FixedNodalizationModel
 from thermal_piml_ros.models.piml import PimlModel
 from thermal_piml_ros.physics import explicit_solver as solver
@@ -318,43 +320,6 @@ def _chain_model(model: ThermalModel, T0, Q_seg, bounds, seg_bounds):
     return out, nods
 
 
-def _chain_piml(model: PimlModel, T0, Q_seg, bounds, seg_bounds):
-    """
-    Chain PIML-A / PIML-AS over the segments.
-
-    Per segment the transfer network picks the nodalization (and shift) once from the
-    state at its start and the segment's loads, and the bucket's compiled rollout solves
-    it piece by piece (the steps of :meth:`PimlModel.predict` over the segment, with a
-    state at every piece end). A PIML-AS shift enters the states inside a segment in
-    proportion to the time elapsed in it (all of it at the segment's end).
-    """
-    physics, sc = model.physics, model.sc
-    T = np.asarray(T0, float)
-    out, nods, k = np.empty((len(bounds) - 1, T.size)), [], 0
-    for s in range(len(seg_bounds) - 1):
-        a, b = seg_bounds[s], seg_bounds[s + 1]
-        ends = bounds[(bounds > a) & (bounds <= b)]
-        sub = np.diff(np.concatenate([[a], ends]))
-        nod_rows, shift = model.choose(T[None], Q_seg[s][None])
-        nod = tuple(int(n) for n in nod_rows[0])
-        net = physics.padded_network(nod)
-        T0c, Qc = coarse_inputs(sc, nod, T, Q_seg[s])
-        physics.check_stable(net, T)
-        x, q, res = net.to_internal(T0c, fill=1.0), net.to_internal(Qc), []
-        for n in sub:       # the compiled rollout of the bucket (no compile of its own)
-            x = np.asarray(solver.rollout_jit(net.op, x, q, int(n)))
-            res.append(x)
-        dense = dense_output(sc, nod, T, T0c, net.to_external(np.stack(res)),
-                             model.cfg.increment)
-        if shift is not None:
-            dense = dense + (np.cumsum(sub) / (b - a))[:, None] * shift[0][model.surface_of]
-        out[k:k + len(sub)] = dense
-        k += len(sub)
-        T = dense[-1]
-        nods.append(list(nod))
-    return out, nods
-
-
 # ---------------------------------------------------------------------------- the forecast
 def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_angle_deg,
              horizon_s, output_interval_s, orbit_loads: Callable,
@@ -419,8 +384,9 @@ def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_ang
     else:
         seg = int(round(sc.solver.horizon / dt))
         seg_bounds = np.unique(np.concatenate([np.arange(0, h_steps, seg), [h_steps]]))
-        chain = _chain_piml if isinstance(model, PimlModel) else _chain_model
-        states, nods = chain(model, T0, loads(seg_bounds), bounds, seg_bounds)
+        chain = model.chain_segments if isinstance(model, PimlModel) else functools.partial(
+            _chain_model, model)
+        states, nods = chain(T0, loads(seg_bounds), bounds, seg_bounds)
     states = check_temperatures(f'{name} forecast', states, sc)
     all_states = np.concatenate([T0[None], states])          # at bounds (t = 0 included)
     stats = batch_surface_stats(sc, all_states)                      # (M+1, 3, S)
@@ -517,14 +483,17 @@ def run_forecast(models, *, model: str, default_model: str, initial_temperatures
     return res
 
 
-def warm_up_forecast(models, names=('lf',), pieces=(128, 256)) -> float:
+def warm_up_forecast(models, names=('lf',), pieces=(128, 256), segment_pieces=(2,)) -> float:
     """
-    Compile the forecast chain of fixed-nodalization models; return the seconds taken.
+    Compile the forecast chains; return the seconds taken.
 
-    The chain of the models ``names`` of ``models`` (a ModelSet) is compiled for the
-    padded piece counts ``pieces`` (a one-orbit forecast at 60 s outputs has 182 pieces:
-    256). PIML forecasts use the buckets' compiled rollouts (compiled by the ModelSet).
+    The chain of the fixed-nodalization models ``names`` of ``models`` (a ModelSet) is
+    compiled for the padded piece counts ``pieces`` (a one-orbit forecast at 60 s outputs
+    has 182 pieces: 256); the PIML segment solve of the served PIML models for every padding
+    bucket at the padded piece counts ``segment_pieces`` (at output intervals of one segment
+    or more a segment has 1 or 2 pieces: 2).
     """
+    from thermal_piml_ros.estimation.model_set import bucket_nodalizations
     t = time.perf_counter()
     physics = models.physics
     sc = physics.sc
@@ -534,4 +503,12 @@ def warm_up_forecast(models, names=('lf',), pieces=(128, 256)) -> float:
         model, _ = models.get(name)
         for P in pieces:
             chain_fixed(physics, model.nodalization, T0, np.repeat(Q, P, 0), [1] * P)
+    piml = [models.get(n)[0] for n in PIML_MODELS if n in models.models]
+    if any(isinstance(m, PimlModel) for m in piml):
+        buckets = bucket_nodalizations(sc)
+        increments = set()
+        for model in piml:
+            if isinstance(model, PimlModel) and model.cfg.increment not in increments:
+                increments.add(model.cfg.increment)     # one compile serves both models
+                model.warm_up_segments(buckets, segment_pieces)
     return time.perf_counter() - t

@@ -15,6 +15,7 @@ from thermal_piml_ros.models.base import ThermalModel
 from thermal_piml_ros.models.transfer_net import Featurizer, TransferInference, TransferNet
 from thermal_piml_ros.physics.batch_solver import BatchSolver, solve_one
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+from thermal_piml_ros.physics.segment_solver import separable_maps, solve_segment
 import torch
 
 WARM_NODALIZATIONS = 256    # networks built by PimlModel.warm_up (most frequent first)
@@ -102,6 +103,49 @@ class PimlModel(ThermalModel):
             out = out + shift[:, self.surface_of]
         self.last_nodes = int(self.sc.node_total(nods[-1]))
         return out, nods
+
+    def chain_segments(self, T0, Q_seg, bounds, seg_bounds):
+        """
+        Chain segments [seg_bounds[s], seg_bounds[s + 1]] (solver steps) with loads Q_seg[s].
+
+        Per segment the nodalization (and shift) is chosen once, from the state at its start
+        and its loads, and one call of :func:`~.segment_solver.solve_segment` solves it
+        with a dense state at every piece end (the ``bounds`` inside it): the steps of
+        :meth:`predict` over the segment, split there. A PIML-AS shift enters the states
+        inside a segment in proportion to the time elapsed in it (all of it at its end).
+
+        Returns (dense states (M, N) at bounds[1:], the nodalization of every segment).
+        """
+        physics, sc = self.physics, self.sc
+        T = np.asarray(T0, float)
+        out, nods, k = np.empty((len(bounds) - 1, T.size)), [], 0
+        for s in range(len(seg_bounds) - 1):
+            a, b = seg_bounds[s], seg_bounds[s + 1]
+            ends = bounds[(bounds > a) & (bounds <= b)]
+            sub = np.diff(ends, prepend=a)
+            nod_rows, shift = self.choose(T[None], Q_seg[s][None])
+            nod = tuple(int(n) for n in nod_rows[0])
+            net = physics.padded_network(nod)
+            physics.check_stable(net, T)
+            dense = solve_segment(net, separable_maps(sc, nod, net.n_pad), T, Q_seg[s], sub,
+                                  self.cfg.increment)
+            if shift is not None:
+                dense = dense + (np.cumsum(sub) / (b - a))[:, None] * shift[0][self.surface_of]
+            out[k:k + len(sub)] = dense
+            k += len(sub)
+            T = dense[-1]
+            nods.append(list(nod))
+        return out, nods
+
+    def warm_up_segments(self, nodalizations, pieces=(2,)) -> None:
+        """Compile :meth:`chain_segments`' segment solve at ``nodalizations`` (one per bucket)."""
+        sc = self.sc
+        T0, Q = np.full(sc.n_dense, DEFAULT_TEMPERATURE_K), np.zeros(sc.n_dense)
+        for nod in nodalizations:
+            net = self.physics.padded_network(tuple(nod))
+            for k in pieces:
+                solve_segment(net, separable_maps(sc, net.nodalization, net.n_pad), T0, Q,
+                              [1] * k, self.cfg.increment)
 
     def warm_up(self) -> None:
         """
