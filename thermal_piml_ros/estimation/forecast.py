@@ -18,8 +18,8 @@ eclipse edges, plus the scheduled power times the part of the segment it covers)
   start, the last one shorter; the transfer network picks one nodalization per segment.
   Output times inside a segment are states of the same segment solve
   (:meth:`PimlModel.chain_segments <thermal_piml_ros.models.piml.PimlModel.chain_segments>`,
-  one XLA call per segment). The ann predicts 50 s only, so its output interval and horizon
-  must be multiples of 50 s.
+  one XLA call per segment: :mod:`~thermal_piml_ros.physics.segment_solver`). The ann
+  predicts 50 s only, so its output interval and horizon must be multiples of 50 s.
 * fixed-nodalization physics models (hf, lf): segments of at most 50 s that also end at
   every eclipse entry / exit, every schedule start / end and every output time, so the
   loads step exactly there; the whole chain is one jitted ``lax.scan`` on the model's
@@ -489,11 +489,12 @@ def warm_up_forecast(models, names=('lf',), pieces=(128, 256), segment_pieces=(2
 
     The chain of the fixed-nodalization models ``names`` of ``models`` (a ModelSet) is
     compiled for the padded piece counts ``pieces`` (a one-orbit forecast at 60 s outputs
-    has 182 pieces: 256); the PIML segment solve of the served PIML models for every padding
-    bucket at the padded piece counts ``segment_pieces`` (at output intervals of one segment
-    or more a segment has 1 or 2 pieces: 2).
+    has 182 pieces: 256). The PIML segment solve (one compile per padding bucket and padded
+    piece count) is compiled for the buckets of the served PIML models' checkpoint
+    nodalizations at the padded piece counts ``segment_pieces`` (at output intervals of one
+    segment or more a segment has 1 or 2 pieces: 2); another bucket or piece count compiles
+    on its first forecast (about 0.7 s).
     """
-    from thermal_piml_ros.estimation.model_set import bucket_nodalizations
     t = time.perf_counter()
     physics = models.physics
     sc = physics.sc
@@ -503,12 +504,16 @@ def warm_up_forecast(models, names=('lf',), pieces=(128, 256), segment_pieces=(2
         model, _ = models.get(name)
         for P in pieces:
             chain_fixed(physics, model.nodalization, T0, np.repeat(Q, P, 0), [1] * P)
-    piml = [models.get(n)[0] for n in PIML_MODELS if n in models.models]
-    if any(isinstance(m, PimlModel) for m in piml):
-        buckets = bucket_nodalizations(sc)
-        increments = set()
-        for model in piml:
-            if isinstance(model, PimlModel) and model.cfg.increment not in increments:
-                increments.add(model.cfg.increment)     # one compile serves both models
-                model.warm_up_segments(buckets, segment_pieces)
+    done = set()
+    for name in PIML_MODELS:
+        model = models.models.get(name)
+        if name in models.fallback_reasons or not isinstance(model, PimlModel):
+            continue
+        todo = {}
+        for nod in model.nodalizations:
+            key = (solver.bucket_size(sc.node_total(nod)), model.cfg.increment)
+            if key not in done:
+                done.add(key)
+                todo[key] = nod
+        model.warm_up_segments(list(todo.values()), segment_pieces)
     return time.perf_counter() - t
