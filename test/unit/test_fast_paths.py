@@ -153,22 +153,30 @@ def reference_chain(model, T0, Q_seg, bounds, seg_bounds):
     for s in range(len(seg_bounds) - 1):
         a, b = seg_bounds[s], seg_bounds[s + 1]
         ends = bounds[(bounds > a) & (bounds <= b)]
-        nod = tuple(int(n) for n in model.choose_reference(T[None], Q_seg[s][None])[0][0])
+        nod_rows, shift = model.choose_reference(T[None], Q_seg[s][None])
+        nod = tuple(int(n) for n in nod_rows[0])
         net = reference_network(model.physics, nod)
         T0c, Qc = coarse_inputs(sc, nod, T, Q_seg[s])
         x, res = net.to_internal(T0c, 1.0), []
         for n in np.diff(np.concatenate([[a], ends])):
             x = np.asarray(solver.rollout_jit(net.op, x, net.to_internal(Qc), int(n)))
             res.append(x)
-        dense = dense_output(sc, nod, T, T0c, net.to_external(np.stack(res)), True)
+        dense = dense_output(sc, nod, T, T0c, net.to_external(np.stack(res)),
+                             model.cfg.increment)
+        if shift is not None:       # PIML-AS: in proportion to the time elapsed in the segment
+            sub = np.diff(np.concatenate([[a], ends]))
+            dense = dense + (np.cumsum(sub) / (b - a))[:, None] * shift[0][model.surface_of]
         out.append(dense)
         T = dense[-1]
         nods.append(list(nod))
     return np.concatenate(out), nods
 
 
-def test_piml_a_forecast_equals_the_reference_chain(setup, states, monkeypatch):
+@pytest.mark.parametrize('name', ['piml-a', 'piml-as'])
+def test_piml_forecast_equals_the_reference_chain(setup, states, monkeypatch, name):
     physics, model, loads = setup
+    if name != model.name:
+        model = create_model(name, physics)
     T0 = states[0][5]
     args = {'initial_temperatures_k': T0, 'beta_deg': 30.0, 'orbit_angle_deg': 40.0,
             'horizon_s': 1270.0, 'output_interval_s': 60.0, 'orbit_loads': loads, 'limits': {},

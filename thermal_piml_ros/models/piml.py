@@ -110,7 +110,8 @@ class PimlModel(ThermalModel):
 
         Per segment the nodalization (and shift) is chosen once, from the state at its start
         and its loads, and one call of :func:`~.segment_solver.solve_segment` solves it
-        with a dense state at every piece end (the ``bounds`` inside it): the steps of
+        with a dense state at every piece end (the ``bounds`` inside it; every segment bound
+        is a piece bound): the steps of
         :meth:`predict` over the segment, split there. A PIML-AS shift enters the states
         inside a segment in proportion to the time elapsed in it (all of it at its end).
 
@@ -118,11 +119,15 @@ class PimlModel(ThermalModel):
         """
         physics, sc = self.physics, self.sc
         T = np.asarray(T0, float)
-        out, nods, k = np.empty((len(bounds) - 1, T.size)), [], 0
+        out, nods = np.empty((len(bounds) - 1, T.size)), []
+        first = np.searchsorted(bounds, seg_bounds)       # the first piece of every segment
+        if not np.array_equal(bounds[np.minimum(first, len(bounds) - 1)], seg_bounds):
+            raise ValueError('every segment bound must be a piece bound')
+        steps = np.diff(bounds)
         for s in range(len(seg_bounds) - 1):
             a, b = seg_bounds[s], seg_bounds[s + 1]
-            ends = bounds[(bounds > a) & (bounds <= b)]
-            sub = np.diff(ends, prepend=a)
+            k, k_end = first[s], first[s + 1]
+            sub = steps[k:k_end]
             nod_rows, shift = self.choose(T[None], Q_seg[s][None])
             nod = tuple(int(n) for n in nod_rows[0])
             net = physics.padded_network(nod)
@@ -131,8 +136,7 @@ class PimlModel(ThermalModel):
                                   self.cfg.increment)
             if shift is not None:
                 dense = dense + (np.cumsum(sub) / (b - a))[:, None] * shift[0][self.surface_of]
-            out[k:k + len(sub)] = dense
-            k += len(sub)
+            out[k:k_end] = dense
             T = dense[-1]
             nods.append(list(nod))
         return out, nods

@@ -129,7 +129,11 @@ def _up(maps: SeparableMaps, x):
     return z.reshape(K, -1)[:, maps.grid_dense]
 
 
-@functools.partial(jax.jit, static_argnames=('increment',))
+# The segment's products are small: XLA's intra-op thread pool costs more than it overlaps
+# on a loaded 2-core machine (one-orbit piml-a forecast, medians of 24 interleaved, load
+# 6.4-7.1: 167 -> 154 ms; identical results).
+@functools.partial(jax.jit, static_argnames=('increment',),
+                   compiler_options={'xla_cpu_multi_thread_eigen': False})
 def _segment(op, maps: SeparableMaps, T0, Q, steps, increment: bool):
     x0 = _down(maps.t_left, maps.t_right, maps, T0, 1.0)
     q = _down(maps.q_left, maps.q_right, maps, Q, 0.0)
