@@ -111,9 +111,9 @@ class PimlModel(ThermalModel):
         Per segment the nodalization (and shift) is chosen once, from the state at its start
         and its loads, and one call of :func:`~.segment_solver.solve_segment` solves it
         with a dense state at every piece end (the ``bounds`` inside it; every segment bound
-        is a piece bound): the steps of
-        :meth:`predict` over the segment, split there. A PIML-AS shift enters the states
-        inside a segment in proportion to the time elapsed in it (all of it at its end).
+        is a piece bound): the steps of :meth:`predict` over the segment, split there. A
+        PIML-AS shift enters the states inside a segment in proportion to the time elapsed
+        in it (all of it at its end).
 
         Returns (dense states (M, N) at bounds[1:], the nodalization of every segment).
         """
