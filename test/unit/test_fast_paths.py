@@ -198,10 +198,10 @@ def test_segment_solve_equals_the_matrix_path_piece_by_piece(setup, states, sc, 
     lim = sc.node_limits
     nods = [sc.dense_nodalization, (lim.min,) * len(sc.surfaces)] + [
         tuple(int(n) for n in rng.integers(lim.min, lim.max + 1, len(sc.surfaces)))
-        for _ in range(4)]
+        for _ in range(2)]
     for k, nod in enumerate(nods):
         net = physics.padded_network(nod)
-        pieces = [[500], [100, 400], [7, 1, 0, 492]][k % 3]
+        pieces = [[100, 400], [500], [7, 1, 0, 492], [250, 250]][k]
         fast = solve_segment(net, separable_maps(sc, nod, net.n_pad), T0[k], Q[k], pieces,
                              increment)
         T0c, Qc = coarse_inputs(sc, nod, T0[k], Q[k])
