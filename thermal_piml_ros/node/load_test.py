@@ -190,7 +190,8 @@ def worker(args) -> int:
         print(json.dumps(out))
         return 0
     finally:
-        executor.shutdown(timeout_sec=1.0)
+        executor.shutdown(timeout_sec=5.0)
+        spin.join(timeout=5.0)
         node.destroy_node()
         rclpy.try_shutdown()
 
@@ -252,7 +253,8 @@ class TopicCounter:
         return f.result() if f.done() else None
 
     def close(self) -> None:
-        self.executor.shutdown(timeout_sec=1.0)
+        self.executor.shutdown(timeout_sec=5.0)
+        self.thread.join(timeout=5.0)
         self.node.destroy_node()
 
 
@@ -521,4 +523,10 @@ def main(argv=None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    code = main()
+    # Everything is written and flushed by now. Skip the interpreter's finalization: a DDS
+    # thread still alive there aborted the process once under a loaded suite ("terminate
+    # called without an active exception", exit -6) after a complete, correct run.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
