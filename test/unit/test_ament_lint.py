@@ -22,6 +22,7 @@ license (a copyright notice and the Apache-2.0 header in each file's first comme
 import pathlib
 import re
 import subprocess
+import sys
 
 import pytest
 
@@ -50,9 +51,11 @@ def _paths():
 
 @pytest.mark.linter
 def test_flake8():
-    from ament_flake8.main import main_with_errors
-    rc, errors = main_with_errors(argv=_paths())
-    assert rc == 0, f'{len(errors)} ament_flake8 findings:\n' + '\n'.join(errors[:50])
+    # In a fresh interpreter: flake8 forks its workers, and this process has JAX's threads.
+    r = subprocess.run([sys.executable, '-c',
+                        'import sys; from ament_flake8.main import main; sys.exit(main())',
+                        *_paths()], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0, 'ament_flake8 findings:\n' + r.stdout[-5000:] + r.stderr[-2000:]
 
 
 @pytest.mark.linter
