@@ -83,6 +83,23 @@ def rod_spacecraft(*, dense=8, conductivity=20.0, emissivity=0.0, horizon=50.0):
     return parse_spacecraft(data)
 
 
+def jointed_plates_data(eps=0.8, thickness=0.002, h=30.0, dense=4) -> dict:
+    """Two square plates at a right angle, joined by a contact conductor (h W/m/K)."""
+    return {
+        'name': 'plates',
+        'materials': {'m': {'emissivity': eps, 'absorptivity': 0.5, 'specific_heat': 900.0,
+                            'conductivity': 100.0, 'density': 2700.0, 'thickness': thickness}},
+        'surfaces': [{'name': 'a', 'type': 'rectangle', 'material': 'm', 'origin': [0, 0, 0],
+                      'u': [0.4, 0, 0], 'v': [0, 0.4, 0]},
+                     {'name': 'b', 'type': 'rectangle', 'material': 'm', 'origin': [0.4, 0, 0],
+                      'u': [0, 0, 0.4], 'v': [0, 0.4, 0]}],
+        'node_limits': {'dense': dense, 'min': 2, 'max': dense, 'kappa_lower': 1,
+                        'kappa_upper': 100},
+        'solver': {'dt': 0.1, 'horizon': 50.0, 'sink_temperature': 2.7},
+        'conductors': [{'name': 'j', 'type': 'contact', 'surfaces': ['a', 'b'],
+                        'conductance': h}]}
+
+
 def default_data() -> dict:
     """Return the default spacecraft file (``config/spacecraft.yaml``) as a fresh dict."""
     return yaml.safe_load(DEFAULT_SPACECRAFT.read_text())

@@ -20,7 +20,7 @@ bad input (one line, nothing written).
 """
 import json
 
-from helpers import synthetic_view_factors, TD_FIXTURES, TD_SPACECRAFT
+from helpers import jointed_plates_data, synthetic_view_factors, TD_FIXTURES, TD_SPACECRAFT
 import numpy as np
 import pytest
 from thermal_piml_ros.cli.main import main
@@ -36,22 +36,7 @@ import yaml
 
 def plates(eps=0.8, thickness=0.002, h=30.0):
     """Two plates at a right angle joined along their shared edge (4 x 4 nodes each)."""
-    return parse_spacecraft(_plates_dict(eps, thickness, h))
-
-
-def _plates_dict(eps=0.8, thickness=0.002, h=30.0):
-    return {
-        'name': 'plates',
-        'materials': {'m': {'emissivity': eps, 'absorptivity': 0.5, 'specific_heat': 900.0,
-                            'conductivity': 100.0, 'density': 2700.0, 'thickness': thickness}},
-        'surfaces': [{'name': 'a', 'type': 'rectangle', 'material': 'm', 'origin': [0, 0, 0],
-                      'u': [0.4, 0, 0], 'v': [0, 0.4, 0]},
-                     {'name': 'b', 'type': 'rectangle', 'material': 'm', 'origin': [0.4, 0, 0],
-                      'u': [0, 0, 0.4], 'v': [0, 0.4, 0]}],
-        'node_limits': {'dense': 4, 'min': 2, 'max': 4, 'kappa_lower': 1, 'kappa_upper': 100},
-        'solver': {'dt': 0.1, 'horizon': 50.0, 'sink_temperature': 2.7},
-        'conductors': [{'name': 'j', 'type': 'contact', 'surfaces': ['a', 'b'],
-                        'conductance': h}]}
+    return parse_spacecraft(jointed_plates_data(eps, thickness, h))
 
 
 def hf_data(truth, vf, n=12, seed=0):
@@ -279,7 +264,7 @@ def test_sensors_are_seeded_and_spread_over_every_surface(sc):
 
 def test_a_dissipation_missing_from_the_file_is_recovered_from_zero():
     start = plates()
-    truth = parse_spacecraft({**yaml.safe_load(yaml.safe_dump(_plates_dict())),
+    truth = parse_spacecraft({**yaml.safe_load(yaml.safe_dump(jointed_plates_data())),
                               'dissipation': {'b': 4.0}})
     vf = synthetic_view_factors(start, scale=5e-2)
     T0, Q, T = hf_data(truth, vf, n=6)

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import json
 
-from helpers import run_cli
+from helpers import jointed_plates_data, run_cli
 import numpy as np
 import pytest
 from thermal_piml_ros.cli.main import main
@@ -43,28 +43,12 @@ DURATION_S = 300
 TRUE_EPS = 0.70
 
 
-def plates(eps: float) -> dict:
-    """Two 5 x 5 plates at a right angle, joined along their shared edge."""
-    return {
-        'name': 'plates',
-        'materials': {'m': {'emissivity': eps, 'absorptivity': 0.5, 'specific_heat': 900.0,
-                            'conductivity': 100.0, 'density': 2700.0, 'thickness': 0.002}},
-        'surfaces': [{'name': 'a', 'type': 'rectangle', 'material': 'm', 'origin': [0, 0, 0],
-                      'u': [0.4, 0, 0], 'v': [0, 0.4, 0]},
-                     {'name': 'b', 'type': 'rectangle', 'material': 'm', 'origin': [0.4, 0, 0],
-                      'u': [0, 0, 0.4], 'v': [0, 0.4, 0]}],
-        'node_limits': {'dense': 5, 'min': 2, 'max': 5, 'kappa_lower': 1, 'kappa_upper': 100},
-        'solver': {'dt': 0.1, 'horizon': 50.0, 'sink_temperature': 2.7},
-        'conductors': [{'name': 'j', 'type': 'contact', 'surfaces': ['a', 'b'],
-                        'conductance': 30.0}]}
-
-
 @pytest.fixture(scope='module')
 def recording(tmp_path_factory):
     """(directory, the truth (seconds (T,), K (T, N)), the sensors' dense nodes)."""
     d = tmp_path_factory.mktemp('sensor_truth')
-    (d / 'start.yaml').write_text(yaml.safe_dump(plates(0.80)))
-    truth = parse_spacecraft(plates(TRUE_EPS))
+    (d / 'start.yaml').write_text(yaml.safe_dump(jointed_plates_data(0.80, dense=5)))
+    truth = parse_spacecraft(jointed_plates_data(TRUE_EPS, dense=5))
     n = truth.n_dense
     Q = np.where(np.arange(n) < 25, 2.0, 0.5)              # W per node, per plate
     solver = PhysicsSolver(truth)
