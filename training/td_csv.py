@@ -204,9 +204,10 @@ def read_td_csv(path) -> TDExport:
     times = [header[i] for i in used if column_kind(header[i]) == 'time']
     if not times:
         raise TDFormatError(f'{name}: no Times column (columns: '
-                            f'{", ".join(header[i] for i in used[:6])}...)')
+                            f'{", ".join(repr(header[i][:40]) for i in used[:6])}...)')
     if len(times) > 1:
-        raise TDFormatError(f'{name}: more than one time column ({", ".join(times)})')
+        raise TDFormatError(f'{name}: more than one time column '
+                            f'({", ".join(repr(t[:40]) for t in times[:6])})')
     if not rows:
         raise TDFormatError(f'{name}: no data rows (only a header)')
     width = len(header)

@@ -187,3 +187,14 @@ def test_default_node_map_numbers_nodes_per_submodel(td_sc):
     assert [e[0] for e in entries[:4]] == ['PANEL.11', 'PANEL.12', 'PANEL.13', 'PANEL.21']
     assert [e[0] for e in entries[-3:]] == ['BOOM.1', 'BOOM.2', 'BOOM.3']
     assert [(e[1], e[2]) for e in entries[:2]] == [('panel', 0), ('panel', 1)]
+
+
+def test_header_names_with_line_breaks_are_refused_in_one_line(tmp_path):
+    # Found by test_fuzz_parsers: a quote opened in the header swallows the rows into one
+    # column name, which the "no Times column" message printed with its line breaks.
+    path = tmp_path / 'quoted_header.csv'
+    path.write_text('"Times,PANEL.T1\n0,20.0\n60,20.6\n')
+    with pytest.raises(td.TDFormatError) as info:
+        td.read_td_csv(path)
+    msg = str(info.value)
+    assert 'no Times column' in msg and '\n' not in msg
