@@ -24,6 +24,7 @@ at once when that installation is older than this checkout.
 import os
 import pathlib
 
+from hypothesis import settings
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -35,6 +36,13 @@ import thermal_piml_ros  # noqa: E402
 from thermal_piml_ros.common.jax_setup import configure_jax  # noqa: E402
 
 configure_jax()
+
+# Hypothesis: CI (CI=true) draws the same examples every run, so a run fails only on a
+# change, not on a new random draw; other runs explore (a failure found there becomes an
+# example test, e.g. test_td_export.test_header_names_with_line_breaks_...).
+settings.register_profile('ci', derandomize=True, print_blob=True)
+if os.environ.get('CI') == 'true':
+    settings.load_profile('ci')
 
 
 def _stale_modules() -> list:
