@@ -48,8 +48,10 @@ config/thermal_estimator.yaml`` (or the console script ``thermal_estimator``).
 from __future__ import annotations
 
 import array
+import contextlib
 import dataclasses
 import functools
+import gc
 import logging
 import os
 import sys
@@ -117,6 +119,13 @@ DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 def f64(x) -> array.array:
     """float64[] field value (an array.array is assigned without per-element checks)."""
     return array.array('d', np.ascontiguousarray(x, dtype=np.float64).tobytes())
+
+
+def read_only(x) -> np.ndarray:
+    """Return a read-only copy of ``x`` (a snapshot that no reader can change)."""
+    y = np.array(x, dtype=float)
+    y.setflags(write=False)
+    return y
 
 
 def i32(x) -> array.array:
@@ -196,6 +205,9 @@ class ThermalEstimatorNode(Node):
         self.estimator = self._start_estimator()
         self.limits = self._surface_limits()
         self.lock = threading.Lock()           # guards self.estimator
+        # the estimate as of the last change, for readers that must not wait for the lock
+        # (requests with an empty start state); replaced, never modified in place
+        self._estimate = read_only(self.estimator.T)
         self.stats_lock = threading.Lock()     # guards the request counters
         self.requests = 0
         self.failed_requests = 0
@@ -413,9 +425,9 @@ class ThermalEstimatorNode(Node):
         """
         now = self.clock_s()
         try:
-            with self.lock:
-                self.estimator.receive_loads(np.asarray(msg.loads_w, float),
-                                             self._stamp_s(msg.header), now)
+            with self._changing_estimate() as est:
+                est.receive_loads(np.asarray(msg.loads_w, float), self._stamp_s(msg.header),
+                                  now)
         except (ValueError, TypeError) as exc:      # counted by set_loads
             self.get_logger().warning(f'~/thermal_loads ignored: {one_line(exc)}',
                                       throttle_duration_sec=5.0)
@@ -426,9 +438,9 @@ class ThermalEstimatorNode(Node):
             with self.lock:
                 beta, angle = self.estimator.check_orbit(msg.beta_deg, msg.orbit_angle_deg)
             Q, _ = self.orbit_loads(beta, angle)          # outside the lock (slow once per beta)
-            with self.lock:
-                self.estimator.receive_orbit(beta, angle, self._stamp_s(msg.header), now,
-                                             msg.orbit_number, msg.in_eclipse, loads_w=Q)
+            with self._changing_estimate() as est:
+                est.receive_orbit(beta, angle, self._stamp_s(msg.header), now,
+                                  msg.orbit_number, msg.in_eclipse, loads_w=Q)
         except (ValueError, TypeError) as exc:      # counted by check_orbit / set_orbit
             self.get_logger().warning(f'~/orbit_state ignored: {one_line(exc)}',
                                       throttle_duration_sec=5.0)
@@ -440,12 +452,11 @@ class ThermalEstimatorNode(Node):
         The estimator's stamp rule; refusals are counted by the estimator.
         """
         now = self.clock_s()
-        with self.lock:
+        with self._changing_estimate() as est:
             try:
-                node = self.estimator.parse_frame_id(msg.header.frame_id)
-                self.estimator.receive_measurement(node, msg.temperature + KELVIN_OFFSET,
-                                                   msg.variance, self._stamp_s(msg.header),
-                                                   now)
+                node = est.parse_frame_id(msg.header.frame_id)
+                est.receive_measurement(node, msg.temperature + KELVIN_OFFSET, msg.variance,
+                                        self._stamp_s(msg.header), now)
                 return
             except ValueError as exc:
                 error = exc
@@ -464,8 +475,7 @@ class ThermalEstimatorNode(Node):
         self._last_update_wall = time.monotonic()
         now = self.get_clock().now()
         now_s = now.nanoseconds * 1e-9
-        with self.lock:
-            est = self.estimator
+        with self._changing_estimate() as est:
             try:
                 est.propagate_to(now_s)
             except Exception as exc:     # noqa: BLE001 -- keep publishing, report in diagnostics
@@ -564,9 +574,24 @@ class ThermalEstimatorNode(Node):
         self.diag_pub.publish(diagnostics.to_msg(statuses, now.to_msg()))
 
     # ------------------------------------------------------------------ service
-    def _current_estimate(self) -> np.ndarray:
+    @contextlib.contextmanager
+    def _changing_estimate(self):
+        """Hold the estimator lock; on leaving, publish the estimate to lock-free readers."""
         with self.lock:
-            return self.estimator.T.copy()
+            try:
+                yield self.estimator
+            finally:
+                self._estimate = read_only(self.estimator.T)
+
+    def _current_estimate(self) -> np.ndarray:
+        """
+        Return the estimate as of its last change, without waiting for the estimator lock.
+
+        A request never waits for a propagation or a Kalman update in progress (1-7 ms
+        under load); it gets the estimate from before it, as if it had come a moment
+        earlier.
+        """
+        return self._estimate
 
     def _solve(self, prep):
         return solve_prepared(self.models, prep)
@@ -692,6 +717,19 @@ def create_node() -> ThermalEstimatorNode:
         return ThermalEstimatorNode(automatically_declare_parameters_from_overrides=False)
 
 
+def freeze_start_up_objects() -> None:
+    """
+    Move the objects made at start-up out of the garbage collector's reach (``gc.freeze``).
+
+    The models, compiled functions and tables are about 290,000 objects that live as long
+    as the node. A full collection walked them all: 340 ms on this 2-core machine, a
+    stall of every request in flight whenever Python's thresholds started one. Frozen,
+    a full collection only walks what requests allocate.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def main(args=None) -> int:
     """Console script ``thermal_estimator``: exit 0 on SIGINT/SIGTERM, 2 on bad parameters."""
     limit_blas_threads()
@@ -706,6 +744,7 @@ def main(args=None) -> int:
     rc = 0
     try:
         node = create_node()
+        freeze_start_up_objects()
         executor = MultiThreadedExecutor(num_threads=node.executor_threads())
         rclpy.spin(node, executor=executor)
     except (KeyboardInterrupt, ExternalShutdownException):
