@@ -52,8 +52,11 @@ import numpy as np
 from thermal_piml_ros.learning.losses import PimlLoss
 from thermal_piml_ros.learning.nodalization_relaxation import RelaxedNodalization
 from thermal_piml_ros.models.ann import AnnConfig, AnnNet
-from thermal_piml_ros.models.checkpoints import (build_network, check_checkpoint, CheckpointError,
-                                                 read_checkpoint, save_checkpoint)
+from thermal_piml_ros.models.checkpoints import (add_novelty, build_network, check_checkpoint,
+                                                 CheckpointError, read_checkpoint,
+                                                 save_checkpoint)
+from thermal_piml_ros.models.names import PIML_MODELS
+from thermal_piml_ros.models.novelty import NoveltyScore
 from thermal_piml_ros.models.piml import chosen_nodalizations
 from thermal_piml_ros.models.transfer_net import default_config, Featurizer, TransferNet
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
@@ -354,6 +357,40 @@ def train_model(ds: Dataset, physics: PhysicsSolver, settings: TrainSettings, ou
     # Entries derived from the best weights (also added when resuming a finished run).
     best_ckpt = read_checkpoint(out)
     extra = task.finalize(build_network(best_ckpt, out, sc))
+    if settings.model in PIML_MODELS:
+        extra['novelty'] = training_novelty(sub, sc).to_dict()
     if any(best_ckpt.get(k) != v for k, v in extra.items()):
         save_checkpoint(out, {**best_ckpt, **extra})
     return TrainResult(out, best, epochs_run, step, time.perf_counter() - t_start, history)
+
+
+def training_novelty(ds: Dataset, sc) -> NoveltyScore:
+    """
+    Return the novelty score (the physics floor's) fitted on the training split of ``ds``.
+
+    ``ds``: one source's samples; the training split is its even orbits (validation
+    samples included, the odd held-out orbits not).
+    """
+    tr = ds.split('train')
+    if len(tr) < 2:
+        raise ValueError(f'novelty score: the training split has {len(tr)} samples (at least '
+                         '2 needed)')
+    return NoveltyScore.fit(sc, tr.T0, tr.Q)
+
+
+def fit_novelty(path, ds: Dataset, sc) -> NoveltyScore:
+    """
+    Add the novelty score to the PIML checkpoint ``path`` without retraining (atomic write).
+
+    The score is fitted on the training split of the checkpoint's own ``source`` in ``ds``.
+    """
+    ckpt = read_checkpoint(path)
+    check_checkpoint(ckpt, path, sc)
+    source = ckpt.get('source')
+    sub = ds.by_source(source)
+    if len(sub) == 0:
+        raise ValueError(f'checkpoint {path}: trained on source {source!r}, which the dataset '
+                         f'does not hold (sources: {", ".join(sorted(set(ds.source.tolist())))})')
+    novelty = training_novelty(sub, sc)
+    add_novelty(path, sc, novelty)
+    return novelty

@@ -21,6 +21,7 @@ Examples::
     thermal-piml evaluate --source python --json metrics.json
     thermal-piml evaluate --report models/report            # report.md, PNGs, metrics.json
     thermal-piml evaluate --ood-only --json ood.json        # only the OOD suite (faster)
+    thermal-piml evaluate --fit-novelty --models-dir models # add the physics floor's score
 
 ``--json`` writes ``{"models": {NAME: {"mae_K", "rmse_K", "mae_by_surface_K",
 "median_nodes", "ms_per_sample"}}, "samples", "dataset", "ood": {"cases": {CASE:
@@ -30,6 +31,13 @@ evaluated source (python when present) and every source under ``sources``.
 Every number of the ``td`` source is on the *synthetic TD-format dataset*. The
 out-of-distribution suite (``ood``, training/evaluation/ood.py) runs by default;
 ``--no-ood`` skips it, ``--ood-only`` runs only it.
+
+``--fit-novelty`` evaluates nothing: it fits the novelty score of the physics floor
+(:mod:`thermal_piml_ros.models.novelty`) on the training split of each PIML checkpoint's
+own source in the dataset and stores it in the checkpoint (atomic rewrite, no
+retraining): the checkpoints given by ``--piml-a`` / ``--piml-as``, else every PIML
+checkpoint of ``--models-dir`` (default: the shipped models/). ``thermal-piml train``
+stores it by itself.
 """
 from __future__ import annotations
 
@@ -61,6 +69,9 @@ def add_arguments(p) -> None:
                      help='skip the out-of-distribution suite')
     ood.add_argument('--ood-only', action='store_true',
                      help='run only the out-of-distribution suite (not the held-out orbits)')
+    ood.add_argument('--fit-novelty', action='store_true',
+                     help='evaluate nothing: fit the physics floor\'s novelty score on each PIML '
+                          'checkpoint\'s training split and store it in the checkpoint')
     add_spacecraft_argument(p)
 
 
@@ -74,6 +85,8 @@ def run(args) -> int:
     physics = PhysicsSolver(sc)
     ckpts = {k: getattr(args, k.replace('-', '_')) for k in LEARNED_MODELS}
     ckpts = {k: v for k, v in ckpts.items() if v is not None}
+    if args.fit_novelty:
+        return _fit_novelty(sc, ds, ckpts, args.models_dir)
 
     def progress(msg):
         print(f'evaluate: {msg}', file=sys.stderr, flush=True)
@@ -98,4 +111,25 @@ def run(args) -> int:
                       f'of {m["cases"] + m["failed"]} cases  failed {m["failed"]}')
         for name, why in res.get('unavailable', {}).items():
             print(f'  {name:12s} not evaluated: {why}')
+    return 0
+
+
+def _fit_novelty(sc, ds, ckpts: dict, models_dir) -> int:
+    import pathlib
+
+    from thermal_piml_ros.models.checkpoints import DEFAULT_FILES, SOURCE_FILES
+    from thermal_piml_ros.models.names import PIML_MODELS
+    from thermal_piml_ros.training.train import fit_novelty
+    paths = [pathlib.Path(v) for k, v in ckpts.items() if k in PIML_MODELS]
+    if not paths:
+        from thermal_piml_ros.common.paths import shipped
+        names = [DEFAULT_FILES[n] for n in PIML_MODELS] + \
+            [f for (n, _), f in SOURCE_FILES.items() if n in PIML_MODELS]
+        paths = [pathlib.Path(models_dir) / f if models_dir else shipped('models', f)
+                 for f in names]
+        paths = [p for p in paths if p.exists()]
+    for path in paths:
+        nov = fit_novelty(path, ds, sc)
+        print(f'{path}: novelty score fitted on {nov.n_fit} training samples, threshold '
+              f'{nov.threshold:.4g}, shift whole up to {nov.shift_full:.4g}')
     return 0

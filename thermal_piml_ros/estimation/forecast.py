@@ -391,6 +391,7 @@ def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_ang
         return check_loads(what, piece_loads(
             sc, b * dt, beta_deg=beta, angle0_deg=angle0, schedule=entries,
             orbit_loads=orbit_loads), sc)
+    floor_log = []
     if fixed:
         seg_bounds = bounds
         states = chain_fixed(physics, model.nodalization, T0, loads(bounds), np.diff(bounds))
@@ -398,8 +399,10 @@ def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_ang
     else:
         seg = int(round(sc.solver.horizon / dt))
         seg_bounds = np.unique(np.concatenate([np.arange(0, h_steps, seg), [h_steps]]))
-        chain = model.chain_segments if isinstance(model, PimlModel) else functools.partial(
-            _chain_model, model)
+        if isinstance(model, PimlModel):
+            chain = functools.partial(model.chain_segments, floor_log=floor_log)
+        else:
+            chain = functools.partial(_chain_model, model)
         states, nods = chain(T0, loads(seg_bounds), bounds, seg_bounds)
     states = check_temperatures(f'{name} forecast', states, sc)
     all_states = np.concatenate([T0[None], states])          # at bounds (t = 0 included)
@@ -429,7 +432,18 @@ def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_ang
         surface_mean_k=stats[at_out, 2], extremes=extremes, first_warn_s=warn,
         first_error_s=error, segment_end_s=seg_bounds[1:] * dt, nodalizations=nods,
         compute_time_s=time.perf_counter() - t_start,
-        temperatures_k=all_states[at_out] if want_dense else None)
+        temperatures_k=all_states[at_out] if want_dense else None,
+        message=floor_summary(model, floor_log, len(seg_bounds) - 1) or 'ok')
+
+
+def floor_summary(model, floor_log: list, n_segments: int) -> str:
+    """Return '' or the one-line note of the forecast segments served by the physics floor."""
+    if not floor_log:
+        return ''
+    top = max(score for _, score in floor_log)
+    return (f'{model.name}: input outside training data in {len(floor_log)} of {n_segments} '
+            f'segments (novelty up to {top:.3g} > {model.novelty.threshold:.3g}): physics '
+            f'floor ({model.floor_kind} nodalization, no shift) there')
 
 
 # ---------------------------------------------------------------------------- default state
@@ -476,7 +490,7 @@ def run_forecast(models, *, model: str, default_model: str, initial_temperatures
     ``model`` '' is ``default_model``, an empty ``initial_temperatures_k`` is
     ``current_estimate()``, the schedule comes as parallel arrays; the rest goes to
     :func:`forecast`. The result names the model that actually answered and carries the
-    fallback note as its message.
+    fallback note and the physics-floor note (:func:`floor_summary`) as its message.
     """
     name = (model.strip() if isinstance(model, str) else model) or default_model
     mdl, note = models.get(name)
@@ -493,7 +507,10 @@ def run_forecast(models, *, model: str, default_model: str, initial_temperatures
         T0 = np.asarray(current_estimate(), float)
     res = forecast(mdl, initial_temperatures_k=T0, schedule=schedule,
                    model_name=models.in_use(name), **kwargs)
-    res.message = note or 'ok'
+    floor = res.message if res.message != 'ok' else ''
+    if floor:
+        models.count_floor(models.in_use(name))
+    res.message = '; '.join(m for m in (note, floor) if m) or 'ok'
     return res
 
 

@@ -16,10 +16,14 @@
 Every model of :data:`~thermal_piml_ros.models.names.MODEL_NAMES`, built once and warmed up.
 
 A learned model whose checkpoint is missing or corrupt is replaced by a physics
-*fallback* model and the reason is kept (reported in ``/diagnostics``).
+*fallback* model and the reason is kept (reported in ``/diagnostics``). The requests a
+PIML model served by its physics floor (input outside its training data,
+:mod:`thermal_piml_ros.models.piml`) are counted per model (:meth:`ModelSet.count_floor`,
+also in ``/diagnostics``).
 """
 from __future__ import annotations
 
+import threading
 import time
 from typing import Callable, Mapping
 
@@ -70,6 +74,8 @@ class ModelSet:
         self.models: dict = {}
         self.fallback_reasons: dict = {}
         self.warm_up_s: dict = {}
+        self.floor_counts: dict = {}
+        self._floor_lock = threading.Lock()
         checkpoints = dict(checkpoints or {})
         for name in PHYSICS_MODELS:
             self.models[name] = self._build(factory, name, None, warm_up)
@@ -112,6 +118,21 @@ class ModelSet:
             return self.models[name], (f'{name} unavailable ({self.fallback_reasons[name]}); '
                                        f'answered by fallback model {self.fallback}')
         return self.models[name], ''
+
+    def count_floor(self, name: str) -> None:
+        """Count one request of model ``name`` served (at least in part) by its physics floor."""
+        with self._floor_lock:
+            self.floor_counts[name] = self.floor_counts.get(name, 0) + 1
+
+    def floor_snapshot(self) -> dict:
+        """Return {model: requests served by its physics floor} so far (a copy)."""
+        with self._floor_lock:
+            return dict(self.floor_counts)
+
+    def floor_models(self) -> list:
+        """Return the served PIML models that have a physics floor (a novelty score)."""
+        return [n for n in PIML_MODELS if n not in self.fallback_reasons and
+                getattr(self.models.get(n), 'novelty', None) is not None]
 
     def in_use(self, name: str) -> str:
         """Name of the model that actually answers for ``name``."""

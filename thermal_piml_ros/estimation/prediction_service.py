@@ -20,6 +20,9 @@ model and horizon, the current estimate, orbit-derived loads) and predicts. Bad 
 raises ``ValueError`` with a one-line message that names the field; inputs and the
 model's output are checked against the spacecraft's physical bounds
 (:mod:`thermal_piml_ros.physics.physical_bounds`, the same check as ``thermal-piml predict``).
+A PIML request outside its model's training data is served by the physics floor
+(:mod:`thermal_piml_ros.models.piml`); the response ``message`` says so and the
+model set counts it (``/diagnostics``).
 """
 from __future__ import annotations
 
@@ -133,10 +136,14 @@ def finish_prediction(models: ModelSet, prep: PreparedPrediction, temperatures_k
     """Check a solved request and build its result."""
     T = _check_output(models, prep.name, temperatures_k)
     mins, maxs, means = surface_stats(models.physics.sc, T)
+    floor = prep.model.floor_note(prep.T0, prep.Q) if hasattr(prep.model, 'floor_note') else ''
+    if floor:
+        models.count_floor(models.in_use(prep.name))
     return PredictionResult(model=models.in_use(prep.name), temperatures_k=T,
                             nodalization=tuple(int(n) for n in nodalization),
                             surface_min_k=mins, surface_max_k=maxs, surface_mean_k=means,
-                            compute_time_s=float(compute_time_s), message=prep.note or 'ok')
+                            compute_time_s=float(compute_time_s),
+                            message='; '.join(m for m in (prep.note, floor) if m) or 'ok')
 
 
 def solve_prepared(models: ModelSet, prep: PreparedPrediction) -> PredictionResult:

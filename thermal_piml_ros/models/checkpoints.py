@@ -45,11 +45,16 @@ network chooses on its training split, most frequent first (with
 ``nodalization_counts``). :meth:`PimlModel.warm_up` builds the networks of the
 first :data:`WARM_NODALIZATIONS` of them, so that a node does not assemble an
 operator (about 10 ms, several times that on a loaded machine) in the middle of
-answering a request. A truncated or unreadable file, one made for another spacecraft, or
+answering a request. PIML checkpoints also carry ``novelty``: the
+:class:`~.novelty.NoveltyScore` fitted on the training split (the physics floor of
+:class:`~.piml.PimlModel`); :func:`add_novelty` adds it to an existing checkpoint
+(``thermal-piml evaluate --fit-novelty``). A checkpoint without it still loads and its
+model has no floor (said once in the log). A truncated or unreadable file, one made for another spacecraft, or
 one whose shapes do not fit is refused with a one-line :class:`CheckpointError`.
 """
 from __future__ import annotations
 
+import logging
 import pathlib
 
 from thermal_piml_ros.common.errors import one_line
@@ -57,6 +62,7 @@ from thermal_piml_ros.common.io_utils import atomic_path
 from thermal_piml_ros.common.paths import shipped
 from thermal_piml_ros.models.ann import AnnConfig, AnnNet
 from thermal_piml_ros.models.names import PIML_MODELS
+from thermal_piml_ros.models.novelty import NoveltyScore
 from thermal_piml_ros.models.transfer_net import TransferConfig, TransferNet
 import torch
 
@@ -65,6 +71,8 @@ CHECKPOINT_VERSION = 1
 DEFAULT_FILES = {'piml-a': 'piml_a.pt', 'piml-as': 'piml_as.pt', 'ann': 'ann_python.pt'}
 SOURCE_FILES = {('ann', 'python'): 'ann_python.pt', ('ann', 'td'): 'ann_td.pt',
                 ('piml-a', 'td'): 'piml_a_td.pt', ('piml-as', 'python'): 'piml_as_python.pt'}
+log = logging.getLogger(__name__)
+_SAID_NO_NOVELTY: set = set()
 REQUIRED_KEYS = ('format', 'version', 'model', 'config', 'model_state', 'spacecraft_sha256')
 
 
@@ -177,3 +185,38 @@ def checkpoint_nodalizations(ckpt: dict, path, sc) -> list:
     except (TypeError, ValueError) as exc:
         raise CheckpointError(f'checkpoint {path}: bad nodalizations ({one_line(exc)})') \
             from None
+
+
+def checkpoint_novelty(ckpt: dict, path, sc):
+    """
+    Return the checkpoint's :class:`~.novelty.NoveltyScore`, or None where it has none.
+
+    A checkpoint without one (made before the physics floor) is said once in the log;
+    one that does not fit ``sc`` is refused (:class:`CheckpointError`).
+    """
+    data = ckpt.get('novelty')
+    if data is None:
+        if str(path) not in _SAID_NO_NOVELTY:
+            _SAID_NO_NOVELTY.add(str(path))
+            log.warning('checkpoint %s: no novelty score (made before the physics floor); '
+                        'its model has no floor (add one: thermal-piml evaluate '
+                        '--fit-novelty)', path)
+        return None
+    try:
+        return NoveltyScore.from_dict(data, sc)
+    except ValueError as exc:
+        raise CheckpointError(f'checkpoint {path}: {one_line(exc)}') from None
+
+
+def add_novelty(path, sc, novelty: NoveltyScore) -> None:
+    """
+    Store ``novelty`` (fitted on the checkpoint's training split) in the checkpoint ``path``.
+
+    The checkpoint is otherwise unchanged and rewritten atomically (no retraining).
+    """
+    ckpt = read_checkpoint(path)
+    check_checkpoint(ckpt, path, sc)
+    if ckpt['model'] not in PIML_MODELS:
+        raise CheckpointError(f'checkpoint {path}: a {ckpt["model"]} model has no physics '
+                              'floor (novelty score: piml-a, piml-as only)')
+    save_checkpoint(path, {**ckpt, 'novelty': novelty.to_dict()})

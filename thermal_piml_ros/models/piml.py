@@ -19,6 +19,16 @@ The transfer network picks an integer nodalization (and, for PIML-AS, per-surfac
 shifts) from the state and loads; the embedded FD solver runs at the **rounded** counts
 in the padded layout (one compiled function per padding bucket), and the shift is added
 per surface.
+
+**The physics floor**: a checkpoint with a novelty score
+(:class:`~.novelty.NoveltyScore`, fitted on the training split) has every request scored
+in :meth:`PimlModel.choose`. A request whose score is above the score's threshold is
+outside the training data: it is solved at the *floor nodalization* (:data:`FLOOR_KINDS`;
+default :data:`DEFAULT_FLOOR`, LF's) with no shift, and the caller is told
+(:meth:`PimlModel.floor_note`). Below the threshold the PIML-AS shift is scaled by
+:meth:`~.novelty.NoveltyScore.shift_factor` (1 inside the data, 0 at the threshold).
+Forecasts decide per 50 s segment (:meth:`PimlModel.chain_segments`), so a forecast
+leaves the floor when its state returns to the data.
 """
 from __future__ import annotations
 
@@ -26,6 +36,7 @@ import numpy as np
 from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
 from thermal_piml_ros.common.cpu_threads import single_threaded_torch
 from thermal_piml_ros.models.base import ThermalModel
+from thermal_piml_ros.models.physical import LF_NODES
 from thermal_piml_ros.models.transfer_net import Featurizer, TransferInference, TransferNet
 from thermal_piml_ros.physics.batch_solver import BatchSolver, solve_one
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
@@ -36,6 +47,11 @@ WARM_NODALIZATIONS = 256    # networks built by PimlModel.warm_up (most frequent
 # PimlModel.choose rounds the fast path's node counts only when every count is at least this
 # far from a half-integer (the fast path differs from torch by < 1e-5 nodes); else torch.
 ROUND_MARGIN = 1e-3
+# The floor nodalization: 'lf' (LF's, LF_NODES per surface dimension), 'n_max' (the network's
+# largest count on every surface), 'dense' (the dense mesh). Measured on the OOD suite:
+# docs/learning.md.
+FLOOR_KINDS = ('lf', 'n_max', 'dense')
+DEFAULT_FLOOR = 'lf'
 
 
 @torch.no_grad()
@@ -57,7 +73,7 @@ class PimlModel(ThermalModel):
     """PIML-A / PIML-AS: transfer network -> integer nodalization (+ shift) -> FD solve."""
 
     def __init__(self, physics: PhysicsSolver, net: TransferNet, name: str, checkpoint=None,
-                 nodalizations=()):
+                 nodalizations=(), novelty=None, floor: str = DEFAULT_FLOOR):
         super().__init__(physics)
         single_threaded_torch()
         self.name = name
@@ -72,6 +88,9 @@ class PimlModel(ThermalModel):
         self.surface_of = np.repeat(np.arange(len(self.sc.surfaces)), np.diff(off))
         self.last_nodes = None
         self._batch = {}
+        self.novelty = novelty
+        self.floor_kind = floor
+        self.floor_nodalization = floor_nodalization(self.sc, self.cfg, floor)
 
     def choose(self, T0, Q):
         """
@@ -79,10 +98,28 @@ class PimlModel(ThermalModel):
 
         PIML-A takes the one-call fast path (:class:`~.transfer_net.TransferInference`)
         unless a count lies within :data:`ROUND_MARGIN` of a half-integer (or is not
-        finite); then, and for PIML-AS, the torch network decides.
+        finite); then, and for PIML-AS, the torch network decides. Then the physics floor
+        (module docstring): a row outside the training data gets the floor nodalization
+        and no shift; a PIML-AS shift is scaled by the novelty's shift factor.
         """
+        return self.choose_with_floor(T0, Q)[:2]
+
+    def choose_with_floor(self, T0, Q):
+        """:meth:`choose` plus its :class:`~.novelty.FloorDecision` (None without a score)."""
+        T0, Q = np.atleast_2d(np.asarray(T0, float)), np.atleast_2d(np.asarray(Q, float))
+        nod, shift = self._choose_net(T0, Q)
+        if self.novelty is None:
+            return nod, shift, None
+        decision = self.novelty.floor(T0, Q)
+        if decision.outside.any():
+            nod = np.array(nod, copy=True)
+            nod[decision.outside] = self.floor_nodalization
+        if shift is not None and (decision.shift_factor != 1.0).any():
+            shift = shift * decision.shift_factor[:, None]
+        return nod, shift, decision
+
+    def _choose_net(self, T0, Q):
         if self.fast is not None:
-            T0, Q = np.atleast_2d(np.asarray(T0, float)), np.atleast_2d(np.asarray(Q, float))
             counts, sure = self.fast(T0, Q)
             if sure.all():
                 return counts, None
@@ -90,6 +127,19 @@ class PimlModel(ThermalModel):
                 counts[~sure] = self.choose_reference(T0[~sure], Q[~sure])[0]
                 return counts, None
         return self.choose_reference(T0, Q)
+
+    def floor_note(self, T0, Q) -> str:
+        """
+        Return '' inside the training data, else the one-line note of the physics floor.
+
+        ``T0``, ``Q``: one dense request (N,); the note names the score and threshold.
+        """
+        if self.novelty is None:
+            return ''
+        d = self.novelty.floor(np.atleast_2d(T0), np.atleast_2d(Q))
+        if not d.outside[0]:
+            return ''
+        return floor_text(self.name, float(d.score[0]), d.threshold, self.floor_kind)
 
     def choose_reference(self, T0, Q):
         """:meth:`choose` through the torch network (the reference path)."""
@@ -118,7 +168,7 @@ class PimlModel(ThermalModel):
         self.last_nodes = int(self.sc.node_total(nods[-1]))
         return out, nods
 
-    def chain_segments(self, T0, Q_seg, bounds, seg_bounds):
+    def chain_segments(self, T0, Q_seg, bounds, seg_bounds, floor_log: list | None = None):
         """
         Chain segments [seg_bounds[s], seg_bounds[s + 1]] (solver steps) with loads Q_seg[s].
 
@@ -127,7 +177,8 @@ class PimlModel(ThermalModel):
         with a dense state at every piece end (the ``bounds`` inside it; every segment bound
         is a piece bound): the steps of :meth:`predict` over the segment, split there. A
         PIML-AS shift enters the states inside a segment in proportion to the time elapsed
-        in it (all of it at its end).
+        in it (all of it at its end). ``floor_log``: if given, receives one (segment,
+        novelty score) per segment that took the physics floor.
 
         Returns (dense states (M, N) at bounds[1:], the nodalization of every segment).
         """
@@ -142,8 +193,10 @@ class PimlModel(ThermalModel):
             a, b = seg_bounds[s], seg_bounds[s + 1]
             k, k_end = first[s], first[s + 1]
             sub = steps[k:k_end]
-            nod_rows, shift = self.choose(T[None], Q_seg[s][None])
+            nod_rows, shift, decision = self.choose_with_floor(T[None], Q_seg[s][None])
             nod = tuple(int(n) for n in nod_rows[0])
+            if floor_log is not None and decision is not None and decision.outside[0]:
+                floor_log.append((s, float(decision.score[0])))
             net = physics.padded_network(nod)
             physics.check_stable(net, T)
             dense = solve_segment(net, separable_maps(sc, nod, net.n_pad), T, Q_seg[s], sub,
@@ -177,9 +230,29 @@ class PimlModel(ThermalModel):
         self.choose_reference(np.full((1, N), DEFAULT_TEMPERATURE_K), np.zeros((1, N)))
         for nod in self.nodalizations[:WARM_NODALIZATIONS]:
             self.physics.padded_network(nod)
+        if self.novelty is not None:
+            self.physics.padded_network(self.floor_nodalization)
 
 
 def round_nodes(nodes, n_min: int, n_max: int) -> np.ndarray:
     """(B, S) integer nodalizations used at inference (round half up, clipped)."""
     n = nodes.detach().cpu().numpy() if isinstance(nodes, torch.Tensor) else np.asarray(nodes)
     return np.clip(np.floor(n + 0.5), n_min, n_max).astype(np.int64)
+
+
+def floor_nodalization(sc, cfg, kind: str) -> tuple:
+    """Return the floor nodalization ``kind`` (one of :data:`FLOOR_KINDS`) of ``sc``."""
+    lim = sc.node_limits
+    if kind == 'lf':
+        return sc.uniform_nodalization(min(max(LF_NODES, lim.min), lim.max))
+    if kind == 'n_max':
+        return sc.check_nodalization([min(int(cfg.n_max), lim.max)] * len(sc.surfaces))
+    if kind == 'dense':
+        return tuple(sc.dense_nodalization)
+    raise ValueError(f'physics floor must be one of {", ".join(FLOOR_KINDS)}, got {kind!r}')
+
+
+def floor_text(name: str, score: float, threshold: float, kind: str) -> str:
+    """Return the one-line note of a request served by the physics floor."""
+    return (f'{name}: input outside training data (novelty {score:.3g} > {threshold:.3g}): '
+            f'physics floor ({kind} nodalization, no shift)')

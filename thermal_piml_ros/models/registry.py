@@ -31,8 +31,9 @@ from __future__ import annotations
 import pathlib
 
 from thermal_piml_ros.models.ann import AnnModel
-from thermal_piml_ros.models.checkpoints import (checkpoint_nodalizations, default_checkpoint,
-                                                 DEFAULT_FILES, load_checkpoint)
+from thermal_piml_ros.models.checkpoints import (checkpoint_nodalizations, checkpoint_novelty,
+                                                 default_checkpoint, DEFAULT_FILES,
+                                                 load_checkpoint)
 from thermal_piml_ros.models.names import MODEL_NAMES
 from thermal_piml_ros.models.physical import (FixedNodalizationModel, LF_NODES, parse_nodes,
                                               PersistenceModel)
@@ -45,7 +46,8 @@ def model_from_checkpoint(name: str, physics: PhysicsSolver, path):
     if name == 'ann':
         return AnnModel(physics, net, checkpoint=str(path))
     return PimlModel(physics, net, name, checkpoint=str(path),
-                     nodalizations=checkpoint_nodalizations(ckpt, path, physics.sc))
+                     nodalizations=checkpoint_nodalizations(ckpt, path, physics.sc),
+                     novelty=checkpoint_novelty(ckpt, path, physics.sc))
 
 
 def load_learned_model(name: str, physics: PhysicsSolver, checkpoint=None):

@@ -31,7 +31,9 @@ Published per diagnostics period:
   the physical bounds, gated readings, bad frames), an estimate clamped to the
   physical bounds in the last period (WARN), propagation errors (ERROR: the
   estimate was kept at the last good one), no estimator update for
-  ``stale_after_s`` (STALE, e.g. ``use_sim_time`` without ``/clock``), and counters.
+  ``stale_after_s`` (STALE, e.g. ``use_sim_time`` without ``/clock``), and counters
+  (``physics_floor.<model>``: the predictions and forecasts a PIML model served, at
+  least in part, by its physics floor because the input lay outside its training data).
 """
 from __future__ import annotations
 
@@ -87,6 +89,7 @@ class HealthInfo:
     estimator_model_in_use: str
     fallback_model: str
     fallback_reasons: Mapping[str, str] = field(default_factory=dict)
+    physics_floor: Mapping[str, int] = field(default_factory=dict)   # model: requests floored
     input_age_s: float | None = None          # None: no input yet
     input_timeout_s: float = 5.0
     loads_source: str = 'none'
@@ -170,6 +173,7 @@ def health_status(h: HealthInfo, prefix: str, hardware_id: str) -> Status:
         ('fallback_model', h.fallback_model),
     ]
     values += [(f'fallback_reason.{k}', v) for k, v in h.fallback_reasons.items()]
+    values += [(f'physics_floor.{k}', str(int(v))) for k, v in h.physics_floor.items()]
     values += [
         ('input_age_s', 'none' if h.input_age_s is None else _fmt(float(h.input_age_s))),
         ('loads_source', h.loads_source),

@@ -54,16 +54,17 @@ for minima). A model whose forecast fails (non-physical state, refused input) ha
 ``failed`` with the one-line reason instead. ``worse_than_lf`` lists the models whose
 MAE is above lf's (failures included).
 
-**Outside the training distribution** (:func:`distribution_check`): a state and its
-loads are described by 44 features (:func:`state_features`), per surface the min, max
-and mean start temperature and the total absorbed load, standardized by the training
-split's mean and std and whitened by the training covariance (eigenvalues floored at
-EIGEN_FLOOR x the largest): a Mahalanobis distance, in which loads or temperatures that
-move against the way the orbit moves them together count, not only their size. A case's
+**Outside the training distribution** (:func:`distribution_check`): the novelty score
+of :mod:`thermal_piml_ros.models.novelty` (the one the PIML models' physics floor uses),
+fitted on the source's training split: 44 features per state and loads (per surface the
+min, max and mean start temperature and the total absorbed load), standardized and
+whitened by the training covariance (a Mahalanobis distance). A case's
 *training distance* is the distance of its features (start state, loads at the start,
 dissipation included) to the nearest training sample; the yardstick is the largest such
 distance among the held-out (odd-orbit) samples, which lie between training orbits. A
-case is ``outside_training`` when its distance exceeds that yardstick.
+case is ``outside_training`` when its distance exceeds that yardstick, and
+``above_floor_threshold`` when it exceeds the score's own threshold (the largest
+leave-one-out distance within the training split), where the PIML models take the floor.
 ``loads_beyond_training_W`` adds how far a surface's total load lies outside that
 surface's training range, the largest over surfaces (0: inside), and
 ``node_loads_beyond_training_W`` how far a dense node's load exceeds the largest that
@@ -82,6 +83,7 @@ from thermal_piml_ros.estimation.forecast import (forecast, periodic_state, Sche
                                                   surface_weights)
 from thermal_piml_ros.geometry.orbit import orbit_period_s
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
+from thermal_piml_ros.models.novelty import NoveltyScore
 from thermal_piml_ros.physics.embedded_model import batch_surface_stats, PhysicsSolver
 from thermal_piml_ros.physics.physical_bounds import check_loads, check_temperatures
 
@@ -95,8 +97,6 @@ INSTRUMENT_W = 20.0
 HEATER_W = 5.0
 LOCAL_LOAD_W = 30.0
 LOCAL_PATCH = 2               # a LOCAL_PATCH x LOCAL_PATCH block of dense nodes (2D surface)
-STD_FLOOR = 1e-6              # a feature that never varies in training: its std
-EIGEN_FLOOR = 1e-3            # whitening: covariance eigenvalues floored at this x the largest
 
 
 @dataclass(frozen=True)
@@ -485,45 +485,17 @@ def summarize(cases: dict, names) -> dict:
 
 
 # ---------------------------------------------------------------------------- distribution
-def state_features(sc: Spacecraft, T0, Q) -> np.ndarray:
-    """
-    Return (M, 4 S) features: per surface min, max, mean start temperature, total load.
-
-    ``T0``, ``Q``: (M, N) dense K and W.
-    """
-    T0, Q = np.atleast_2d(T0), np.atleast_2d(Q)
-    st = batch_surface_stats(sc, T0)                   # (M, 3, S)
-    off = sc.offsets(sc.dense_nodalization)
-    q = np.add.reduceat(Q, off[:-1], axis=1)           # (M, S)
-    return np.concatenate([st[:, 0], st[:, 1], st[:, 2], q], axis=1)
-
-
-def _nearest(x: np.ndarray, ref: np.ndarray, chunk: int = 1024) -> np.ndarray:
-    """Euclidean distance of every row of ``x`` to its nearest row of ``ref``."""
-    r2 = np.sum(ref ** 2, axis=1)
-    out = np.empty(len(x))
-    for i in range(0, len(x), chunk):
-        a = x[i:i + chunk]
-        d2 = np.sum(a ** 2, axis=1)[:, None] + r2[None] - 2.0 * a @ ref.T
-        out[i:i + chunk] = np.sqrt(np.maximum(d2.min(axis=1), 0.0))
-    return out
-
-
 def distribution_check(sc: Spacecraft, train, heldout, cases, orbit_loads: Callable) -> dict:
     """
     Return how far each case's start lies from the training split (module docstring).
 
     ``train``, ``heldout``: :class:`~thermal_piml_ros.training.dataset_format.Dataset`.
+    The distance is the :class:`~thermal_piml_ros.models.novelty.NoveltyScore` fitted on
+    ``train`` (the score the PIML models' physics floor uses); ``above_floor_threshold``
+    says whether a case's start takes the floor.
     """
-    f_train = state_features(sc, train.T0, train.Q)
-    mu, sd = f_train.mean(axis=0), np.maximum(f_train.std(axis=0), STD_FLOOR)
-    w, V = np.linalg.eigh(np.atleast_2d(np.cov(((f_train - mu) / sd).T)))
-    A = V / np.sqrt(np.maximum(w, EIGEN_FLOOR * max(float(w.max()), STD_FLOOR)))
-
-    def whiten(f):
-        return ((f - mu) / sd) @ A
-    z_train = whiten(f_train)
-    d_held = _nearest(whiten(state_features(sc, heldout.T0, heldout.Q)), z_train)
+    novelty = NoveltyScore.fit(sc, train.T0, train.Q)
+    d_held = novelty.score(heldout.T0, heldout.Q)
     yardstick = float(d_held.max())
     off = sc.offsets(sc.dense_nodalization)
     q_train = np.add.reduceat(train.Q, off[:-1], axis=1)
@@ -532,10 +504,11 @@ def distribution_check(sc: Spacecraft, train, heldout, cases, orbit_loads: Calla
     out = {}
     for case in cases:
         Q0 = case.start_loads(sc, orbit_loads)
-        d = float(_nearest(whiten(state_features(sc, case.T0, Q0)), z_train)[0])
+        d = float(novelty.score(case.T0, Q0)[0])
         q = np.add.reduceat(Q0, off[:-1])
         beyond = np.maximum(q - q_hi, 0.0) + np.maximum(q_lo - q, 0.0)
         out[case.name] = {'training_distance': d, 'outside_training': bool(d > yardstick),
+                          'above_floor_threshold': bool(d > novelty.threshold),
                           'loads_beyond_training_W': float(beyond.max()),
                           'node_loads_beyond_training_W': float(np.max(np.maximum(
                               Q0 - node_hi, 0.0)))}
@@ -543,6 +516,8 @@ def distribution_check(sc: Spacecraft, train, heldout, cases, orbit_loads: Calla
                       'features (min, max, mean start temperature; total load); outside when '
                       'farther than every held-out sample', 'heldout_max_distance': yardstick,
             'heldout_median_distance': float(np.median(d_held)),
+            'floor_threshold': novelty.threshold, 'shift_full_distance': novelty.shift_full,
+            'heldout_above_floor_threshold': float(np.mean(d_held > novelty.threshold)),
             'training_samples': int(len(train)), 'heldout_samples': int(len(heldout)),
             'cases': out}
 
