@@ -547,4 +547,8 @@ def warm_up_forecast(models, names=('lf',), pieces=(128, 256), segment_pieces=(2
                 done.add(key)
                 todo[key] = nod
         model.warm_up_segments(list(todo.values()), segment_pieces)
+        if model.novelty is not None and (model.floor_nodalization, 'floor') not in done:
+            done.add((model.floor_nodalization, 'floor'))
+            model.warm_up_segments([model.floor_nodalization], segment_pieces,
+                                   model.increment(True))
     return time.perf_counter() - t

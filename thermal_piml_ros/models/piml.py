@@ -24,7 +24,8 @@ per surface.
 (:class:`~.novelty.NoveltyScore`, fitted on the training split) has every request scored
 in :meth:`PimlModel.choose`. A request whose score is above the score's threshold is
 outside the training data: it is solved at the *floor nodalization* (:data:`FLOOR_KINDS`;
-default :data:`DEFAULT_FLOOR`, LF's) with no shift, and the caller is told
+default :data:`DEFAULT_FLOOR`, LF's) in LF's output form (:data:`FLOOR_INCREMENT`) with
+no shift, and the caller is told
 (:meth:`PimlModel.floor_note`). Below the threshold the PIML-AS shift is scaled by
 :meth:`~.novelty.NoveltyScore.shift_factor` (1 inside the data, 0 at the threshold).
 Forecasts decide per 50 s segment (:meth:`PimlModel.chain_segments`), so a forecast
@@ -52,6 +53,9 @@ ROUND_MARGIN = 1e-3
 # docs/learning.md.
 FLOOR_KINDS = ('lf', 'n_max', 'dense')
 DEFAULT_FLOOR = 'lf'
+# The floor solves in LF's output form (the coarse solution up-sampled), not the increment
+# form of the network (T0 + U (T_c - L T0), which keeps T0's fine structure).
+FLOOR_INCREMENT = False
 
 
 @torch.no_grad()
@@ -73,7 +77,7 @@ class PimlModel(ThermalModel):
     """PIML-A / PIML-AS: transfer network -> integer nodalization (+ shift) -> FD solve."""
 
     def __init__(self, physics: PhysicsSolver, net: TransferNet, name: str, checkpoint=None,
-                 nodalizations=(), novelty=None, floor: str = DEFAULT_FLOOR):
+                 nodalizations=(), novelty=None, floor: str | None = None):
         super().__init__(physics)
         single_threaded_torch()
         self.name = name
@@ -89,8 +93,8 @@ class PimlModel(ThermalModel):
         self.last_nodes = None
         self._batch = {}
         self.novelty = novelty
-        self.floor_kind = floor
-        self.floor_nodalization = floor_nodalization(self.sc, self.cfg, floor)
+        self.floor_kind = DEFAULT_FLOOR if floor is None else floor
+        self.floor_nodalization = floor_nodalization(self.sc, self.cfg, self.floor_kind)
 
     def choose(self, T0, Q):
         """
@@ -153,16 +157,20 @@ class PimlModel(ThermalModel):
         T0 = self.physics.check_dense('initial temperatures', T0, kelvin=True)
         Q = self.physics.check_dense('loads', Q, kelvin=False)
         T0, Q = np.atleast_2d(T0), np.atleast_2d(Q)
-        nod, shift = self.choose(T0, Q)
+        nod, shift, decision = self.choose_with_floor(T0, Q)
         nods = [tuple(int(n) for n in row) for row in nod]
         steps = self.physics.n_steps(horizon_s)
+        floored = np.zeros(len(nods), bool) if decision is None else decision.outside
         if len(nods) == 1:
-            out = solve_one(self.physics, nods[0], T0[0], Q[0], steps, self.cfg.increment)[None]
+            out = solve_one(self.physics, nods[0], T0[0], Q[0], steps,
+                            self.increment(floored[0]))[None]
         else:
             if steps not in self._batch:
                 self._batch[steps] = BatchSolver(self.physics, steps * self.sc.solver.dt,
                                                  self.cfg.increment)
             out = self._batch[steps].solve(T0, Q, nods)
+            for i in np.flatnonzero(floored):     # the floor's own output form, one by one
+                out[i] = solve_one(self.physics, nods[i], T0[i], Q[i], steps, FLOOR_INCREMENT)
         if shift is not None:
             out = out + shift[:, self.surface_of]
         self.last_nodes = int(self.sc.node_total(nods[-1]))
@@ -195,12 +203,13 @@ class PimlModel(ThermalModel):
             sub = steps[k:k_end]
             nod_rows, shift, decision = self.choose_with_floor(T[None], Q_seg[s][None])
             nod = tuple(int(n) for n in nod_rows[0])
-            if floor_log is not None and decision is not None and decision.outside[0]:
+            floored = decision is not None and bool(decision.outside[0])
+            if floor_log is not None and floored:
                 floor_log.append((s, float(decision.score[0])))
             net = physics.padded_network(nod)
             physics.check_stable(net, T)
             dense = solve_segment(net, separable_maps(sc, nod, net.n_pad), T, Q_seg[s], sub,
-                                  self.cfg.increment)
+                                  self.increment(floored))
             if shift is not None:
                 dense = dense + (np.cumsum(sub) / (b - a))[:, None] * shift[0][self.surface_of]
             out[k:k_end] = dense
@@ -208,15 +217,24 @@ class PimlModel(ThermalModel):
             nods.append(list(nod))
         return out, nods
 
-    def warm_up_segments(self, nodalizations, pieces=(2,)) -> None:
-        """Compile :meth:`chain_segments`' segment solve at ``nodalizations`` (one per bucket)."""
+    def increment(self, floored: bool) -> bool:
+        """Return the solver output form: the network's, or the floor's (:data:`FLOOR_INCREMENT`)."""
+        return FLOOR_INCREMENT if floored else self.cfg.increment
+
+    def warm_up_segments(self, nodalizations, pieces=(2,), increment=None) -> None:
+        """
+        Compile :meth:`chain_segments`' segment solve at ``nodalizations`` (one per bucket).
+
+        ``increment``: the output form (default the network's).
+        """
         sc = self.sc
+        increment = self.cfg.increment if increment is None else increment
         T0, Q = np.full(sc.n_dense, DEFAULT_TEMPERATURE_K), np.zeros(sc.n_dense)
         for nod in nodalizations:
             net = self.physics.padded_network(tuple(nod))
             for k in pieces:
                 solve_segment(net, separable_maps(sc, net.nodalization, net.n_pad), T0, Q,
-                              [1] * k, self.cfg.increment)
+                              [1] * k, increment)
 
     def warm_up(self) -> None:
         """
@@ -230,8 +248,9 @@ class PimlModel(ThermalModel):
         self.choose_reference(np.full((1, N), DEFAULT_TEMPERATURE_K), np.zeros((1, N)))
         for nod in self.nodalizations[:WARM_NODALIZATIONS]:
             self.physics.padded_network(nod)
-        if self.novelty is not None:
-            self.physics.padded_network(self.floor_nodalization)
+        if self.novelty is not None:           # the floor's solve (its own output form)
+            solve_one(self.physics, self.floor_nodalization, np.full(N, DEFAULT_TEMPERATURE_K),
+                      np.zeros(N), self.physics.n_steps(None), FLOOR_INCREMENT)
 
 
 def round_nodes(nodes, n_min: int, n_max: int) -> np.ndarray:
