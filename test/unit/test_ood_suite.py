@@ -204,6 +204,10 @@ def test_the_suite_starts_outside_the_training_distribution(physics, orbit):
         c = check['cases'][case.name]
         assert c['outside_training'], (case.name, c, check['heldout_max_distance'])
     assert not check['cases']['control_50s']['outside_training']
+    # the physics floor's threshold (the training split's own leave-one-out distances)
+    assert check['floor_threshold'] > 0 and check['heldout_above_floor_threshold'] == 0.0
+    assert not check['cases']['control_50s']['above_floor_threshold']
+    assert check['cases']['hot_start_50s']['above_floor_threshold']
     # the instrument case differs from the control only by 20 W on the bench: still outside
     inst = check['cases']['instrument_on_50s']['training_distance']
     assert inst > check['heldout_max_distance'] > check['cases']['control_50s'][

@@ -37,7 +37,7 @@ from thermal_piml_ros.geometry.spacecraft import Spacecraft
 NOVELTY_VERSION = 1
 STD_FLOOR = 1e-6              # a feature that never varies in training: its std
 EIGEN_FLOOR = 1e-3            # whitening: covariance eigenvalues floored at this x the largest
-SHIFT_FULL_QUANTILE = 0.99    # leave-one-out quantile up to which the PIML-AS shift is whole
+SHIFT_FULL_QUANTILE = 0.999   # leave-one-out quantile up to which the PIML-AS shift is whole
 
 
 def state_features(sc: Spacecraft, T0, Q, offsets=None) -> np.ndarray:
