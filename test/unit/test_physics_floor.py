@@ -18,10 +18,9 @@ from thermal_piml_ros.geometry.mesh import dense_mesh
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
 from thermal_piml_ros.models import checkpoints
 from thermal_piml_ros.models.novelty import NoveltyScore, SHIFT_FULL_QUANTILE
-from thermal_piml_ros.models.piml import FLOOR_INCREMENT, floor_nodalization
+from thermal_piml_ros.models.piml import floor_nodalization
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.node.diagnostics import health_status, HealthInfo
-from thermal_piml_ros.physics.batch_solver import solve_one
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 
 MODELS = REPO_ROOT / 'models'
@@ -78,7 +77,7 @@ def hot_start(sc, train):
 
 def test_score_is_zero_on_training_samples_and_large_on_a_hot_uniform_start(physics, train,
                                                                             novelty):
-    assert np.max(novelty.score(*train)) < 1e-9
+    assert np.max(novelty.score(*train)) < 1e-6 * novelty.threshold
     T0, Q = hot_start(physics.sc, train)
     assert novelty.score(T0, Q)[0] > 10 * novelty.threshold > 0
     # a state between two training orbits scores below the threshold
@@ -104,12 +103,9 @@ def test_above_the_threshold_the_prediction_is_the_floor_solve_and_says_so(
     lf = floor_nodalization(sc, floored.cfg, 'lf')
     assert lf == create_model('lf', physics).nodalization
     pred = floored.predict(T0, Q, 50.0)
-    want = solve_one(physics, lf, T0, Q, physics.n_steps(50.0), FLOOR_INCREMENT)
+    want = create_model('lf', physics).predict(T0, Q, 50.0).temperatures_K
     assert pred.nodalization == lf
-    assert np.array_equal(pred.temperatures_K, want)
-    # ... which is LF's prediction (its fixed layout rounds differently)
-    lf_pred = create_model('lf', physics).predict(T0, Q, 50.0).temperatures_K
-    np.testing.assert_allclose(want, lf_pred, rtol=0, atol=1e-6)
+    assert np.array_equal(pred.temperatures_K, want)       # LF's solve, bit for bit
     assert not np.array_equal(bare.predict(T0, Q, 50.0).temperatures_K, want)
 
     def factory(n, phys, checkpoint=None):
@@ -155,6 +151,12 @@ def test_a_batch_floors_only_its_rows_outside_the_data(physics, train, models):
     nod0, shift0 = bare.choose(T0, Q)
     assert tuple(nod[1]) == floored.floor_nodalization and np.all(shift[1] == 0.0)
     assert np.array_equal(nod[0], nod0[0]) and np.array_equal(shift[0], shift0[0])
+    out, nods = floored.predict_batch(T0, Q, 50.0)
+    np.testing.assert_allclose(out[0], bare.predict_batch(T0[:1], Q[:1], 50.0)[0][0],
+                               rtol=0, atol=1e-9)   # the batch solver: single solves to 1e-9
+    assert np.array_equal(out[1], create_model('lf', physics).predict(T0h, Qh, 50.0)
+                          .temperatures_K)
+    assert nods[1] == floored.floor_nodalization
 
 
 def test_a_forecast_floors_per_segment_and_names_the_nodalization_used(

@@ -59,7 +59,7 @@ def trained(physics, dataset, tmp_path_factory):
     return out
 
 
-def test_checkpoint_holds_the_training_state_and_loads_into_a_model(physics, trained):
+def test_checkpoint_holds_the_training_state_and_loads_into_a_model(physics, dataset, trained):
     for model, path in trained.items():
         ckpt = read_checkpoint(path)
         for key in ('model_state', 'config', 'optimizer_state', 'step', 'best_val_loss',
@@ -74,6 +74,12 @@ def test_checkpoint_holds_the_training_state_and_loads_into_a_model(physics, tra
         if model != 'ann':
             lim = physics.sc.node_limits
             assert all(lim.min <= n <= lim.max for n in pred.nodalization)
+            # the physics floor's score, fitted on the source's training split (even orbits)
+            tr = dataset.by_source(ckpt['source']).split('train')
+            assert m.novelty is not None and m.novelty.n_fit == len(tr)
+            assert np.max(m.novelty.score(tr.T0, tr.Q)) < 1e-6 * m.novelty.threshold
+        else:
+            assert 'novelty' not in ckpt
 
 
 def test_interrupted_training_resumes_from_its_last_checkpoint(physics, dataset, tmp_path):

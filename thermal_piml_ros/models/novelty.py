@@ -8,7 +8,7 @@ the training split's mean and std and whitens them by its covariance (eigenvalue
 floored at :data:`EIGEN_FLOOR` x the largest): a Mahalanobis metric, in which loads or
 temperatures that move against the way the orbit moves them together count, not only
 their size. The **score** of a request is its whitened distance to the nearest training
-sample (a k-d tree over the training split), so it is 0 on a training sample.
+sample (brute force over the training split), so it is 0 on a training sample.
 
 **The decision rule** (:meth:`NoveltyScore.floor`, used by
 :class:`~thermal_piml_ros.models.piml.PimlModel`):
@@ -23,8 +23,8 @@ sample (a k-d tree over the training split), so it is 0 on a training sample.
   vanishes where the data never went).
 
 Cost per request (one 830-node state of the default spacecraft; 2256 training
-samples): about 30 us (features, whitening, one k-d tree query); measured by
-``thermal-piml bench`` as part of the PIML prediction.
+samples): about 35 us (features 10 us, whitening 2 us, nearest neighbour 18 us; timeit,
+docs/learning.md).
 """
 from __future__ import annotations
 
@@ -102,7 +102,7 @@ class NoveltyScore:
             raise ValueError(f'novelty score: thresholds must satisfy 0 <= shift_full '
                              f'<= threshold < inf, got {self.shift_full!r}, '
                              f'{self.threshold!r}')
-        self.tree = cKDTree(self.reference)
+        self._ref2 = np.einsum('ij,ij->i', self.reference, self.reference)
 
     # ------------------------------------------------------------------ fitting
     @classmethod
@@ -132,11 +132,21 @@ class NoveltyScore:
         """Return the (B,) scores of dense states ``T0`` (B, N) K and loads ``Q`` (B, N) W."""
         return self.score_features(state_features(self.sc, T0, Q, self.offsets))
 
-    def score_features(self, f) -> np.ndarray:
-        """Return the (B,) scores of raw :func:`state_features` rows ``f`` (B, 4 S)."""
-        z = ((np.atleast_2d(f) - self.mean) / self.std) @ self.whiten
-        d, _ = self.tree.query(z, k=1)
-        return np.asarray(d, float).reshape(-1)
+    def score_features(self, f, chunk: int = 512) -> np.ndarray:
+        """
+        Return the (B,) scores of raw :func:`state_features` rows ``f`` (B, 4 S).
+
+        Brute force (one (M, F) x (F, B) product; a k-d tree in 44 dimensions is slower for
+        points far from the data): the nearest sample by the expanded squared distance,
+        then its exact distance.
+        """
+        z = ((np.atleast_2d(np.asarray(f, float)) - self.mean) / self.std) @ self.whiten
+        out = np.empty(len(z))
+        for a in range(0, len(z), chunk):
+            zc = z[a:a + chunk]
+            near = np.argmin(self._ref2[:, None] - 2.0 * (self.reference @ zc.T), axis=0)
+            out[a:a + chunk] = np.sqrt(np.sum((zc - self.reference[near]) ** 2, axis=1))
+        return out
 
     def shift_factor(self, score) -> np.ndarray:
         """Return the PIML-AS shift factor of ``score``: 1 up to shift_full, 0 from threshold."""
@@ -144,7 +154,7 @@ class NoveltyScore:
         span = self.threshold - self.shift_full
         if span <= 0:
             return np.where(s > self.threshold, 0.0, 1.0)
-        return np.clip((self.threshold - s) / span, 0.0, 1.0)
+        return np.minimum(np.maximum((self.threshold - s) / span, 0.0), 1.0)
 
     def floor(self, T0, Q) -> FloorDecision:
         """Return the floor decision of dense ``T0``, ``Q`` (B, N)."""

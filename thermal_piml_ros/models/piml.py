@@ -54,7 +54,9 @@ ROUND_MARGIN = 1e-3
 FLOOR_KINDS = ('lf', 'n_max', 'dense')
 DEFAULT_FLOOR = 'lf'
 # The floor solves in LF's output form (the coarse solution up-sampled), not the increment
-# form of the network (T0 + U (T_c - L T0), which keeps T0's fine structure).
+# form of the network (T0 + U (T_c - L T0), which keeps T0's fine structure): a prediction
+# in LF's fixed layout (bit for bit the fixed model at that nodalization), a forecast
+# segment in the padded layout of the segment solver.
 FLOOR_INCREMENT = False
 
 
@@ -111,10 +113,13 @@ class PimlModel(ThermalModel):
     def choose_with_floor(self, T0, Q):
         """:meth:`choose` plus its :class:`~.novelty.FloorDecision` (None without a score)."""
         T0, Q = np.atleast_2d(np.asarray(T0, float)), np.atleast_2d(np.asarray(Q, float))
-        nod, shift = self._choose_net(T0, Q)
         if self.novelty is None:
-            return nod, shift, None
+            return (*self._choose_net(T0, Q), None)
         decision = self.novelty.floor(T0, Q)
+        if decision.outside.all():                # the network is not needed
+            return np.tile(np.asarray(self.floor_nodalization, np.int64), (len(T0), 1)), \
+                None, decision
+        nod, shift = self._choose_net(T0, Q)
         if decision.outside.any():
             nod = np.array(nod, copy=True)
             nod[decision.outside] = self.floor_nodalization
@@ -161,16 +166,19 @@ class PimlModel(ThermalModel):
         nods = [tuple(int(n) for n in row) for row in nod]
         steps = self.physics.n_steps(horizon_s)
         floored = np.zeros(len(nods), bool) if decision is None else decision.outside
-        if len(nods) == 1:
-            out = solve_one(self.physics, nods[0], T0[0], Q[0], steps,
-                            self.increment(floored[0]))[None]
+        if floored.all():        # the floor is LF's solve: fixed layout, LF's output form
+            out = self.physics.solve(T0, Q, self.floor_nodalization, horizon_s, layout='fixed')
+        elif len(nods) == 1:
+            out = solve_one(self.physics, nods[0], T0[0], Q[0], steps, self.cfg.increment)[None]
         else:
             if steps not in self._batch:
                 self._batch[steps] = BatchSolver(self.physics, steps * self.sc.solver.dt,
                                                  self.cfg.increment)
             out = self._batch[steps].solve(T0, Q, nods)
-            for i in np.flatnonzero(floored):     # the floor's own output form, one by one
-                out[i] = solve_one(self.physics, nods[i], T0[i], Q[i], steps, FLOOR_INCREMENT)
+            if floored.any():
+                out[floored] = self.physics.solve(T0[floored], Q[floored],
+                                                  self.floor_nodalization, horizon_s,
+                                                  layout='fixed')
         if shift is not None:
             out = out + shift[:, self.surface_of]
         self.last_nodes = int(self.sc.node_total(nods[-1]))
@@ -218,7 +226,7 @@ class PimlModel(ThermalModel):
         return out, nods
 
     def increment(self, floored: bool) -> bool:
-        """Return the solver output form: the network's, or the floor's (:data:`FLOOR_INCREMENT`)."""
+        """Return the solver output form: the network's, or the floor's (FLOOR_INCREMENT)."""
         return FLOOR_INCREMENT if floored else self.cfg.increment
 
     def warm_up_segments(self, nodalizations, pieces=(2,), increment=None) -> None:
@@ -248,9 +256,9 @@ class PimlModel(ThermalModel):
         self.choose_reference(np.full((1, N), DEFAULT_TEMPERATURE_K), np.zeros((1, N)))
         for nod in self.nodalizations[:WARM_NODALIZATIONS]:
             self.physics.padded_network(nod)
-        if self.novelty is not None:           # the floor's solve (its own output form)
-            solve_one(self.physics, self.floor_nodalization, np.full(N, DEFAULT_TEMPERATURE_K),
-                      np.zeros(N), self.physics.n_steps(None), FLOOR_INCREMENT)
+        if self.novelty is not None:           # the floor's solve (LF's)
+            self.physics.solve(np.full(N, DEFAULT_TEMPERATURE_K), np.zeros(N),
+                               self.floor_nodalization, None, layout='fixed')
 
 
 def round_nodes(nodes, n_min: int, n_max: int) -> np.ndarray:
