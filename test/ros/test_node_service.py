@@ -189,6 +189,29 @@ def test_bad_requests_are_refused_and_node_keeps_serving(ros):
     assert node.alive()
 
 
+def test_a_request_outside_the_training_data_takes_the_physics_floor(ros):
+    """A uniform hot start: piml-a answers as LF, says so, and /diagnostics counts it."""
+    _, client = ros
+    _, Q = example_case()
+    res = client.call(model='piml-a', horizon_s=50.0, initial_temperatures_k=[340.0] * N_DENSE,
+                      loads_w=Q.tolist())
+    assert res.success and res.model == 'piml-a', res.message
+    assert res.message.startswith('piml-a: input outside training data (novelty ')
+    assert res.message.endswith('physics floor (lf nodalization, no shift)')
+    assert list(res.nodalization) == [3] * len(res.nodalization)
+    lf = client.call(model='lf', horizon_s=50.0, initial_temperatures_k=[340.0] * N_DENSE,
+                     loads_w=Q.tolist())
+    assert list(res.temperatures_k) == list(lf.temperatures_k)    # LF's solve, bit for bit
+    t = time.monotonic()
+
+    def counted():
+        d = client.latest_diagnostics(after=t)
+        est = None if d is None else d.get('thermal_estimator: estimator')
+        return est if est is not None and est.value('physics_floor.piml-a') not in (None, '0') \
+            else None
+    client.wait_for(counted, 20.0, 'physics_floor.piml-a in /diagnostics')
+
+
 def test_thermal_state_is_published_at_about_10_hz_with_the_hf_estimate(ros):
     _, client = ros
     t0 = time.monotonic()

@@ -45,6 +45,7 @@ N_STATES = 240
 def setup(sc):
     physics = PhysicsSolver(sc)
     model = create_model('piml-a', physics)
+    model.novelty = None        # the network's path (the physics floor: test_physics_floor)
     loads = default_orbit_loads(sc)
     return physics, model, loads
 
@@ -191,13 +192,14 @@ def test_piml_forecast_equals_the_reference_chain(setup, states, monkeypatch, na
     physics, model, loads = setup
     if name != model.name:
         model = create_model(name, physics)
+        model.novelty = None
     T0 = states[0][5]
     args = {'initial_temperatures_k': T0, 'beta_deg': 30.0, 'orbit_angle_deg': 40.0,
             'horizon_s': 1270.0, 'output_interval_s': 60.0, 'orbit_loads': loads, 'limits': {},
             'want_dense': True}
     fast = F.forecast(model, **args)
     monkeypatch.setattr(model, 'chain_segments',
-                        lambda *a: reference_chain(model, *a))
+                        lambda *a, **kw: reference_chain(model, *a))
     ref = F.forecast(model, **args)
     assert fast.nodalizations == ref.nodalizations
     np.testing.assert_allclose(fast.temperatures_k, ref.temperatures_k, rtol=0, atol=ATOL_K)

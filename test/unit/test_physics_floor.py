@@ -106,6 +106,7 @@ def test_above_the_threshold_the_prediction_is_the_floor_solve_and_says_so(
     want = create_model('lf', physics).predict(T0, Q, 50.0).temperatures_K
     assert pred.nodalization == lf
     assert np.array_equal(pred.temperatures_K, want)       # LF's solve, bit for bit
+    assert pred.floor_note == floored.floor_note(T0, Q) != ''
     assert not np.array_equal(bare.predict(T0, Q, 50.0).temperatures_K, want)
 
     def factory(n, phys, checkpoint=None):
@@ -139,6 +140,9 @@ def test_inside_the_data_the_prediction_is_unchanged_bit_for_bit(physics, train,
     a, nod_a = bare.predict_batch(T0, Q, 50.0)
     b, nod_b = floored.predict_batch(T0, Q, 50.0)
     assert np.array_equal(a, b) and nod_a == nod_b
+    one, one_bare = floored.predict(T0[0], Q[0], 50.0), bare.predict(T0[0], Q[0], 50.0)
+    assert np.array_equal(one.temperatures_K, one_bare.temperatures_K)
+    assert one.nodalization == one_bare.nodalization and one.floor_note == ''
     assert floored.floor_note(T0[0], Q[0]) == ''
 
 

@@ -132,11 +132,20 @@ def prepare_prediction(models: ModelSet, *, model: str, horizon_s: float,
 
 
 def finish_prediction(models: ModelSet, prep: PreparedPrediction, temperatures_k,
-                      nodalization, compute_time_s: float) -> PredictionResult:
-    """Check a solved request and build its result."""
+                      nodalization, compute_time_s: float,
+                      floor_note: str | None = None) -> PredictionResult:
+    """
+    Check a solved request and build its result.
+
+    ``floor_note``: the PIML model's physics-floor note for this request (None: asked of
+    the model).
+    """
     T = _check_output(models, prep.name, temperatures_k)
     mins, maxs, means = surface_stats(models.physics.sc, T)
-    floor = prep.model.floor_note(prep.T0, prep.Q) if hasattr(prep.model, 'floor_note') else ''
+    floor = floor_note
+    if floor is None:
+        floor = prep.model.floor_note(prep.T0, prep.Q) if hasattr(prep.model, 'floor_note') \
+            else ''
     if floor:
         models.count_floor(models.in_use(prep.name))
     return PredictionResult(model=models.in_use(prep.name), temperatures_k=T,
@@ -150,7 +159,7 @@ def solve_prepared(models: ModelSet, prep: PreparedPrediction) -> PredictionResu
     """Solve one prepared request."""
     pred = prep.model.predict(prep.T0, prep.Q, prep.horizon_s)
     return finish_prediction(models, prep, pred.temperatures_K, pred.nodalization,
-                             pred.compute_time_s)
+                             pred.compute_time_s, getattr(pred, 'floor_note', ''))
 
 
 def run_prediction(models: ModelSet, **request) -> PredictionResult:

@@ -33,10 +33,13 @@ leaves the floor when its state returns to the data.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+import time
+
 import numpy as np
 from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
 from thermal_piml_ros.common.cpu_threads import single_threaded_torch
-from thermal_piml_ros.models.base import ThermalModel
+from thermal_piml_ros.models.base import Prediction, ThermalModel
 from thermal_piml_ros.models.physical import LF_NODES
 from thermal_piml_ros.models.transfer_net import Featurizer, TransferInference, TransferNet
 from thermal_piml_ros.physics.batch_solver import BatchSolver, solve_one
@@ -58,6 +61,13 @@ DEFAULT_FLOOR = 'lf'
 # in LF's fixed layout (bit for bit the fixed model at that nodalization), a forecast
 # segment in the padded layout of the segment solver.
 FLOOR_INCREMENT = False
+
+
+@dataclass
+class PimlPrediction(Prediction):
+    """A PIML :class:`~.base.Prediction` with the physics floor's note ('' inside the data)."""
+
+    floor_note: str = ''
 
 
 @torch.no_grad()
@@ -158,7 +168,21 @@ class PimlModel(ThermalModel):
         nod = round_nodes(nodes, self.cfg.n_min, self.cfg.n_max)
         return nod, (None if shift is None else shift.numpy().astype(float))
 
+    def predict(self, T0, Q, horizon_s=None) -> Prediction:
+        """:meth:`~.base.ThermalModel.predict`, with ``floor_note`` (:meth:`floor_note`'s text)."""
+        t = time.perf_counter()
+        T, nods, decision = self.solve_batch(np.asarray(T0, float)[None],
+                                             np.asarray(Q, float)[None], horizon_s)
+        note = '' if decision is None or not decision.outside[0] else floor_text(
+            self.name, float(decision.score[0]), decision.threshold, self.floor_kind)
+        return PimlPrediction(self.name, np.asarray(T[0]), tuple(int(n) for n in nods[0]),
+                              time.perf_counter() - t, note)
+
     def predict_batch(self, T0, Q, horizon_s=None):
+        return self.solve_batch(T0, Q, horizon_s)[:2]
+
+    def solve_batch(self, T0, Q, horizon_s=None):
+        """:meth:`predict_batch` plus its :class:`~.novelty.FloorDecision` (or None)."""
         T0 = self.physics.check_dense('initial temperatures', T0, kelvin=True)
         Q = self.physics.check_dense('loads', Q, kelvin=False)
         T0, Q = np.atleast_2d(T0), np.atleast_2d(Q)
@@ -166,23 +190,35 @@ class PimlModel(ThermalModel):
         nods = [tuple(int(n) for n in row) for row in nod]
         steps = self.physics.n_steps(horizon_s)
         floored = np.zeros(len(nods), bool) if decision is None else decision.outside
-        if floored.all():        # the floor is LF's solve: fixed layout, LF's output form
-            out = self.physics.solve(T0, Q, self.floor_nodalization, horizon_s, layout='fixed')
+        if len(nods) == 1 and floored[0]:     # the floor is LF's solve (fixed layout)
+            out = self.floor_solve(T0, Q, floored, horizon_s)
         elif len(nods) == 1:
             out = solve_one(self.physics, nods[0], T0[0], Q[0], steps, self.cfg.increment)[None]
         else:
             if steps not in self._batch:
                 self._batch[steps] = BatchSolver(self.physics, steps * self.sc.solver.dt,
                                                  self.cfg.increment)
-            out = self._batch[steps].solve(T0, Q, nods)
-            if floored.any():
-                out[floored] = self.physics.solve(T0[floored], Q[floored],
-                                                  self.floor_nodalization, horizon_s,
-                                                  layout='fixed')
+            out = self.floor_solve(T0, Q, floored, horizon_s) if floored.all() else \
+                self._batch[steps].solve(T0, Q, nods)
+            if floored.any() and not floored.all():
+                out[floored] = self.floor_solve(T0, Q, floored, horizon_s)[floored]
         if shift is not None:
             out = out + shift[:, self.surface_of]
         self.last_nodes = int(self.sc.node_total(nods[-1]))
-        return out, nods
+        return out, nods, decision
+
+    def floor_solve(self, T0, Q, rows, horizon_s):
+        """
+        Return (B, N) with the floor's solve in the ``rows`` (bool (B,)) of dense T0, Q (B, N).
+
+        LF's solve at the floor nodalization, fixed layout, one request at a time (a
+        stacked rollout differs from single ones in the float32 radiation term).
+        """
+        out = np.zeros_like(T0)
+        for i in np.flatnonzero(rows):
+            out[i] = self.physics.solve(T0[i], Q[i], self.floor_nodalization, horizon_s,
+                                        layout='fixed')
+        return out
 
     def chain_segments(self, T0, Q_seg, bounds, seg_bounds, floor_log: list | None = None):
         """
