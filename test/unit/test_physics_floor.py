@@ -123,7 +123,7 @@ def test_above_the_threshold_the_prediction_is_the_floor_solve_and_says_so(
     assert res.message.startswith(f'{name}: input outside training data (novelty ')
     assert 'physics floor (lf nodalization, no shift)' in res.message
     assert '\n' not in res.message
-    assert ms.floor_snapshot() == {name: 1} and name in ms.floor_models()
+    assert ms.floor_snapshot() == {name: 1} and ms.floor_counts_of_served()[name] == 1
     inside = run_prediction(ms, model=name, horizon_s=50.0, initial_temperatures_k=train[0][3],
                             loads_w=train[1][3], beta_deg=0.0, orbit_angle_deg=0.0,
                             default_model=name, default_horizon_s=50.0,

@@ -134,6 +134,11 @@ class ModelSet:
         return [n for n in PIML_MODELS if n not in self.fallback_reasons and
                 getattr(self.models.get(n), 'novelty', None) is not None]
 
+    def floor_counts_of_served(self) -> dict:
+        """Return {model: requests served by its floor} for every model of :meth:`floor_models`."""
+        counts = self.floor_snapshot()
+        return {n: counts.get(n, 0) for n in self.floor_models()}
+
     def in_use(self, name: str) -> str:
         """Name of the model that actually answers for ``name``."""
         return self.fallback if name in self.fallback_reasons else name

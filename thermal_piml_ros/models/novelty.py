@@ -23,7 +23,7 @@ sample (brute force over the training split), so it is 0 on a training sample.
   vanishes where the data never went).
 
 Cost per request (one 830-node state of the default spacecraft; 2256 training
-samples): about 35 us (features 10 us, whitening 2 us, nearest neighbour 18 us; timeit,
+samples): about 50 us (features 11 us, whitening 2 us, nearest neighbour 17 us; timeit,
 docs/learning.md).
 """
 from __future__ import annotations

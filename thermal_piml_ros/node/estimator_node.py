@@ -537,8 +537,7 @@ class ThermalEstimatorNode(Node):
             estimator_model_in_use=self.models.in_use(v['estimator_model']),
             fallback_model=self.models.fallback,
             fallback_reasons=dict(self.models.fallback_reasons),
-            physics_floor={n: self.models.floor_snapshot().get(n, 0)
-                           for n in self.models.floor_models()},
+            physics_floor=self.models.floor_counts_of_served(),
             input_age_s=None if last_input is None else max(now_s - last_input, 0.0),
             input_timeout_s=v['input_timeout_s'], loads_source=source, clock_s=now_s,
             deadline_misses=misses, deadline_misses_recent=misses - self._misses_at_diag,
