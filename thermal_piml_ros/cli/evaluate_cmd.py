@@ -70,8 +70,8 @@ def add_arguments(p) -> None:
     ood.add_argument('--ood-only', action='store_true',
                      help='run only the out-of-distribution suite (not the held-out orbits)')
     ood.add_argument('--fit-novelty', action='store_true',
-                     help='evaluate nothing: fit the physics floor\'s novelty score on each PIML '
-                          'checkpoint\'s training split and store it in the checkpoint')
+                     help='evaluate nothing: fit the novelty score of the physics floor on the '
+                          'training split of each PIML checkpoint and store it there')
     add_spacecraft_argument(p)
 
 

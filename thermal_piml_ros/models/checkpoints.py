@@ -49,8 +49,9 @@ answering a request. PIML checkpoints also carry ``novelty``: the
 :class:`~.novelty.NoveltyScore` fitted on the training split (the physics floor of
 :class:`~.piml.PimlModel`); :func:`add_novelty` adds it to an existing checkpoint
 (``thermal-piml evaluate --fit-novelty``). A checkpoint without it still loads and its
-model has no floor (said once in the log). A truncated or unreadable file, one made for another spacecraft, or
-one whose shapes do not fit is refused with a one-line :class:`CheckpointError`.
+model has no floor (said once in the log). A truncated or unreadable file, one made for
+another spacecraft, or one whose shapes do not fit is refused with a one-line
+:class:`CheckpointError`.
 """
 from __future__ import annotations
 
