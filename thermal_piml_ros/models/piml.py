@@ -19,13 +19,28 @@ The transfer network picks an integer nodalization (and, for PIML-AS, per-surfac
 shifts) from the state and loads; the embedded FD solver runs at the **rounded** counts
 in the padded layout (one compiled function per padding bucket), and the shift is added
 per surface.
+
+**The physics floor**: a checkpoint with a novelty score
+(:class:`~.novelty.NoveltyScore`, fitted on the training split) has every request scored
+in :meth:`PimlModel.choose`. A request whose score is above the score's threshold is
+outside the training data: it is solved at the *floor nodalization* (:data:`FLOOR_KINDS`;
+default :data:`DEFAULT_FLOOR`, LF's) in LF's output form (:data:`FLOOR_INCREMENT`) with
+no shift, and the caller is told
+(:meth:`PimlModel.floor_note`). Below the threshold the PIML-AS shift is scaled by
+:meth:`~.novelty.NoveltyScore.shift_factor` (1 inside the data, 0 at the threshold).
+Forecasts decide per 50 s segment (:meth:`PimlModel.chain_segments`), so a forecast
+leaves the floor when its state returns to the data.
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
+import time
 
 import numpy as np
 from thermal_piml_ros.common.constants import DEFAULT_TEMPERATURE_K
 from thermal_piml_ros.common.cpu_threads import single_threaded_torch
-from thermal_piml_ros.models.base import ThermalModel
+from thermal_piml_ros.models.base import Prediction, ThermalModel
+from thermal_piml_ros.models.physical import LF_NODES
 from thermal_piml_ros.models.transfer_net import Featurizer, TransferInference, TransferNet
 from thermal_piml_ros.physics.batch_solver import BatchSolver, solve_one
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
@@ -36,6 +51,23 @@ WARM_NODALIZATIONS = 256    # networks built by PimlModel.warm_up (most frequent
 # PimlModel.choose rounds the fast path's node counts only when every count is at least this
 # far from a half-integer (the fast path differs from torch by < 1e-5 nodes); else torch.
 ROUND_MARGIN = 1e-3
+# The floor nodalization: 'lf' (LF's, LF_NODES per surface dimension), 'n_max' (the network's
+# largest count on every surface), 'dense' (the dense mesh). Measured on the OOD suite:
+# docs/learning.md.
+FLOOR_KINDS = ('lf', 'n_max', 'dense')
+DEFAULT_FLOOR = 'lf'
+# The floor solves in LF's output form (the coarse solution up-sampled), not the increment
+# form of the network (T0 + U (T_c - L T0), which keeps T0's fine structure): a prediction
+# in LF's fixed layout (bit for bit the fixed model at that nodalization), a forecast
+# segment in the padded layout of the segment solver.
+FLOOR_INCREMENT = False
+
+
+@dataclass
+class PimlPrediction(Prediction):
+    """A PIML :class:`~.base.Prediction` with the physics floor's note ('' inside the data)."""
+
+    floor_note: str = ''
 
 
 @torch.no_grad()
@@ -57,7 +89,7 @@ class PimlModel(ThermalModel):
     """PIML-A / PIML-AS: transfer network -> integer nodalization (+ shift) -> FD solve."""
 
     def __init__(self, physics: PhysicsSolver, net: TransferNet, name: str, checkpoint=None,
-                 nodalizations=()):
+                 nodalizations=(), novelty=None, floor: str | None = None):
         super().__init__(physics)
         single_threaded_torch()
         self.name = name
@@ -72,6 +104,9 @@ class PimlModel(ThermalModel):
         self.surface_of = np.repeat(np.arange(len(self.sc.surfaces)), np.diff(off))
         self.last_nodes = None
         self._batch = {}
+        self.novelty = novelty
+        self.floor_kind = DEFAULT_FLOOR if floor is None else floor
+        self.floor_nodalization = floor_nodalization(self.sc, self.cfg, self.floor_kind)
 
     def choose(self, T0, Q):
         """
@@ -79,10 +114,31 @@ class PimlModel(ThermalModel):
 
         PIML-A takes the one-call fast path (:class:`~.transfer_net.TransferInference`)
         unless a count lies within :data:`ROUND_MARGIN` of a half-integer (or is not
-        finite); then, and for PIML-AS, the torch network decides.
+        finite); then, and for PIML-AS, the torch network decides. Then the physics floor
+        (module docstring): a row outside the training data gets the floor nodalization
+        and no shift; a PIML-AS shift is scaled by the novelty's shift factor.
         """
+        return self.choose_with_floor(T0, Q)[:2]
+
+    def choose_with_floor(self, T0, Q):
+        """:meth:`choose` plus its :class:`~.novelty.FloorDecision` (None without a score)."""
+        T0, Q = np.atleast_2d(np.asarray(T0, float)), np.atleast_2d(np.asarray(Q, float))
+        if self.novelty is None:
+            return (*self._choose_net(T0, Q), None)
+        decision = self.novelty.floor(T0, Q)
+        if decision.outside.all():                # the network is not needed
+            return np.tile(np.asarray(self.floor_nodalization, np.int64), (len(T0), 1)), \
+                None, decision
+        nod, shift = self._choose_net(T0, Q)
+        if decision.outside.any():
+            nod = np.array(nod, copy=True)
+            nod[decision.outside] = self.floor_nodalization
+        if shift is not None and (decision.shift_factor != 1.0).any():
+            shift = shift * decision.shift_factor[:, None]
+        return nod, shift, decision
+
+    def _choose_net(self, T0, Q):
         if self.fast is not None:
-            T0, Q = np.atleast_2d(np.asarray(T0, float)), np.atleast_2d(np.asarray(Q, float))
             counts, sure = self.fast(T0, Q)
             if sure.all():
                 return counts, None
@@ -90,6 +146,19 @@ class PimlModel(ThermalModel):
                 counts[~sure] = self.choose_reference(T0[~sure], Q[~sure])[0]
                 return counts, None
         return self.choose_reference(T0, Q)
+
+    def floor_note(self, T0, Q) -> str:
+        """
+        Return '' inside the training data, else the one-line note of the physics floor.
+
+        ``T0``, ``Q``: one dense request (N,); the note names the score and threshold.
+        """
+        if self.novelty is None:
+            return ''
+        d = self.novelty.floor(np.atleast_2d(T0), np.atleast_2d(Q))
+        if not d.outside[0]:
+            return ''
+        return floor_text(self.name, float(d.score[0]), d.threshold, self.floor_kind)
 
     def choose_reference(self, T0, Q):
         """:meth:`choose` through the torch network (the reference path)."""
@@ -99,26 +168,59 @@ class PimlModel(ThermalModel):
         nod = round_nodes(nodes, self.cfg.n_min, self.cfg.n_max)
         return nod, (None if shift is None else shift.numpy().astype(float))
 
+    def predict(self, T0, Q, horizon_s=None) -> Prediction:
+        """:meth:`~.base.ThermalModel.predict`, with ``floor_note`` (:meth:`floor_note`'s text)."""
+        t = time.perf_counter()
+        T, nods, decision = self.solve_batch(np.asarray(T0, float)[None],
+                                             np.asarray(Q, float)[None], horizon_s)
+        note = '' if decision is None or not decision.outside[0] else floor_text(
+            self.name, float(decision.score[0]), decision.threshold, self.floor_kind)
+        return PimlPrediction(self.name, np.asarray(T[0]), tuple(int(n) for n in nods[0]),
+                              time.perf_counter() - t, note)
+
     def predict_batch(self, T0, Q, horizon_s=None):
+        return self.solve_batch(T0, Q, horizon_s)[:2]
+
+    def solve_batch(self, T0, Q, horizon_s=None):
+        """:meth:`predict_batch` plus its :class:`~.novelty.FloorDecision` (or None)."""
         T0 = self.physics.check_dense('initial temperatures', T0, kelvin=True)
         Q = self.physics.check_dense('loads', Q, kelvin=False)
         T0, Q = np.atleast_2d(T0), np.atleast_2d(Q)
-        nod, shift = self.choose(T0, Q)
+        nod, shift, decision = self.choose_with_floor(T0, Q)
         nods = [tuple(int(n) for n in row) for row in nod]
         steps = self.physics.n_steps(horizon_s)
-        if len(nods) == 1:
+        floored = np.zeros(len(nods), bool) if decision is None else decision.outside
+        if len(nods) == 1 and floored[0]:     # the floor is LF's solve (fixed layout)
+            out = self.floor_solve(T0, Q, floored, horizon_s)
+        elif len(nods) == 1:
             out = solve_one(self.physics, nods[0], T0[0], Q[0], steps, self.cfg.increment)[None]
         else:
             if steps not in self._batch:
                 self._batch[steps] = BatchSolver(self.physics, steps * self.sc.solver.dt,
                                                  self.cfg.increment)
-            out = self._batch[steps].solve(T0, Q, nods)
+            out = self.floor_solve(T0, Q, floored, horizon_s) if floored.all() else \
+                self._batch[steps].solve(T0, Q, nods)
+            if floored.any() and not floored.all():
+                out[floored] = self.floor_solve(T0, Q, floored, horizon_s)[floored]
         if shift is not None:
             out = out + shift[:, self.surface_of]
         self.last_nodes = int(self.sc.node_total(nods[-1]))
-        return out, nods
+        return out, nods, decision
 
-    def chain_segments(self, T0, Q_seg, bounds, seg_bounds):
+    def floor_solve(self, T0, Q, rows, horizon_s):
+        """
+        Return (B, N) with the floor's solve in the ``rows`` (bool (B,)) of dense T0, Q (B, N).
+
+        LF's solve at the floor nodalization, fixed layout, one request at a time (a
+        stacked rollout differs from single ones in the float32 radiation term).
+        """
+        out = np.zeros_like(T0)
+        for i in np.flatnonzero(rows):
+            out[i] = self.physics.solve(T0[i], Q[i], self.floor_nodalization, horizon_s,
+                                        layout='fixed')
+        return out
+
+    def chain_segments(self, T0, Q_seg, bounds, seg_bounds, floor_log: list | None = None):
         """
         Chain segments [seg_bounds[s], seg_bounds[s + 1]] (solver steps) with loads Q_seg[s].
 
@@ -127,7 +229,8 @@ class PimlModel(ThermalModel):
         with a dense state at every piece end (the ``bounds`` inside it; every segment bound
         is a piece bound): the steps of :meth:`predict` over the segment, split there. A
         PIML-AS shift enters the states inside a segment in proportion to the time elapsed
-        in it (all of it at its end).
+        in it (all of it at its end). ``floor_log``: if given, receives one (segment,
+        novelty score) per segment that took the physics floor.
 
         Returns (dense states (M, N) at bounds[1:], the nodalization of every segment).
         """
@@ -142,12 +245,15 @@ class PimlModel(ThermalModel):
             a, b = seg_bounds[s], seg_bounds[s + 1]
             k, k_end = first[s], first[s + 1]
             sub = steps[k:k_end]
-            nod_rows, shift = self.choose(T[None], Q_seg[s][None])
+            nod_rows, shift, decision = self.choose_with_floor(T[None], Q_seg[s][None])
             nod = tuple(int(n) for n in nod_rows[0])
+            floored = decision is not None and bool(decision.outside[0])
+            if floor_log is not None and floored:
+                floor_log.append((s, float(decision.score[0])))
             net = physics.padded_network(nod)
             physics.check_stable(net, T)
             dense = solve_segment(net, separable_maps(sc, nod, net.n_pad), T, Q_seg[s], sub,
-                                  self.cfg.increment)
+                                  self.increment(floored))
             if shift is not None:
                 dense = dense + (np.cumsum(sub) / (b - a))[:, None] * shift[0][self.surface_of]
             out[k:k_end] = dense
@@ -155,15 +261,24 @@ class PimlModel(ThermalModel):
             nods.append(list(nod))
         return out, nods
 
-    def warm_up_segments(self, nodalizations, pieces=(2,)) -> None:
-        """Compile :meth:`chain_segments`' segment solve at ``nodalizations`` (one per bucket)."""
+    def increment(self, floored: bool) -> bool:
+        """Return the solver output form: the network's, or the floor's (FLOOR_INCREMENT)."""
+        return FLOOR_INCREMENT if floored else self.cfg.increment
+
+    def warm_up_segments(self, nodalizations, pieces=(2,), increment=None) -> None:
+        """
+        Compile :meth:`chain_segments`' segment solve at ``nodalizations`` (one per bucket).
+
+        ``increment``: the output form (default the network's).
+        """
         sc = self.sc
+        increment = self.cfg.increment if increment is None else increment
         T0, Q = np.full(sc.n_dense, DEFAULT_TEMPERATURE_K), np.zeros(sc.n_dense)
         for nod in nodalizations:
             net = self.physics.padded_network(tuple(nod))
             for k in pieces:
                 solve_segment(net, separable_maps(sc, net.nodalization, net.n_pad), T0, Q,
-                              [1] * k, self.cfg.increment)
+                              [1] * k, increment)
 
     def warm_up(self) -> None:
         """
@@ -177,9 +292,30 @@ class PimlModel(ThermalModel):
         self.choose_reference(np.full((1, N), DEFAULT_TEMPERATURE_K), np.zeros((1, N)))
         for nod in self.nodalizations[:WARM_NODALIZATIONS]:
             self.physics.padded_network(nod)
+        if self.novelty is not None:           # the floor's solve (LF's)
+            self.physics.solve(np.full(N, DEFAULT_TEMPERATURE_K), np.zeros(N),
+                               self.floor_nodalization, None, layout='fixed')
 
 
 def round_nodes(nodes, n_min: int, n_max: int) -> np.ndarray:
     """(B, S) integer nodalizations used at inference (round half up, clipped)."""
     n = nodes.detach().cpu().numpy() if isinstance(nodes, torch.Tensor) else np.asarray(nodes)
     return np.clip(np.floor(n + 0.5), n_min, n_max).astype(np.int64)
+
+
+def floor_nodalization(sc, cfg, kind: str) -> tuple:
+    """Return the floor nodalization ``kind`` (one of :data:`FLOOR_KINDS`) of ``sc``."""
+    lim = sc.node_limits
+    if kind == 'lf':
+        return sc.uniform_nodalization(min(max(LF_NODES, lim.min), lim.max))
+    if kind == 'n_max':
+        return sc.check_nodalization([min(int(cfg.n_max), lim.max)] * len(sc.surfaces))
+    if kind == 'dense':
+        return tuple(sc.dense_nodalization)
+    raise ValueError(f'physics floor must be one of {", ".join(FLOOR_KINDS)}, got {kind!r}')
+
+
+def floor_text(name: str, score: float, threshold: float, kind: str) -> str:
+    """Return the one-line note of a request served by the physics floor."""
+    return (f'{name}: input outside training data (novelty {score:.3g} > {threshold:.3g}): '
+            f'physics floor ({kind} nodalization, no shift)')
