@@ -211,3 +211,25 @@ def case_spacecraft(case: dict, case_path):
         alt = pathlib.Path(case_path).resolve().parent / p
         p = alt if alt.exists() else p
     return p
+
+
+def add_bounds_argument(parser) -> None:
+    """Add ``--bounds FILE``: the error bounds file (default: next to the checkpoint)."""
+    parser.add_argument('--bounds', default=None, metavar='FILE',
+                        help='error bounds file (default: error_bounds.json in the folder of '
+                             'the checkpoint, or the shipped models/; absent: no bounds)')
+
+
+def served_bounds(sc, model: str, checkpoint=None, path=None):
+    """
+    Return the :class:`~thermal_piml_ros.models.error_bounds.ServedBounds` of one model.
+
+    ``checkpoint`` None: the learned model's default checkpoint. A bounds file that
+    cannot be used (another spacecraft, malformed) raises ValueError (one line).
+    """
+    from thermal_piml_ros.models.checkpoints import default_checkpoint
+    from thermal_piml_ros.models.error_bounds import bounds_path, load_served_bounds
+    from thermal_piml_ros.models.names import LEARNED_MODELS
+    ckpt = checkpoint or (default_checkpoint(model) if model in LEARNED_MODELS else None)
+    where = path or bounds_path(checkpoint or ckpt)
+    return load_served_bounds(where, sc, {model: ckpt} if ckpt else None)

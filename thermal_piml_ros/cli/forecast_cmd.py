@@ -23,7 +23,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from thermal_piml_ros.cli.common import case_spacecraft, emit_json, read_json
+from thermal_piml_ros.cli.common import (add_bounds_argument, case_spacecraft, emit_json,
+                                         read_json, served_bounds)
 from thermal_piml_ros.common.io_utils import atomic_path
 from thermal_piml_ros.common.paths import shipped
 from thermal_piml_ros.estimation.forecast import forecast, MAX_OUTPUTS, periodic_state
@@ -56,6 +57,7 @@ def add_arguments(p) -> None:
     p.add_argument('--dense', action='store_true',
                    help=f'add temperatures_K[T][N] (the dense field at every output time; '
                         f'at most {MAX_OUTPUTS} times)')
+    add_bounds_argument(p)
 
 
 def _number(case: dict, key: str, default=None) -> float:
@@ -105,6 +107,7 @@ def run(args) -> int:
                                      sc.surface_names)
     physics = PhysicsSolver(sc)
     model = create_model(args.model, physics, checkpoint=args.checkpoint)
+    served = served_bounds(sc, args.model, args.checkpoint, args.bounds)
     BetaGrid(sc).install()      # the node's loads (radiation.beta_grid): the same answers
     orbit_loads = default_orbit_loads(sc)
     if case['initial_temperatures_k'] is None:
@@ -115,6 +118,7 @@ def run(args) -> int:
     # forecast itself, as a long-running process (the node) would see it.
     forecast(model, **kwargs)
     result = forecast(model, **kwargs)
+    result.set_bounds(*served.lookup(result.model, result.times_s))
     if args.plot:
         plot_forecast(result, limits, args.plot)
     emit_json(result.as_dict(dense=args.dense), args.out)

@@ -54,6 +54,8 @@ COMMANDS = {
     'train': ('thermal_piml_ros.cli.train_cmd', 'train piml-a, piml-as or ann'),
     'evaluate': ('thermal_piml_ros.cli.evaluate_cmd',
                  'all models on the held-out orbits: report + plots'),
+    'bounds': ('thermal_piml_ros.cli.bounds_cmd',
+               'fit the error bounds of every model (split conformal): error_bounds.json'),
     'bench': ('thermal_piml_ros.cli.bench_cmd', 'timing of every model (JSON)'),
     'calibrate': ('thermal_piml_ros.cli.calibrate_cmd',
                   "fit the spacecraft file's physical parameters to data (calibrated YAML)"),

@@ -18,9 +18,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from thermal_piml_ros.cli.common import case_spacecraft, emit_json, read_json
+from thermal_piml_ros.cli.common import (add_bounds_argument, case_spacecraft, emit_json,
+                                         read_json, served_bounds)
 from thermal_piml_ros.common.io_utils import check_output_file
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
+from thermal_piml_ros.models.error_bounds import bound_fields
 from thermal_piml_ros.models.names import MODEL_NAMES
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
@@ -38,6 +40,7 @@ def add_arguments(p) -> None:
     p.add_argument('--checkpoint', default=None, help='checkpoint for piml-a/piml-as/ann '
                                                       '(default: the shipped one)')
     p.add_argument('--out', default=None, help='write the JSON here (default: stdout)')
+    add_bounds_argument(p)
 
 
 def _number_list(case: dict, key: str) -> np.ndarray:
@@ -84,5 +87,7 @@ def run(args) -> int:
     model.predict(T0, Q, horizon)
     pred = model.predict(T0, Q, horizon)
     check_prediction_output(pred.model, pred.temperatures_K, sc)
-    emit_json(pred.as_dict(sc), args.out)
+    bounds, coverage, note = served_bounds(sc, args.model, args.checkpoint, args.bounds).lookup(
+        pred.model, horizon)
+    emit_json(dict(pred.as_dict(sc), **bound_fields(bounds, coverage, note)), args.out)
     return 0

@@ -63,6 +63,7 @@ from thermal_piml_ros.geometry.mesh import surface_node_areas
 from thermal_piml_ros.geometry.orbit import eclipse_half_angle_deg, orbit_period_s
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.models.base import ThermalModel
+from thermal_piml_ros.models.error_bounds import bound_fields, NO_BOUNDS
 from thermal_piml_ros.models.names import PIML_MODELS
 from thermal_piml_ros.models.physical import FixedNodalizationModel
 from thermal_piml_ros.models.piml import PimlModel
@@ -107,6 +108,15 @@ class ForecastResult:
     temperatures_k: np.ndarray | None = None     # (T, N) when asked
     message: str = 'ok'
     initial_state: str = 'given'   # 'given' or how the default state was made
+    error_bounds_k: np.ndarray | None = None     # (T, 3, S) bounds on |error| of min/max/mean
+    coverage: float = math.nan     # the stated coverage of error_bounds_k
+    bounds_note: str = NO_BOUNDS   # 'ok' with bounds, else why there are none
+
+    def set_bounds(self, bounds, coverage: float, note: str = '') -> None:
+        """Attach the (T, 3, S) error bounds at the output times (None: none, ``note`` why)."""
+        self.error_bounds_k = None if bounds is None else np.asarray(bounds, float)
+        self.coverage = float(coverage)
+        self.bounds_note = 'ok' if bounds is not None else (note or NO_BOUNDS)
 
     def as_dict(self, dense: bool = False) -> dict:
         """Return the JSON of ``thermal-piml forecast`` (keys as the issue lists)."""
@@ -119,6 +129,7 @@ class ForecastResult:
                'first_error_s': self.first_error_s,
                'nodalizations': [list(map(int, n)) for n in self.nodalizations],
                'compute_time_s': float(self.compute_time_s)}
+        out.update(bound_fields(self.error_bounds_k, self.coverage, self.bounds_note))
         if dense:
             out['temperatures_K'] = self.temperatures_k.tolist()
         return out

@@ -82,6 +82,7 @@ from thermal_piml_ros.estimation.model_set import default_orbit_loads, ModelSet
 from thermal_piml_ros.estimation.prediction_service import prepare_prediction, solve_prepared
 from thermal_piml_ros.estimation.request_pool import RequestPool
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
+from thermal_piml_ros.models.error_bounds import bounds_path, load_served_bounds, ServedBounds
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.node import diagnostics, parameters
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
@@ -183,6 +184,7 @@ class ThermalEstimatorNode(Node):
         for name, reason in self.models.fallback_reasons.items():
             self.get_logger().warning(f'{name} unavailable, falling back to '
                                       f'{self.models.fallback}: {reason}')
+        self.error_bounds = self._load_error_bounds(resolved)
         core_log = logging.getLogger('thermal_piml_ros')
         core_log.setLevel(logging.INFO)
         core_log.propagate = False
@@ -562,6 +564,25 @@ class ThermalEstimatorNode(Node):
         self.diag_pub.publish(diagnostics.to_msg(statuses, now.to_msg()))
 
     # ------------------------------------------------------------------ service
+    def _load_error_bounds(self, checkpoints: dict) -> ServedBounds:
+        """
+        Load error_bounds.json from the folder of piml-a's checkpoint (else shipped models/).
+
+        A file that cannot be used is a warning: the node serves without bounds.
+        """
+        path = bounds_path(checkpoints.get('piml-a'))
+        try:
+            served = load_served_bounds(path, self.sc, checkpoints)
+        except (ValueError, OSError) as exc:
+            self.get_logger().warning(f'no error bounds: {one_line(exc)}')
+            return ServedBounds(None, checkpoints, one_line(exc))
+        if served.bounds is None:
+            self.get_logger().info(f'no error bounds ({served.why})')
+        return served
+
+    def _with_bounds_note(self, message: str, note: str) -> str:
+        return message if not note else f'{message}; {note}'
+
     def _current_estimate(self) -> np.ndarray:
         with self.lock:
             return self.estimator.T.copy()
@@ -616,6 +637,14 @@ class ThermalEstimatorNode(Node):
         response.surface_max_k = f64(res.surface_max_k)
         response.surface_mean_k = f64(res.surface_mean_k)
         response.compute_time_s = float(res.compute_time_s)
+        bounds, coverage, note = self.error_bounds.lookup(res.model, prep.horizon_s)
+        if bounds is not None:
+            response.surface_error_bound_k = f64(bounds.max(axis=0))
+            response.surface_min_error_bound_k = f64(bounds[0])
+            response.surface_max_error_bound_k = f64(bounds[1])
+            response.surface_mean_error_bound_k = f64(bounds[2])
+        response.coverage = float(coverage)
+        response.message = self._with_bounds_note(response.message, note)
         return response
 
     def forecast_callback(self, request, response):
@@ -674,6 +703,14 @@ class ThermalEstimatorNode(Node):
         response.segment_end_s = f64(res.segment_end_s)
         response.nodalizations = i32(np.asarray(res.nodalizations, int).reshape(-1))
         response.compute_time_s = float(res.compute_time_s)
+        bounds, coverage, note = self.error_bounds.lookup(res.model, res.times_s)
+        if bounds is not None:                 # (T, 3, S) -> T * S row-major
+            response.surface_error_bound_k = f64(bounds.max(axis=1).reshape(-1))
+            response.surface_min_error_bound_k = f64(bounds[:, 0].reshape(-1))
+            response.surface_max_error_bound_k = f64(bounds[:, 1].reshape(-1))
+            response.surface_mean_error_bound_k = f64(bounds[:, 2].reshape(-1))
+        response.coverage = float(coverage)
+        response.message = self._with_bounds_note(response.message, note)
         return response
 
 

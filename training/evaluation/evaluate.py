@@ -53,6 +53,8 @@ from thermal_piml_ros.common.io_utils import to_jsonable, write_json_atomic, wri
 from thermal_piml_ros.models.registry import model_from_checkpoint
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 from thermal_piml_ros.training.dataset_format import Dataset
+from thermal_piml_ros.training.evaluation.bounds import (heldout_coverage, load_for_evaluation,
+                                                         ood_coverage)
 from thermal_piml_ros.training.evaluation.figures import (fig_contours, fig_histograms,
                                                           fig_orbit_error, fig_rollout,
                                                           fig_surface_mae)
@@ -81,19 +83,29 @@ def evaluate_source(physics: PhysicsSolver, ds: Dataset, source: str, checkpoint
         raise ValueError(f'dataset has no held-out (odd-orbit) samples of source {source!r}')
     models, missing = build_models(physics, source, checkpoints, models_dir)
     out = {'source': source, 'dataset_label': source_label(source), 'unavailable': missing}
+    bounds, out['error_bounds'] = load_for_evaluation(physics.sc, models_dir)
     if in_distribution:
         out.update(held_out_metrics(physics, ds, source, models, report_dir, rollout, progress,
-                                    models_dir))
+                                    models_dir, bounds=bounds, checkpoints=checkpoints,
+                                    orbit_loads=orbit_loads))
     if ood:
         out['ood'] = run_ood(physics, data, source, models, orbit_loads=orbit_loads,
-                             suite=ood_suite, progress=progress)
+                             suite=ood_suite, progress=progress,
+                             bound_coverage=None if bounds is None else ood_coverage(
+                                 bounds, source, checkpoints, models_dir))
     return out
 
 
 def held_out_metrics(physics: PhysicsSolver, ds: Dataset, source: str, models: dict,
                      report_dir=None, rollout: bool = True, progress=None,
-                     models_dir=None) -> dict:
-    """Metrics of ``models`` on the held-out orbits of ``source`` (and the figures)."""
+                     models_dir=None, bounds=None, checkpoints=None, orbit_loads=None) -> dict:
+    """
+    Metrics of ``models`` on the held-out orbits of ``source`` (and the figures).
+
+    With ``bounds`` (an ErrorBounds), each model's ``bound_coverage`` on the coverage-test
+    half of the held-out orbits (:func:`.bounds.heldout_coverage`; rollouts when
+    ``rollout``).
+    """
     sc = physics.sc
     test = ds.by_source(source).split('test')
     label = source_label(source)
@@ -106,6 +118,17 @@ def held_out_metrics(physics: PhysicsSolver, ds: Dataset, source: str, models: d
     in_range = np.ones(len(test), bool) if len(train_betas) == 0 else \
         (test.beta_deg >= train_betas.min() - 1e-9) & (test.beta_deg <= train_betas.max() + 1e-9)
     metrics = {n: r.metrics(sc, test.T_target, test.orbit, in_range) for n, r in results.items()}
+    if bounds is not None:
+        if orbit_loads is None:
+            from thermal_piml_ros.estimation.model_set import default_orbit_loads
+            orbit_loads = default_orbit_loads(sc)
+        cov = heldout_coverage(bounds, models, {n: r.pred for n, r in results.items()}, test,
+                               source, orbit_loads, checkpoints=checkpoints,
+                               models_dir=models_dir, rollouts=rollout, progress=progress)
+        for n, rep in cov.items():
+            metrics[n].update(bound_coverage=rep['bound_coverage'],
+                              bound_coverage_by_quantity=rep['by_quantity'],
+                              bound_coverage_by_horizon_s=rep['by_horizon_s'])
     ref = {'lf-increment': run_model(LfIncrementModel(physics), test).metrics(
         sc, test.T_target, test.orbit, in_range)}
     residual = residual_ann_checkpoint(source, models_dir)

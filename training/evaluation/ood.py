@@ -401,7 +401,8 @@ class ReferenceTruth:
 
 
 def run_suite(physics: PhysicsSolver, models: dict, orbit_loads: Callable, truth, *,
-              cases=None, skipped=None, train=None, heldout=None, progress=None) -> dict:
+              cases=None, skipped=None, train=None, heldout=None, progress=None,
+              bound_coverage=None) -> dict:
     """
     Run every model of ``models`` ({name: ThermalModel}) on the suite; return the JSON part.
 
@@ -409,6 +410,9 @@ def run_suite(physics: PhysicsSolver, models: dict, orbit_loads: Callable, truth
     :param cases: from :func:`build_cases` (default: the whole suite).
     :param train, heldout: the source's training and held-out :class:`Dataset` for
         :func:`distribution_check` (skipped when not given).
+    :param bound_coverage: (model, sc, pred, truth, rows_s) -> dict or None: the coverage
+        of the model's error bounds, added to its metrics
+        (:func:`thermal_piml_ros.training.evaluation.bounds.ood_coverage`).
 
     A step scenario's horizons share one forecast (and one truth) to the longest horizon.
     """
@@ -437,6 +441,9 @@ def run_suite(physics: PhysicsSolver, models: dict, orbit_loads: Callable, truth
             for name, pred in states.items():
                 entry[name] = {'failed': pred} if isinstance(pred, str) else \
                     case_metrics(sc, pred[sel], T_true[sel])
+                if bound_coverage is not None and not isinstance(pred, str):
+                    entry[name].update(bound_coverage(name, sc, pred[sel], T_true[sel],
+                                                      np.asarray(case.rows_s, float)) or {})
             lf = entry.get('lf', {}).get('mae_K')
             worse = [] if lf is None else sorted(
                 n for n, m in entry.items() if n != 'lf' and ('failed' in m or m['mae_K'] > lf))
@@ -556,7 +563,7 @@ def reference_view_factors(sc: Spacecraft) -> tuple:
 
 
 def run_ood(physics: PhysicsSolver, data, source: str, models: dict, *, orbit_loads=None,
-            suite=None, progress=None, view_factors=None) -> dict:
+            suite=None, progress=None, view_factors=None, bound_coverage=None) -> dict:
     """
     Run the suite for one data source of ``evaluate`` (``ood`` of its JSON).
 
@@ -566,6 +573,7 @@ def run_ood(physics: PhysicsSolver, data, source: str, models: dict, *, orbit_lo
     :param suite: keyword arguments of :func:`build_cases` (a reduced suite).
     :param view_factors: of the reference solver (source ``td``; default
         :func:`reference_view_factors`).
+    :param bound_coverage: the error bounds' coverage hook of :func:`run_suite`.
     """
     sc = physics.sc
     if orbit_loads is None:
@@ -578,6 +586,7 @@ def run_ood(physics: PhysicsSolver, data, source: str, models: dict, *, orbit_lo
         truth = HfTruth(physics)
     cases, skipped = build_cases(physics, orbit_loads, **dict(suite or {}))
     out = run_suite(physics, models, orbit_loads, truth, cases=cases, skipped=skipped,
-                    train=data.split('train'), heldout=data.split('test'), progress=progress)
+                    train=data.split('train'), heldout=data.split('test'), progress=progress,
+                    bound_coverage=bound_coverage)
     out['source'] = source
     return out

@@ -1,0 +1,245 @@
+"""Error bounds: the conformal quantile, coverage, the lookup, the bounds file, the CLI fields."""
+import json
+import math
+
+from helpers import run_cli
+from hypothesis import given, settings, strategies as st
+import numpy as np
+import pytest
+
+from thermal_piml_ros.common.paths import shipped
+from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
+from thermal_piml_ros.models.checkpoints import default_checkpoint
+from thermal_piml_ros.models.error_bounds import (bound_fields, BOUNDS_FORMAT, BOUNDS_VERSION,
+                                                  BoundTable, conformal_quantile, ErrorBounds,
+                                                  file_sha256, load_served_bounds, QUANTITIES,
+                                                  ServedBounds)
+from thermal_piml_ros.models.names import LEARNED_MODELS, MODEL_NAMES
+from thermal_piml_ros.training.evaluation.bounds import (coverage_report, fit_table,
+                                                         rollout_bins)
+
+N, S = 830, 11
+
+
+@pytest.fixture(scope='module')
+def sc():
+    return load_spacecraft(shipped('config', 'spacecraft.yaml'))
+
+
+# ---------------------------------------------------------------------------- the quantile
+def test_conformal_quantile_uses_the_finite_sample_rank():
+    r = -np.arange(1.0, 11.0)            # |r| = 1..10, n = 10
+    assert conformal_quantile(r, 0.9) == 10.0      # k = ceil(11 * 0.9) = 10
+    assert conformal_quantile(r, 0.8) == 9.0       # k = ceil(11 * 0.8) = 9
+    assert conformal_quantile(r, 0.5) == 6.0       # k = ceil(5.5) = 6, not the median 5.5
+    assert conformal_quantile(np.arange(1.0, 10.0), 0.9) == 9.0   # k = ceil(9.0) = 9 exactly
+    assert math.isinf(conformal_quantile(np.arange(1.0, 6.0), 0.9))  # k = 6 > n = 5
+    np.testing.assert_array_equal(conformal_quantile(np.array([[1.0, -5.0], [3.0, 2.0],
+                                                               [2.0, 4.0]]), 0.5), [2.0, 4.0])
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-1e3, 1e3, allow_nan=False), min_size=9, max_size=300),
+       st.sampled_from([0.5, 0.8, 0.9, 0.95]))
+def test_the_bound_covers_at_least_the_stated_fraction_of_the_calibration_set(res, coverage):
+    r = np.asarray(res)
+    q = conformal_quantile(r, coverage)
+    if math.isinf(q):
+        assert math.ceil((len(r) + 1) * coverage - 1e-9) > len(r)
+        return
+    assert np.mean(np.abs(r) <= q) >= coverage
+    assert q in np.abs(r)
+
+
+def test_coverage_on_new_exchangeable_residuals_is_the_stated_one():
+    # Mean coverage over many calibration draws is k / (n + 1) in [0.9, 0.9 + 1/(n+1)];
+    # 400 draws of n = 200 and 2000 new residuals each: within 0.01 of that.
+    rng = np.random.default_rng(3)
+    n, trials = 200, 400
+    got = []
+    for _ in range(trials):
+        q = conformal_quantile(rng.standard_t(3, n), 0.9)
+        got.append(np.mean(np.abs(rng.standard_t(3, 2000)) <= q))
+    assert 0.9 - 0.01 <= np.mean(got) <= 0.9 + 1 / (n + 1) + 0.01
+    assert np.min(got) > 0.8             # a single draw: within a few standard deviations
+
+
+# ---------------------------------------------------------------------------- the table
+def table(bound_k=None, horizon=(50.0, 300.0, 900.0)):
+    b = np.asarray(bound_k if bound_k is not None else
+                   np.array([1.0, 2.0, 4.0])[:, None, None] * np.ones((3, len(QUANTITIES), S)))
+    return BoundTable('lf', 'python', 'learned', 0.9, np.asarray(horizon), b)
+
+
+def test_lookup_interpolates_monotonically_in_the_horizon():
+    t = table()
+    np.testing.assert_allclose(t.at(0.0), 0.0)
+    np.testing.assert_allclose(t.at(50.0), 1.0)
+    np.testing.assert_allclose(t.at(175.0), 1.5)
+    np.testing.assert_allclose(t.at(900.0), 4.0)
+    np.testing.assert_allclose(t.at(1500.0), 6.0)          # last slope 2 K per 600 s, continued
+    grid = np.linspace(0.0, 5000.0, 401)
+    b = t.at(grid)
+    assert b.shape == (401, len(QUANTITIES), S)
+    assert np.all(np.diff(b, axis=0) >= 0)
+    assert t.surface_bound(300.0).shape == (S,)
+    with pytest.raises(ValueError):
+        t.at(-1.0)
+
+
+def test_fit_makes_the_bounds_non_decreasing_and_skips_thin_bins():
+    rng = np.random.default_rng(0)
+    res = {50.0: rng.random((500, 3, S)) * 2.0,      # larger errors at 50 s than at 300 s
+           300.0: rng.random((500, 3, S)),
+           900.0: rng.random((5, 3, S))}             # too few for coverage 0.9: left out
+    fit = fit_table(res, 0.9)
+    assert fit['horizon_s'] == [50.0, 300.0] and fit['n'] == [500, 500]
+    b = np.asarray(fit['bound_K'])
+    assert np.all(b[1] == b[0]) and np.all(b[0] > 1.5)
+    rep = coverage_report(BoundTable('x', 'python', 'learned', 0.9, np.array([50.0, 300.0]),
+                                     b).at, {50.0: res[50.0]})
+    assert rep['bound_coverage'] >= 0.9 and set(rep['by_quantity']) == set(QUANTITIES)
+
+
+def test_rollout_bins_are_whole_sample_intervals_or_whole_segments():
+    times, interval = rollout_bins('lf', 60.3, 50.0, 0.1, (300, 900, 1800, 5400))
+    np.testing.assert_allclose(times, [301.5, 904.5, 1809.0, 5427.0])
+    assert interval == pytest.approx(301.5)
+    times, interval = rollout_bins('ann', 60.3, 50.0, 0.1, (300, 900, 1800, 5400))
+    np.testing.assert_allclose(times, [300.0, 900.0, 1800.0, 5400.0])
+    assert interval == pytest.approx(300.0)
+
+
+# ---------------------------------------------------------------------------- the file
+def bounds_file(path, sc, models=('lf', 'piml-a'), **over):
+    entries = []
+    for i, m in enumerate(models):
+        ckpt = default_checkpoint(m) if m in LEARNED_MODELS else None
+        b = (0.1 * (i + 1) * np.array([1.0, 3.0, 5.0])[:, None, None] *
+             np.ones((3, 3, S)) * np.arange(1, S + 1))
+        entries.append({'model': m, 'source': 'python', 'regime': 'learned',
+                        'checkpoint': '' if ckpt is None else ckpt.name,
+                        'checkpoint_sha256': '' if ckpt is None else file_sha256(ckpt),
+                        'horizon_s': [50.0, 300.0, 900.0], 'bound_K': b.tolist(),
+                        'n': [100, 100, 100]})
+    data = {'format': BOUNDS_FORMAT, 'version': BOUNDS_VERSION, 'coverage': 0.9,
+            'spacecraft_sha256': sc.sha256, 'surface_names': list(sc.surface_names),
+            'entries': entries}
+    data.update(over)
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_a_table_applies_only_to_its_checkpoint_and_fallback_uses_lf(sc, tmp_path):
+    f = bounds_file(tmp_path / 'error_bounds.json', sc)
+    b = ErrorBounds.load(f, sc)
+    sha = file_sha256(default_checkpoint('piml-a'))
+    assert b.find('piml-a', sha).model == 'piml-a'
+    assert b.find('piml-a', '0' * 64) is None                    # another checkpoint
+    assert b.find('piml-a', sha, regime='fallback').model == 'lf'
+    served = load_served_bounds(f, sc, {'piml-a': default_checkpoint('piml-a')})
+    bounds, cov, note = served.lookup('piml-a', 50.0)
+    assert bounds.shape == (3, S) and cov == 0.9 and note == ''
+    bounds, cov, note = served.lookup('piml-as', 50.0)
+    assert bounds is None and math.isnan(cov) and note.startswith('no error bounds')
+    none = load_served_bounds(tmp_path / 'missing.json', sc)
+    assert none.lookup('lf', 50.0)[0] is None and 'no bounds file' in none.lookup('lf', 50)[2]
+
+
+@pytest.mark.parametrize('change, words', [
+    ({'spacecraft_sha256': 'ab' * 32}, 'another spacecraft'),
+    ({'format': 'x'}, 'not an error bounds file'),
+    ({'coverage': 1.5}, 'coverage'),
+])
+def test_an_unusable_bounds_file_is_refused_in_one_line(sc, tmp_path, change, words):
+    f = bounds_file(tmp_path / 'error_bounds.json', sc, **change)
+    with pytest.raises(ValueError) as exc:
+        ErrorBounds.load(f, sc)
+    assert words in str(exc.value) and '\n' not in str(exc.value)
+
+
+def test_a_decreasing_table_is_refused(sc, tmp_path):
+    f = bounds_file(tmp_path / 'error_bounds.json', sc)
+    data = json.loads(f.read_text())
+    data['entries'][0]['bound_K'][2] = data['entries'][0]['bound_K'][0]
+    f.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match='non-decreasing'):
+        ErrorBounds.load(f, sc)
+
+
+def test_bound_fields_give_the_largest_of_the_three_and_say_none_otherwise():
+    b = np.stack([np.full(S, 1.0), np.full(S, 3.0), np.full(S, 2.0)])
+    out = bound_fields(b, 0.9, '')
+    assert out['surface_error_bound_K'] == [3.0] * S and out['coverage'] == 0.9
+    assert out['surface_min_error_bound_K'] == [1.0] * S and out['error_bounds'] == 'ok'
+    none = bound_fields(None, math.nan, 'no error bounds (no bounds file)')
+    assert none['surface_error_bound_K'] == [] and none['coverage'] is None
+    assert 'no error bounds' in none['error_bounds']
+    assert ServedBounds(None).lookup('lf', [0.0, 50.0])[0] is None
+
+
+def test_the_shipped_bounds_file_fits_the_shipped_spacecraft_and_checkpoints(sc):
+    path = shipped('models', 'error_bounds.json')
+    b = ErrorBounds.load(path, sc)
+    assert b.coverage == 0.9
+    sources = {'python', 'td'}
+    for name in MODEL_NAMES:
+        for source in sources:
+            found = [t for t in b.tables if t.model == name and t.source == source]
+            assert len(found) == 1, (name, source)
+            t = found[0]
+            if name in LEARNED_MODELS:         # fitted for the shipped checkpoint
+                ck = default_checkpoint(name, source)
+                assert t.checkpoint == ck.name and t.checkpoint_sha256 == file_sha256(ck)
+            if not t.by_construction:
+                assert np.all(t.bound_k > 0) and t.horizon_s[0] == 50.0
+    entries = json.loads(path.read_text())['entries']
+    for e in entries:                          # the target: within 3 points at 50 s
+        if not e.get('by_construction'):
+            assert abs(e['coverage_test']['bound_coverage'] - 0.9) <= 0.03, e['model']
+
+
+# ---------------------------------------------------------------------------- the CLI
+def write_case(path):
+    rng = np.random.default_rng(0)
+    path.write_text(json.dumps({'initial_temperatures_K': list(280 + 20 * rng.random(N)),
+                                'loads_W': list(rng.random(N)), 'horizon_s': 175.0}))
+    return path
+
+
+@pytest.mark.parametrize('model', ['lf', 'piml-a'])
+def test_predict_json_has_finite_positive_bounds_when_the_file_is_there(sc, tmp_path, model):
+    f = bounds_file(tmp_path / 'error_bounds.json', sc)
+    out = tmp_path / 'out.json'
+    r = run_cli('predict', write_case(tmp_path / 'case.json'), '--model', model,
+                '--bounds', f, '--out', out)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    bound = np.asarray(res['surface_error_bound_K'])
+    assert bound.shape == (S,) and np.all(np.isfinite(bound)) and np.all(bound > 0)
+    i = 0 if model == 'lf' else 1                # 175 s: half way from 1x to 3x (table())
+    np.testing.assert_allclose(bound, 0.1 * (i + 1) * 2.0 * np.arange(1, S + 1))
+    assert res['coverage'] == 0.9 and res['error_bounds'] == 'ok'
+    for q in QUANTITIES:
+        assert len(res[f'surface_{q}_error_bound_K']) == S
+
+
+def test_predict_json_says_there_are_no_bounds_without_the_file(tmp_path):
+    out = tmp_path / 'out.json'
+    r = run_cli('predict', write_case(tmp_path / 'case.json'), '--model', 'lf',
+                '--bounds', tmp_path / 'none.json', '--out', out)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(out.read_text())
+    assert res['surface_error_bound_K'] == [] and res['coverage'] is None
+    assert res['error_bounds'].startswith('no error bounds')
+
+
+def test_predict_refuses_a_bounds_file_of_another_spacecraft_in_one_line(sc, tmp_path):
+    f = bounds_file(tmp_path / 'error_bounds.json', sc, spacecraft_sha256='ab' * 32)
+    out = tmp_path / 'out.json'
+    r = run_cli('predict', write_case(tmp_path / 'case.json'), '--model', 'lf', '--bounds', f,
+                '--out', out)
+    assert r.returncode == 2
+    lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and 'another spacecraft' in lines[0], r.stderr
+    assert not out.exists()
