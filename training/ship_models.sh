@@ -38,5 +38,6 @@ for src in python td; do     # reference rows beyond the paper: the ANN predicti
   cli train --model ann --ann-residual --source "$src" --preset "$PRESET" --seed "$SEED" \
       "${DATA[@]}" --out "$OUT/ann_residual_$src.pt"
 done
+cli bounds "${QUICK[@]}" "${DATA[@]}" --models-dir "$OUT"    # error_bounds.json (split conformal)
 cli evaluate "${QUICK[@]}" "${DATA[@]}" --models-dir "$OUT" --report "$OUT/report"
-chmod 644 "$OUT"/*.pt "$OUT"/report/*     # atomic writes create 0600 files
+chmod 644 "$OUT"/*.pt "$OUT"/error_bounds.json "$OUT"/report/*     # atomic writes create 0600 files

@@ -98,6 +98,13 @@ def test_service_equals_cli(ros, tmp_path, ros_env):
             assert np.max(np.abs(got - np.asarray(ref[f'{key}_K']))) <= 1e-9, (m, key)
         dense = np.asarray(res.temperatures_k).reshape(T, N_DENSE)
         assert np.max(np.abs(dense - np.asarray(ref['temperatures_K']))) <= 1e-9
+        # error bounds per output time, as the CLI's; 0 at t = 0, positive and growing after
+        for key in ('surface', 'surface_min', 'surface_max', 'surface_mean'):
+            got = np.asarray(getattr(res, f'{key}_error_bound_k')).reshape(T, S)
+            np.testing.assert_allclose(got, ref[f'{key}_error_bound_K'], rtol=0, atol=1e-12)
+        b = np.asarray(res.surface_error_bound_k).reshape(T, S)
+        assert np.all(b[0] == 0) and np.all(b[1:] > 0) and np.all(np.diff(b, axis=0) >= 0)
+        assert res.coverage == ref['coverage'] == 0.9
         names = list(res.surface_names)
         for i, s in enumerate(names):
             e = ref['extremes'][s]

@@ -117,6 +117,16 @@ def test_round_trip_every_model_matches_cli(ros, tmp_path, ros_env):
         assert list(res.surface_names) == ref['surface_names']
         diff = np.max(np.abs(np.asarray(res.temperatures_k) - np.asarray(ref['temperatures_K'])))
         assert diff <= 1e-6, f'{model}: node and CLI differ by {diff:.3g} K'
+        # the error bounds: the same table as the CLI (models/error_bounds.json)
+        for key in ('surface', 'surface_min', 'surface_max', 'surface_mean'):
+            np.testing.assert_allclose(getattr(res, f'{key}_error_bound_k'),
+                                       ref[f'{key}_error_bound_K'], rtol=0, atol=1e-12)
+        assert res.coverage == ref['coverage'] or (math.isnan(res.coverage) and
+                                                   ref['coverage'] is None)
+    for model in ('lf', 'piml-a'):       # the shipped bounds file covers the shipped models
+        b = np.asarray(answers[model].surface_error_bound_k)
+        assert b.shape == (11,) and np.all(np.isfinite(b)) and np.all(b > 0), model
+        assert answers[model].coverage == 0.9 and answers[model].message == 'ok'
     # persistence returns the initial temperatures exactly
     np.testing.assert_array_equal(np.asarray(answers['persistence'].temperatures_k), T0)
 

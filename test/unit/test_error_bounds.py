@@ -243,3 +243,22 @@ def test_predict_refuses_a_bounds_file_of_another_spacecraft_in_one_line(sc, tmp
     lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip()]
     assert len(lines) == 1 and 'another spacecraft' in lines[0], r.stderr
     assert not out.exists()
+
+
+def test_forecast_json_has_the_bounds_per_output_time():
+    from thermal_piml_ros.estimation.forecast import ForecastResult
+    T = 4
+    z = np.zeros((T, S))
+    res = ForecastResult('lf', [f's{i}' for i in range(S)], np.array([0.0, 50.0, 175.0, 900.0]),
+                         z, z, z, {}, {}, {}, np.array([50.0]), [[3] * S], 0.1)
+    assert res.as_dict()['surface_error_bound_K'] == [] and res.as_dict()['coverage'] is None
+    t = table()
+    res.set_bounds(t.at(res.times_s), t.coverage)
+    out = res.as_dict()
+    b = np.asarray(out['surface_error_bound_K'])
+    assert b.shape == (T, S) and np.all(b[0] == 0) and np.all(np.diff(b, axis=0) > 0)
+    np.testing.assert_allclose(b[2], 1.5)
+    assert np.asarray(out['surface_mean_error_bound_K']).shape == (T, S)
+    assert out['coverage'] == 0.9 and out['error_bounds'] == 'ok'
+    res.set_bounds(None, math.nan, 'no error bounds (no bounds file)')
+    assert res.as_dict()['error_bounds'] == 'no error bounds (no bounds file)'

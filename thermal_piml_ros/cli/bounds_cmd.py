@@ -25,7 +25,9 @@ from thermal_piml_ros.models.names import LEARNED_MODELS, MODEL_NAMES
 
 def add_arguments(p) -> None:
     p.add_argument('--dataset', default=None, metavar='FILE',
-                   help='sample file (default data/dataset.npz, built if missing)')
+                   help='sample file (default data/dataset.npz, data/quick/dataset.npz with '
+                        '--quick; built first if missing)')
+    p.add_argument('--quick', action='store_true', help='use (or build) the quick dataset')
     p.add_argument('--source', default=None, choices=('python', 'td'),
                    help='fit one data source (default: every source in the dataset)')
     p.add_argument('--models-dir', default=None, metavar='DIR',
@@ -60,7 +62,7 @@ def run(args) -> int:
         else shipped('models', BOUNDS_FILE))
     check_output_file(out)
     sc = spacecraft_from(args.spacecraft)
-    path = resolve_dataset(args.dataset, False, args.spacecraft)
+    path = resolve_dataset(args.dataset, args.quick, args.spacecraft)
     ds = load_dataset(path)
     physics = PhysicsSolver(sc)
     BetaGrid(sc).install()     # the loads the node and the CLI forecasts use

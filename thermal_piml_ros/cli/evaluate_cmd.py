@@ -23,13 +23,20 @@ Examples::
     thermal-piml evaluate --ood-only --json ood.json        # only the OOD suite (faster)
 
 ``--json`` writes ``{"models": {NAME: {"mae_K", "rmse_K", "mae_by_surface_K",
-"median_nodes", "ms_per_sample"}}, "samples", "dataset", "ood": {"cases": {CASE:
-{"description", "models": {NAME: {"mae_K", "rmse_K", "surface_max_err_K",
-"surface_min_err_K"}}, "worse_than_lf", ...}}, "summary", ...}, ...}`` for the first
-evaluated source (python when present) and every source under ``sources``.
+"median_nodes", "ms_per_sample", "bound_coverage", ...}}, "samples", "dataset", "ood":
+{"cases": {CASE: {"description", "models": {NAME: {"mae_K", "rmse_K", "surface_max_err_K",
+"surface_min_err_K", "bound_coverage"}}, "worse_than_lf", ...}}, "summary", ...}, ...}``
+for the first evaluated source (python when present) and every source under ``sources``.
 Every number of the ``td`` source is on the *synthetic TD-format dataset*. The
 out-of-distribution suite (``ood``, training/evaluation/ood.py) runs by default;
 ``--no-ood`` skips it, ``--ood-only`` runs only it.
+
+With a bounds file (``error_bounds.json`` in ``--models-dir``, default the shipped
+models/; written by ``thermal-piml bounds``), ``bound_coverage`` is the fraction of the
+errors of each surface's min / max / mean within the model's error bound: on the held-out
+orbits = 3 mod 4 (the half the bounds were not fitted on; at 50 s, with
+``bound_coverage_by_quantity`` and ``bound_coverage_by_horizon_s`` for the chained
+forecasts) and on every OOD case.
 """
 from __future__ import annotations
 
@@ -85,9 +92,11 @@ def run(args) -> int:
         if 'models' in res:
             print(f'{res["dataset_label"]}: {res["samples"]} held-out samples')
             for name, m in res['models'].items():
+                cov = m.get('bound_coverage')
                 print(f'  {name:12s} MAE {m["mae_K"]:.4f} K  RMSE {m["rmse_K"]:.4f} K  '
                       f'median nodes {m["median_nodes"]:.0f}  '
-                      f'{m["ms_per_sample"]:.2f} ms/sample')
+                      f'{m["ms_per_sample"]:.2f} ms/sample'
+                      + ('' if cov is None else f'  bound coverage {cov:.3f}'))
         if 'ood' in res:
             ood = res['ood']
             print(f'{res["dataset_label"]}: out-of-distribution suite, {len(ood["cases"])} '

@@ -36,7 +36,7 @@ import time
 import numpy as np
 
 from thermal_piml_ros.common.io_utils import to_jsonable, write_json_atomic
-from thermal_piml_ros.estimation.forecast import forecast, FIXED_HORIZON_MODELS
+from thermal_piml_ros.estimation.forecast import FIXED_HORIZON_MODELS, forecast
 from thermal_piml_ros.models.error_bounds import (BOUNDS_FORMAT, BOUNDS_VERSION,
                                                   conformal_quantile, DEFAULT_COVERAGE,
                                                   file_sha256, QUANTITIES)
