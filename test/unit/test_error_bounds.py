@@ -262,3 +262,27 @@ def test_forecast_json_has_the_bounds_per_output_time():
     assert out['coverage'] == 0.9 and out['error_bounds'] == 'ok'
     res.set_bounds(None, math.nan, 'no error bounds (no bounds file)')
     assert res.as_dict()['error_bounds'] == 'no error bounds (no bounds file)'
+
+
+def test_heldout_coverage_counts_errors_within_the_bound_on_the_test_half_only(sc, tmp_path):
+    from types import SimpleNamespace
+
+    from thermal_piml_ros.training.dataset_format import Dataset
+    from thermal_piml_ros.training.evaluation.bounds import heldout_coverage, ood_coverage
+    bounds = ErrorBounds.load(bounds_file(tmp_path / 'error_bounds.json', sc), sc)
+    m = 8
+    orbit = np.array([1] * m + [3] * m)               # 1 mod 4: calibration; 3 mod 4: test
+    pred = np.full((2 * m, N), 280.0)
+    off = np.where(np.arange(2 * m) % 4 == 0, 100.0, 0.0)    # a quarter far outside the bound
+    off[orbit == 1] = 100.0                           # the calibration half is not counted
+    z = np.zeros(2 * m)
+    test = Dataset(pred, pred, pred + off[:, None], orbit, z, z, z, np.array(['python'] * 2 * m))
+    rep = heldout_coverage(bounds, {'lf': SimpleNamespace(sc=sc)}, {'lf': pred}, test,
+                           'python', None, rollouts=False)
+    assert set(rep) == {'lf'}                          # piml-a: no prediction given
+    assert rep['lf']['bound_coverage'] == pytest.approx(0.75)
+    assert rep['lf']['by_quantity'] == {q: pytest.approx(0.75) for q in QUANTITIES}
+    hook = ood_coverage(bounds, 'python')
+    got = hook('lf', sc, pred[:4], pred[:4] + off[8:12, None], np.array([50.0] * 4))
+    assert got['bound_coverage'] == pytest.approx(0.75)
+    assert hook('ann', sc, pred[:1], pred[:1], np.array([50.0])) is None   # no table
