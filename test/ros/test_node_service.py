@@ -125,7 +125,8 @@ def test_round_trip_every_model_matches_cli(ros, tmp_path, ros_env):
                                                    ref['coverage'] is None)
     for model in ('lf', 'piml-a'):       # the shipped bounds file covers the shipped models
         b = np.asarray(answers[model].surface_error_bound_k)
-        assert b.shape == (11,) and np.all(np.isfinite(b)) and np.all(b > 0), model
+        assert b.shape == (11,) and np.all(np.isfinite(b)) and np.all(b >= 0), model
+        assert np.sum(b > 0) >= 10, model     # main_5 of the python data: 0 K at 50 s
         assert answers[model].coverage == 0.9 and answers[model].message == 'ok'
     # persistence returns the initial temperatures exactly
     np.testing.assert_array_equal(np.asarray(answers['persistence'].temperatures_k), T0)

@@ -2,7 +2,7 @@
 import json
 import math
 
-from helpers import run_cli
+from helpers import REPO_ROOT, run_cli
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
@@ -179,7 +179,8 @@ def test_bound_fields_give_the_largest_of_the_three_and_say_none_otherwise():
 
 
 def test_the_shipped_bounds_file_fits_the_shipped_spacecraft_and_checkpoints(sc):
-    path = shipped('models', 'error_bounds.json')
+    models = REPO_ROOT / 'models'            # the committed file and checkpoints
+    path = models / 'error_bounds.json'
     b = ErrorBounds.load(path, sc)
     assert b.coverage == 0.9
     sources = {'python', 'td'}
@@ -189,10 +190,11 @@ def test_the_shipped_bounds_file_fits_the_shipped_spacecraft_and_checkpoints(sc)
             assert len(found) == 1, (name, source)
             t = found[0]
             if name in LEARNED_MODELS:         # fitted for the shipped checkpoint
-                ck = default_checkpoint(name, source)
+                ck = default_checkpoint(name, source, models)
                 assert t.checkpoint == ck.name and t.checkpoint_sha256 == file_sha256(ck)
-            if not t.by_construction:
-                assert np.all(t.bound_k > 0) and t.horizon_s[0] == 50.0
+            if not t.by_construction:      # (main_5 of the python data: 0 at 50 s, exactly)
+                assert np.all(t.bound_k >= 0) and np.all(t.bound_k[1:] > 0), (name, source)
+                assert t.horizon_s[0] == 50.0 and len(t.horizon_s) == 5
     entries = json.loads(path.read_text())['entries']
     for e in entries:                          # the target: within 3 points at 50 s
         if not e.get('by_construction'):
