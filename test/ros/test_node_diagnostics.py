@@ -24,6 +24,7 @@ status building (no ROS graph) is tested in test/unit/test_node_diagnostics_stat
 """
 from __future__ import annotations
 
+import math
 import signal
 import subprocess
 import sys
@@ -79,6 +80,9 @@ def test_fallback_is_warn_naming_the_reason(ros, corrupt_checkpoint):
     res = client.call(model='piml-a', initial_temperatures_k=[290.0] * 830, loads_w=[0.0] * 830)
     assert res.success and res.model == 'lf'
     assert 'fallback' in res.message and corrupt_checkpoint.name in res.message
+    # no error_bounds.json next to piml-a's checkpoint: no bounds, and the message says so
+    assert list(res.surface_error_bound_k) == [] and math.isnan(res.coverage)
+    assert 'no error bounds' in res.message and '\n' not in res.message
 
 
 @pytest.mark.ros
