@@ -2,7 +2,7 @@
 import json
 import math
 
-from helpers import REPO_ROOT, run_cli
+from helpers import modified_default, REPO_ROOT, run_cli
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
@@ -288,3 +288,19 @@ def test_heldout_coverage_counts_errors_within_the_bound_on_the_test_half_only(s
     got = hook('lf', sc, pred[:4], pred[:4] + off[8:12, None], np.array([50.0] * 4))
     assert got['bound_coverage'] == pytest.approx(0.75)
     assert hook('ann', sc, pred[:1], pred[:1], np.array([50.0])) is None   # no table
+
+
+def test_the_default_bounds_file_of_another_spacecraft_means_no_bounds_a_given_one_is_refused(
+        sc, tmp_path):
+    from thermal_piml_ros.cli.common import served_bounds
+    other = modified_default(solver={'horizon': 60.0})
+    assert other.sha256 != sc.sha256
+    f = bounds_file(tmp_path / 'error_bounds.json', sc)
+    with pytest.raises(ValueError, match='another spacecraft'):
+        served_bounds(other, 'lf', None, f)                 # given: refused
+    ckpt = tmp_path / 'piml_a.pt'                           # the default: next to the checkpoint
+    ckpt.write_bytes(default_checkpoint('piml-a').read_bytes())
+    served = served_bounds(other, 'piml-a', ckpt, None)
+    bounds, cov, note = served.lookup('piml-a', 50.0)
+    assert bounds is None and 'another spacecraft' in note
+    assert served_bounds(sc, 'piml-a', ckpt, None).lookup('piml-a', 50.0)[0].shape == (3, S)

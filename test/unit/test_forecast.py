@@ -202,7 +202,10 @@ def test_cli_equals_the_function_and_refuses_bad_cases_writing_nothing(setup, tm
     ref = run(setup, 'lf', horizon_s=1200.0, schedule=case['schedule'], want_dense=True)
     assert set(got) == {'model', 'times_s', 'surface_names', 'surface_min_K', 'surface_max_K',
                         'surface_mean_K', 'extremes', 'first_warn_s', 'first_error_s',
-                        'nodalizations', 'compute_time_s', 'temperatures_K'}
+                        'nodalizations', 'compute_time_s', 'temperatures_K',
+                        'surface_error_bound_K', 'surface_min_error_bound_K',
+                        'surface_max_error_bound_K', 'surface_mean_error_bound_K', 'coverage',
+                        'error_bounds'}
     for key, arr in (('surface_min_K', ref.surface_min_k), ('surface_max_K', ref.surface_max_k),
                      ('surface_mean_K', ref.surface_mean_k),
                      ('temperatures_K', ref.temperatures_k)):

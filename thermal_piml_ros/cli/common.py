@@ -224,12 +224,19 @@ def served_bounds(sc, model: str, checkpoint=None, path=None):
     """
     Return the :class:`~thermal_piml_ros.models.error_bounds.ServedBounds` of one model.
 
-    ``checkpoint`` None: the learned model's default checkpoint. A bounds file that
-    cannot be used (another spacecraft, malformed) raises ValueError (one line).
+    ``checkpoint`` None: the learned model's default checkpoint. A bounds file given as
+    ``path`` that cannot be used (another spacecraft, malformed) raises ValueError (one
+    line); the default file then only means no bounds (the note says why).
     """
     from thermal_piml_ros.models.checkpoints import default_checkpoint
-    from thermal_piml_ros.models.error_bounds import bounds_path, load_served_bounds
+    from thermal_piml_ros.models.error_bounds import (bounds_path, load_served_bounds,
+                                                      ServedBounds)
     from thermal_piml_ros.models.names import LEARNED_MODELS
     ckpt = checkpoint or (default_checkpoint(model) if model in LEARNED_MODELS else None)
-    where = path or bounds_path(checkpoint or ckpt)
-    return load_served_bounds(where, sc, {model: ckpt} if ckpt else None)
+    ckpts = {model: ckpt} if ckpt else None
+    if path:
+        return load_served_bounds(path, sc, ckpts)
+    try:
+        return load_served_bounds(bounds_path(checkpoint or ckpt), sc, ckpts)
+    except (ValueError, OSError) as exc:
+        return ServedBounds(None, ckpts, one_line(exc))
