@@ -28,6 +28,7 @@ import pathlib
 import numpy as np
 
 from thermal_piml_ros.common.safe_read import load_json, read_text
+from thermal_piml_ros.models.names import LEARNED_MODELS
 
 BOUNDS_FILE = 'error_bounds.json'
 BOUNDS_FORMAT = 'thermal_piml_ros.error_bounds'
@@ -225,8 +226,8 @@ class ServedBounds:
                 self._sha[name] = 'unreadable'
 
     def table(self, model: str, regime: str = 'learned'):
-        """Return the table of the answering ``model`` or None."""
-        if self.bounds is None:
+        """Return the table of the answering ``model`` (learned: its checkpoint's) or None."""
+        if self.bounds is None or (model in LEARNED_MODELS and model not in self._sha):
             return None
         return self.bounds.find(model, self._sha.get(model, ''), regime)
 

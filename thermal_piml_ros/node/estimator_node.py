@@ -82,7 +82,9 @@ from thermal_piml_ros.estimation.model_set import default_orbit_loads, ModelSet
 from thermal_piml_ros.estimation.prediction_service import prepare_prediction, solve_prepared
 from thermal_piml_ros.estimation.request_pool import RequestPool
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
+from thermal_piml_ros.models.checkpoints import default_checkpoint
 from thermal_piml_ros.models.error_bounds import bounds_path, load_served_bounds, ServedBounds
+from thermal_piml_ros.models.names import LEARNED_MODELS
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.node import diagnostics, parameters
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
@@ -570,7 +572,8 @@ class ThermalEstimatorNode(Node):
 
         A file that cannot be used is a warning: the node serves without bounds.
         """
-        path = bounds_path(checkpoints.get('piml-a'))
+        checkpoints = {n: checkpoints.get(n) or default_checkpoint(n) for n in LEARNED_MODELS}
+        path = bounds_path(checkpoints['piml-a'])
         try:
             served = load_served_bounds(path, self.sc, checkpoints)
         except (ValueError, OSError) as exc:
