@@ -304,3 +304,33 @@ def test_the_default_bounds_file_of_another_spacecraft_means_no_bounds_a_given_o
     bounds, cov, note = served.lookup('piml-a', 50.0)
     assert bounds is None and 'another spacecraft' in note
     assert served_bounds(sc, 'piml-a', ckpt, None).lookup('piml-a', 50.0)[0].shape == (3, S)
+
+
+def test_a_forecast_warns_where_the_error_bound_reaches_past_a_limit(sc):
+    from thermal_piml_ros.estimation import forecast as F
+    from thermal_piml_ros.estimation.limits import limits_from_params_file
+    from thermal_piml_ros.models.registry import create_model
+    from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+    limits = limits_from_params_file(shipped('config', 'thermal_estimator.yaml'),
+                                     sc.surface_names)
+    entry = {'model': 'lf', 'source': 'python', 'horizon_s': [50.0, 300.0],
+             'bound_K': np.full((2, 3, S), 500.0).tolist()}
+    served = ServedBounds(ErrorBounds.from_dict(
+        {'format': BOUNDS_FORMAT, 'version': BOUNDS_VERSION, 'coverage': 0.9,
+         'spacecraft_sha256': sc.sha256, 'surface_names': list(sc.surface_names),
+         'entries': [entry]}, sc))
+    args = {'initial_temperatures_k': np.full(N, 290.0), 'beta_deg': 0.0,
+            'orbit_angle_deg': 0.0, 'horizon_s': 300.0, 'output_interval_s': 60.0,
+            'limits': limits, 'orbit_loads': lambda beta, angle: (np.zeros(N), False)}
+    lf = create_model('lf', PhysicsSolver(sc))
+    plain = F.forecast(lf, **args)
+    got = F.forecast(lf, error_bounds=served, **args)
+    assert plain.error_bounds_k is None and plain.bounds_note.startswith('no error bounds')
+    assert got.error_bounds_k.shape == (len(got.times_s), 3, S) and got.coverage == 0.9
+    assert np.all(got.error_bounds_k[0] == 0) and np.all(got.error_bounds_k[1:] > 0)
+    with_limits = [s for s in sc.surface_names if s in limits]
+    assert with_limits and any(plain.first_warn_s[s] is None for s in with_limits)
+    for s in with_limits:        # 500 K of bound crosses every limit at the first piece end
+        assert got.first_warn_s[s] == pytest.approx(got.segment_end_s[0]), s
+    assert got.first_error_s == plain.first_error_s          # a bound is never an ERROR
+    np.testing.assert_array_equal(got.surface_max_k, plain.surface_max_k)

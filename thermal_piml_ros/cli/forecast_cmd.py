@@ -113,12 +113,12 @@ def run(args) -> int:
     if case['initial_temperatures_k'] is None:
         case['initial_temperatures_k'] = periodic_state(physics, case['beta_deg'],
                                                         case['orbit_angle_deg'], orbit_loads)
-    kwargs = dict(case, orbit_loads=orbit_loads, limits=limits, want_dense=args.dense)
+    kwargs = dict(case, orbit_loads=orbit_loads, limits=limits, want_dense=args.dense,
+                  error_bounds=served)
     # The first call compiles (and validates the input); compute_time_s is then the
     # forecast itself, as a long-running process (the node) would see it.
     forecast(model, **kwargs)
     result = forecast(model, **kwargs)
-    result.set_bounds(*served.lookup(result.model, result.times_s))
     if args.plot:
         plot_forecast(result, limits, args.plot)
     emit_json(result.as_dict(dense=args.dense), args.out)

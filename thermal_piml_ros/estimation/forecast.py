@@ -349,7 +349,7 @@ def _chain_model(model: ThermalModel, T0, Q_seg, bounds, seg_bounds):
 def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_angle_deg,
              horizon_s, output_interval_s, orbit_loads: Callable,
              limits: Mapping[str, SurfaceLimits], schedule=(), want_dense: bool = False,
-             model_name: str | None = None) -> ForecastResult:
+             model_name: str | None = None, error_bounds=None) -> ForecastResult:
     """
     Forecast ``horizon_s`` ahead with ``model`` (see the module docstring).
 
@@ -363,6 +363,10 @@ def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_ang
     :param limits: surface -> SurfaceLimits (surfaces without limits get no crossings).
     :param schedule: ScheduleEntry or dicts (see :func:`check_schedule`).
     :param model_name: the name reported (default ``model.name``).
+    :param error_bounds: a :class:`~thermal_piml_ros.models.error_bounds.ServedBounds` or
+        None: the result carries the bounds of the model ``model_name`` at the output
+        times, and a surface is at WARN also where its bound reaches past a limit
+        (max + bound > max_k or min - bound < min_k).
 
     Raises ValueError with a one-line message naming the bad field.
     """
@@ -417,6 +421,8 @@ def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_ang
     stats = batch_surface_stats(sc, all_states)                      # (M+1, 3, S)
     at_out = np.searchsorted(bounds, outputs)
     names = sc.surface_names
+    err, coverage, note = (None, math.nan, '') if error_bounds is None else \
+        error_bounds.lookup(name, bounds_s)                          # (M+1, 3, S) K
     extremes, warn, error = {}, {}, {}
     for j, s in enumerate(names):
         lo, hi = stats[:, 0, j], stats[:, 1, j]
@@ -429,18 +435,24 @@ def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_ang
             continue
         for i in range(len(bounds)):
             level = limit_level(float(lo[i]), float(hi[i]), lim)[0]
+            if level < WARN and err is not None and (hi[i] + err[i, 1, j] > lim.max_k or
+                                                     lo[i] - err[i, 0, j] < lim.min_k):
+                level = WARN                 # within the error bound of a limit
             if level >= WARN and warn[s] is None:
                 warn[s] = float(bounds_s[i])
             if level == ERROR:
                 error[s] = float(bounds_s[i])
                 break
-    return ForecastResult(
+    result = ForecastResult(
         model=name, surface_names=list(names), times_s=outputs * dt,
         surface_min_k=stats[at_out, 0], surface_max_k=stats[at_out, 1],
         surface_mean_k=stats[at_out, 2], extremes=extremes, first_warn_s=warn,
         first_error_s=error, segment_end_s=seg_bounds[1:] * dt, nodalizations=nods,
         compute_time_s=time.perf_counter() - t_start,
         temperatures_k=all_states[at_out] if want_dense else None)
+    if error_bounds is not None:
+        result.set_bounds(None if err is None else err[at_out], coverage, note)
+    return result
 
 
 # ---------------------------------------------------------------------------- default state

@@ -126,6 +126,11 @@ def i32(x) -> array.array:
     return array.array('i', [int(v) for v in x])
 
 
+def with_bounds_note(message: str, note: str) -> str:
+    """Return the response message with the reason there are no error bounds, if any."""
+    return message if not note else f'{message}; {note}'
+
+
 class RosLogHandler(logging.Handler):
     """Forward the core's ``logging`` records (cache misses, grid progress) to the node."""
 
@@ -583,9 +588,6 @@ class ThermalEstimatorNode(Node):
             self.get_logger().info(f'no error bounds ({served.why})')
         return served
 
-    def _with_bounds_note(self, message: str, note: str) -> str:
-        return message if not note else f'{message}; {note}'
-
     def _current_estimate(self) -> np.ndarray:
         with self.lock:
             return self.estimator.T.copy()
@@ -647,7 +649,7 @@ class ThermalEstimatorNode(Node):
             response.surface_max_error_bound_k = f64(bounds[1])
             response.surface_mean_error_bound_k = f64(bounds[2])
         response.coverage = float(coverage)
-        response.message = self._with_bounds_note(response.message, note)
+        response.message = with_bounds_note(response.message, note)
         return response
 
     def forecast_callback(self, request, response):
@@ -677,7 +679,7 @@ class ThermalEstimatorNode(Node):
                 schedule_end_s=list(request.schedule_end_s),
                 schedule_power_w=list(request.schedule_power_w),
                 orbit_loads=self.orbit_loads, limits=dict(self.limits),
-                want_dense=bool(request.want_dense))
+                want_dense=bool(request.want_dense), error_bounds=self.error_bounds)
             # computed by the request pool, like predictions: never on an executor thread
             res = self.pool.submit('forecast', lambda _: job(), None).result()
         except Exception as exc:     # noqa: BLE001 -- every failure is an answer, never a crash
@@ -706,14 +708,15 @@ class ThermalEstimatorNode(Node):
         response.segment_end_s = f64(res.segment_end_s)
         response.nodalizations = i32(np.asarray(res.nodalizations, int).reshape(-1))
         response.compute_time_s = float(res.compute_time_s)
-        bounds, coverage, note = self.error_bounds.lookup(res.model, res.times_s)
+        bounds = res.error_bounds_k
         if bounds is not None:                 # (T, 3, S) -> T * S row-major
             response.surface_error_bound_k = f64(bounds.max(axis=1).reshape(-1))
             response.surface_min_error_bound_k = f64(bounds[:, 0].reshape(-1))
             response.surface_max_error_bound_k = f64(bounds[:, 1].reshape(-1))
             response.surface_mean_error_bound_k = f64(bounds[:, 2].reshape(-1))
-        response.coverage = float(coverage)
-        response.message = self._with_bounds_note(response.message, note)
+        response.coverage = float(res.coverage)
+        response.message = with_bounds_note(response.message,
+                                            '' if bounds is not None else res.bounds_note)
         return response
 
 
