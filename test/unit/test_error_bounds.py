@@ -227,23 +227,25 @@ def test_predict_json_has_finite_positive_bounds_when_the_file_is_there(sc, tmp_
 
 
 def test_predict_json_says_there_are_no_bounds_without_the_file(tmp_path):
+    from thermal_piml_ros.cli.main import main as cli_main
     out = tmp_path / 'out.json'
-    r = run_cli('predict', write_case(tmp_path / 'case.json'), '--model', 'lf',
-                '--bounds', tmp_path / 'none.json', '--out', out)
-    assert r.returncode == 0, r.stderr
+    assert cli_main(['predict', str(write_case(tmp_path / 'case.json')), '--model', 'lf',
+                     '--bounds', str(tmp_path / 'none.json'), '--out', str(out)]) == 0
     res = json.loads(out.read_text())
     assert res['surface_error_bound_K'] == [] and res['coverage'] is None
     assert res['error_bounds'].startswith('no error bounds')
 
 
-def test_predict_refuses_a_bounds_file_of_another_spacecraft_in_one_line(sc, tmp_path):
+def test_predict_refuses_a_bounds_file_of_another_spacecraft_in_one_line(sc, tmp_path, capsys):
+    from thermal_piml_ros.cli.main import main as cli_main
     f = bounds_file(tmp_path / 'error_bounds.json', sc, spacecraft_sha256='ab' * 32)
     out = tmp_path / 'out.json'
-    r = run_cli('predict', write_case(tmp_path / 'case.json'), '--model', 'lf', '--bounds', f,
-                '--out', out)
-    assert r.returncode == 2
-    lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip()]
-    assert len(lines) == 1 and 'another spacecraft' in lines[0], r.stderr
+    capsys.readouterr()
+    assert cli_main(['predict', str(write_case(tmp_path / 'case.json')), '--model', 'lf',
+                     '--bounds', str(f), '--out', str(out)]) == 2
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and 'another spacecraft' in lines[0], err
     assert not out.exists()
 
 
