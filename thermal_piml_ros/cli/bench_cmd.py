@@ -45,6 +45,8 @@ BATCH = 256
 FORECAST_HORIZON_S = 5400.0     # about one orbit
 FORECAST_INTERVAL_S = 60.0
 FORECAST_MODELS = ('piml-a', 'lf', 'hf', 'piml-as')
+SPIN_UP_ORBITS = 20             # HF orbits from 280 K to the bench's periodic start state
+FLOOR_START_K = 330.0           # the uniform start of piml_a_floor_ms (outside the data)
 
 
 def add_arguments(p) -> None:
@@ -88,7 +90,13 @@ def machine_info() -> dict:
 
 
 def bench_inputs(physics: PhysicsSolver, beta: float = 30.0):
-    """(T0, Q_seq, Q): orbit loads at ``beta`` and an initial state from an HF rollout."""
+    """
+    Return (T0, Q_seq, Q): orbit loads at ``beta`` and a state of the periodic HF orbit.
+
+    T0 is inside the learned models' training data (the state of the orbit after
+    :data:`SPIN_UP_ORBITS` HF orbits from 280 K), so ``piml_*_ms`` time the learned path;
+    ``piml_a_floor_ms`` times a request outside it (:data:`FLOOR_START_K` uniform).
+    """
     from thermal_piml_ros.geometry.orbit import orbit_period_s
     from thermal_piml_ros.radiation.cache import orbit_loads
     sc = physics.sc
@@ -97,7 +105,9 @@ def bench_inputs(physics: PhysicsSolver, beta: float = 30.0):
     m = int(np.ceil(period / segment))
     angles = np.arange(m) * segment / period * 360.0
     loads = orbit_loads(sc, beta, angles).loads_W
-    T0 = physics.solve_orbit(np.full(sc.n_dense, 280.0), loads)[-1]
+    T0 = np.full(sc.n_dense, 280.0)
+    for _ in range(SPIN_UP_ORBITS):        # to the periodic orbit: a state like the training data
+        T0 = physics.solve_orbit(T0, loads)[-1]
     return T0, loads, loads[0]
 
 
@@ -219,6 +229,11 @@ def run(args) -> int:
         out[key] = _median_ms(lambda: model.predict(T0, Q), args.repeats)
         if hasattr(model, 'last_nodes'):
             out[key.replace('_ms', '_nodes')] = model.last_nodes
+        if getattr(model, 'novelty', None) is not None:
+            out[key.replace('_ms', '_floored')] = bool(model.predict(T0, Q).floor_note)
+        if name == 'piml-a' and getattr(model, 'novelty', None) is not None:
+            hot = np.full(sc.n_dense, FLOOR_START_K)
+            out['piml_a_floor_ms'] = _median_ms(lambda: model.predict(hot, Q), args.repeats)
     if want('new-nodalization'):
         out['piml_new_nodalization_ms'] = new_nodalization_ms(physics, T0, Q)
     if want('batch'):

@@ -24,10 +24,10 @@ Examples::
     thermal-piml evaluate --fit-novelty --models-dir models # add the physics floor's score
 
 ``--json`` writes ``{"models": {NAME: {"mae_K", "rmse_K", "mae_by_surface_K",
-"median_nodes", "ms_per_sample"}}, "samples", "dataset", "ood": {"cases": {CASE:
-{"description", "models": {NAME: {"mae_K", "rmse_K", "surface_max_err_K",
-"surface_min_err_K"}}, "worse_than_lf", ...}}, "summary", ...}, ...}`` for the first
-evaluated source (python when present) and every source under ``sources``.
+"median_nodes", "ms_per_sample", "bound_coverage", ...}}, "samples", "dataset", "ood":
+{"cases": {CASE: {"description", "models": {NAME: {"mae_K", "rmse_K", "surface_max_err_K",
+"surface_min_err_K", "bound_coverage"}}, "worse_than_lf", ...}}, "summary", ...}, ...}``
+for the first evaluated source (python when present) and every source under ``sources``.
 Every number of the ``td`` source is on the *synthetic TD-format dataset*. The
 out-of-distribution suite (``ood``, training/evaluation/ood.py) runs by default;
 ``--no-ood`` skips it, ``--ood-only`` runs only it.
@@ -38,6 +38,13 @@ own source in the dataset and stores it in the checkpoint (atomic rewrite, no
 retraining): the checkpoints given by ``--piml-a`` / ``--piml-as``, else every PIML
 checkpoint of ``--models-dir`` (default: the shipped models/). ``thermal-piml train``
 stores it by itself.
+
+With a bounds file (``error_bounds.json`` in ``--models-dir``, default the shipped
+models/; written by ``thermal-piml bounds``), ``bound_coverage`` is the fraction of the
+errors of each surface's min / max / mean within the model's error bound: on the held-out
+orbits = 3 mod 4 (the half the bounds were not fitted on; at 50 s, with
+``bound_coverage_by_quantity`` and ``bound_coverage_by_horizon_s`` for the chained
+forecasts) and on every OOD case.
 """
 from __future__ import annotations
 
@@ -98,9 +105,11 @@ def run(args) -> int:
         if 'models' in res:
             print(f'{res["dataset_label"]}: {res["samples"]} held-out samples')
             for name, m in res['models'].items():
+                cov = m.get('bound_coverage')
                 print(f'  {name:12s} MAE {m["mae_K"]:.4f} K  RMSE {m["rmse_K"]:.4f} K  '
                       f'median nodes {m["median_nodes"]:.0f}  '
-                      f'{m["ms_per_sample"]:.2f} ms/sample')
+                      f'{m["ms_per_sample"]:.2f} ms/sample'
+                      + ('' if cov is None else f'  bound coverage {cov:.3f}'))
         if 'ood' in res:
             ood = res['ood']
             print(f'{res["dataset_label"]}: out-of-distribution suite, {len(ood["cases"])} '

@@ -63,6 +63,7 @@ from thermal_piml_ros.geometry.mesh import surface_node_areas
 from thermal_piml_ros.geometry.orbit import eclipse_half_angle_deg, orbit_period_s
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.models.base import ThermalModel
+from thermal_piml_ros.models.error_bounds import bound_fields, NO_BOUNDS
 from thermal_piml_ros.models.names import PIML_MODELS
 from thermal_piml_ros.models.physical import FixedNodalizationModel
 from thermal_piml_ros.models.piml import PimlModel
@@ -107,6 +108,15 @@ class ForecastResult:
     temperatures_k: np.ndarray | None = None     # (T, N) when asked
     message: str = 'ok'
     initial_state: str = 'given'   # 'given' or how the default state was made
+    error_bounds_k: np.ndarray | None = None     # (T, 3, S) bounds on |error| of min/max/mean
+    coverage: float = math.nan     # the stated coverage of error_bounds_k
+    bounds_note: str = NO_BOUNDS   # 'ok' with bounds, else why there are none
+
+    def set_bounds(self, bounds, coverage: float, note: str = '') -> None:
+        """Attach the (T, 3, S) error bounds at the output times (None: none, ``note`` why)."""
+        self.error_bounds_k = None if bounds is None else np.asarray(bounds, float)
+        self.coverage = float(coverage)
+        self.bounds_note = 'ok' if bounds is not None else (note or NO_BOUNDS)
 
     def as_dict(self, dense: bool = False) -> dict:
         """Return the JSON of ``thermal-piml forecast`` (keys as the issue lists)."""
@@ -119,6 +129,7 @@ class ForecastResult:
                'first_error_s': self.first_error_s,
                'nodalizations': [list(map(int, n)) for n in self.nodalizations],
                'compute_time_s': float(self.compute_time_s)}
+        out.update(bound_fields(self.error_bounds_k, self.coverage, self.bounds_note))
         if dense:
             out['temperatures_K'] = self.temperatures_k.tolist()
         return out
@@ -338,7 +349,7 @@ def _chain_model(model: ThermalModel, T0, Q_seg, bounds, seg_bounds):
 def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_angle_deg,
              horizon_s, output_interval_s, orbit_loads: Callable,
              limits: Mapping[str, SurfaceLimits], schedule=(), want_dense: bool = False,
-             model_name: str | None = None) -> ForecastResult:
+             model_name: str | None = None, error_bounds=None) -> ForecastResult:
     """
     Forecast ``horizon_s`` ahead with ``model`` (see the module docstring).
 
@@ -352,6 +363,10 @@ def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_ang
     :param limits: surface -> SurfaceLimits (surfaces without limits get no crossings).
     :param schedule: ScheduleEntry or dicts (see :func:`check_schedule`).
     :param model_name: the name reported (default ``model.name``).
+    :param error_bounds: a :class:`~thermal_piml_ros.models.error_bounds.ServedBounds` or
+        None: the result carries the bounds of the model ``model_name`` at the output
+        times, and a surface is at WARN also where its bound reaches past a limit
+        (max + bound > max_k or min - bound < min_k).
 
     Raises ValueError with a one-line message naming the bad field.
     """
@@ -409,6 +424,9 @@ def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_ang
     stats = batch_surface_stats(sc, all_states)                      # (M+1, 3, S)
     at_out = np.searchsorted(bounds, outputs)
     names = sc.surface_names
+    floor_from_s = seg_bounds[floor_log[0][0]] * dt if floor_log else None
+    err, coverage, note = (None, math.nan, '') if error_bounds is None else \
+        forecast_bounds(error_bounds, name, bounds_s, floor_from_s)  # (M+1, 3, S) K
     extremes, warn, error = {}, {}, {}
     for j, s in enumerate(names):
         lo, hi = stats[:, 0, j], stats[:, 1, j]
@@ -421,12 +439,15 @@ def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_ang
             continue
         for i in range(len(bounds)):
             level = limit_level(float(lo[i]), float(hi[i]), lim)[0]
+            if level < WARN and err is not None and (hi[i] + err[i, 1, j] > lim.max_k or
+                                                     lo[i] - err[i, 0, j] < lim.min_k):
+                level = WARN                 # within the error bound of a limit
             if level >= WARN and warn[s] is None:
                 warn[s] = float(bounds_s[i])
             if level == ERROR:
                 error[s] = float(bounds_s[i])
                 break
-    return ForecastResult(
+    result = ForecastResult(
         model=name, surface_names=list(names), times_s=outputs * dt,
         surface_min_k=stats[at_out, 0], surface_max_k=stats[at_out, 1],
         surface_mean_k=stats[at_out, 2], extremes=extremes, first_warn_s=warn,
@@ -434,6 +455,9 @@ def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_ang
         compute_time_s=time.perf_counter() - t_start,
         temperatures_k=all_states[at_out] if want_dense else None,
         message=floor_summary(model, floor_log, len(seg_bounds) - 1) or 'ok')
+    if error_bounds is not None:
+        result.set_bounds(None if err is None else err[at_out], coverage, note)
+    return result
 
 
 def floor_summary(model, floor_log: list, n_segments: int) -> str:
@@ -444,6 +468,25 @@ def floor_summary(model, floor_log: list, n_segments: int) -> str:
     return (f'{model.name}: input outside training data in {len(floor_log)} of {n_segments} '
             f'segments (novelty up to {top:.3g} > {model.novelty.threshold:.3g}): physics '
             f'floor ({model.floor_kind} nodalization, no shift) there')
+
+
+def forecast_bounds(error_bounds, name: str, elapsed_s, floor_from_s=None):
+    """
+    Return (bounds (M, 3, S), coverage, note) of a forecast at ``elapsed_s``.
+
+    The model's own table; from ``floor_from_s`` on (the start of the first segment the
+    physics floor served) the larger of it and the floor's (lf's) table, since the
+    floor's errors stay in the state the later segments start from.
+    """
+    err, coverage, note = error_bounds.lookup(name, elapsed_s)
+    if floor_from_s is None or err is None:
+        return err, coverage, note
+    floor_err = error_bounds.lookup(name, elapsed_s, regime='fallback')[0]
+    if floor_err is None:
+        return None, math.nan, f'{NO_BOUNDS} (none fitted for the physics floor)'
+    later = np.asarray(elapsed_s) >= floor_from_s
+    err = np.where(later[:, None, None], np.maximum(err, floor_err), err)
+    return err, coverage, note
 
 
 # ---------------------------------------------------------------------------- default state

@@ -49,6 +49,12 @@ class PredictionResult:
     surface_mean_k: list
     compute_time_s: float
     message: str
+    physics_floor: bool = False      # a PIML request served by its physics floor
+
+    @property
+    def bounds_regime(self) -> str:
+        """Return the error-bound regime of the answer ('fallback' for the physics floor)."""
+        return 'fallback' if self.physics_floor else 'learned'
 
 
 def _dense(physics: PhysicsSolver, name: str, values, *, kelvin: bool) -> np.ndarray:
@@ -152,7 +158,8 @@ def finish_prediction(models: ModelSet, prep: PreparedPrediction, temperatures_k
                             nodalization=tuple(int(n) for n in nodalization),
                             surface_min_k=mins, surface_max_k=maxs, surface_mean_k=means,
                             compute_time_s=float(compute_time_s),
-                            message='; '.join(m for m in (prep.note, floor) if m) or 'ok')
+                            message='; '.join(m for m in (prep.note, floor) if m) or 'ok',
+                            physics_floor=bool(floor))
 
 
 def solve_prepared(models: ModelSet, prep: PreparedPrediction) -> PredictionResult:

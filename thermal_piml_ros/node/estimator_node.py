@@ -84,6 +84,9 @@ from thermal_piml_ros.estimation.model_set import default_orbit_loads, ModelSet
 from thermal_piml_ros.estimation.prediction_service import prepare_prediction, solve_prepared
 from thermal_piml_ros.estimation.request_pool import default_workers, RequestPool
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
+from thermal_piml_ros.models.checkpoints import default_checkpoint
+from thermal_piml_ros.models.error_bounds import bounds_path, load_served_bounds, ServedBounds
+from thermal_piml_ros.models.names import LEARNED_MODELS
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.node import diagnostics, parameters
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
@@ -130,6 +133,11 @@ def read_only(x) -> np.ndarray:
 
 def i32(x) -> array.array:
     return array.array('i', [int(v) for v in x])
+
+
+def with_bounds_note(message: str, note: str) -> str:
+    """Return the response message with the reason there are no error bounds, if any."""
+    return message if not note else f'{message}; {note}'
 
 
 class RosLogHandler(logging.Handler):
@@ -192,6 +200,7 @@ class ThermalEstimatorNode(Node):
         for name, reason in self.models.fallback_reasons.items():
             self.get_logger().warning(f'{name} unavailable, falling back to '
                                       f'{self.models.fallback}: {reason}')
+        self.error_bounds = self._load_error_bounds(resolved)
         core_log = logging.getLogger('thermal_piml_ros')
         core_log.setLevel(logging.INFO)
         core_log.propagate = False
@@ -575,6 +584,23 @@ class ThermalEstimatorNode(Node):
         self.diag_pub.publish(diagnostics.to_msg(statuses, now.to_msg()))
 
     # ------------------------------------------------------------------ service
+    def _load_error_bounds(self, checkpoints: dict) -> ServedBounds:
+        """
+        Load error_bounds.json from the folder of piml-a's checkpoint (else shipped models/).
+
+        A file that cannot be used is a warning: the node serves without bounds.
+        """
+        checkpoints = {n: checkpoints.get(n) or default_checkpoint(n) for n in LEARNED_MODELS}
+        path = bounds_path(checkpoints['piml-a'])
+        try:
+            served = load_served_bounds(path, self.sc, checkpoints)
+        except (ValueError, OSError) as exc:
+            self.get_logger().warning(f'no error bounds: {one_line(exc)}')
+            return ServedBounds(None, checkpoints, one_line(exc))
+        if served.bounds is None:
+            self.get_logger().info(f'no error bounds ({served.why})')
+        return served
+
     @contextlib.contextmanager
     def _changing_estimate(self):
         """Hold the estimator lock; on leaving, publish the estimate to lock-free readers."""
@@ -644,6 +670,15 @@ class ThermalEstimatorNode(Node):
         response.surface_max_k = f64(res.surface_max_k)
         response.surface_mean_k = f64(res.surface_mean_k)
         response.compute_time_s = float(res.compute_time_s)
+        bounds, coverage, note = self.error_bounds.lookup(res.model, prep.horizon_s,
+                                                          res.bounds_regime)
+        if bounds is not None:
+            response.surface_error_bound_k = f64(bounds.max(axis=0))
+            response.surface_min_error_bound_k = f64(bounds[0])
+            response.surface_max_error_bound_k = f64(bounds[1])
+            response.surface_mean_error_bound_k = f64(bounds[2])
+        response.coverage = float(coverage)
+        response.message = with_bounds_note(response.message, note)
         return response
 
     def forecast_callback(self, request, response):
@@ -673,7 +708,7 @@ class ThermalEstimatorNode(Node):
                 schedule_end_s=list(request.schedule_end_s),
                 schedule_power_w=list(request.schedule_power_w),
                 orbit_loads=self.orbit_loads, limits=dict(self.limits),
-                want_dense=bool(request.want_dense))
+                want_dense=bool(request.want_dense), error_bounds=self.error_bounds)
             # computed by the request pool, like predictions: never on an executor thread
             res = self.pool.submit('forecast', lambda _: job(), None).result()
         except Exception as exc:     # noqa: BLE001 -- every failure is an answer, never a crash
@@ -702,6 +737,15 @@ class ThermalEstimatorNode(Node):
         response.segment_end_s = f64(res.segment_end_s)
         response.nodalizations = i32(np.asarray(res.nodalizations, int).reshape(-1))
         response.compute_time_s = float(res.compute_time_s)
+        bounds = res.error_bounds_k
+        if bounds is not None:                 # (T, 3, S) -> T * S row-major
+            response.surface_error_bound_k = f64(bounds.max(axis=1).reshape(-1))
+            response.surface_min_error_bound_k = f64(bounds[:, 0].reshape(-1))
+            response.surface_max_error_bound_k = f64(bounds[:, 1].reshape(-1))
+            response.surface_mean_error_bound_k = f64(bounds[:, 2].reshape(-1))
+        response.coverage = float(res.coverage)
+        response.message = with_bounds_note(response.message,
+                                            '' if bounds is not None else res.bounds_note)
         return response
 
 
