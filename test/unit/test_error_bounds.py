@@ -233,7 +233,11 @@ def test_predict_json_has_finite_positive_bounds_when_the_file_is_there(sc, tmp_
     res = json.loads(out.read_text())
     bound = np.asarray(res['surface_error_bound_K'])
     assert bound.shape == (S,) and np.all(np.isfinite(bound)) and np.all(bound > 0)
-    i = 0 if model == 'lf' else 1                # 175 s: half way from 1x to 3x (table())
+    # the case's random start lies outside piml-a's training data: its physics floor answers
+    # (LF's solve), with LF's bounds (entry 0), and says so
+    assert res['physics_floor'] == (model == 'piml-a')
+    assert res['message'].startswith('piml-a: input outside training data') or model == 'lf'
+    i = 0                                        # 175 s: half way from 1x to 3x (table())
     np.testing.assert_allclose(bound, 0.1 * (i + 1) * 2.0 * np.arange(1, S + 1))
     assert res['coverage'] == 0.9 and res['error_bounds'] == 'ok'
     for q in QUANTITIES:
@@ -350,3 +354,20 @@ def test_a_forecast_warns_where_the_error_bound_reaches_past_a_limit(sc):
         assert got.first_warn_s[s] == pytest.approx(got.segment_end_s[0]), s
     assert got.first_error_s == plain.first_error_s          # a bound is never an ERROR
     np.testing.assert_array_equal(got.surface_max_k, plain.surface_max_k)
+
+
+def test_a_forecast_takes_the_larger_bound_from_its_first_floored_segment_on(sc, tmp_path):
+    """Before the floor the model's own table; from it on the larger of it and lf's."""
+    from thermal_piml_ros.estimation.forecast import forecast_bounds
+    f = bounds_file(tmp_path / 'error_bounds.json', sc, models=('piml-a', 'lf'))
+    served = load_served_bounds(f, sc, {'piml-a': default_checkpoint('piml-a')})
+    t = np.array([0.0, 50.0, 300.0, 900.0])
+    own = served.lookup('piml-a', t)[0]               # entry 0: 1x
+    floor = served.lookup('piml-a', t, regime='fallback')[0]      # lf, entry 1: 2x
+    assert np.all(floor[1:] > own[1:])
+    err, cov, note = forecast_bounds(served, 'piml-a', t, None)
+    np.testing.assert_array_equal(err, own)
+    err, cov, note = forecast_bounds(served, 'piml-a', t, 300.0)
+    np.testing.assert_array_equal(err[:2], own[:2])
+    np.testing.assert_array_equal(err[2:], floor[2:])
+    assert cov == 0.9 and note == ''
