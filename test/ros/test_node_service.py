@@ -213,6 +213,9 @@ def test_a_request_outside_the_training_data_takes_the_physics_floor(ros):
     lf = client.call(model='lf', horizon_s=50.0, initial_temperatures_k=[340.0] * N_DENSE,
                      loads_w=Q.tolist())
     assert list(res.temperatures_k) == list(lf.temperatures_k)    # LF's solve, bit for bit
+    assert res.physics_floor and not lf.physics_floor
+    assert len(res.surface_error_bound_k) == len(res.surface_names)
+    assert list(res.surface_error_bound_k) == list(lf.surface_error_bound_k)   # lf's bounds
     t = time.monotonic()
 
     def counted():

@@ -205,7 +205,8 @@ def test_cli_equals_the_function_and_refuses_bad_cases_writing_nothing(setup, tm
                         'nodalizations', 'compute_time_s', 'temperatures_K',
                         'surface_error_bound_K', 'surface_min_error_bound_K',
                         'surface_max_error_bound_K', 'surface_mean_error_bound_K', 'coverage',
-                        'error_bounds'}
+                        'error_bounds', 'physics_floor', 'message'}
+    assert got['physics_floor'] is False and got['message'] == 'ok'       # lf has no floor
     for key, arr in (('surface_min_K', ref.surface_min_k), ('surface_max_K', ref.surface_max_k),
                      ('surface_mean_K', ref.surface_mean_k),
                      ('temperatures_K', ref.temperatures_k)):

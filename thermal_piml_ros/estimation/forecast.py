@@ -111,6 +111,7 @@ class ForecastResult:
     error_bounds_k: np.ndarray | None = None     # (T, 3, S) bounds on |error| of min/max/mean
     coverage: float = math.nan     # the stated coverage of error_bounds_k
     bounds_note: str = NO_BOUNDS   # 'ok' with bounds, else why there are none
+    physics_floor: bool = False    # the physics floor served at least one segment
 
     def set_bounds(self, bounds, coverage: float, note: str = '') -> None:
         """Attach the (T, 3, S) error bounds at the output times (None: none, ``note`` why)."""
@@ -128,7 +129,8 @@ class ForecastResult:
                'extremes': self.extremes, 'first_warn_s': self.first_warn_s,
                'first_error_s': self.first_error_s,
                'nodalizations': [list(map(int, n)) for n in self.nodalizations],
-               'compute_time_s': float(self.compute_time_s)}
+               'compute_time_s': float(self.compute_time_s),
+               'physics_floor': bool(self.physics_floor), 'message': self.message}
         out.update(bound_fields(self.error_bounds_k, self.coverage, self.bounds_note))
         if dense:
             out['temperatures_K'] = self.temperatures_k.tolist()
@@ -454,7 +456,8 @@ def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_ang
         first_error_s=error, segment_end_s=seg_bounds[1:] * dt, nodalizations=nods,
         compute_time_s=time.perf_counter() - t_start,
         temperatures_k=all_states[at_out] if want_dense else None,
-        message=floor_summary(model, floor_log, len(seg_bounds) - 1) or 'ok')
+        message=floor_summary(model, floor_log, len(seg_bounds) - 1) or 'ok',
+        physics_floor=bool(floor_log))
     if error_bounds is not None:
         result.set_bounds(None if err is None else err[at_out], coverage, note)
     return result

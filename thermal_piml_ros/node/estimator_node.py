@@ -678,6 +678,7 @@ class ThermalEstimatorNode(Node):
             response.surface_max_error_bound_k = f64(bounds[1])
             response.surface_mean_error_bound_k = f64(bounds[2])
         response.coverage = float(coverage)
+        response.physics_floor = bool(res.physics_floor)
         response.message = with_bounds_note(response.message, note)
         return response
 
@@ -744,6 +745,7 @@ class ThermalEstimatorNode(Node):
             response.surface_max_error_bound_k = f64(bounds[:, 1].reshape(-1))
             response.surface_mean_error_bound_k = f64(bounds[:, 2].reshape(-1))
         response.coverage = float(res.coverage)
+        response.physics_floor = bool(res.physics_floor)
         response.message = with_bounds_note(response.message,
                                             '' if bounds is not None else res.bounds_note)
         return response
