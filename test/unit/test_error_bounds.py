@@ -371,3 +371,20 @@ def test_a_forecast_takes_the_larger_bound_from_its_first_floored_segment_on(sc,
     np.testing.assert_array_equal(err[:2], own[:2])
     np.testing.assert_array_equal(err[2:], floor[2:])
     assert cov == 0.9 and note == ''
+
+
+def test_a_fallback_answer_takes_lf_s_table_of_the_model_s_own_source(sc, tmp_path):
+    """A td-trained model's floor is bounded against the td truth, not the python one."""
+    f = bounds_file(tmp_path / 'error_bounds.json', sc, models=('piml-a', 'lf'))
+    data = json.loads(f.read_text())
+    td_lf = dict(data['entries'][1], source='td')
+    td_lf['bound_K'] = (10.0 * np.asarray(td_lf['bound_K'])).tolist()
+    data['entries'][0]['source'] = 'td'
+    data['entries'].append(td_lf)
+    f.write_text(json.dumps(data))
+    b = ErrorBounds.load(f, sc)
+    sha = file_sha256(default_checkpoint('piml-a'))
+    assert b.find('piml-a', sha).source == 'td'
+    fb = b.find('piml-a', sha, regime='fallback')
+    assert fb.model == 'lf' and fb.source == 'td'
+    assert b.find('lf').source == 'python'             # a physics model prefers python

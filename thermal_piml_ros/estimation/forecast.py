@@ -112,6 +112,7 @@ class ForecastResult:
     coverage: float = math.nan     # the stated coverage of error_bounds_k
     bounds_note: str = NO_BOUNDS   # 'ok' with bounds, else why there are none
     physics_floor: bool = False    # the physics floor served at least one segment
+    floor_from_s: float | None = None  # start of the first segment the floor served
 
     def set_bounds(self, bounds, coverage: float, note: str = '') -> None:
         """Attach the (T, 3, S) error bounds at the output times (None: none, ``note`` why)."""
@@ -457,7 +458,7 @@ def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_ang
         compute_time_s=time.perf_counter() - t_start,
         temperatures_k=all_states[at_out] if want_dense else None,
         message=floor_summary(model, floor_log, len(seg_bounds) - 1) or 'ok',
-        physics_floor=bool(floor_log))
+        physics_floor=bool(floor_log), floor_from_s=floor_from_s)
     if error_bounds is not None:
         result.set_bounds(None if err is None else err[at_out], coverage, note)
     return result

@@ -206,12 +206,14 @@ class ErrorBounds:
 
         Learned models match on the checkpoint's SHA-256; physics models (no checkpoint)
         prefer ``source`` (default 'python': the embedded HF truth). A 'fallback' answer
-        with no table of its own gets lf's 'learned' table.
+        with no table of its own gets lf's 'learned' table of the same source (truth) as
+        the model's own table.
         """
         cands = [t for t in self.tables if t.model == model and t.regime == regime and
                  (not checkpoint_sha256 or t.checkpoint_sha256 == checkpoint_sha256)]
         if not cands and regime == 'fallback':
-            return self.find('lf', '', 'learned', source)
+            own = self.find(model, checkpoint_sha256, 'learned', source)
+            return self.find('lf', '', 'learned', own.source if own is not None else source)
         if not cands:
             return None
         prefer = source or 'python'

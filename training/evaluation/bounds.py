@@ -362,22 +362,36 @@ def heldout_coverage(bounds, models: dict, preds: dict, test, source: str, orbit
 
 def ood_coverage(bounds, source: str, checkpoints=None, models_dir=None):
     """
-    Return the OOD suite's hook: (model, pred (R, N), truth (R, N), rows_s) -> dict or None.
+    Return the OOD suite's hook: (model, pred (R, N), truth (R, N), rows_s, floor_from_s)
+    -> dict or None.
 
     The dict: ``bound_coverage`` (fraction of |error| of each surface's min / max / mean
-    within the bound at that row's elapsed time) and ``bound_coverage_by_quantity``.
+    within the bound at that row's elapsed time) and ``bound_coverage_by_quantity``. The
+    bound is the one the service attaches: from ``floor_from_s`` on (the physics floor
+    served the forecast from there) the larger of the model's and lf's (same source).
     """
     tables = {}
 
-    def coverage(name, sc, pred, truth, rows_s):
+    def table(name):
         if name not in tables:
             tables[name] = table_for(bounds, name, source, checkpoints, models_dir)
-        table = tables[name]
-        if table is None:
+        return tables[name]
+
+    def coverage(name, sc, pred, truth, rows_s, floor_from_s=None):
+        own = table(name)
+        if own is None:
             return None
+        rows_s = np.asarray(rows_s, float)
+        bound = own.at(rows_s)
+        if floor_from_s is not None:
+            floor = table('lf')
+            if floor is None:
+                return None
+            later = (rows_s >= floor_from_s)[:, None, None]
+            bound = np.where(later, np.maximum(bound, floor.at(rows_s)), bound)
         r = np.abs(batch_surface_stats(sc, np.atleast_2d(pred)) -
                    batch_surface_stats(sc, np.atleast_2d(truth)))
-        inside = r <= table.at(np.asarray(rows_s, float)) + 1e-12
+        inside = r <= bound + 1e-12
         return {'bound_coverage': float(inside.mean()),
                 'bound_coverage_by_quantity': {q: float(inside[:, k].mean())
                                                for k, q in enumerate(QUANTITIES)}}

@@ -341,6 +341,13 @@ def run_case(model, case: Case, orbit_loads: Callable) -> np.ndarray:
 
     Step cases: ``case.base_loads`` held (plus the schedule); orbit cases: ``orbit_loads``.
     """
+    return forecast_case(model, case, orbit_loads)[0]
+
+
+def forecast_case(model, case: Case, orbit_loads: Callable) -> tuple:
+    """
+    Return (:func:`run_case`'s states, the time the physics floor took over or None).
+    """
     loads = orbit_loads if case.orbit else _constant_loads(case.base_loads)
     horizon = max(case.rows_s)
     res = forecast(model, initial_temperatures_k=case.T0, beta_deg=case.beta_deg,
@@ -348,7 +355,7 @@ def run_case(model, case: Case, orbit_loads: Callable) -> np.ndarray:
                    output_interval_s=OUTPUT_INTERVAL_S, orbit_loads=loads, limits={},
                    schedule=clipped_schedule(case.schedule, horizon), want_dense=True)
     at = np.searchsorted(np.round(res.times_s, 6), np.round(case.rows_s, 6))
-    return res.temperatures_k[at]
+    return res.temperatures_k[at], res.floor_from_s
 
 
 def clipped_schedule(schedule, horizon_s: float) -> tuple:
@@ -429,10 +436,10 @@ def run_suite(physics: PhysicsSolver, models: dict, orbit_loads: Callable, truth
         full = merged_case(group)
         rows = np.round(full.rows_s, 6)
         T_true = truth.states(full, orbit_loads)
-        states = {}
+        states, floor_from = {}, {}
         for name, model in models.items():
             try:
-                states[name] = run_case(model, full, orbit_loads)
+                states[name], floor_from[name] = forecast_case(model, full, orbit_loads)
             except ValueError as exc:      # e.g. a chained state left the physical bounds
                 states[name] = f'forecast failed: {one_line(exc)}'
         for case in group:
@@ -442,8 +449,9 @@ def run_suite(physics: PhysicsSolver, models: dict, orbit_loads: Callable, truth
                 entry[name] = {'failed': pred} if isinstance(pred, str) else \
                     case_metrics(sc, pred[sel], T_true[sel])
                 if bound_coverage is not None and not isinstance(pred, str):
-                    entry[name].update(bound_coverage(name, sc, pred[sel], T_true[sel],
-                                                      np.asarray(case.rows_s, float)) or {})
+                    entry[name].update(bound_coverage(
+                        name, sc, pred[sel], T_true[sel], np.asarray(case.rows_s, float),
+                        floor_from.get(name)) or {})
             lf = entry.get('lf', {}).get('mae_K')
             worse = [] if lf is None else sorted(
                 n for n, m in entry.items() if n != 'lf' and ('failed' in m or m['mae_K'] > lf))
