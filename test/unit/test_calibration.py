@@ -172,9 +172,12 @@ def test_calibrate_writes_the_fitted_file_and_the_report(td_dataset, tmp_path, c
                '--free', 'materials.panel.emissivity', '--out', str(out), '--json', str(js)])
     assert rc == 0
     report = json.loads(js.read_text())
-    assert set(report) == {'parameters', 'fit', 'heldout', 'iterations', 'seconds'}
+    assert set(report) == {'parameters', 'fit', 'heldout', 'iterations', 'seconds',
+                           'identifiability'}
     p = report['parameters']['materials.panel.emissivity']
-    assert set(p) == {'start', 'fitted', 'stderr'} and p['start'] == 0.8
+    assert set(p) == {'start', 'fitted', 'stderr', 'identifiable', 'error_bound',
+                      'rms_increase'} and p['start'] == 0.8
+    assert p['identifiable'] is True and p['error_bound'] < 0.03 * p['fitted']
     assert p['fitted'] == pytest.approx(0.9, rel=1e-5)
     for part in ('fit', 'heldout'):
         for when in ('before', 'after'):

@@ -104,6 +104,10 @@ def add_arguments(p) -> None:
                    help='the optimizer sees at most N of the fitting samples, evenly spread '
                         "(the Jacobian's cost is about samples x (1 + parameters) solves); "
                         'the errors are reported on all of them (default: all)')
+    p.add_argument('--jacobian-samples', type=int, default=64, metavar='N',
+                   help='each Jacobian takes at most N of the samples the optimizer sees; '
+                        'the cost and its gradient (one reverse-mode pass) take all of them, '
+                        'so the fit is the optimum of all (default: 64)')
     p.add_argument('--seed', type=int, default=0, help='seed of the sensor choice (default 0)')
     p.add_argument('--out', default=None, metavar='FILE', help='calibrated spacecraft YAML')
     p.add_argument('--json', default=None, metavar='FILE',
@@ -330,7 +334,8 @@ def run(args) -> int:
     params = cal.select_parameters(sc, args.free)
     out = _check_output(args.out, '--out')
     js = _check_output(args.json, '--json')
-    for k in ('max_samples', 'max_iterations', 'fit_samples', 'rollout_segments'):
+    for k in ('max_samples', 'max_iterations', 'fit_samples', 'rollout_segments',
+              'jacobian_samples'):
         if getattr(args, k) is not None and getattr(args, k) < 1:
             raise ValueError(f'--{k.replace("_", "-")} must be >= 1')
     if not args.tolerance > 0:
@@ -354,6 +359,7 @@ def run(args) -> int:
           f'{len(held)} held-out samples ({how}), {n_obs} of {sc.n_dense} nodes observed'
           + (f'; the optimizer sees {min(len(fit), args.fit_samples)} of them'
              if args.fit_samples else '')
+          + f', each Jacobian at most {args.jacobian_samples}'
           + (f'; {len(chain_fit)} chained rollouts of up to {chain_fit.Q.shape[1]} horizons'
              if chain_fit is not None else ''), file=sys.stderr)
 
@@ -363,7 +369,8 @@ def run(args) -> int:
                             max_iterations=args.max_iterations, tolerance=args.tolerance,
                             loss=args.loss, progress=lambda k: bar.update(1),
                             objective=args.objective, chains=chain_fit,
-                            heldout_chains=chain_held, fit_samples=args.fit_samples)
+                            heldout_chains=chain_held, fit_samples=args.fit_samples,
+                            jacobian_samples=args.jacobian_samples)
     finally:
         bar.close()
 
@@ -375,12 +382,16 @@ def run(args) -> int:
         raise cal.CalibrationError(f'the calibrated file does not validate: {exc}') from None
     fitted = ', '.join(f'{p.name} {p.start:g} -> {v:.6g} (+- {e:.2g})'
                        for p, v, e in zip(res.params, res.fitted, res.stderr))
+    unidentified = [n for n, q in report['parameters'].items() if not q['identifiable']]
+    not_ident = ', '.join(unidentified) or 'none'
     fa, fb = report['fit']['after'], report['fit']['before']
     header = [
         f'Calibrated by: {command_line(args)}',
         f'From {sc.source or "the default spacecraft"} ({sc.sha256[:12]}), data {source}: '
         f'{len(fit)} fitting samples, {n_obs} of {sc.n_dense} nodes observed.',
         f'Fitted: {fitted}.',
+        f'Not identifiable (a {cal.IDENTIFY_FRACTION:.0%} error would raise the fit RMS by '
+        f'less than 41 %): {not_ident}.',
         f'Fit error (50 s samples): MAE {fb["mae_K"]:.4f} K -> {fa["mae_K"]:.4f} K, RMSE '
         f'{fb["rmse_K"]:.4f} K -> {fa["rmse_K"]:.4f} K; {res.iterations} iterations '
         f'({res.status}).']
@@ -401,6 +412,7 @@ def run(args) -> int:
              if abs(res.correlation[i, j]) > 0.9]
     corr = '; '.join(f'{a} ~ {b} (r = {r:+.2f})' for a, b, r in pairs) or 'none above 0.9'
     print(f'calibrate: MAE {fb["mae_K"]:.4f} -> {fa["mae_K"]:.4f} K on the fitting data, '
-          f'{res.iterations} iterations, {res.seconds:.1f} s; correlated: {corr}'
+          f'{res.iterations} iterations, {res.seconds:.1f} s; correlated: {corr}; '
+          f'not identifiable: {not_ident}'
           + (f' -> {out}' if out else ''), file=sys.stderr)
     return 0

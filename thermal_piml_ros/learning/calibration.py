@@ -346,6 +346,7 @@ class Objective:
         self._order = np.argsort(np.concatenate(self.tangent_groups))
         self._res = jax.jit(self._chunk_residual)
         self._jac = jax.jit(self._chunk_jacobian)
+        self._vjp = jax.jit(self._chunk_vjp)
 
     # parameters -> tables
     def tables(self, x, xp):
@@ -385,6 +386,11 @@ class Objective:
     def _chunk_residual(self, x, T0, Q, T_target, weight):
         return self._residual_of(list(x * self.scale), T0, Q, T_target, weight)
 
+    def _chunk_vjp(self, x, T0, Q, T_target, weight, cotangent):
+        """Return ``cotangent @ d residual / dx`` (p,) in reverse mode: one backward pass."""
+        _, pullback = jax.vjp(lambda x: self._chunk_residual(x, T0, Q, T_target, weight), x)
+        return pullback(cotangent)[0]
+
     def _chunk_jacobian(self, x, T0, Q, T_target, weight):
         """
         Return d residual / dx (rows, p) in forward mode: a group's tangents in one rollout.
@@ -423,17 +429,28 @@ class Objective:
     def _keep(n_real: int, w):
         return np.flatnonzero(w[:n_real].ravel() > 0)
 
-    def _parts(self):
-        """Return the (data, chunk size) pairs whose residuals make up r(x)."""
+    def _parts(self, samples=None):
+        """
+        Return the (data, chunk size) pairs whose residuals make up r(x).
+
+        ``samples``: indices of the samples (of ``data``) to take; the chains are always
+        taken whole.
+        """
         parts = []
         if self.objective in ('sample', 'both'):
-            parts.append((self.data, CHUNK))
+            parts.append((self.data if samples is None else self.data.subset(samples), CHUNK))
         if self.chains is not None:
             parts.append((self.chains, CHAIN_CHUNK))
         return parts
 
-    def n_residuals(self) -> int:
-        return int(sum(d.observed.sum() for d, _ in self._parts()))
+    def n_residuals(self, samples=None) -> int:
+        return int(sum(d.observed.sum() for d, _ in self._parts(samples)))
+
+    def n_sample_residuals(self, samples=None) -> int:
+        """Return how many of the residuals are the samples' (the first ones; the rest: chains)."""
+        if self.objective == 'rollout':
+            return 0
+        return int((self.data if samples is None else self.data.subset(samples)).observed.sum())
 
     def predict(self, x, data: FitData | None = None) -> np.ndarray:
         """(S, N) HF predictions at parameters x (all nodes)."""
@@ -455,24 +472,46 @@ class Objective:
             out.append(r.reshape(Q.shape)[:n])
         return np.concatenate(out)
 
-    def residuals(self, x) -> np.ndarray:
+    def residuals(self, x, samples=None) -> np.ndarray:
+        """Return r(x) at the observed values (of ``samples`` only, when given), then the chains'."""
         if not self.stable(x):
-            return np.full(self.n_residuals(), PENALTY_K)
+            return np.full(self.n_residuals(samples), PENALTY_K)
         out = []
-        for data, size in self._parts():
+        for data, size in self._parts(samples):
             for n, (T0, Q, Tt, w) in self._chunks(data, size):
                 r = np.asarray(self._res(jnp.asarray(x, float), T0, Q, Tt, w))
                 out.append(r[self._keep(n, w)])
         r = np.concatenate(out)
         return np.where(np.isfinite(r), r, PENALTY_K)
 
-    def jacobian(self, x) -> np.ndarray:
+    def jacobian(self, x, samples=None) -> np.ndarray:
+        """Return dr/dx (rows as :meth:`residuals` with the same ``samples``), forward mode."""
         out = []
-        for data, size in self._parts():
+        for data, size in self._parts(samples):
             for n, (T0, Q, Tt, w) in self._chunks(data, size):
                 J = np.asarray(self._jac(jnp.asarray(x, float), T0, Q, Tt, w))
                 out.append(J[self._keep(n, w)])
         return np.concatenate(out)
+
+    def gradient(self, x, u) -> np.ndarray:
+        """
+        Return ``J(x)^T u`` (p,) over every residual, in reverse mode (one VJP per chunk).
+
+        ``u`` is laid out like :meth:`residuals` (all samples, then the chains); it costs a
+        few forward passes, not the ``1 + p`` of a Jacobian.
+        """
+        u = np.asarray(u, float)
+        g, at = np.zeros(len(self.params)), 0
+        for data, size in self._parts():
+            for n, (T0, Q, Tt, w) in self._chunks(data, size):
+                keep = self._keep(n, w)
+                cot = np.zeros(w.size)
+                cot[keep] = u[at:at + len(keep)]
+                at += len(keep)
+                g += np.asarray(self._vjp(jnp.asarray(x, float), T0, Q, Tt, w, cot))
+        if at != len(u):
+            raise ValueError(f'gradient: {len(u)} residual weights, the objective has {at}')
+        return g
 
 
 # ----------------------------------------------------------------------------- errors
@@ -487,6 +526,63 @@ def errors(sc: Spacecraft, pred: np.ndarray, data: FitData) -> dict:
         if np.isfinite(e).any():
             out['by_surface'][s.name] = {'mae_K': float(np.nanmean(np.abs(e))),
                                          'rmse_K': float(np.sqrt(np.nanmean(e ** 2)))}
+    return out
+
+
+# ----------------------------------------------------------------------------- identifiability
+
+IDENTIFY_FRACTION = 0.03   # identifiable: the data pin the parameter within 3 % of its value
+
+
+def schur_curvature(H: np.ndarray) -> np.ndarray:
+    """
+    Return each parameter's curvature with the others re-optimised: H_ii - H_io H_oo^+ H_oi.
+
+    The Schur complement of the Gauss-Newton matrix ``H`` (p, p): moving parameter i by
+    ``d`` and re-fitting the others raises the sum of squares by ``s_i d^2``. A parameter
+    the data do not depend on (or one that another parameter fully replaces) gets 0.
+    """
+    H = np.asarray(H, float)
+    p = len(H)
+    out = np.zeros(p)
+    for i in range(p):
+        o = np.delete(np.arange(p), i)
+        h = H[o, i]
+        out[i] = H[i, i] - (h @ np.linalg.pinv(H[np.ix_(o, o)]) @ h if p > 1 else 0.0)
+    return np.clip(out, 0.0, None)
+
+
+def identifiability(H: np.ndarray, sum_sq: float, x: np.ndarray, scale: np.ndarray,
+                    fraction: float = IDENTIFY_FRACTION) -> list:
+    """
+    Return per parameter ``{identifiable, error_bound, rms_increase}`` at the optimum.
+
+    ``H``: Gauss-Newton matrix ``J^T J`` of the scaled parameters over all m residuals,
+    ``sum_sq``: ``|r|^2`` after the fit, ``x``: the fitted scaled parameters (values =
+    ``x * scale``). With ``s_i`` the curvature of :func:`schur_curvature`:
+
+    * ``rms_increase``: how much a relative error ``fraction`` of parameter i (the others
+      re-optimised) raises the fit RMS, as a fraction of the RMS after the fit:
+      ``sqrt(1 + s_i (fraction x_i)^2 / |r|^2) - 1``.
+    * ``error_bound`` (file units): the largest shift of parameter i that a model-form
+      residual as large as the after-fit one can cause, ``|r| / sqrt(s_i)``. The fit's
+      shift is ``dx = -H^-1 J^T r``, and ``|dx_i| <= |r| sqrt((H^-1)_ii) = |r| / sqrt(s_i)``
+      (Cauchy-Schwarz).
+    * ``identifiable``: ``error_bound <= fraction |fitted|``, equivalently a ``fraction``
+      error raises the sum of squares by at least the after-fit sum (the RMS by at least
+      ``sqrt(2) - 1``, 41 %). See docs/calibration.md, "Identifiability".
+    """
+    s = schur_curvature(H)
+    x, scale = np.asarray(x, float), np.asarray(scale, float)
+    out = []
+    for i in range(len(x)):
+        d = fraction * abs(x[i])
+        gain = s[i] * d * d
+        rise = math.sqrt(1.0 + gain / sum_sq) - 1.0 if sum_sq > 0 else math.inf
+        bound = math.sqrt(sum_sq / s[i]) * abs(scale[i]) if s[i] > 0 else math.inf
+        ok = bool(s[i] > 0 and gain > 0 and gain >= sum_sq)
+        out.append({'identifiable': ok, 'error_bound': bound,
+                    'rms_increase': rise if gain > 0 else 0.0})
     return out
 
 
@@ -508,27 +604,50 @@ class CalibrationResult:
     objective: str = 'sample'
     rollout: dict | None = None       # {'fit'|'heldout': {'before', 'after'}} of the chains
     samples_fitted: int | None = None  # fitting samples the optimizer saw (fit_samples)
+    identifiability: list | None = None  # per parameter, :func:`identifiability`
+    jacobian_samples: int | None = None  # samples of each Jacobian (fewer than it saw)
+    residual_rms_K: float | None = None  # RMS of the residuals the optimizer saw, after
 
     def values(self) -> dict:
         return {p.name: float(v) for p, v in zip(self.params, self.fitted)}
 
     def report(self) -> dict:
         """Return the JSON report, with the keys as the issue lists them."""
+        ident = self.identifiability or [{}] * len(self.params)
         out = {
-            'parameters': {p.name: {'start': p.start, 'fitted': float(v), 'stderr': float(e)}
-                           for p, v, e in zip(self.params, self.fitted, self.stderr)},
+            'parameters': {p.name: {'start': p.start, 'fitted': float(v), 'stderr': float(e),
+                                    **_finite(idf)}
+                           for p, v, e, idf in zip(self.params, self.fitted, self.stderr,
+                                                   ident)},
             'fit': {'before': self.fit_before, 'after': self.fit_after},
             'heldout': {'before': self.heldout_before, 'after': self.heldout_after},
             'iterations': int(self.iterations), 'seconds': round(float(self.seconds), 3)}
         if self.samples_fitted is not None:     # the optimizer saw a subset (fit_samples)
             out['fit']['samples_fitted'] = int(self.samples_fitted)
+        if self.jacobian_samples is not None:   # Gauss-Newton matrix from rotating subsets
+            out['fit']['jacobian_samples'] = int(self.jacobian_samples)
+        if self.identifiability is not None:
+            out['identifiability'] = {
+                'fraction': IDENTIFY_FRACTION, 'residual_rms_K': self.residual_rms_K,
+                'criterion': 'identifiable when error_bound = |r| / sqrt(Schur complement of '
+                             'J^T J) <= fraction x |fitted|: a fraction error, the others '
+                             're-fitted, raises |r|^2 by at least the after-fit |r|^2 '
+                             '(rms_increase >= 0.414)'}
         if self.objective != 'sample':
             out['objective'] = self.objective
             out['rollout'] = self.rollout
         return out
 
 
+def _finite(d: dict) -> dict:
+    """Return ``d`` with infinite floats as None (JSON has no infinity)."""
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+            for k, v in d.items()}
+
+
 LOSSES = ('linear', 'soft_l1')
+JACOBIAN_SAMPLES = 64      # default: samples per Jacobian (Gauss-Newton matrix)
+MAX_TRIALS = 10            # damped trial steps per Jacobian in the refinement
 
 
 def loss_cost(r: np.ndarray, loss: str, f_scale: float) -> float:
@@ -536,6 +655,14 @@ def loss_cost(r: np.ndarray, loss: str, f_scale: float) -> float:
     z = (np.asarray(r, float) / f_scale) ** 2
     rho = z if loss == 'linear' else 2.0 * (np.sqrt(1.0 + z) - 1.0)
     return float(0.5 * f_scale ** 2 * rho.sum())
+
+
+def loss_weights(r: np.ndarray, loss: str, f_scale: float) -> np.ndarray:
+    """Return rho'((r / f)^2): each residual's weight in the gradient and the Hessian."""
+    r = np.asarray(r, float)
+    if loss == 'linear':
+        return np.ones_like(r)
+    return 1.0 / np.sqrt(1.0 + (r / f_scale) ** 2)
 
 
 def spread_subset(n: int, k: int | None) -> np.ndarray:
@@ -547,12 +674,106 @@ def spread_subset(n: int, k: int | None) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, n - 1, k)).astype(int))
 
 
+def rotating_subsets(n: int, k: int):
+    """
+    Yield index sets of at most ``k`` of ``n`` samples, a different one each time.
+
+    Set j is every ``ceil(n / k)``-th sample from sample ``j mod ceil(n / k)``: each is
+    spread over the whole data, and every sample comes round.
+    """
+    stride = -(-n // k)
+    j = 0
+    while True:
+        yield np.arange(j % stride, n, stride)
+        j += 1
+
+
+def gauss_newton(obj: Objective, x, samples, loss: str = 'linear',
+                 f_scale: float = 1.0) -> tuple:
+    """
+    Return (H, H_plain): the Gauss-Newton matrix from the Jacobian of ``samples`` only.
+
+    The sample rows are scaled by (all sample residuals / the subset's), so H stands for
+    every sample; the chains' rows are whole. ``H`` has the loss weights (for the step),
+    ``H_plain`` not (for the standard errors and identifiability).
+    """
+    J = obj.jacobian(x, samples)
+    rows = np.ones(len(J))
+    ns = obj.n_sample_residuals(samples)
+    if ns:
+        rows[:ns] = obj.n_sample_residuals() / ns
+    w = rows if loss == 'linear' else rows * loss_weights(obj.residuals(x, samples), loss,
+                                                          f_scale)
+    return J.T @ (J * w[:, None]), J.T @ (J * rows[:, None])
+
+
+def refine(obj: Objective, x, lo, hi, subsets, *, loss: str, f_scale: float,
+           max_iterations: int, tolerance: float, on_jacobian=None) -> tuple:
+    """
+    Minimise the cost over every sample with the Gauss-Newton matrix of rotating subsets.
+
+    Levenberg-Marquardt with a subsampled Hessian (Byrd et al. 2011): each iteration takes
+    the cost and the gradient ``J^T r`` on all of ``obj``'s samples (one reverse-mode pass,
+    :meth:`Objective.gradient`), the Gauss-Newton matrix from the next subset of
+    ``subsets`` (:func:`gauss_newton`), and solves ``(H + lam diag H) d = -g`` for a step
+    kept inside the bounds [lo, hi]; a step is taken only when the full cost falls. The
+    fixed point is therefore the full-data optimum; the subset only sets the route. Stops
+    when the step's predicted decrease or the actual one is below ``tolerance`` x cost,
+    when no parameter moves by more than ``sqrt(tolerance)`` relative, when no damped step
+    lowers the cost, or after ``max_iterations`` Jacobians. Returns (x, status,
+    Jacobians, (x_H, H_plain)), the last Gauss-Newton matrix and where it was taken.
+    """
+    x = np.asarray(x, float)
+    r = obj.residuals(x)
+    cost = loss_cost(r, loss, f_scale)
+    lam, status, k, last = 1e-3, 'max iterations', 0, None
+    while k < max_iterations:
+        g = obj.gradient(x, loss_weights(r, loss, f_scale) * r)
+        H, H_plain = gauss_newton(obj, x, next(subsets), loss, f_scale)
+        k += 1
+        last = (x.copy(), H_plain)
+        if on_jacobian is not None:
+            on_jacobian()
+        d = np.diag(H).copy()
+        d = np.maximum(d, 1e-12 * max(d.max(), 1e-300))
+        newton = np.linalg.lstsq(H, -g, rcond=None)[0]
+        if -(g @ newton + 0.5 * newton @ H @ newton) < tolerance * cost:
+            status = 'refine: predicted decrease below tolerance'
+            break
+        for _ in range(MAX_TRIALS):
+            step = np.clip(x + np.linalg.solve(H + lam * np.diag(d), -g), lo, hi) - x
+            pred = -(g @ step + 0.5 * step @ H @ step)
+            if pred <= 0:
+                lam *= 4.0
+                continue
+            rn = obj.residuals(x + step)
+            cn = loss_cost(rn, loss, f_scale)
+            if cn < cost:
+                break
+            lam *= 4.0
+        else:
+            return x, 'refine: no damped step lowers the cost', k, last
+        rho = (cost - cn) / pred
+        lam = lam / 3.0 if rho > 0.75 else (lam * 2.0 if rho < 0.25 else lam)
+        lam = max(lam, 1e-12)
+        decrease = cost - cn
+        x, r, cost = x + step, rn, cn
+        if decrease < tolerance * cost:
+            status = 'refine: cost decrease below tolerance'
+            break
+        if np.max(np.abs(step) / np.maximum(np.abs(x), 1e-12)) < math.sqrt(tolerance):
+            status = 'refine: parameter change below sqrt(tolerance)'
+            break
+    return x, status, k, last
+
+
 def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
               heldout: FitData | None = None, *, max_iterations: int = 30,
               tolerance: float = 1e-8, loss: str = 'linear', progress=None,
               objective: str = 'sample', chains: ChainData | None = None,
               heldout_chains: ChainData | None = None,
-              fit_samples: int | None = None) -> CalibrationResult:
+              fit_samples: int | None = None,
+              jacobian_samples: int | None = JACOBIAN_SAMPLES) -> CalibrationResult:
     """
     Fit ``params`` to ``fit`` (see the module docstring); errors on ``heldout`` too.
 
@@ -560,15 +781,23 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
     residuals above the start MAE; it weighs the bulk of the nodes over a few large
     model-form differences). ``objective``: 'sample', 'rollout' (the chained rollouts
     ``chains``) or 'both' (:class:`Objective`). ``fit_samples``: the optimizer sees at
-    most this many of the fitting samples, evenly spread (each Jacobian costs about
-    ``samples x (1 + p)`` solves); the reported errors are on all of them. Stops when the
+    most this many of the fitting samples, evenly spread; the reported errors are on all
+    of them. ``jacobian_samples``: each Jacobian (about ``samples x (1 + p)`` solves)
+    takes at most this many of the samples the optimizer sees (None: all). With fewer,
+    the fit runs in two phases: scipy's trust-region LM on the first subset, then
+    :func:`refine` on every sample (cost and gradient on all, the Gauss-Newton matrix
+    from rotating subsets). The standard errors and :func:`identifiability` come from the
+    Gauss-Newton matrix at the optimum (of a subset, scaled to all samples, when
+    ``jacobian_samples`` is smaller) and the residuals of all of them. Stops when the
     relative change of the cost, of the parameters or the gradient falls below
     ``tolerance`` (scipy's ftol / xtol / gtol), or after ``max_iterations`` Jacobian
-    evaluations. Raises :class:`CalibrationError` when the fit diverges (its cost after
-    the fit is not finite or larger than before).
+    evaluations (both phases together). Raises :class:`CalibrationError` when the fit
+    diverges (its cost after the fit is not finite or larger than before).
     """
     if loss not in LOSSES:
         raise CalibrationError(f'loss must be one of {", ".join(LOSSES)}, got {loss!r}')
+    if jacobian_samples is not None and jacobian_samples < 1:
+        raise CalibrationError(f'jacobian samples must be >= 1, got {jacobian_samples}')
     t0 = time.perf_counter()
     used = fit.subset(spread_subset(len(fit), fit_samples))
     obj = Objective(sc, params, view_factors, used, objective=objective, chains=chains)
@@ -578,12 +807,19 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
     lo = np.array([p.lo for p in params]) / obj.scale
     hi = np.array([p.hi for p in params]) / obj.scale
     state = {'iterations': 0}
+    n_used = len(used) if objective != 'rollout' else 0
+    sub = jacobian_samples is not None and n_used > jacobian_samples
+    subsets = rotating_subsets(n_used, jacobian_samples) if sub else None
+    first = next(subsets) if sub else None
 
-    def jac(x):
+    def tick():
         state['iterations'] += 1
-        J = obj.jacobian(x)
         if progress is not None:
             progress(state['iterations'])
+
+    def jac(x):
+        J = obj.jacobian(x, first)
+        tick()
         return J
 
     pred0 = obj.predict(x0, fit)
@@ -591,12 +827,12 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
     if not math.isfinite(before['mae_K']):
         raise CalibrationError('the model is not finite at the start values')
     r0 = obj.residuals(x0)
-    cache = {'x0': r0}
+    cache = {'x0': obj.residuals(x0, first) if sub else r0}
 
     def fun(x):                 # scipy starts at x0: its residuals are known already
         if 'x0' in cache and np.array_equal(x, x0):
             return cache.pop('x0')
-        return obj.residuals(x)
+        return obj.residuals(x, first)
     f_scale = max(float(np.mean(np.abs(r0))), 1e-6)
     try:
         res = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method='trf',
@@ -604,7 +840,13 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
                             max_nfev=max_iterations, loss=loss, f_scale=f_scale)
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise CalibrationError(f'divergent fit: {exc}') from None
-    x = res.x
+    x, status, last = res.x, res.message, None
+    if sub and state['iterations'] < max_iterations:
+        x, status, _, last = refine(
+            obj, np.clip(x, lo, hi), lo, hi, subsets, loss=loss, f_scale=f_scale,
+            max_iterations=max_iterations - state['iterations'], tolerance=tolerance,
+            on_jacobian=tick)
+        status = f'{res.message}; {status}'
     if not obj.stable(x):
         raise CalibrationError('divergent fit: the fitted values give an unstable step')
     pred = obj.predict(x, fit)
@@ -615,12 +857,19 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
         raise CalibrationError(f'divergent fit: cost {c0:.4g} -> {c1:.4g}, RMSE '
                                f'{before["rmse_K"]:.4g} K -> {after["rmse_K"]:.4g} K '
                                f'({res.message})')
-    J = res.jac
-    m, p = J.shape
-    sigma2 = float(res.fun @ res.fun) / max(1, m - p)
-    cov = sigma2 * np.linalg.pinv(J.T @ J)
+    # the Gauss-Newton matrix at the optimum, over all the residuals the optimizer saw
+    if last is not None and np.array_equal(last[0], x):
+        H = last[1]
+    elif not sub and loss == 'linear' and np.array_equal(np.asarray(res.x), x):
+        H = res.jac.T @ res.jac
+    else:
+        H = gauss_newton(obj, x, first)[1]
+    m, p = len(r1), len(params)
+    sum_sq = float(r1 @ r1)
+    cov = sum_sq / max(1, m - p) * np.linalg.pinv(H)
     sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     corr = cov / np.where(sd[:, None] * sd[None, :] > 0, sd[:, None] * sd[None, :], 1.0)
+    ident = identifiability(H, sum_sq, x, obj.scale)
     hb = ha = None
     if heldout is not None and len(heldout):
         hb = errors(sc, obj.predict(x0, heldout), heldout)
@@ -632,10 +881,13 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
             rollout['heldout'] = _chain_errors(sc, obj, x0, x, heldout_chains)
     return CalibrationResult(params=params, fitted=x * obj.scale, stderr=sd * obj.scale,
                              correlation=corr, iterations=state['iterations'],
-                             seconds=time.perf_counter() - t0, status=res.message,
+                             seconds=time.perf_counter() - t0, status=status,
                              fit_before=before, fit_after=after, heldout_before=hb,
                              heldout_after=ha, objective=objective, rollout=rollout,
-                             samples_fitted=len(used) if len(used) < len(fit) else None)
+                             samples_fitted=len(used) if len(used) < len(fit) else None,
+                             identifiability=ident,
+                             jacobian_samples=len(first) if sub else None,
+                             residual_rms_K=math.sqrt(sum_sq / max(1, m)))
 
 
 def _chain_errors(sc, obj: Objective, x0, x, chains: ChainData) -> dict:
