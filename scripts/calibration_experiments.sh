@@ -34,8 +34,9 @@ T $CLI calibrate --spacecraft "$W/truth.yaml" --td "$W/td_truth" --free "$FREE" 
   --max-samples 300 --max-iterations 1 --json "$W/floor.json" > "$W/floor.log" 2>&1
 T $CLI calibrate --spacecraft "$W/start.yaml" --td "$W/td_truth" --free "$FREE" \
   --max-samples 300 --sensors 20 --json "$W/sparse.json" > "$W/sparse.log" 2>&1
+# the same fit with the robust loss (main emissivity against the HF-reference difference)
 T $CLI calibrate --spacecraft "$W/start.yaml" --td "$W/td_truth" --free "$FREE" \
-  --max-samples 300 --fit-samples 64 --json "$W/recovery_fs64.json" > "$W/recovery_fs64.log" 2>&1
+  --max-samples 300 --loss soft_l1 --json "$W/recovery_soft_l1.json" > "$W/recovery_soft_l1.log" 2>&1
 T $CLI calibrate --spacecraft "$W/start.yaml" --td "$W/td_truth" --free "$FREE" \
   --max-samples 300 --fit-samples 64 --objective both --rollout-segments 6 \
   --json "$W/recovery_both.json" > "$W/recovery_both.log" 2>&1
@@ -45,7 +46,8 @@ T $CLI calibrate --td "$TD" --max-samples 200 --loss soft_l1 \
   --free 'materials.*.emissivity,materials.main.thickness,materials.main.conductivity,materials.optical_bench.conductivity' \
   --out "$W/default_calibrated.yaml" --json "$W/default.json" > "$W/default.log" 2>&1
 # runtime: 20 free parameters, 1,000 fitting + 1,000 held-out samples of data/td; the
-# optimizer sees 64 of the fitting samples (--fit-samples), the errors are on all of them
-T $CLI calibrate --td "$TD" --max-samples 1000 --fit-samples 64 \
+# optimizer sees all 1,000 fitting samples (cost and gradient), each Jacobian 63 of them
+# (--jacobian-samples 64, the default)
+T $CLI calibrate --td "$TD" --max-samples 1000 \
   --free 'materials.*.emissivity,materials.*.specific_heat,materials.*.conductivity,materials.*.thickness' \
   --json "$W/p20.json" > "$W/p20.log" 2>&1

@@ -173,7 +173,7 @@ def test_calibrate_writes_the_fitted_file_and_the_report(td_dataset, tmp_path, c
     assert rc == 0
     report = json.loads(js.read_text())
     assert set(report) == {'parameters', 'fit', 'heldout', 'iterations', 'seconds',
-                           'identifiability'}
+                           'identifiability', 'stopped'}
     p = report['parameters']['materials.panel.emissivity']
     assert set(p) == {'start', 'fitted', 'stderr', 'identifiable', 'error_bound',
                       'rms_increase'} and p['start'] == 0.8
@@ -402,3 +402,121 @@ def test_rollout_objective_without_consecutive_samples_is_one_line(
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and 'no two samples follow each other' in err[0], err
     assert not js.exists()
+
+
+# ----------------------------------------------------------------------------- identifiability
+
+def test_schur_curvature_is_zero_for_a_parameter_another_one_replaces():
+    assert cal.schur_curvature(np.diag([4.0, 9.0])) == pytest.approx([4.0, 9.0])
+    assert cal.schur_curvature(np.array([[1.0, 1.0], [1.0, 1.0]])) == pytest.approx([0, 0])
+    H = np.array([[2.0, 1.0], [1.0, 2.0]])          # 2 - 1 * 1 / 2 = 1.5 each
+    assert cal.schur_curvature(H) == pytest.approx([1.5, 1.5])
+    assert cal.schur_curvature(H) == pytest.approx(1.0 / np.diag(np.linalg.inv(H)))
+
+
+def no_exchange(sc):
+    """View factors without exchange between nodes (each node sees only space)."""
+    return np.zeros((sc.n_dense, sc.n_dense)), np.ones(sc.n_dense)
+
+
+def noisy_plates_fit(equal_plates: bool, seed=5, n=8, noise_K=1e-3):
+    """Fit emissivity and the joint to HF data of the plates plus independent noise."""
+    start, truth = plates(), plates(eps=0.7, h=45.0)
+    vf = no_exchange(start)
+    rng = np.random.default_rng(seed)
+    if equal_plates:       # uniform, equal plates with equal loads: the joint carries nothing
+        T0 = np.repeat(250.0 + 60.0 * rng.random((n, 1)), truth.n_dense, axis=1)
+        Q = np.repeat(3.0 * rng.random((n, 1)), truth.n_dense, axis=1)
+    else:
+        T0 = 250.0 + 60.0 * rng.random((n, truth.n_dense))
+        Q = 3.0 * rng.random((n, truth.n_dense))
+    T = PhysicsSolver(truth, view_factors=vf).solve(T0, Q, truth.dense_nodalization,
+                                                    layout='fixed')
+    T = T + noise_K * rng.standard_normal(T.shape)
+    params = cal.select_parameters(start, 'materials.m.emissivity,conductors.j')
+    res = cal.calibrate(start, params, vf, cal.FitData(T0, Q, T, np.ones_like(T0, bool)))
+    return res, res.report()['parameters']
+
+
+def test_a_joint_between_plates_at_one_temperature_is_flagged_not_identifiable():
+    res, rep = noisy_plates_fit(equal_plates=True)
+    eps, joint = rep['materials.m.emissivity'], rep['conductors.j']
+    assert eps['identifiable'] and abs(eps['fitted'] / 0.7 - 1) < 0.03
+    assert eps['rms_increase'] > np.sqrt(2) - 1
+    assert not joint['identifiable'] and joint['rms_increase'] < 1e-6
+    assert joint['error_bound'] is None or joint['error_bound'] > 0.03 * joint['fitted']
+    assert res.report()['identifiability']['residual_rms_K'] == pytest.approx(1e-3, rel=0.3)
+
+
+def test_a_joint_between_plates_at_different_temperatures_is_identified_within_its_bound():
+    _, rep = noisy_plates_fit(equal_plates=False)
+    for name, truth in (('materials.m.emissivity', 0.7), ('conductors.j', 45.0)):
+        q = rep[name]
+        assert q['identifiable'] and q['rms_increase'] > np.sqrt(2) - 1, (name, q)
+        assert abs(q['fitted'] - truth) <= q['error_bound'] < 0.03 * truth, (name, q)
+
+
+# ----------------------------------------------------------------------------- every sample
+
+def test_gradient_is_the_jacobian_transposed_times_the_weights():
+    start = plates()
+    vf = synthetic_view_factors(start, scale=5e-2)
+    T0, Q, T = hf_data(plates(eps=0.7), vf, n=5)
+    params = cal.select_parameters(start, 'materials.m.emissivity,materials.m.thickness,'
+                                          'conductors.j')
+    obj = cal.Objective(start, params, vf, cal.FitData(T0, Q, T, np.ones_like(T0, bool)))
+    x = np.array([1.1, 0.9, 1.2])
+    u = np.random.default_rng(0).standard_normal(obj.n_residuals())
+    assert obj.gradient(x, u) == pytest.approx(obj.jacobian(x).T @ u, rel=1e-8)
+    assert obj.jacobian(x, [1, 3]).shape == (2 * start.n_dense, 3)
+
+
+def test_a_jacobian_subset_still_reaches_the_optimum_of_every_sample():
+    """With noise the optimum of a subset differs; the refinement reaches the full one."""
+    start, truth = plates(), plates(eps=0.7, thickness=0.0025, h=45.0)
+    vf = synthetic_view_factors(start, scale=5e-2)
+    T0, Q, T = hf_data(truth, vf, n=12, seed=7)
+    T = T + 0.05 * np.random.default_rng(7).standard_normal(T.shape)
+    data = cal.FitData(T0, Q, T, np.ones_like(T0, bool))
+    params = cal.select_parameters(start, 'materials.m.emissivity,materials.m.thickness,'
+                                          'conductors.j')
+    full = cal.calibrate(start, params, vf, data, jacobian_samples=None)
+    part = cal.calibrate(start, params, vf, data, fit_samples=3)
+    rotating = cal.calibrate(start, params, vf, data, jacobian_samples=3)
+    assert rotating.report()['fit']['jacobian_samples'] == 3
+    assert cal.jacobian_subset(12, 3).tolist() == [0, 4, 8]
+    assert 'refine' in rotating.status
+    gap = np.abs(part.fitted / full.fitted - 1)
+    assert gap.max() > 1e-4                           # the subset's optimum is elsewhere
+    assert np.abs(rotating.fitted / full.fitted - 1).max() < 1e-2 * gap.max()
+    assert rotating.fit_after['rmse_K'] <= full.fit_after['rmse_K'] * (1 + 1e-7)
+    assert rotating.stderr == pytest.approx(full.stderr, rel=0.5)
+
+
+# ----------------------------------------------------------------------------- served models
+
+def test_every_served_model_uses_the_calibrated_file(tmp_path):
+    """The calibrated file in a ModelSet: physics models use it, learned ones fall back."""
+    from helpers import default_data
+    from thermal_piml_ros.estimation.model_set import ModelSet
+    from thermal_piml_ros.models.names import LEARNED_MODELS, MODEL_NAMES
+    data = default_data()
+    data['materials']['main']['emissivity'] = 0.9
+    data['conductors'] = [{'name': 'bench_foot', 'type': 'contact',
+                           'surfaces': ['optical_bench', 'protrusion'], 'conductance': 25.0}]
+    path = tmp_path / 'calibrated.yaml'
+    path.write_text('# Calibrated by: thermal-piml calibrate (test)\n' + yaml.safe_dump(data))
+    sc = load_spacecraft(path)
+    ms = ModelSet(PhysicsSolver(sc), warm_up=False)
+    default = PhysicsSolver(load_spacecraft())
+    T0 = np.linspace(250.0, 320.0, sc.n_dense)
+    Q = np.full(sc.n_dense, 2.0)
+    assert set(ms.models) == set(MODEL_NAMES)
+    for name, model in ms.models.items():
+        assert model.physics.sc.sha256 == sc.sha256, name
+        if name in LEARNED_MODELS:          # trained on the default file: refused
+            assert name in ms.fallback_reasons and model is ms.models[ms.fallback]
+    for name in ('hf', 'lf'):
+        ours = ms.models[name].predict(T0, Q, 50.0).temperatures_K
+        before = create_model(name, default).predict(T0, Q, 50.0).temperatures_K
+        assert np.max(np.abs(ours - before)) > 0.05, name

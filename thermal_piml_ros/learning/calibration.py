@@ -473,7 +473,7 @@ class Objective:
         return np.concatenate(out)
 
     def residuals(self, x, samples=None) -> np.ndarray:
-        """Return r(x) at the observed values (of ``samples`` only, when given), then the chains'."""
+        """Return r(x) at the observed values (of ``samples`` only, if given), then the chains'."""
         if not self.stable(x):
             return np.full(self.n_residuals(samples), PENALTY_K)
         out = []
@@ -621,10 +621,11 @@ class CalibrationResult:
                                                    ident)},
             'fit': {'before': self.fit_before, 'after': self.fit_after},
             'heldout': {'before': self.heldout_before, 'after': self.heldout_after},
-            'iterations': int(self.iterations), 'seconds': round(float(self.seconds), 3)}
+            'iterations': int(self.iterations), 'seconds': round(float(self.seconds), 3),
+            'stopped': self.status}
         if self.samples_fitted is not None:     # the optimizer saw a subset (fit_samples)
             out['fit']['samples_fitted'] = int(self.samples_fitted)
-        if self.jacobian_samples is not None:   # Gauss-Newton matrix from rotating subsets
+        if self.jacobian_samples is not None:   # Gauss-Newton matrix from a subset
             out['fit']['jacobian_samples'] = int(self.jacobian_samples)
         if self.identifiability is not None:
             out['identifiability'] = {
@@ -674,18 +675,9 @@ def spread_subset(n: int, k: int | None) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, n - 1, k)).astype(int))
 
 
-def rotating_subsets(n: int, k: int):
-    """
-    Yield index sets of at most ``k`` of ``n`` samples, a different one each time.
-
-    Set j is every ``ceil(n / k)``-th sample from sample ``j mod ceil(n / k)``: each is
-    spread over the whole data, and every sample comes round.
-    """
-    stride = -(-n // k)
-    j = 0
-    while True:
-        yield np.arange(j % stride, n, stride)
-        j += 1
+def jacobian_subset(n: int, k: int) -> np.ndarray:
+    """Return every ``ceil(n / k)``-th of ``n`` samples: at most ``k``, spread over all."""
+    return np.arange(0, n, -(-n // k))
 
 
 def gauss_newton(obj: Objective, x, samples, loss: str = 'linear',
@@ -697,7 +689,12 @@ def gauss_newton(obj: Objective, x, samples, loss: str = 'linear',
     every sample; the chains' rows are whole. ``H`` has the loss weights (for the step),
     ``H_plain`` not (for the standard errors and identifiability).
     """
-    J = obj.jacobian(x, samples)
+    return gauss_newton_of(obj, samples, obj.jacobian(x, samples), x, loss, f_scale)
+
+
+def gauss_newton_of(obj: Objective, samples, J: np.ndarray, x, loss: str = 'linear',
+                    f_scale: float = 1.0) -> tuple:
+    """Return :func:`gauss_newton` of a Jacobian ``J`` of ``samples`` at ``x``, given."""
     rows = np.ones(len(J))
     ns = obj.n_sample_residuals(samples)
     if ns:
@@ -707,35 +704,53 @@ def gauss_newton(obj: Objective, x, samples, loss: str = 'linear',
     return J.T @ (J * w[:, None]), J.T @ (J * rows[:, None])
 
 
-def refine(obj: Objective, x, lo, hi, subsets, *, loss: str, f_scale: float,
-           max_iterations: int, tolerance: float, on_jacobian=None) -> tuple:
+def bfgs_update(H: np.ndarray, step: np.ndarray, dg: np.ndarray) -> np.ndarray:
     """
-    Minimise the cost over every sample with the Gauss-Newton matrix of rotating subsets.
+    Return ``H`` after a damped BFGS update with the step and its gradient change ``dg``.
 
-    Levenberg-Marquardt with a subsampled Hessian (Byrd et al. 2011): each iteration takes
-    the cost and the gradient ``J^T r`` on all of ``obj``'s samples (one reverse-mode pass,
-    :meth:`Objective.gradient`), the Gauss-Newton matrix from the next subset of
-    ``subsets`` (:func:`gauss_newton`), and solves ``(H + lam diag H) d = -g`` for a step
-    kept inside the bounds [lo, hi]; a step is taken only when the full cost falls. The
-    fixed point is therefore the full-data optimum; the subset only sets the route. Stops
-    when the step's predicted decrease or the actual one is below ``tolerance`` x cost,
-    when no parameter moves by more than ``sqrt(tolerance)`` relative, when no damped step
-    lowers the cost, or after ``max_iterations`` Jacobians. Returns (x, status,
-    Jacobians, (x_H, H_plain)), the last Gauss-Newton matrix and where it was taken.
+    Powell's damping keeps ``H`` positive definite where ``step . dg`` is too small.
+    """
+    Hs = H @ step
+    sHs = float(step @ Hs)
+    if not sHs > 0:
+        return H
+    sy = float(step @ dg)
+    if sy < 0.2 * sHs:
+        theta = 0.8 * sHs / (sHs - sy)
+        dg = theta * dg + (1.0 - theta) * Hs
+        sy = float(step @ dg)
+    return H - np.outer(Hs, Hs) / sHs + np.outer(dg, dg) / sy
+
+
+def refine(obj: Objective, x, lo, hi, H, *, loss: str, f_scale: float,
+           max_iterations: int, tolerance: float, on_iteration=None) -> tuple:
+    """
+    Minimise the cost over every sample, from ``x`` and a Gauss-Newton matrix of a subset.
+
+    Levenberg-Marquardt on all of ``obj``'s samples: each iteration takes the cost and its
+    gradient ``J^T r`` on every sample (one reverse-mode pass per chunk,
+    :meth:`Objective.gradient`), and solves ``(H + lam diag H) d = -g`` for a step kept
+    inside the bounds [lo, hi]. A step is taken only when the cost on all samples falls.
+    ``H`` starts as the Gauss-Newton matrix of a subset (:func:`gauss_newton`, scaled to
+    all samples) and is corrected after each step by a BFGS update from the change of the
+    full gradient, so it learns the curvature of all samples along the steps taken (a
+    subsampled Hessian, Byrd et al. 2011, with secant corrections). The fixed point is the
+    optimum of all samples; ``H`` only sets the route. Stops when the predicted decrease
+    of the next step, or the actual one, is below ``tolerance`` x cost, when no parameter
+    moves by more than ``sqrt(tolerance)`` relative, when no damped step lowers the cost,
+    or after ``max_iterations`` gradients. Returns (x, status, iterations).
     """
     x = np.asarray(x, float)
+    H = np.asarray(H, float)
     r = obj.residuals(x)
     cost = loss_cost(r, loss, f_scale)
-    lam, status, k, last = 1e-3, 'max iterations', 0, None
+    g = obj.gradient(x, loss_weights(r, loss, f_scale) * r)
+    lam, status, k = 1e-3, 'max iterations', 0
     while k < max_iterations:
-        g = obj.gradient(x, loss_weights(r, loss, f_scale) * r)
-        H, H_plain = gauss_newton(obj, x, next(subsets), loss, f_scale)
         k += 1
-        last = (x.copy(), H_plain)
-        if on_jacobian is not None:
-            on_jacobian()
-        d = np.diag(H).copy()
-        d = np.maximum(d, 1e-12 * max(d.max(), 1e-300))
+        if on_iteration is not None:
+            on_iteration()
+        d = np.maximum(np.diag(H), 1e-12 * max(np.diag(H).max(), 1e-300))
         newton = np.linalg.lstsq(H, -g, rcond=None)[0]
         if -(g @ newton + 0.5 * newton @ H @ newton) < tolerance * cost:
             status = 'refine: predicted decrease below tolerance'
@@ -752,10 +767,9 @@ def refine(obj: Objective, x, lo, hi, subsets, *, loss: str, f_scale: float,
                 break
             lam *= 4.0
         else:
-            return x, 'refine: no damped step lowers the cost', k, last
+            return x, 'refine: no damped step lowers the cost', k
         rho = (cost - cn) / pred
-        lam = lam / 3.0 if rho > 0.75 else (lam * 2.0 if rho < 0.25 else lam)
-        lam = max(lam, 1e-12)
+        lam = max(lam / 3.0 if rho > 0.75 else (lam * 2.0 if rho < 0.25 else lam), 1e-12)
         decrease = cost - cn
         x, r, cost = x + step, rn, cn
         if decrease < tolerance * cost:
@@ -764,7 +778,9 @@ def refine(obj: Objective, x, lo, hi, subsets, *, loss: str, f_scale: float,
         if np.max(np.abs(step) / np.maximum(np.abs(x), 1e-12)) < math.sqrt(tolerance):
             status = 'refine: parameter change below sqrt(tolerance)'
             break
-    return x, status, k, last
+        gn = obj.gradient(x, loss_weights(r, loss, f_scale) * r)
+        H, g = bfgs_update(H, step, gn - g), gn
+    return x, status, k
 
 
 def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
@@ -784,15 +800,16 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
     most this many of the fitting samples, evenly spread; the reported errors are on all
     of them. ``jacobian_samples``: each Jacobian (about ``samples x (1 + p)`` solves)
     takes at most this many of the samples the optimizer sees (None: all). With fewer,
-    the fit runs in two phases: scipy's trust-region LM on the first subset, then
-    :func:`refine` on every sample (cost and gradient on all, the Gauss-Newton matrix
-    from rotating subsets). The standard errors and :func:`identifiability` come from the
-    Gauss-Newton matrix at the optimum (of a subset, scaled to all samples, when
-    ``jacobian_samples`` is smaller) and the residuals of all of them. Stops when the
-    relative change of the cost, of the parameters or the gradient falls below
-    ``tolerance`` (scipy's ftol / xtol / gtol), or after ``max_iterations`` Jacobian
-    evaluations (both phases together). Raises :class:`CalibrationError` when the fit
-    diverges (its cost after the fit is not finite or larger than before).
+    the fit runs in two phases: scipy's trust-region LM on the subset of
+    :func:`jacobian_subset`, then :func:`refine` on every sample (cost and gradient on
+    all, the subset's Gauss-Newton matrix with BFGS corrections). The standard errors and
+    :func:`identifiability` come from the Gauss-Newton matrix at the optimum (of the
+    subset, scaled to all samples, when ``jacobian_samples`` is smaller) and the
+    residuals of all of them. Stops when the relative change of the cost, of the
+    parameters or the gradient falls below ``tolerance`` (scipy's ftol / xtol / gtol), or
+    after ``max_iterations`` iterations (Jacobians, then the refinement's gradients).
+    Raises :class:`CalibrationError` when the fit diverges (its cost after the fit is not
+    finite or larger than before).
     """
     if loss not in LOSSES:
         raise CalibrationError(f'loss must be one of {", ".join(LOSSES)}, got {loss!r}')
@@ -809,8 +826,7 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
     state = {'iterations': 0}
     n_used = len(used) if objective != 'rollout' else 0
     sub = jacobian_samples is not None and n_used > jacobian_samples
-    subsets = rotating_subsets(n_used, jacobian_samples) if sub else None
-    first = next(subsets) if sub else None
+    first = jacobian_subset(n_used, jacobian_samples) if sub else None
 
     def tick():
         state['iterations'] += 1
@@ -840,12 +856,15 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
                             max_nfev=max_iterations, loss=loss, f_scale=f_scale)
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise CalibrationError(f'divergent fit: {exc}') from None
-    x, status, last = res.x, res.message, None
+    x, status = res.x, res.message
     if sub and state['iterations'] < max_iterations:
-        x, status, _, last = refine(
-            obj, np.clip(x, lo, hi), lo, hi, subsets, loss=loss, f_scale=f_scale,
-            max_iterations=max_iterations - state['iterations'], tolerance=tolerance,
-            on_jacobian=tick)
+        x1 = np.clip(x, lo, hi)
+        reuse = loss == 'linear' and np.array_equal(x1, res.x)   # scipy's J at x1
+        H0 = gauss_newton_of(obj, first, res.jac if reuse else obj.jacobian(x1, first), x1,
+                             loss, f_scale)[0]
+        x, status, _ = refine(obj, x1, lo, hi, H0, loss=loss, f_scale=f_scale,
+                              max_iterations=max_iterations - state['iterations'],
+                              tolerance=tolerance, on_iteration=tick)
         status = f'{res.message}; {status}'
     if not obj.stable(x):
         raise CalibrationError('divergent fit: the fitted values give an unstable step')
@@ -858,9 +877,7 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
                                f'{before["rmse_K"]:.4g} K -> {after["rmse_K"]:.4g} K '
                                f'({res.message})')
     # the Gauss-Newton matrix at the optimum, over all the residuals the optimizer saw
-    if last is not None and np.array_equal(last[0], x):
-        H = last[1]
-    elif not sub and loss == 'linear' and np.array_equal(np.asarray(res.x), x):
+    if not sub and loss == 'linear' and np.array_equal(np.asarray(res.x), x):
         H = res.jac.T @ res.jac
     else:
         H = gauss_newton(obj, x, first)[1]
