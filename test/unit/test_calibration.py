@@ -203,6 +203,8 @@ def test_calibrate_writes_the_fitted_file_and_the_report(td_dataset, tmp_path, c
     (['--free', 'materials.main.emissivity', '--spacecraft', 'config/spacecraft.yaml'],
      'data for another spacecraft'),
     (['--free', 'materials.panel.emissivity', '--sensors', '99'], '--sensors 99'),
+    (['--free', 'materials.panel.emissivity', '--jacobian-samples', '0'],
+     '--jacobian-samples must be >= 1'),
 ])
 def test_bad_input_is_one_line_and_writes_nothing(td_dataset, tmp_path, capsys, extra, text):
     out, js = tmp_path / 'calibrated.yaml', tmp_path / 'report.json'
