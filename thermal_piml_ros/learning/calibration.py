@@ -22,8 +22,10 @@ model (the dense explicit solver, :mod:`thermal_piml_ros.physics`): for every sa
 (T0, Q, T_target) and every observed node, ``HF(T0, Q; p)[node] - T_target[node]``.
 :func:`calibrate` minimises its sum of squares with a trust-region Levenberg-Marquardt
 (scipy ``least_squares``, ``method='trf'``) whose Jacobian is JAX forward-mode through
-the whole rollout; standard errors and their correlation come from ``J^T J`` at the
-optimum (Gauss-Newton approximation of the Hessian). See docs/calibration.md.
+the whole rollout, on at most ``jacobian_samples`` samples; with more, :func:`refine`
+then takes the cost and its reverse-mode gradient on every sample. Standard errors,
+their correlation and :func:`identifiability` come from ``J^T J`` at the optimum
+(Gauss-Newton approximation of the Hessian). See docs/calibration.md.
 
 Absorptivity is not a free parameter: it scales the absorbed loads, which are data here
 (the samples' Q), not something the solver computes.
