@@ -362,11 +362,11 @@ def heldout_coverage(bounds, models: dict, preds: dict, test, source: str, orbit
 
 def ood_coverage(bounds, source: str, checkpoints=None, models_dir=None):
     """
-    Return the OOD suite's hook: (model, pred (R, N), truth (R, N), rows_s, floor_from_s)
-    -> dict or None.
+    Return the OOD suite's hook: the coverage of a model's bounds on one case (or None).
 
-    The dict: ``bound_coverage`` (fraction of |error| of each surface's min / max / mean
-    within the bound at that row's elapsed time) and ``bound_coverage_by_quantity``. The
+    The hook takes (model, pred (R, N), truth (R, N), rows_s, floor_from_s). Its dict:
+    ``bound_coverage`` (fraction of |error| of each surface's min / max / mean within the
+    bound at that row's elapsed time) and ``bound_coverage_by_quantity``. The
     bound is the one the service attaches: from ``floor_from_s`` on (the physics floor
     served the forecast from there) the larger of the model's and lf's (same source).
     """

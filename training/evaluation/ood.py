@@ -345,9 +345,7 @@ def run_case(model, case: Case, orbit_loads: Callable) -> np.ndarray:
 
 
 def forecast_case(model, case: Case, orbit_loads: Callable) -> tuple:
-    """
-    Return (:func:`run_case`'s states, the time the physics floor took over or None).
-    """
+    """Return (:func:`run_case`'s states, the time the physics floor took over or None)."""
     loads = orbit_loads if case.orbit else _constant_loads(case.base_loads)
     horizon = max(case.rows_s)
     res = forecast(model, initial_temperatures_k=case.T0, beta_deg=case.beta_deg,
