@@ -16,8 +16,9 @@
 Write the shipped example case config/cases/example_beta30.json (SPEC section 10).
 
 Initial temperatures: the HF model's state 60 deg into an orbit at beta 30 deg,
-after two orbits of spin-up from 280 K; loads: the absorbed loads at that
-orbit position. Re-run after changing the default spacecraft.
+after SPIN_UP_ORBITS orbits of spin-up from 280 K (the periodic orbit, so the state is
+like the learned models' training data and their physics floor does not take it); loads:
+the absorbed loads at that orbit position. Re-run after changing the default spacecraft.
 """
 import json
 import pathlib
@@ -35,6 +36,7 @@ sys.path.insert(0, str(ROOT))
 
 
 BETA, ANGLE = 30.0, 60.0
+SPIN_UP_ORBITS = 20
 
 
 def main() -> int:
@@ -46,7 +48,7 @@ def main() -> int:
     angles = np.arange(m) * 360.0 / m
     loads = orbit_loads(sc, BETA, angles).loads_W
     T = np.full(sc.n_dense, 280.0)
-    for _ in range(2):
+    for _ in range(SPIN_UP_ORBITS):
         T = ps.solve_orbit(T, loads, segment_s=period / m)[-1]
     k = int(round(ANGLE / 360.0 * m))
     T = ps.solve_orbit(T, loads[:k], segment_s=period / m)[-1]
