@@ -153,3 +153,27 @@ def test_budget_refuses_requests_that_cost_too_much_and_says_what_is_allowed(mod
     budget.max_compute_s = 0.0                                           # no budget
     budget.check(long_hf)
     assert budget.calibrate(horizon_s=5.0) > 0
+
+
+def test_a_capped_kind_never_takes_the_last_worker():
+    """With forecasts capped at one of two workers, a prediction is served while one runs."""
+    pool = RequestPool(workers=2, kind_limits={'forecast': 1})
+    gate, started = threading.Event(), []
+
+    def long_job(k):
+        started.append(k)
+        gate.wait(5.0)
+        return k
+
+    slow = [pool.submit('forecast', long_job, k) for k in range(3)]
+    time.sleep(0.1)
+    assert started == [0]                      # the second forecast waits for the lane
+    quick = pool.submit('predict', lambda x: x + 1, 41)
+    assert quick.result(2.0) == 42             # served by the free worker meanwhile
+    assert not slow[1].done()
+    gate.set()
+    assert [f.result(5.0) for f in slow] == [0, 1, 2]     # the capped kind keeps its order
+    assert started == [0, 1, 2]
+    pool.shutdown()
+    with pytest.raises(ValueError, match='kind_limits must be >= 1'):
+        RequestPool(workers=1, kind_limits={'forecast': 0})

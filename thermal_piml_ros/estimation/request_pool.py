@@ -26,6 +26,12 @@ a worker takes every queued request of that kind with the same ``batch_key`` (up
 is bounded: beyond ``max_pending`` waiting requests, :meth:`submit` refuses with
 :class:`PoolBusy` (a ValueError, one line). Any service may be routed through it (the
 forecast service as ``kind='forecast'``).
+
+**Lanes.** ``kind_limits`` caps how many workers may serve one kind at once: the node
+lets forecasts (tens to hundreds of ms each) take at most ``workers - 1`` workers, so a
+prediction (under 1 ms of compute) never waits behind forecasts for a free worker. A
+worker skips the queued items of a kind at its cap and takes the oldest other one (the
+skipped items keep their place).
 """
 from __future__ import annotations
 
@@ -80,11 +86,16 @@ class RequestPool:
     """``workers`` threads serving queued requests; see the module docstring."""
 
     def __init__(self, workers: int | None = None, max_pending: int = 64, max_batch: int = 4,
-                 gather_s: float = 0.0, name: str = 'request-pool'):
+                 gather_s: float = 0.0, name: str = 'request-pool',
+                 kind_limits: dict | None = None):
         self.workers = default_workers() if workers is None else int(workers)
         if self.workers < 1 or max_pending < 1 or max_batch < 1 or not gather_s >= 0:
             raise ValueError('request pool: workers, max_pending and max_batch must be >= 1, '
                              'gather_s >= 0')
+        self.kind_limits = {k: int(v) for k, v in (kind_limits or {}).items()}
+        if any(v < 1 for v in self.kind_limits.values()):
+            raise ValueError(f'request pool: kind_limits must be >= 1, got {kind_limits}')
+        self._running: collections.Counter = collections.Counter()
         self.max_pending = int(max_pending)
         self.max_batch = int(max_batch)
         self.gather_s = float(gather_s)
@@ -146,14 +157,23 @@ class RequestPool:
             t.join(max(0.0, end - time.monotonic()))
 
     # ------------------------------------------------------------------ workers
+    def _eligible(self):
+        """Return the oldest queued item whose kind is below its lane cap (or None)."""
+        for item in self._queue:
+            cap = self.kind_limits.get(item.kind)
+            if cap is None or self._running[item.kind] < cap:
+                return item
+        return None
+
     def _take(self) -> list | None:
         """Take the next item and, for a batchable kind, the queued items batched with it."""
         with self._cond:
-            while not self._queue and not self._closed:
+            while not self._closed and (first := self._eligible()) is None:
                 self._cond.wait()
             if self._closed:
                 return None
-            first = self._queue.popleft()
+            self._queue.remove(first)
+            self._running[first.kind] += 1
             if first.kind not in self._batchers or first.batch_key is None:
                 return [first]
             batch = [first]
@@ -177,6 +197,9 @@ class RequestPool:
                 return
             live = [it for it in batch if it.future.set_running_or_notify_cancel()]
             if not live:
+                with self._cond:
+                    self._running[batch[0].kind] -= 1
+                    self._cond.notify_all()
                 continue
             try:
                 first = live[0]
@@ -192,6 +215,8 @@ class RequestPool:
             except BaseException as exc:     # noqa: BLE001 -- a worker never dies
                 results = [exc] * len(live)
             with self._cond:
+                self._running[batch[0].kind] -= 1
+                self._cond.notify_all()             # a capped kind may run again
                 self.stats.completed += len(live)
                 if len(live) > 1:
                     self.stats.batches += 1

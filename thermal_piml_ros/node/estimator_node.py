@@ -82,7 +82,7 @@ from thermal_piml_ros.estimation.forecast import run_forecast, warm_up_forecast
 from thermal_piml_ros.estimation.limits import check_limits, SurfaceLimits
 from thermal_piml_ros.estimation.model_set import default_orbit_loads, ModelSet
 from thermal_piml_ros.estimation.prediction_service import prepare_prediction, solve_prepared
-from thermal_piml_ros.estimation.request_pool import RequestPool
+from thermal_piml_ros.estimation.request_pool import default_workers, RequestPool
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
 from thermal_piml_ros.models.checkpoints import default_checkpoint
 from thermal_piml_ros.models.error_bounds import bounds_path, load_served_bounds, ServedBounds
@@ -230,10 +230,12 @@ class ThermalEstimatorNode(Node):
         self.withheld_states = 0
         self._last_update_wall = time.monotonic()
         self.batcher = PredictionBatcher(self.models, v['service.max_batch'])
-        self.pool = RequestPool(workers=v['service.workers'] or None,
-                                max_pending=v['service.max_pending'],
+        workers = v['service.workers'] or default_workers()
+        # forecasts take at most workers - 1 threads: a prediction never waits behind them
+        self.pool = RequestPool(workers=workers, max_pending=v['service.max_pending'],
                                 max_batch=v['service.max_batch'],
-                                gather_s=v['service.batch_gather_s'], name='predict')
+                                gather_s=v['service.batch_gather_s'], name='predict',
+                                kind_limits={'forecast': max(1, workers - 1)})
         self.pool.register_batcher('predict', self.batcher)
         self.budget = ComputeBudget(self.models, v['service.max_compute_s'])
         self.budget.calibrate()
