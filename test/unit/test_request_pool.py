@@ -107,12 +107,12 @@ def test_batched_answers_are_those_of_single_requests(models, name):
         for b in buckets:
             batcher.compile(('piml-a', b, batch_shape(4), steps))
         sizes = []
-        real = mdl.predict_batch
-        mdl.predict_batch = lambda T0, Q, h: (sizes.append(len(T0)), real(T0, Q, h))[1]
+        real = mdl.solve_batch
+        mdl.solve_batch = lambda T0, Q, h: (sizes.append(len(T0)), real(T0, Q, h))[1]
         try:
             batched = batcher(reqs)
         finally:
-            del mdl.predict_batch
+            del mdl.solve_batch
         assert sizes and max(sizes) >= 2                  # solved together, not one by one
     else:
         assert batcher.batch_key(reqs[0]) is None             # spread over the workers
@@ -121,6 +121,7 @@ def test_batched_answers_are_those_of_single_requests(models, name):
         single = solve_prepared(models, p)
         assert b.model == single.model == name
         assert b.nodalization == single.nodalization
+        assert (b.message, b.physics_floor) == (single.message, single.physics_floor)
         np.testing.assert_allclose(b.temperatures_k, single.temperatures_k, rtol=0, atol=1e-9)
         assert np.abs(b.temperatures_k - p.T0).max() > 1e-3       # it did predict something
 

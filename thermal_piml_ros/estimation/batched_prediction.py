@@ -100,9 +100,10 @@ class PredictionBatcher:
             if len(idx) > 1 and shape in self._warm:
                 t = time.perf_counter()
                 try:
-                    T, nods = mdl.predict_batch(np.stack([preps[i].T0 for i in idx]),
-                                                np.stack([preps[i].Q for i in idx]),
-                                                preps[idx[0]].horizon_s)
+                    T, nods, decision = mdl.solve_batch(np.stack([preps[i].T0 for i in idx]),
+                                                        np.stack([preps[i].Q for i in idx]),
+                                                        preps[idx[0]].horizon_s)
+                    notes = mdl.floor_notes(decision, len(idx))
                 except Exception:   # noqa: BLE001 -- then each request gets its own answer
                     for i in idx:
                         results[i] = _solve_one(self.models, preps[i])
@@ -110,7 +111,8 @@ class PredictionBatcher:
                 dt = time.perf_counter() - t
                 for k, i in enumerate(idx):
                     try:
-                        results[i] = finish_prediction(self.models, preps[i], T[k], nods[k], dt)
+                        results[i] = finish_prediction(self.models, preps[i], T[k], nods[k], dt,
+                                                       notes[k])
                     except Exception as exc:     # noqa: BLE001
                         results[i] = exc
             else:

@@ -139,19 +139,14 @@ def prepare_prediction(models: ModelSet, *, model: str, horizon_s: float,
 
 def finish_prediction(models: ModelSet, prep: PreparedPrediction, temperatures_k,
                       nodalization, compute_time_s: float,
-                      floor_note: str | None = None) -> PredictionResult:
+                      floor: str = '') -> PredictionResult:
     """
     Check a solved request and build its result.
 
-    ``floor_note``: the PIML model's physics-floor note for this request (None: asked of
-    the model).
+    ``floor``: the PIML model's physics-floor note of this solve ('' when none served it).
     """
     T = _check_output(models, prep.name, temperatures_k)
     mins, maxs, means = surface_stats(models.physics.sc, T)
-    floor = floor_note
-    if floor is None:
-        floor = prep.model.floor_note(prep.T0, prep.Q) if hasattr(prep.model, 'floor_note') \
-            else ''
     if floor:
         models.count_floor(models.in_use(prep.name))
     return PredictionResult(model=models.in_use(prep.name), temperatures_k=T,

@@ -155,10 +155,7 @@ class PimlModel(ThermalModel):
         """
         if self.novelty is None:
             return ''
-        d = self.novelty.floor(np.atleast_2d(T0), np.atleast_2d(Q))
-        if not d.outside[0]:
-            return ''
-        return floor_text(self.name, float(d.score[0]), d.threshold, self.floor_kind)
+        return self.floor_notes(self.novelty.floor(np.atleast_2d(T0), np.atleast_2d(Q)), 1)[0]
 
     def choose_reference(self, T0, Q):
         """:meth:`choose` through the torch network (the reference path)."""
@@ -173,10 +170,15 @@ class PimlModel(ThermalModel):
         t = time.perf_counter()
         T, nods, decision = self.solve_batch(np.asarray(T0, float)[None],
                                              np.asarray(Q, float)[None], horizon_s)
-        note = '' if decision is None or not decision.outside[0] else floor_text(
-            self.name, float(decision.score[0]), decision.threshold, self.floor_kind)
         return PimlPrediction(self.name, np.asarray(T[0]), tuple(int(n) for n in nods[0]),
-                              time.perf_counter() - t, note)
+                              time.perf_counter() - t, self.floor_notes(decision, 1)[0])
+
+    def floor_notes(self, decision, n: int) -> list:
+        """Return the floor note of each of ``n`` solved rows ('' inside the data)."""
+        if decision is None:
+            return [''] * n
+        return [floor_text(self.name, float(s), decision.threshold, self.floor_kind) if out
+                else '' for s, out in zip(decision.score, decision.outside)]
 
     def predict_batch(self, T0, Q, horizon_s=None):
         return self.solve_batch(T0, Q, horizon_s)[:2]
