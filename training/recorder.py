@@ -48,6 +48,7 @@ import time
 from thermal_piml_ros.training import bags
 
 DISCOVERY_PERIOD_S = 0.1
+SHUTDOWN_TIMEOUT_S = 10.0
 
 
 @dataclass
@@ -208,7 +209,13 @@ def record(path, topics, *, storage: str = 'mcap', duration_s: float | None = No
                     node.destroy_subscription(sub)
                 _drain(inbox, writer, conns, result, timeout=0.0)
         finally:
-            executor.shutdown(timeout_sec=2.0)
+            # the spin thread must be out of rcl before the node, the context and, at
+            # exit, the middleware go away (else the process can abort in C++)
+            executor.shutdown(timeout_sec=SHUTDOWN_TIMEOUT_S)
+            spin.join(timeout=SHUTDOWN_TIMEOUT_S)
+            if spin.is_alive():
+                raise RuntimeError(f'record: the executor did not stop within '
+                                   f'{SHUTDOWN_TIMEOUT_S:g} s')
             node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
