@@ -175,9 +175,10 @@ def test_calibrate_writes_the_fitted_file_and_the_report(td_dataset, tmp_path, c
     assert set(report) == {'parameters', 'fit', 'heldout', 'iterations', 'seconds',
                            'identifiability', 'stopped'}
     p = report['parameters']['materials.panel.emissivity']
-    assert set(p) == {'start', 'fitted', 'stderr', 'identifiable', 'error_bound',
-                      'rms_increase'} and p['start'] == 0.8
+    assert set(p) == {'start', 'fitted', 'stderr', 'identifiable', 'robust_stderr', 'ci95',
+                      'error_bound', 'rms_increase'} and p['start'] == 0.8
     assert p['identifiable'] is True and p['error_bound'] < 0.03 * p['fitted']
+    assert p['ci95'] <= 0.03 * p['fitted']
     assert p['fitted'] == pytest.approx(0.9, rel=1e-5)
     for part in ('fit', 'heldout'):
         for when in ('before', 'after'):
@@ -414,6 +415,50 @@ def test_schur_curvature_is_zero_for_a_parameter_another_one_replaces():
     H = np.array([[2.0, 1.0], [1.0, 2.0]])          # 2 - 1 * 1 / 2 = 1.5 each
     assert cal.schur_curvature(H) == pytest.approx([1.5, 1.5])
     assert cal.schur_curvature(H) == pytest.approx(1.0 / np.diag(np.linalg.inv(H)))
+
+
+def test_cluster_covariance_is_the_sandwich_by_hand():
+    # one parameter: cov = G / (G - 1) sum_u (sum J r)^2 / (sum J^2)^2
+    J = np.array([[1.0], [2.0], [0.5], [-1.0]])
+    r = np.array([0.1, -0.3, 0.2, 0.05])
+    unit = np.array([0, 0, 1, 2])
+    cov, G = cal.cluster_covariance(J, r, unit, np.ones(4), np.ones(3))
+    g = np.array([1.0 * 0.1 + 2.0 * -0.3, 0.5 * 0.2, -1.0 * 0.05])
+    assert G == 3
+    assert cov[0, 0] == pytest.approx(1.5 * np.sum(g ** 2) / np.sum(J ** 2) ** 2)
+
+
+def test_a_bias_shared_inside_units_widens_the_robust_error():
+    """Residuals alike within a unit (a model-form offset per orbit) count once per unit."""
+    rng = np.random.default_rng(3)
+    n_units, per = 6, 50
+    unit = np.repeat(np.arange(n_units), per)
+    J = rng.normal(1.0, 0.1, (n_units * per, 1))
+    r = np.repeat(rng.normal(0.0, 0.1, n_units), per)      # one offset per unit
+    by_unit, _ = cal.cluster_covariance(J, r, unit, np.ones(len(r)), np.ones(n_units))
+    by_row, _ = cal.cluster_covariance(J, r, np.arange(len(r)), np.ones(len(r)),
+                                       np.ones(len(r)))
+    assert by_unit[0, 0] > 10 * by_row[0, 0]
+
+
+def test_cluster_covariance_of_a_subset_stands_for_all_samples():
+    """Units of identical samples: a one-sample-per-unit subset, weighted, gives the same."""
+    rng = np.random.default_rng(4)
+    Ju, ru = rng.normal(size=(5, 8, 2)), rng.normal(size=(5, 8))   # 5 units x 8 rows
+    n_per = np.array([3, 1, 4, 2, 5])                               # identical samples
+    J_all = np.concatenate([np.tile(Ju[u], (n, 1)) for u, n in enumerate(n_per)])
+    r_all = np.concatenate([np.tile(ru[u], n) for u, n in enumerate(n_per)])
+    u_all = np.repeat(np.arange(5), 8 * n_per)
+    full, G = cal.cluster_covariance(J_all, r_all, u_all, np.ones(len(r_all)), np.ones(5))
+    sub, G_sub = cal.cluster_covariance(Ju.reshape(40, 2), ru.ravel(), np.repeat(np.arange(5), 8),
+                                        np.repeat(n_per, 8).astype(float), np.ones(5))
+    assert G == G_sub == 5 and sub == pytest.approx(full, rel=1e-9)
+    # samples as units: a subset of k of K samples stands for K / k copies of itself
+    J1, r1 = rng.normal(size=(12, 2)), rng.normal(size=12)
+    twice, G2 = cal.cluster_covariance(np.tile(J1, (2, 1)), np.tile(r1, 2), np.arange(24),
+                                       np.ones(24), np.ones(24))
+    half, G1 = cal.cluster_covariance(J1, r1, np.arange(12), np.ones(12), np.full(12, 2.0))
+    assert G1 == G2 == 24 and half == pytest.approx(twice, rel=1e-9)
 
 
 def no_exchange(sc):

@@ -267,7 +267,8 @@ def fit_data(sc, data: dict, sensors: np.ndarray | None):
         check_temperatures(f'data {k}', np.where(np.isfinite(data[k]), data[k], 300.0), sc)
     check_loads('data Q', data['Q'], sc)
     T0 = cal.fill_unobserved(sc, data['T0'], np.isfinite(data['T0']))
-    return cal.FitData(T0, data['Q'], np.nan_to_num(data['T_target']), observed)
+    return cal.FitData(T0, data['Q'], np.nan_to_num(data['T_target']), observed,
+                       group=np.asarray(data['orbit']))     # the independent units
 
 
 def chain_data(args, sc, sensors) -> tuple:
@@ -390,8 +391,9 @@ def run(args) -> int:
         f'From {sc.source or "the default spacecraft"} ({sc.sha256[:12]}), data {source}: '
         f'{len(fit)} fitting samples, {n_obs} of {sc.n_dense} nodes observed.',
         f'Fitted: {fitted}.',
-        f'Not identifiable (a {cal.IDENTIFY_FRACTION:.0%} error would raise the fit RMS by '
-        f'less than 41 %): {not_ident}.',
+        f'Not identifiable (95 % interval over the {report["identifiability"]["units"]:g} '
+        f'independent {"orbits" if res.unit_kind == "group" else "samples"} wider than '
+        f'{cal.IDENTIFY_FRACTION:.0%}): {not_ident}.',
         f'Fit error (50 s samples): MAE {fb["mae_K"]:.4f} K -> {fa["mae_K"]:.4f} K, RMSE '
         f'{fb["rmse_K"]:.4f} K -> {fa["rmse_K"]:.4f} K; {res.iterations} iterations '
         f'({res.status}).']

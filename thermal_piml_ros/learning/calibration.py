@@ -179,7 +179,8 @@ class _Samples:
 
     def subset(self, idx):
         return dataclasses.replace(self, **{f.name: getattr(self, f.name)[idx]
-                                            for f in dataclasses.fields(self)})
+                                            for f in dataclasses.fields(self)
+                                            if getattr(self, f.name) is not None})
 
 
 @dataclass
@@ -188,12 +189,15 @@ class FitData(_Samples):
     Samples for the fit: T0, Q (S, N_d), T_target (S, N_d) and ``observed`` (S, N_d).
 
     ``observed`` is True where a target value was measured (all True for full-field data).
+    ``group`` (S,): optional labels of independent units (the export or orbit of each
+    sample) for the cluster-robust standard errors; None: every sample is its own unit.
     """
 
     T0: np.ndarray
     Q: np.ndarray
     T_target: np.ndarray
     observed: np.ndarray
+    group: np.ndarray | None = None
 
 
 def fill_unobserved(sc: Spacecraft, T: np.ndarray, observed: np.ndarray) -> np.ndarray:
@@ -445,6 +449,47 @@ class Objective:
             parts.append((self.chains, CHAIN_CHUNK))
         return parts
 
+    def row_units(self, samples=None) -> tuple:
+        """
+        Return (unit of every residual row, full-data units each subset unit stands for).
+
+        Rows as :meth:`residuals`. A unit is an independent part of the data for the
+        cluster-robust covariance (:func:`cluster_covariance`): the sample's ``group`` (its
+        export or orbit) when the data have groups, else the sample itself; every chain is
+        a unit of its own. ``copies[u]``: how many units of all the samples unit ``u`` of
+        the subset ``samples`` stands for (groups: 1, the subset holds some of each;
+        samples: all samples / subset samples). Also returns per row the weight that scales
+        a subset group's rows to the whole group (its samples / its subset samples).
+        """
+        labels, weights, copies = [], [], []
+        if self.objective in ('sample', 'both'):
+            data = self.data if samples is None else self.data.subset(samples)
+            per = data.observed.sum(axis=1)
+            if self.grouped:
+                groups, unit = np.unique(data.group, return_inverse=True)
+                n_all = np.array([np.sum(self.data.group == g) for g in groups])
+                n_sub = np.bincount(unit, minlength=len(groups))
+                labels.append(np.repeat(unit, per))
+                weights.append(np.repeat((n_all / n_sub)[unit], per))
+                copies.append(np.ones(len(groups)))
+            else:
+                labels.append(np.repeat(np.arange(len(data)), per))
+                weights.append(np.ones(int(per.sum())))
+                copies.append(np.full(len(data), len(self.data) / max(1, len(data))))
+        if self.chains is not None:
+            per = self.chains.observed.reshape(len(self.chains), -1).sum(axis=1)
+            start = int(sum(len(c) for c in copies))
+            labels.append(start + np.repeat(np.arange(len(self.chains)), per))
+            weights.append(np.ones(int(per.sum())))
+            copies.append(np.ones(len(self.chains)))
+        return (np.concatenate(labels).astype(int), np.concatenate(weights),
+                np.concatenate(copies))
+
+    @property
+    def grouped(self) -> bool:
+        """Whether the samples' units are their groups (at least two groups), not samples."""
+        return self.data.group is not None and len(np.unique(self.data.group)) > 1
+
     def n_residuals(self, samples=None) -> int:
         return int(sum(d.observed.sum() for d, _ in self._parts(samples)))
 
@@ -554,37 +599,73 @@ def schur_curvature(H: np.ndarray) -> np.ndarray:
     return np.clip(out, 0.0, None)
 
 
-def identifiability(H: np.ndarray, sum_sq: float, x: np.ndarray, scale: np.ndarray,
+def cluster_covariance(J: np.ndarray, r: np.ndarray, unit: np.ndarray, weight: np.ndarray,
+                       copies: np.ndarray) -> tuple:
+    """
+    Return (covariance (p, p) of the fitted scaled parameters, number of units G).
+
+    The cluster-robust ("sandwich") covariance of least squares, which holds when the
+    model is wrong (White 1982) and the residuals are correlated inside a unit (Liang and
+    Zeger 1986): ``cov = G / (G - 1) H^+ B H^+`` with ``H = sum_rows w J^T J`` and
+    ``B = sum_units c_u g_u g_u^T``, ``g_u = sum_(rows of u) w J^T r``, where ``c_u`` is
+    ``copies`` of the row's unit and H's rows are weighted ``c_u w`` too. ``unit``:
+    every row's unit (0..U-1), ``weight``: the rows' weights ``w``, ``copies``: how many
+    units of all the data each unit stands for (:meth:`Objective.row_units`).
+    """
+    J, r = np.asarray(J, float), np.asarray(r, float)
+    unit, copies = np.asarray(unit, int), np.asarray(copies, float)
+    wJ = J * np.asarray(weight, float)[:, None]
+    H = J.T @ (wJ * copies[unit][:, None])
+    g = np.zeros((len(copies), J.shape[1]))
+    np.add.at(g, unit, wJ * r[:, None])
+    B = (g * copies[:, None]).T @ g
+    G = float(copies.sum())
+    Hp = np.linalg.pinv(H)
+    return (G / (G - 1.0) if G > 1 else math.inf) * Hp @ B @ Hp, G
+
+
+def identifiability(H: np.ndarray, sum_sq: float, x: np.ndarray, scale: np.ndarray, *,
+                    robust_cov: np.ndarray, units: float,
                     fraction: float = IDENTIFY_FRACTION) -> list:
     """
-    Return per parameter ``{identifiable, error_bound, rms_increase}`` at the optimum.
+    Return per parameter ``{identifiable, robust_stderr, ci95, error_bound, rms_increase}``.
 
     ``H``: Gauss-Newton matrix ``J^T J`` of the scaled parameters over all m residuals,
     ``sum_sq``: ``|r|^2`` after the fit, ``x``: the fitted scaled parameters (values =
-    ``x * scale``). With ``s_i`` the curvature of :func:`schur_curvature`:
+    ``x * scale``), ``robust_cov`` and ``units``: :func:`cluster_covariance`. With ``s_i``
+    the curvature of :func:`schur_curvature`:
 
+    * ``robust_stderr`` (file units): the cluster-robust standard error, the spread of the
+      fitted value from one set of independent units (exports, orbits) to another;
+      ``ci95``: its two-sided 95 % half-width, Student's t with ``units - 1`` degrees of
+      freedom times ``robust_stderr``.
+    * ``identifiable``: the data depend on the parameter (``s_i > 0``) and pin it to
+      within ``fraction`` of its value: ``ci95 <= fraction |fitted|``.
     * ``rms_increase``: how much a relative error ``fraction`` of parameter i (the others
       re-optimised) raises the fit RMS, as a fraction of the RMS after the fit:
       ``sqrt(1 + s_i (fraction x_i)^2 / |r|^2) - 1``.
-    * ``error_bound`` (file units): the largest shift of parameter i that a model-form
-      residual as large as the after-fit one can cause, ``|r| / sqrt(s_i)``. The fit's
-      shift is ``dx = -H^-1 J^T r``, and ``|dx_i| <= |r| sqrt((H^-1)_ii) = |r| / sqrt(s_i)``
-      (Cauchy-Schwarz).
-    * ``identifiable``: ``error_bound <= fraction |fitted|``, equivalently a ``fraction``
-      error raises the sum of squares by at least the after-fit sum (the RMS by at least
-      ``sqrt(2) - 1``, 41 %). See docs/calibration.md, "Identifiability".
+    * ``error_bound`` (file units): the worst case of a model-form bias, the largest shift
+      of parameter i that a residual as large as the after-fit one could cause if it lay
+      entirely along the parameter's direction, ``|r| / sqrt(s_i)`` (Cauchy-Schwarz on
+      ``dx = -H^-1 J^T r``). A bias shared by every unit is in neither ``ci95`` nor the
+      data; this bounds it. See docs/calibration.md, "Identifiability".
     """
+    from scipy.stats import t as student_t
     s = schur_curvature(H)
     x, scale = np.asarray(x, float), np.asarray(scale, float)
+    var = np.clip(np.diag(np.asarray(robust_cov, float)), 0.0, None)
+    t95 = float(student_t.ppf(0.975, units - 1.0)) if units > 1 else math.inf
     out = []
     for i in range(len(x)):
         d = fraction * abs(x[i])
         gain = s[i] * d * d
         rise = math.sqrt(1.0 + gain / sum_sq) - 1.0 if sum_sq > 0 else math.inf
         bound = math.sqrt(sum_sq / s[i]) * abs(scale[i]) if s[i] > 0 else math.inf
-        ok = bool(s[i] > 0 and gain > 0 and gain >= sum_sq)
-        out.append({'identifiable': ok, 'error_bound': bound,
-                    'rms_increase': rise if gain > 0 else 0.0})
+        se = math.sqrt(var[i]) * abs(scale[i]) if math.isfinite(var[i]) else math.inf
+        ci = (t95 * se if se > 0 else 0.0) if s[i] > 0 else math.inf
+        ok = bool(s[i] > 0 and gain > 0 and ci <= fraction * abs(x[i] * scale[i]))
+        out.append({'identifiable': ok, 'robust_stderr': se, 'ci95': ci,
+                    'error_bound': bound, 'rms_increase': rise if gain > 0 else 0.0})
     return out
 
 
@@ -609,6 +690,8 @@ class CalibrationResult:
     identifiability: list | None = None  # per parameter, :func:`identifiability`
     jacobian_samples: int | None = None  # samples of each Jacobian (fewer than it saw)
     residual_rms_K: float | None = None  # RMS of the residuals the optimizer saw, after
+    units: float | None = None         # independent units of the robust covariance
+    unit_kind: str | None = None       # what a unit is: 'group' (export / orbit) or 'sample'
 
     def values(self) -> dict:
         return {p.name: float(v) for p, v in zip(self.params, self.fitted)}
@@ -632,10 +715,12 @@ class CalibrationResult:
         if self.identifiability is not None:
             out['identifiability'] = {
                 'fraction': IDENTIFY_FRACTION, 'residual_rms_K': self.residual_rms_K,
-                'criterion': 'identifiable when error_bound = |r| / sqrt(Schur complement of '
-                             'J^T J) <= fraction x |fitted|: a fraction error, the others '
-                             're-fitted, raises |r|^2 by at least the after-fit |r|^2 '
-                             '(rms_increase >= 0.414)'}
+                'units': self.units, 'unit': self.unit_kind,
+                'criterion': 'identifiable when the data depend on it and ci95 = t(0.975, '
+                             'units - 1) x robust_stderr <= fraction x |fitted|; '
+                             'robust_stderr: cluster-robust (sandwich) standard error over '
+                             'the independent units; error_bound = |r| / sqrt(Schur '
+                             'complement of J^T J): the worst-case model-form bias'}
         if self.objective != 'sample':
             out['objective'] = self.objective
             out['rollout'] = self.rollout
@@ -880,15 +965,21 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
                                f'({res.message})')
     # the Gauss-Newton matrix at the optimum, over all the residuals the optimizer saw
     if not sub and loss == 'linear' and np.array_equal(np.asarray(res.x), x):
-        H = res.jac.T @ res.jac
+        J = res.jac
     else:
-        H = gauss_newton(obj, x, first)[1]
+        J = obj.jacobian(x, first)
+    H = gauss_newton_of(obj, first, J, x)[1]
     m, p = len(r1), len(params)
     sum_sq = float(r1 @ r1)
     cov = sum_sq / max(1, m - p) * np.linalg.pinv(H)
     sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     corr = cov / np.where(sd[:, None] * sd[None, :] > 0, sd[:, None] * sd[None, :], 1.0)
-    ident = identifiability(H, sum_sq, x, obj.scale)
+    unit, row_w, copies = obj.row_units(first)
+    r_rows = obj.residuals(x, first) if sub else r1
+    if loss != 'linear':            # an M-estimator: the loss weights in H and the scores
+        row_w = row_w * loss_weights(r_rows, loss, f_scale)
+    robust_cov, units = cluster_covariance(J, r_rows, unit, row_w, copies)
+    ident = identifiability(H, sum_sq, x, obj.scale, robust_cov=robust_cov, units=units)
     hb = ha = None
     if heldout is not None and len(heldout):
         hb = errors(sc, obj.predict(x0, heldout), heldout)
@@ -906,7 +997,8 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
                              samples_fitted=len(used) if len(used) < len(fit) else None,
                              identifiability=ident,
                              jacobian_samples=len(first) if sub else None,
-                             residual_rms_K=math.sqrt(sum_sq / max(1, m)))
+                             residual_rms_K=math.sqrt(sum_sq / max(1, m)),
+                             units=units, unit_kind='group' if obj.grouped else 'sample')
 
 
 def _chain_errors(sc, obj: Objective, x0, x, chains: ChainData) -> dict:
