@@ -45,9 +45,11 @@ TD=${TD:-data/td}
 T $CLI calibrate --td "$TD" --max-samples 200 --loss soft_l1 \
   --free 'materials.*.emissivity,materials.main.thickness,materials.main.conductivity,materials.optical_bench.conductivity' \
   --out "$W/default_calibrated.yaml" --json "$W/default.json" > "$W/default.log" 2>&1
-# runtime: 20 free parameters, 1,000 fitting + 1,000 held-out samples of data/td; the
-# optimizer sees all 1,000 fitting samples (cost and gradient), each Jacobian 63 of them
-# (--jacobian-samples 64, the default)
-T $CLI calibrate --td "$TD" --max-samples 1000 \
-  --free 'materials.*.emissivity,materials.*.specific_heat,materials.*.conductivity,materials.*.thickness' \
-  --json "$W/p20.json" > "$W/p20.log" 2>&1
+# runtime: the recovery case with 20 free parameters on 1,000 fitting + 1,000 held-out
+# samples (20 orbits of reference data from the truth file); the optimizer sees all 1,000
+# fitting samples (cost and gradient), each Jacobian 63 of them (--jacobian-samples 64)
+T $CLI reference --spacecraft "$W/truth.yaml" --orbits 20 --beta-max 60 --out "$W/td_truth20" \
+  --workers 1 > "$W/ref20.log" 2>&1
+FREE20='materials.*.emissivity,materials.*.conductivity,materials.optical_bench.specific_heat,materials.protrusion.specific_heat,materials.gimbal.specific_heat,materials.solar_array.specific_heat,materials.main.thickness,conductors.bench_foot,dissipation.optical_bench,dissipation.protrusion,dissipation.main_1,dissipation.gimbal_1'
+T $CLI calibrate --spacecraft "$W/start.yaml" --td "$W/td_truth20" --free "$FREE20" \
+  --max-samples 1000 --json "$W/p20.json" > "$W/p20.log" 2>&1

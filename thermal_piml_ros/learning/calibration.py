@@ -625,20 +625,22 @@ def cluster_covariance(J: np.ndarray, r: np.ndarray, unit: np.ndarray, weight: n
 
 
 def identifiability(H: np.ndarray, sum_sq: float, x: np.ndarray, scale: np.ndarray, *,
-                    robust_cov: np.ndarray, units: float,
+                    robust_cov: np.ndarray, units: float, stderr: np.ndarray,
                     fraction: float = IDENTIFY_FRACTION) -> list:
     """
     Return per parameter ``{identifiable, robust_stderr, ci95, error_bound, rms_increase}``.
 
     ``H``: Gauss-Newton matrix ``J^T J`` of the scaled parameters over all m residuals,
     ``sum_sq``: ``|r|^2`` after the fit, ``x``: the fitted scaled parameters (values =
-    ``x * scale``), ``robust_cov`` and ``units``: :func:`cluster_covariance`. With ``s_i``
-    the curvature of :func:`schur_curvature`:
+    ``x * scale``), ``robust_cov`` and ``units``: :func:`cluster_covariance`, ``stderr``:
+    the conventional standard errors (file units). With ``s_i`` the curvature of
+    :func:`schur_curvature`:
 
     * ``robust_stderr`` (file units): the cluster-robust standard error, the spread of the
       fitted value from one set of independent units (exports, orbits) to another;
-      ``ci95``: its two-sided 95 % half-width, Student's t with ``units - 1`` degrees of
-      freedom times ``robust_stderr``.
+      ``ci95``: the two-sided 95 % half-width, Student's t with ``units - 1`` degrees of
+      freedom times the larger of ``robust_stderr`` and ``stderr`` (with few units the
+      robust one can come out too small; Angrist and Pischke 2009, section 8.1).
     * ``identifiable``: the data depend on the parameter (``s_i > 0``) and pin it to
       within ``fraction`` of its value: ``ci95 <= fraction |fitted|``.
     * ``rms_increase``: how much a relative error ``fraction`` of parameter i (the others
@@ -662,7 +664,8 @@ def identifiability(H: np.ndarray, sum_sq: float, x: np.ndarray, scale: np.ndarr
         rise = math.sqrt(1.0 + gain / sum_sq) - 1.0 if sum_sq > 0 else math.inf
         bound = math.sqrt(sum_sq / s[i]) * abs(scale[i]) if s[i] > 0 else math.inf
         se = math.sqrt(var[i]) * abs(scale[i]) if math.isfinite(var[i]) else math.inf
-        ci = (t95 * se if se > 0 else 0.0) if s[i] > 0 else math.inf
+        wide = max(se, float(stderr[i]))
+        ci = (t95 * wide if wide > 0 else 0.0) if s[i] > 0 else math.inf
         ok = bool(s[i] > 0 and gain > 0 and ci <= fraction * abs(x[i] * scale[i]))
         out.append({'identifiable': ok, 'robust_stderr': se, 'ci95': ci,
                     'error_bound': bound, 'rms_increase': rise if gain > 0 else 0.0})
@@ -717,7 +720,8 @@ class CalibrationResult:
                 'fraction': IDENTIFY_FRACTION, 'residual_rms_K': self.residual_rms_K,
                 'units': self.units, 'unit': self.unit_kind,
                 'criterion': 'identifiable when the data depend on it and ci95 = t(0.975, '
-                             'units - 1) x robust_stderr <= fraction x |fitted|; '
+                             'units - 1) x max(robust_stderr, stderr) <= fraction x '
+                             '|fitted|; '
                              'robust_stderr: cluster-robust (sandwich) standard error over '
                              'the independent units; error_bound = |r| / sqrt(Schur '
                              'complement of J^T J): the worst-case model-form bias'}
@@ -979,7 +983,8 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
     if loss != 'linear':            # an M-estimator: the loss weights in H and the scores
         row_w = row_w * loss_weights(r_rows, loss, f_scale)
     robust_cov, units = cluster_covariance(J, r_rows, unit, row_w, copies)
-    ident = identifiability(H, sum_sq, x, obj.scale, robust_cov=robust_cov, units=units)
+    ident = identifiability(H, sum_sq, x, obj.scale, robust_cov=robust_cov, units=units,
+                            stderr=sd * obj.scale)
     hb = ha = None
     if heldout is not None and len(heldout):
         hb = errors(sc, obj.predict(x0, heldout), heldout)
