@@ -20,9 +20,12 @@ The fast inference paths equal the reference paths (float reassociation only).
   rounding edge or after the weights changed;
 * so a whole PIML-A prediction equals the reference composition (torch choice + padded
   solve) to 1e-9 relative, on a few hundred states, and a PIML-A forecast (one XLA call
-  per segment, :mod:`~thermal_piml_ros.physics.segment_solver`) the old piece-by-piece
-  chain to 1e-9 K.
+  per segment, :mod:`~thermal_piml_ros.physics.segment_solver`; runs of physics floor
+  segments in one call) the old piece-by-piece chain to 1e-9 K.
 """
+import json
+
+from helpers import REPO_ROOT
 import numpy as np
 import pytest
 from thermal_piml_ros.estimation import forecast as F
@@ -39,6 +42,7 @@ import torch
 REL = 1e-9
 ATOL_K = 1e-9           # float reassociation of the resampling (measured below 1e-12 K)
 N_STATES = 240
+CASES = REPO_ROOT / 'config' / 'cases'
 
 
 @pytest.fixture(scope='module')
@@ -168,16 +172,21 @@ def reference_chain(model, T0, Q_seg, bounds, seg_bounds):
     for s in range(len(seg_bounds) - 1):
         a, b = seg_bounds[s], seg_bounds[s + 1]
         ends = bounds[(bounds > a) & (bounds <= b)]
-        nod_rows, shift = model.choose_reference(T[None], Q_seg[s][None])
-        nod = tuple(int(n) for n in nod_rows[0])
-        net = reference_network(model.physics, nod)
+        floored = model.novelty is not None and \
+            bool(model.novelty.floor(T[None], Q_seg[s][None]).outside[0])
+        if floored:             # the physics floor: LF's fixed network and output form
+            nod, shift, increment = model.floor_nodalization, None, piml.FLOOR_INCREMENT
+            net = model.physics.network(nod, 'fixed')
+        else:
+            nod_rows, shift = model.choose_reference(T[None], Q_seg[s][None])
+            nod, increment = tuple(int(n) for n in nod_rows[0]), model.cfg.increment
+            net = reference_network(model.physics, nod)
         T0c, Qc = coarse_inputs(sc, nod, T, Q_seg[s])
         x, res = net.to_internal(T0c, 1.0), []
         for n in np.diff(np.concatenate([[a], ends])):
             x = np.asarray(solver.rollout_jit(net.op, x, net.to_internal(Qc), int(n)))
             res.append(x)
-        dense = dense_output(sc, nod, T, T0c, net.to_external(np.stack(res)),
-                             model.cfg.increment)
+        dense = dense_output(sc, nod, T, T0c, net.to_external(np.stack(res)), increment)
         if shift is not None:       # PIML-AS: in proportion to the time elapsed in the segment
             sub = np.diff(np.concatenate([[a], ends]))
             dense = dense + (np.cumsum(sub) / (b - a))[:, None] * shift[0][model.surface_of]
@@ -201,6 +210,38 @@ def test_piml_forecast_equals_the_reference_chain(setup, states, monkeypatch, na
     monkeypatch.setattr(model, 'chain_segments',
                         lambda *a, **kw: reference_chain(model, *a))
     ref = F.forecast(model, **args)
+    assert fast.nodalizations == ref.nodalizations
+    np.testing.assert_allclose(fast.temperatures_k, ref.temperatures_k, rtol=0, atol=ATOL_K)
+
+
+@pytest.mark.parametrize('start', ['example', 'hot'])
+def test_floor_runs_equal_the_floor_segment_by_segment(setup, sc, monkeypatch, start):
+    """
+    Runs of floor segments in one call = one segment at a time, decisions included.
+
+    From the shipped forecast example (an HF periodic state: piml-a's first segments are
+    inside its training data, the chained ones outside) and from a uniform hot start (every
+    segment on the floor). The reference decides, and solves, one segment at a time.
+    """
+    physics, _, loads = setup
+    model = create_model('piml-a', physics)
+    assert model.novelty is not None
+    case = json.loads((CASES / 'forecast_orbit_beta30.json').read_text())
+    T0 = np.asarray(case['initial_temperatures_K']) if start == 'example' else \
+        np.full(sc.n_dense, 330.0)
+    args = {'initial_temperatures_k': T0, 'beta_deg': 30.0, 'orbit_angle_deg': 60.0,
+            'horizon_s': 2000.0, 'output_interval_s': 60.0, 'orbit_loads': loads,
+            'limits': {}, 'want_dense': True}
+    fast = F.forecast(model, **args)
+    monkeypatch.setattr(model, 'chain_segments',
+                        lambda *a, **kw: reference_chain(model, *a))
+    ref = F.forecast(model, **args)
+    floor = [list(model.floor_nodalization)]
+    n_floor = sum(n == floor[0] for n in fast.nodalizations)
+    if start == 'example':
+        assert 0 < n_floor < len(fast.nodalizations)      # both kinds, so runs are cut
+    else:
+        assert n_floor == len(fast.nodalizations)
     assert fast.nodalizations == ref.nodalizations
     np.testing.assert_allclose(fast.temperatures_k, ref.temperatures_k, rtol=0, atol=ATOL_K)
 

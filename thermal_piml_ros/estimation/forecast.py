@@ -571,7 +571,7 @@ def warm_up_forecast(models, names=('lf',), pieces=(128, 256), segment_pieces=(2
     piece count) is compiled for the buckets of the served PIML models' checkpoint
     nodalizations at the padded piece counts ``segment_pieces`` (at output intervals of one
     segment or more a segment has 1 or 2 pieces: 2); another bucket or piece count compiles
-    on its first forecast (about 0.7 s).
+    on its first forecast (about 0.7 s); so are the physics floor's runs of segments.
     """
     t = time.perf_counter()
     physics = models.physics
@@ -596,6 +596,5 @@ def warm_up_forecast(models, names=('lf',), pieces=(128, 256), segment_pieces=(2
         model.warm_up_segments(list(todo.values()), segment_pieces)
         if model.novelty is not None and (model.floor_nodalization, 'floor') not in done:
             done.add((model.floor_nodalization, 'floor'))
-            model.warm_up_segments([model.floor_nodalization], segment_pieces,
-                                   model.increment(True))
+            model.warm_up_floor_runs(segment_pieces)
     return time.perf_counter() - t

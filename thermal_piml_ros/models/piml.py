@@ -44,7 +44,8 @@ from thermal_piml_ros.models.physical import LF_NODES
 from thermal_piml_ros.models.transfer_net import Featurizer, TransferInference, TransferNet
 from thermal_piml_ros.physics.batch_solver import BatchSolver, solve_one
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
-from thermal_piml_ros.physics.segment_solver import separable_maps, solve_segment
+from thermal_piml_ros.physics.segment_solver import (SEGMENT_RUN, separable_maps,
+                                                     solve_fixed_segments, solve_segment)
 import torch
 
 WARM_NODALIZATIONS = 256    # networks built by PimlModel.warm_up (most frequent first)
@@ -58,8 +59,8 @@ FLOOR_KINDS = ('lf', 'n_max', 'dense')
 DEFAULT_FLOOR = 'lf'
 # The floor solves in LF's output form (the coarse solution up-sampled), not the increment
 # form of the network (T0 + U (T_c - L T0), which keeps T0's fine structure): a prediction
-# in LF's fixed layout (bit for bit the fixed model at that nodalization), a forecast
-# segment in the padded layout of the segment solver.
+# in LF's fixed layout (bit for bit the fixed model at that nodalization), a forecast's
+# runs of floor segments in that layout too (segment_solver.solve_fixed_segments).
 FLOOR_INCREMENT = False
 
 
@@ -234,34 +235,75 @@ class PimlModel(ThermalModel):
         in it (all of it at its end). ``floor_log``: if given, receives one (segment,
         novelty score) per segment that took the physics floor.
 
+        Segments on the floor come in runs: from a floored segment, up to
+        :data:`~.segment_solver.SEGMENT_RUN` of them are solved in one call, each as LF
+        solves one segment (:func:`~.segment_solver.solve_fixed_segments`); the novelty of
+        the state at every later segment start in the run is scored at once, and the run is
+        kept up to the first segment that starts inside the training data. The chain goes
+        on from there, so the decisions are those of one segment at a time.
+
         Returns (dense states (M, N) at bounds[1:], the nodalization of every segment).
         """
-        physics, sc = self.physics, self.sc
+        physics = self.physics
         T = np.asarray(T0, float)
         out, nods = np.empty((len(bounds) - 1, T.size)), []
         first = np.searchsorted(bounds, seg_bounds)       # the first piece of every segment
         if not np.array_equal(bounds[np.minimum(first, len(bounds) - 1)], seg_bounds):
             raise ValueError('every segment bound must be a piece bound')
         steps = np.diff(bounds)
-        for s in range(len(seg_bounds) - 1):
+        n_seg, s = len(seg_bounds) - 1, 0
+        while s < n_seg:
+            nod_rows, shift, decision = self.choose_with_floor(T[None], Q_seg[s][None])
+            if decision is not None and bool(decision.outside[0]):
+                s, T = self._floor_run(T, Q_seg, steps, first, s, float(decision.score[0]),
+                                       out, nods, floor_log)
+                continue
+            nod = tuple(int(n) for n in nod_rows[0])
             a, b = seg_bounds[s], seg_bounds[s + 1]
             k, k_end = first[s], first[s + 1]
             sub = steps[k:k_end]
-            nod_rows, shift, decision = self.choose_with_floor(T[None], Q_seg[s][None])
-            nod = tuple(int(n) for n in nod_rows[0])
-            floored = decision is not None and bool(decision.outside[0])
-            if floor_log is not None and floored:
-                floor_log.append((s, float(decision.score[0])))
             net = physics.padded_network(nod)
             physics.check_stable(net, T)
-            dense = solve_segment(net, separable_maps(sc, nod, net.n_pad), T, Q_seg[s], sub,
-                                  self.increment(floored))
+            dense = solve_segment(net, separable_maps(self.sc, nod, net.n_pad), T, Q_seg[s],
+                                  sub, self.increment(False))
             if shift is not None:
                 dense = dense + (np.cumsum(sub) / (b - a))[:, None] * shift[0][self.surface_of]
             out[k:k_end] = dense
             T = dense[-1]
             nods.append(list(nod))
+            s += 1
         return out, nods
+
+    def _floor_run(self, T, Q_seg, steps, first, s: int, score: float, out, nods,
+                   floor_log):
+        """
+        Solve a run of floor segments from segment ``s`` (its start scored ``score``).
+
+        Fills ``out`` and ``nods`` for the segments kept; returns (next segment, its start).
+        """
+        physics, nod = self.physics, self.floor_nodalization
+        run = np.arange(s, min(len(first) - 1, s + SEGMENT_RUN))
+        net = physics.network(nod, 'fixed')
+        physics.check_stable(net, T)
+        dense = solve_fixed_segments(net, self.sc, T, Q_seg[run],
+                                     [steps[first[j]:first[j + 1]] for j in run],
+                                     self.increment(True))
+        ends = np.stack([d[-1] for d in dense])
+        keep, scores = 1, [score]
+        if len(run) > 1:                    # the starts of the run's later segments
+            later = self.novelty.floor(ends[:-1], Q_seg[run[1:]])
+            inside = np.flatnonzero(~later.outside)
+            keep = 1 + (int(inside[0]) if inside.size else len(run) - 1)
+            scores += [float(x) for x in later.score[:keep - 1]]
+        for i in range(keep):
+            j = run[i]
+            if i:
+                physics.check_stable(net, ends[i - 1])
+            out[first[j]:first[j + 1]] = dense[i]
+            nods.append(list(nod))
+            if floor_log is not None:
+                floor_log.append((int(j), scores[i]))
+        return int(run[keep - 1]) + 1, ends[keep - 1]
 
     def increment(self, floored: bool) -> bool:
         """Return the solver output form: the network's, or the floor's (FLOOR_INCREMENT)."""
@@ -271,7 +313,8 @@ class PimlModel(ThermalModel):
         """
         Compile :meth:`chain_segments`' segment solve at ``nodalizations`` (one per bucket).
 
-        ``increment``: the output form (default the network's).
+        ``increment``: the output form (default the network's). See also
+        :meth:`warm_up_floor_runs`.
         """
         sc = self.sc
         increment = self.cfg.increment if increment is None else increment
@@ -281,6 +324,14 @@ class PimlModel(ThermalModel):
             for k in pieces:
                 solve_segment(net, separable_maps(sc, net.nodalization, net.n_pad), T0, Q,
                               [1] * k, increment)
+
+    def warm_up_floor_runs(self, pieces=(2,)) -> None:
+        """Compile the solve of :meth:`chain_segments`' runs of floor segments."""
+        T0 = np.full(self.sc.n_dense, DEFAULT_TEMPERATURE_K)
+        net = self.physics.network(self.floor_nodalization, 'fixed')
+        for k in pieces:
+            solve_fixed_segments(net, self.sc, T0, np.zeros((1, self.sc.n_dense)), [[1] * k],
+                                 self.increment(True))
 
     def warm_up(self) -> None:
         """

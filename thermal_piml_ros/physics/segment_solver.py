@@ -31,6 +31,11 @@ matrix per map). The explicit steps are those of :func:`.explicit_solver.rollout
 resampled vectors equal the matrix products up to float reassociation (1e-9 K checked
 against the piece-by-piece path in ``test/unit/test_fast_paths.py``). At the dense
 nodalization the maps are the identity and the result is the solver's state itself.
+
+:func:`solve_fixed_segments` solves a run of segments one after another at one fixed
+nodalization (the PIML physics floor's, LF's) in one call: each segment down-sampled at
+its start and up-sampled at every piece end in LF's output form, as LF's prediction
+does, on LF's fixed-layout network.
 """
 from __future__ import annotations
 
@@ -43,7 +48,9 @@ import numpy as np
 
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.physics import explicit_solver as solver
-from thermal_piml_ros.physics.resampling import linear_1d, overlap_1d, spline_1d
+from thermal_piml_ros.physics.resampling import (linear_1d, load_downsampler, overlap_1d,
+                                                 spline_1d, temperature_downsampler,
+                                                 upsampler)
 
 
 class SeparableMaps(NamedTuple):
@@ -184,3 +191,62 @@ def solve_segment(net, maps: SeparableMaps, T0, Q, piece_steps,
     steps[:K] = piece_steps
     return np.asarray(_segment(net.op, maps, np.asarray(T0, float), np.asarray(Q, float),
                                steps, increment))[:K]
+
+
+# ----------------------------------------------------------------------------- fixed runs
+
+SEGMENT_RUN = 16   # segments per call of :func:`solve_fixed_segments` (padded to a multiple)
+
+
+@functools.lru_cache(maxsize=64)
+def _fixed_maps(sc: Spacecraft, nodalization: tuple, perm: tuple):
+    """(temperature down, load down, up) maps in a fixed network's internal order (on device)."""
+    p = np.asarray(perm)
+    return jax.device_put((temperature_downsampler(sc, nodalization)[p],
+                           load_downsampler(sc, nodalization)[p],
+                           upsampler(sc, nodalization)[:, p]))
+
+
+@functools.partial(jax.jit, static_argnames=('increment',))
+def _fixed_segments(op, maps, T0, Q_seg, steps, increment: bool):
+    """R segments in a row at a fixed nodalization: Q_seg (R, N_d), steps (R, K) -> (R, K, N_d)."""
+    down_t, down_q, up = maps
+
+    def segment(T, x):
+        q, x0 = down_q @ x[0], down_t @ T
+
+        def piece(c, n):
+            c = solver.rollout(op, c, q, n)
+            return c, c
+        xs = jax.lax.scan(piece, x0, x[1])[1]                           # (K, P)
+        dense = jnp.maximum(T + (xs - x0) @ up.T if increment else xs @ up.T, 0.0)
+        return dense[-1], dense          # padding pieces (0 steps) repeat the last state
+    return jax.lax.scan(segment, T0, (Q_seg, steps))[1]
+
+
+def solve_fixed_segments(net, sc: Spacecraft, T0, Q_seg, piece_steps,
+                         increment: bool = False) -> list:
+    """
+    Return the dense states [(K_r, N_d)] after each piece of R segments in a row.
+
+    ``net``: the fixed-layout network of a coarse nodalization (not the dense one). Segment
+    r holds the loads ``Q_seg[r]`` (R, N_d) over its pieces ``piece_steps[r]`` and starts
+    from the dense state segment r - 1 ended in: down-sampled, stepped, up-sampled at every
+    piece end in the output form ``increment`` of :func:`~.embedded_model.dense_output`
+    (default LF's, ``U T_c``; floored at 0 K), as LF's
+    :meth:`~.embedded_model.PhysicsSolver.solve` does for one segment. R is padded to a
+    multiple of :data:`SEGMENT_RUN`, the pieces to one :func:`piece_count`. The caller
+    checks stability.
+    """
+    R = len(piece_steps)
+    K = piece_count(max(len(p) for p in piece_steps))
+    R_pad = -(-R // SEGMENT_RUN) * SEGMENT_RUN
+    steps = np.zeros((R_pad, K), np.int64)
+    for r, p in enumerate(piece_steps):
+        steps[r, :len(p)] = p
+    Q = np.zeros((R_pad, sc.n_dense))
+    Q[:R] = Q_seg
+    maps = _fixed_maps(sc, tuple(net.nodalization), tuple(int(i) for i in net.perm))
+    out = np.asarray(_fixed_segments(net.op, maps, np.asarray(T0, float), Q, steps,
+                                     increment))
+    return [out[r, :len(p)] for r, p in enumerate(piece_steps)]
