@@ -101,6 +101,27 @@ def test_lookup_interpolates_monotonically_in_the_horizon():
         t.at(-1.0)
 
 
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.floats(1.0, 1e4), min_size=2, max_size=8, unique=True),
+       st.lists(st.floats(0.0, 2e4), min_size=1, max_size=20), st.integers(0, 2 ** 31))
+def test_lookup_is_np_interp_per_column_and_continues_the_last_slope(horizons, times, seed):
+    """The vectorized lookup equals np.interp of every (quantity, surface) column."""
+    h = np.sort(np.asarray(horizons))
+    rng = np.random.default_rng(seed)
+    b = np.cumsum(rng.uniform(0.0, 1.0, (len(h), len(QUANTITIES), S)), axis=0)
+    t = BoundTable('lf', 'python', 'learned', 0.9, h, b)
+    tt = np.concatenate([np.asarray(times), h, [0.0]])
+    x = np.concatenate([[0.0], h])
+    flat = np.concatenate([np.zeros((1, len(QUANTITIES) * S)), b.reshape(len(h), -1)])
+    want = np.stack([np.interp(tt, x, flat[:, j]) for j in range(flat.shape[1])], axis=-1)
+    slope = np.maximum((flat[-1] - flat[-2]) / (x[-1] - x[-2]), 0.0)
+    past = tt > x[-1]
+    want[past] = flat[-1] + (tt[past, None] - x[-1]) * slope
+    got = t.at(tt).reshape(len(tt), -1)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(t.at(h).reshape(len(h), -1), flat[1:])   # exact at the bins
+
+
 def test_fit_makes_the_bounds_non_decreasing_and_skips_thin_bins():
     rng = np.random.default_rng(0)
     res = {50.0: rng.random((500, 3, S)) * 2.0,      # larger errors at 50 s than at 300 s

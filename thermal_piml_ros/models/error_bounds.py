@@ -123,7 +123,11 @@ class BoundTable:
         y = np.concatenate([np.zeros((1,) + self.bound_k.shape[1:]), self.bound_k])
         flat = y.reshape(len(x), -1)
         tt = t.reshape(-1)
-        out = np.stack([np.interp(tt, x, flat[:, j]) for j in range(flat.shape[1])], axis=-1)
+        # np.interp of every column at once (its formula: slope (t - x_j) + y_j)
+        j = np.clip(np.searchsorted(x, tt, side='right') - 1, 0, len(x) - 2)
+        out = (flat[j + 1] - flat[j]) / (x[j + 1] - x[j])[:, None] * (tt - x[j])[:, None] + \
+            flat[j]
+        out[tt == x[-1]] = flat[-1]
         slope = (flat[-1] - flat[-2]) / (x[-1] - x[-2])
         past = tt > x[-1]
         out[past] = flat[-1] + (tt[past, None] - x[-1]) * np.maximum(slope, 0.0)
