@@ -123,8 +123,8 @@ def test_evaluate_ood_only_writes_the_suite_under_ood_in_the_json(physics, orbit
             assert all(np.isfinite(m[k]) and m[k] >= 0 for k in METRICS), (name, model)
         lf = case['models']['lf']['mae_K']
         assert case['worse_than_lf'] == sorted(
-            n for n, m in case['models'].items() if n != 'lf' and ('failed' in m or
-                                                                   m['mae_K'] > lf))
+            n for n, m in case['models'].items() if n != 'lf' and (
+                'failed' in m or m['mae_K'] > lf + ood.FLOAT_NOISE_K))
         assert 'training_distance' in case and 'outside_training' in case
     assert cases['orbit_instrument']['rows'] == 4          # every 50 s over 200 s
     assert '20 W on optical_bench' in cases['instrument_on_50s']['description']

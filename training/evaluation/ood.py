@@ -52,7 +52,8 @@ the same dissipation.
 truth| on that surface: the figure a limit check uses), ``surface_min_err_K`` (the same
 for minima). A model whose forecast fails (non-physical state, refused input) has
 ``failed`` with the one-line reason instead. ``worse_than_lf`` lists the models whose
-MAE is above lf's (failures included).
+MAE is above lf's by more than :data:`FLOAT_NOISE_K` (failures included): the physics
+floor solves as LF does, in another order of the float sums.
 
 **Outside the training distribution** (:func:`distribution_check`): the novelty score
 of :mod:`thermal_piml_ros.models.novelty` (the one the PIML models' physics floor uses),
@@ -87,6 +88,7 @@ from thermal_piml_ros.models.novelty import NoveltyScore
 from thermal_piml_ros.physics.embedded_model import batch_surface_stats, PhysicsSolver
 from thermal_piml_ros.physics.physical_bounds import check_loads, check_temperatures
 
+FLOAT_NOISE_K = 1e-9     # MAE differences below this are float reassociation, not worse
 HORIZONS_S = (50.0, 300.0, 900.0, 1800.0)
 OUTPUT_INTERVAL_S = 50.0      # rows of an orbit case; also the learned models' segment
 HOT_START_K = 330.0           # below the default spacecraft's hot equilibrium (about 382 K)
@@ -452,7 +454,8 @@ def run_suite(physics: PhysicsSolver, models: dict, orbit_loads: Callable, truth
                         floor_from.get(name)) or {})
             lf = entry.get('lf', {}).get('mae_K')
             worse = [] if lf is None else sorted(
-                n for n, m in entry.items() if n != 'lf' and ('failed' in m or m['mae_K'] > lf))
+                n for n, m in entry.items()
+                if n != 'lf' and ('failed' in m or m['mae_K'] > lf + FLOAT_NOISE_K))
             out_cases[case.name] = {'description': case.description, 'scenario': scenario,
                                     'horizon_s': float(max(case.rows_s)),
                                     'rows': len(case.rows_s), 'orbit': case.orbit,
