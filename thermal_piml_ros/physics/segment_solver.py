@@ -229,7 +229,7 @@ def solve_fixed_segments(net, sc: Spacecraft, T0, Q_seg, piece_steps,
     """
     Return the dense states [(K_r, N_d)] after each piece of R segments in a row.
 
-    ``net``: the fixed-layout network of a coarse nodalization (not the dense one). Segment
+    ``net``: the fixed-layout network of the nodalization (LF's for the floor). Segment
     r holds the loads ``Q_seg[r]`` (R, N_d) over its pieces ``piece_steps[r]`` and starts
     from the dense state segment r - 1 ended in: down-sampled, stepped, up-sampled at every
     piece end in the output form ``increment`` of :func:`~.embedded_model.dense_output`
