@@ -458,8 +458,9 @@ class Objective:
         export or orbit) when the data have two or more groups (:attr:`grouped`), else the
         sample itself; every chain is a unit of its own. ``copies[u]``: how many units of
         all the samples unit ``u`` of the subset ``samples`` stands for (groups: 1, the
-        subset holds some of each; samples: all samples / subset samples). Also returns per row the weight that scales
-        a subset group's rows to the whole group (its samples / its subset samples).
+        subset holds some of each; samples: all samples / subset samples). Also returns
+        per row the weight that scales a subset group's rows to the whole group (its
+        samples / its subset samples).
         """
         labels, weights, copies = [], [], []
         if self.objective in ('sample', 'both'):
