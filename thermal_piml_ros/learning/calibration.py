@@ -451,7 +451,7 @@ class Objective:
 
     def row_units(self, samples=None) -> tuple:
         """
-        Return (unit of every residual row, full-data units each subset unit stands for).
+        Return (unit of every residual row, row weights, units each subset unit stands for).
 
         Rows as :meth:`residuals`. A unit is an independent part of the data for the
         cluster-robust covariance (:func:`cluster_covariance`): the sample's ``group`` (its
