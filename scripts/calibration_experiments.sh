@@ -34,6 +34,10 @@ T $CLI calibrate --spacecraft "$W/truth.yaml" --td "$W/td_truth" --free "$FREE" 
   --max-samples 300 --max-iterations 1 --json "$W/floor.json" > "$W/floor.log" 2>&1
 T $CLI calibrate --spacecraft "$W/start.yaml" --td "$W/td_truth" --free "$FREE" \
   --max-samples 300 --sensors 20 --json "$W/sparse.json" > "$W/sparse.log" 2>&1
+# the floor at the same 20 sensors (the truth file, one iteration: its "before" error)
+T $CLI calibrate --spacecraft "$W/truth.yaml" --td "$W/td_truth" --free "$FREE" \
+  --max-samples 300 --sensors 20 --max-iterations 1 --json "$W/floor_sparse.json" \
+  > "$W/floor_sparse.log" 2>&1
 # the same fit with the robust loss (main emissivity against the HF-reference difference)
 T $CLI calibrate --spacecraft "$W/start.yaml" --td "$W/td_truth" --free "$FREE" \
   --max-samples 300 --loss soft_l1 --json "$W/recovery_soft_l1.json" > "$W/recovery_soft_l1.log" 2>&1

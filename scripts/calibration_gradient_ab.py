@@ -56,7 +56,7 @@ def main(td: str) -> None:
         g = obj.gradient(x, r)
         t_grad = time.perf_counter() - t
         t = time.perf_counter()
-        cal.gauss_newton(obj, x, sub)
+        cal.gauss_newton(obj, sub, obj.jacobian(x, sub), x)
         t_sub = time.perf_counter() - t
         print(f'rep {rep}: cost on {len(fit)} {t_cost:.1f} s, gradient on {len(fit)} '
               f'{t_grad:.1f} s, Jacobian on {len(sub)} {t_sub:.1f} s', flush=True)

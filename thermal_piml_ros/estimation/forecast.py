@@ -63,7 +63,7 @@ from thermal_piml_ros.geometry.mesh import surface_node_areas
 from thermal_piml_ros.geometry.orbit import eclipse_half_angle_deg, orbit_period_s
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.models.base import ThermalModel
-from thermal_piml_ros.models.error_bounds import bound_fields, NO_BOUNDS
+from thermal_piml_ros.models.error_bounds import bound_fields, NO_BOUNDS, with_floor_bounds
 from thermal_piml_ros.models.names import PIML_MODELS
 from thermal_piml_ros.models.physical import FixedNodalizationModel
 from thermal_piml_ros.models.piml import PimlModel
@@ -488,9 +488,7 @@ def forecast_bounds(error_bounds, name: str, elapsed_s, floor_from_s=None):
     floor_err = error_bounds.lookup(name, elapsed_s, regime='fallback')[0]
     if floor_err is None:
         return None, math.nan, f'{NO_BOUNDS} (none fitted for the physics floor)'
-    later = np.asarray(elapsed_s) >= floor_from_s
-    err = np.where(later[:, None, None], np.maximum(err, floor_err), err)
-    return err, coverage, note
+    return with_floor_bounds(err, floor_err, elapsed_s, floor_from_s), coverage, note
 
 
 # ---------------------------------------------------------------------------- default state
@@ -554,8 +552,8 @@ def run_forecast(models, *, model: str, default_model: str, initial_temperatures
         T0 = np.asarray(current_estimate(), float)
     res = forecast(mdl, initial_temperatures_k=T0, schedule=schedule,
                    model_name=models.in_use(name), **kwargs)
-    floor = res.message if res.message != 'ok' else ''
-    if floor:
+    floor = res.message if res.physics_floor else ''
+    if res.physics_floor:
         models.count_floor(models.in_use(name))
     res.message = '; '.join(m for m in (note, floor) if m) or 'ok'
     return res

@@ -129,15 +129,11 @@ class ModelSet:
         with self._floor_lock:
             return dict(self.floor_counts)
 
-    def floor_models(self) -> list:
-        """Return the served PIML models that have a physics floor (a novelty score)."""
-        return [n for n in PIML_MODELS if n not in self.fallback_reasons and
-                getattr(self.models.get(n), 'novelty', None) is not None]
-
     def floor_counts_of_served(self) -> dict:
-        """Return {model: requests served by its floor} for every model of :meth:`floor_models`."""
+        """Return {model: requests served by its floor} of every served PIML model with one."""
         counts = self.floor_snapshot()
-        return {n: counts.get(n, 0) for n in self.floor_models()}
+        return {n: counts.get(n, 0) for n in PIML_MODELS if n not in self.fallback_reasons
+                and getattr(self.models.get(n), 'novelty', None) is not None}
 
     def in_use(self, name: str) -> str:
         """Name of the model that actually answers for ``name``."""

@@ -772,21 +772,15 @@ def jacobian_subset(n: int, k: int) -> np.ndarray:
     return np.arange(0, n, -(-n // k))
 
 
-def gauss_newton(obj: Objective, x, samples, loss: str = 'linear',
+def gauss_newton(obj: Objective, samples, J: np.ndarray, x, loss: str = 'linear',
                  f_scale: float = 1.0) -> tuple:
     """
-    Return (H, H_plain): the Gauss-Newton matrix from the Jacobian of ``samples`` only.
+    Return (H, H_plain): the Gauss-Newton matrix of the Jacobian ``J`` of ``samples`` at ``x``.
 
     The sample rows are scaled by (all sample residuals / the subset's), so H stands for
     every sample; the chains' rows are whole. ``H`` has the loss weights (for the step),
     ``H_plain`` not (for the standard errors and identifiability).
     """
-    return gauss_newton_of(obj, samples, obj.jacobian(x, samples), x, loss, f_scale)
-
-
-def gauss_newton_of(obj: Objective, samples, J: np.ndarray, x, loss: str = 'linear',
-                    f_scale: float = 1.0) -> tuple:
-    """Return :func:`gauss_newton` of a Jacobian ``J`` of ``samples`` at ``x``, given."""
     rows = np.ones(len(J))
     ns = obj.n_sample_residuals(samples)
     if ns:
@@ -952,8 +946,8 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
     if sub and state['iterations'] < max_iterations:
         x1 = np.clip(x, lo, hi)
         reuse = loss == 'linear' and np.array_equal(x1, res.x)   # scipy's J at x1
-        H0 = gauss_newton_of(obj, first, res.jac if reuse else obj.jacobian(x1, first), x1,
-                             loss, f_scale)[0]
+        H0 = gauss_newton(obj, first, res.jac if reuse else obj.jacobian(x1, first), x1,
+                          loss, f_scale)[0]
         x, status, _ = refine(obj, x1, lo, hi, H0, loss=loss, f_scale=f_scale,
                               max_iterations=max_iterations - state['iterations'],
                               tolerance=tolerance, on_iteration=tick)
@@ -973,7 +967,7 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
         J = res.jac
     else:
         J = obj.jacobian(x, first)
-    H = gauss_newton_of(obj, first, J, x)[1]
+    H = gauss_newton(obj, first, J, x)[1]
     m, p = len(r1), len(params)
     sum_sq = float(r1 @ r1)
     cov = sum_sq / max(1, m - p) * np.linalg.pinv(H)

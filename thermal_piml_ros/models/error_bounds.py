@@ -290,6 +290,20 @@ def bounds_path(checkpoint=None) -> pathlib.Path:
     return shipped('models', BOUNDS_FILE)
 
 
+def with_floor_bounds(own, floor, elapsed_s, floor_from_s) -> np.ndarray:
+    """
+    Return the bounds (T, 3, S) of an answer the physics floor served from ``floor_from_s`` on.
+
+    ``own``, ``floor``: the model's and the floor's (lf's) bounds at ``elapsed_s`` (T,). From
+    ``floor_from_s`` on, the larger of the two: the floor's errors stay in the state the
+    later segments start from. ``floor_from_s`` None: ``own``.
+    """
+    if floor_from_s is None:
+        return own
+    later = np.asarray(elapsed_s, float) >= floor_from_s
+    return np.where(later[:, None, None], np.maximum(own, floor), own)
+
+
 def bound_fields(bounds, coverage: float, note: str) -> dict:
     """
     Return the bound keys of the CLI JSON (``predict``: bounds (3, S); ``forecast``: (T, 3, S)).

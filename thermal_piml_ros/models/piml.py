@@ -201,6 +201,7 @@ class PimlModel(ThermalModel):
             if steps not in self._batch:
                 self._batch[steps] = BatchSolver(self.physics, steps * self.sc.solver.dt,
                                                  self.cfg.increment)
+            # the whole group, floored rows too: the batcher compiled the group's size
             out = self.floor_solve(T0, Q, floored, horizon_s) if floored.all() else \
                 self._batch[steps].solve(T0, Q, nods)
             if floored.any() and not floored.all():

@@ -53,7 +53,7 @@ from thermal_piml_ros.common.io_utils import to_jsonable, write_json_atomic
 from thermal_piml_ros.estimation.forecast import FIXED_HORIZON_MODELS, forecast
 from thermal_piml_ros.models.error_bounds import (BOUNDS_FORMAT, BOUNDS_VERSION,
                                                   conformal_quantile, DEFAULT_COVERAGE,
-                                                  file_sha256, QUANTITIES)
+                                                  file_sha256, QUANTITIES, with_floor_bounds)
 from thermal_piml_ros.models.names import LEARNED_MODELS
 from thermal_piml_ros.physics.embedded_model import batch_surface_stats
 
@@ -387,8 +387,7 @@ def ood_coverage(bounds, source: str, checkpoints=None, models_dir=None):
             floor = table('lf')
             if floor is None:
                 return None
-            later = (rows_s >= floor_from_s)[:, None, None]
-            bound = np.where(later, np.maximum(bound, floor.at(rows_s)), bound)
+            bound = with_floor_bounds(bound, floor.at(rows_s), rows_s, floor_from_s)
         r = np.abs(batch_surface_stats(sc, np.atleast_2d(pred)) -
                    batch_surface_stats(sc, np.atleast_2d(truth)))
         inside = r <= bound + 1e-12
