@@ -57,3 +57,6 @@ T $CLI reference --spacecraft "$W/truth.yaml" --orbits 20 --beta-max 60 --out "$
 FREE20='materials.*.emissivity,materials.*.conductivity,materials.optical_bench.specific_heat,materials.protrusion.specific_heat,materials.gimbal.specific_heat,materials.solar_array.specific_heat,materials.main.thickness,conductors.bench_foot,dissipation.optical_bench,dissipation.protrusion,dissipation.main_1,dissipation.gimbal_1'
 T $CLI calibrate --spacecraft "$W/start.yaml" --td "$W/td_truth20" --free "$FREE20" \
   --max-samples 1000 --json "$W/p20.json" > "$W/p20.log" 2>&1
+# its floor: the truth file against the same 940 samples, one iteration
+T $CLI calibrate --spacecraft "$W/truth.yaml" --td "$W/td_truth20" --free "$FREE20" \
+  --max-samples 1000 --max-iterations 1 --json "$W/floor20.json" > "$W/floor20.log" 2>&1

@@ -206,6 +206,8 @@ def test_calibrate_writes_the_fitted_file_and_the_report(td_dataset, tmp_path, c
     (['--free', 'materials.panel.emissivity', '--sensors', '99'], '--sensors 99'),
     (['--free', 'materials.panel.emissivity', '--jacobian-samples', '0'],
      '--jacobian-samples must be >= 1'),
+    (['--free', 'materials.panel.emissivity', '--stop-stderrs', '-1'],
+     '--stop-stderrs must be >= 0'),
 ])
 def test_bad_input_is_one_line_and_writes_nothing(td_dataset, tmp_path, capsys, extra, text):
     out, js = tmp_path / 'calibrated.yaml', tmp_path / 'report.json'
@@ -527,9 +529,9 @@ def test_a_jacobian_subset_still_reaches_the_optimum_of_every_sample():
     data = cal.FitData(T0, Q, T, np.ones_like(T0, bool))
     params = cal.select_parameters(start, 'materials.m.emissivity,materials.m.thickness,'
                                           'conductors.j')
-    full = cal.calibrate(start, params, vf, data, jacobian_samples=None)
-    part = cal.calibrate(start, params, vf, data, fit_samples=3)
-    rotating = cal.calibrate(start, params, vf, data, jacobian_samples=3)
+    full = cal.calibrate(start, params, vf, data, jacobian_samples=None, stop_stderrs=0)
+    part = cal.calibrate(start, params, vf, data, fit_samples=3, stop_stderrs=0)
+    rotating = cal.calibrate(start, params, vf, data, jacobian_samples=3, stop_stderrs=0)
     assert rotating.report()['fit']['jacobian_samples'] == 3
     assert cal.jacobian_subset(12, 3).tolist() == [0, 4, 8]
     assert 'refine' in rotating.status
@@ -538,6 +540,50 @@ def test_a_jacobian_subset_still_reaches_the_optimum_of_every_sample():
     assert np.abs(rotating.fitted / full.fitted - 1).max() < 1e-2 * gap.max()
     assert rotating.fit_after['rmse_K'] <= full.fit_after['rmse_K'] * (1 + 1e-7)
     assert rotating.stderr == pytest.approx(full.stderr, rel=0.5)
+
+
+def test_step_in_stderrs_is_the_clipped_newton_step_over_the_standard_errors():
+    H, g = np.diag([4.0, 1.0]), np.array([-4.0, 2.0])          # Newton step (1, -2)
+    lo, hi, x = np.array([-10.0, -1.0]), np.array([10.0, 10.0]), np.zeros(2)
+    assert cal.step_in_stderrs(H, g, x, lo, hi, np.array([10.0, 0.5])) == pytest.approx(2.0)
+    assert cal.step_in_stderrs(H, g, x, lo, hi, np.array([0.5, 10.0])) == pytest.approx(2.0)
+    assert cal.step_in_stderrs(H, g, x, lo, np.array([10.0, 10.0]), np.array([10.0, 0.5])) \
+        == pytest.approx(2.0)
+    # a parameter held on its bound by the step does not count
+    assert cal.step_in_stderrs(H, g, np.array([0.0, -1.0]), lo, hi, np.array([10.0, 1e-9])) \
+        == pytest.approx(0.1)
+    se = cal.interval_stderr(np.array([0.2, 0.3]), np.diag([0.09, 0.01]))
+    assert se.tolist() == pytest.approx([0.3, 0.3])
+
+
+@pytest.mark.parametrize('jacobian_samples', [None, 3])
+def test_the_fit_stops_within_a_tenth_of_a_standard_error_of_the_optimum(jacobian_samples):
+    """With noisy data the default stop ends earlier, as near the optimum as it promises."""
+    start, truth = plates(), plates(eps=0.7, thickness=0.0025, h=45.0)
+    vf = synthetic_view_factors(start, scale=5e-2)
+    T0, Q, T = hf_data(truth, vf, n=12, seed=7)
+    T = T + 0.05 * np.random.default_rng(7).standard_normal(T.shape)
+    data = cal.FitData(T0, Q, T, np.ones_like(T0, bool))
+    params = cal.select_parameters(start, 'materials.m.emissivity,materials.m.thickness,'
+                                          'conductors.j')
+    converged = cal.calibrate(start, params, vf, data, jacobian_samples=jacobian_samples,
+                              stop_stderrs=0, tolerance=1e-12)
+    stopped = cal.calibrate(start, params, vf, data, jacobian_samples=jacobian_samples)
+    assert 'below 0.1 standard errors' in stopped.status
+    assert stopped.iterations < converged.iterations
+    rep = converged.report()['parameters']
+    se = np.array([max(rep[p.name]['stderr'], rep[p.name]['robust_stderr']) for p in params])
+    # the step's length is predicted from a quadratic model: allow it twice
+    assert np.all(np.abs(stopped.fitted - converged.fitted) <= 2 * cal.STOP_STDERRS * se)
+    assert stopped.fit_after['rmse_K'] <= converged.fit_after['rmse_K'] * (1 + 1e-4)
+
+
+def test_the_command_line_default_stop_is_the_library_one():
+    import argparse
+    from thermal_piml_ros.cli import calibrate_cmd
+    parser = argparse.ArgumentParser()
+    calibrate_cmd.add_arguments(parser)
+    assert parser.parse_args(['--td', 'd', '--free', 'x']).stop_stderrs == cal.STOP_STDERRS
 
 
 # ----------------------------------------------------------------------------- served models

@@ -89,6 +89,9 @@ def add_arguments(p) -> None:
     p.add_argument('--tolerance', type=float, default=1e-8,
                    help='stop when the relative change of cost, parameters or gradient is '
                         'below this (default: 1e-8)')
+    p.add_argument('--stop-stderrs', type=float, default=0.1, metavar='F',
+                   help='stop when the next Gauss-Newton step moves no parameter by more '
+                        'than F of its standard error (0: run to --tolerance) (default: 0.1)')
     p.add_argument('--loss', default='linear', choices=('linear', 'soft_l1'),
                    help='linear: least squares of the sample error; soft_l1: robust (about '
                         'the absolute error above the start MAE) (default: linear)')
@@ -341,6 +344,8 @@ def run(args) -> int:
             raise ValueError(f'--{k.replace("_", "-")} must be >= 1')
     if not args.tolerance > 0:
         raise ValueError('--tolerance must be > 0')
+    if not args.stop_stderrs >= 0:
+        raise ValueError('--stop-stderrs must be >= 0')
 
     data = read_data(args, sc)
     observed = observed_nodes(data)
@@ -371,7 +376,8 @@ def run(args) -> int:
                             loss=args.loss, progress=lambda k: bar.update(1),
                             objective=args.objective, chains=chain_fit,
                             heldout_chains=chain_held, fit_samples=args.fit_samples,
-                            jacobian_samples=args.jacobian_samples)
+                            jacobian_samples=args.jacobian_samples,
+                            stop_stderrs=args.stop_stderrs)
     finally:
         bar.close()
 

@@ -741,6 +741,8 @@ def _finite(d: dict) -> dict:
 LOSSES = ('linear', 'soft_l1')
 JACOBIAN_SAMPLES = 64      # default: samples per Jacobian (Gauss-Newton matrix)
 MAX_TRIALS = 10            # damped trial steps per Jacobian in the refinement
+STOP_STDERRS = 0.1         # stop: the next step is below this x every standard error
+BOUND_TOL = 1e-6           # a scaled parameter this near its bound (relative) is on it
 
 
 def loss_cost(r: np.ndarray, loss: str, f_scale: float) -> float:
@@ -772,22 +774,100 @@ def jacobian_subset(n: int, k: int) -> np.ndarray:
     return np.arange(0, n, -(-n // k))
 
 
+def _row_scale(obj: Objective, samples, n_rows: int) -> np.ndarray:
+    """Return every row's scale: the sample rows stand for all samples, the chains' are whole."""
+    rows = np.ones(n_rows)
+    ns = obj.n_sample_residuals(samples)
+    if ns:
+        rows[:ns] = obj.n_sample_residuals() / ns
+    return rows
+
+
 def gauss_newton(obj: Objective, samples, J: np.ndarray, x, loss: str = 'linear',
-                 f_scale: float = 1.0) -> tuple:
+                 f_scale: float = 1.0, r: np.ndarray | None = None) -> tuple:
     """
     Return (H, H_plain): the Gauss-Newton matrix of the Jacobian ``J`` of ``samples`` at ``x``.
 
     The sample rows are scaled by (all sample residuals / the subset's), so H stands for
     every sample; the chains' rows are whole. ``H`` has the loss weights (for the step),
-    ``H_plain`` not (for the standard errors and identifiability).
+    ``H_plain`` not (for the standard errors and identifiability). ``r``: the residuals
+    of ``samples`` at ``x`` when known (the loss weights need them).
     """
-    rows = np.ones(len(J))
-    ns = obj.n_sample_residuals(samples)
-    if ns:
-        rows[:ns] = obj.n_sample_residuals() / ns
-    w = rows if loss == 'linear' else rows * loss_weights(obj.residuals(x, samples), loss,
-                                                          f_scale)
+    rows = _row_scale(obj, samples, len(J))
+    if loss != 'linear' and r is None:
+        r = obj.residuals(x, samples)
+    w = rows if loss == 'linear' else rows * loss_weights(r, loss, f_scale)
     return J.T @ (J * w[:, None]), J.T @ (J * rows[:, None])
+
+
+def standard_errors(obj: Objective, samples, J: np.ndarray, x, r: np.ndarray, *,
+                    loss: str = 'linear', f_scale: float = 1.0,
+                    sum_sq: float | None = None, n_rows: int | None = None) -> tuple:
+    """
+    Return (H_plain, stderr, robust covariance, units) of the scaled parameters at ``x``.
+
+    ``J`` and ``r``: the Jacobian and the residuals of ``samples`` (None: all) at ``x``.
+    ``stderr``: the conventional standard errors ``sqrt(diag(s^2 H^+))``, with ``s^2 =
+    sum_sq / (n_rows - p)`` (default: of ``r``); the robust covariance and the number of
+    independent units: :func:`cluster_covariance` over :meth:`Objective.row_units`, with
+    the loss weights for an M-estimator.
+    """
+    H = gauss_newton(obj, samples, J, x)[1]
+    sum_sq = float(r @ r) if sum_sq is None else sum_sq
+    m, p = (len(r) if n_rows is None else n_rows), J.shape[1]
+    sd = np.sqrt(np.clip(np.diag(sum_sq / max(1, m - p) * np.linalg.pinv(H)), 0.0, None))
+    unit, row_w, copies = obj.row_units(samples)
+    if loss != 'linear':
+        row_w = row_w * loss_weights(r, loss, f_scale)
+    robust_cov, units = cluster_covariance(J, r, unit, row_w, copies)
+    return H, sd, robust_cov, units
+
+
+def interval_stderr(stderr: np.ndarray, robust_cov: np.ndarray) -> np.ndarray:
+    """Return the standard error of the 95 % interval: max(robust, conventional), per parameter."""
+    var = np.clip(np.diag(np.asarray(robust_cov, float)), 0.0, None)
+    return np.maximum(np.sqrt(np.where(np.isfinite(var), var, np.inf)), stderr)
+
+
+def bounded_step(H: np.ndarray, g: np.ndarray, x, lo, hi,
+                 damping: np.ndarray | None = None) -> np.ndarray:
+    """
+    Return the Gauss-Newton step ``-(H + damping)^+ g`` inside the bounds [lo, hi].
+
+    A parameter on a bound (within ``BOUND_TOL``) whose step points outwards stays there,
+    and the others' step is solved without it (projected Newton, Bertsekas 1982); a step
+    clipped afterwards would still carry the others' compensation for the move the bound
+    stopped. What is left is clipped to the bounds.
+    """
+    x, g = np.asarray(x, float), np.asarray(g, float)
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    A = np.asarray(H, float) if damping is None else np.asarray(H, float) + damping
+    near_lo = x - lo <= BOUND_TOL * np.maximum(1.0, np.abs(np.where(np.isfinite(lo), lo, 0)))
+    near_hi = hi - x <= BOUND_TOL * np.maximum(1.0, np.abs(np.where(np.isfinite(hi), hi, 0)))
+    free = ~((near_lo & (g > 0)) | (near_hi & (g < 0)))
+    d = np.zeros_like(x)
+    for _ in range(len(x)):
+        d = np.zeros_like(x)
+        if free.any():
+            d[free] = np.linalg.lstsq(A[np.ix_(free, free)], -g[free], rcond=None)[0]
+        out = free & ((near_lo & (d < 0)) | (near_hi & (d > 0)))
+        if not out.any():
+            break
+        free &= ~out
+    return np.clip(x + d, lo, hi) - x
+
+
+def step_in_stderrs(H: np.ndarray, g: np.ndarray, x, lo, hi, se: np.ndarray) -> float:
+    """
+    Return how far the Gauss-Newton step goes, in standard errors: ``max_i |d_i| / se_i``.
+
+    ``d``: the undamped :func:`bounded_step`. ``se``: each scaled parameter's standard
+    error (:func:`interval_stderr`); below ``STOP_STDERRS`` the optimum is nearer than any
+    parameter's statistical uncertainty, so more iterations cannot change what the fit
+    says.
+    """
+    d = bounded_step(H, g, x, lo, hi)
+    return float(np.max(np.abs(d) / np.maximum(se, 1e-300)))
 
 
 def bfgs_update(H: np.ndarray, step: np.ndarray, dg: np.ndarray) -> np.ndarray:
@@ -809,26 +889,32 @@ def bfgs_update(H: np.ndarray, step: np.ndarray, dg: np.ndarray) -> np.ndarray:
 
 
 def refine(obj: Objective, x, lo, hi, H, *, loss: str, f_scale: float,
-           max_iterations: int, tolerance: float, on_iteration=None) -> tuple:
+           max_iterations: int, tolerance: float, on_iteration=None,
+           se: np.ndarray | None = None, stop_stderrs: float = STOP_STDERRS,
+           r: np.ndarray | None = None) -> tuple:
     """
     Minimise the cost over every sample, from ``x`` and a Gauss-Newton matrix of a subset.
 
     Levenberg-Marquardt on all of ``obj``'s samples: each iteration takes the cost and its
     gradient ``J^T r`` on every sample (one reverse-mode pass per chunk,
-    :meth:`Objective.gradient`), and solves ``(H + lam diag H) d = -g`` for a step kept
-    inside the bounds [lo, hi]. A step is taken only when the cost on all samples falls.
+    :meth:`Objective.gradient`), and solves ``(H + lam diag H) d = -g`` for a step inside
+    the bounds [lo, hi], with the parameters a bound holds fixed (:func:`bounded_step`).
+    A step is taken only when the cost on all samples falls.
     ``H`` starts as the Gauss-Newton matrix of a subset (:func:`gauss_newton`, scaled to
     all samples) and is corrected after each step by a BFGS update from the change of the
     full gradient, so it learns the curvature of all samples along the steps taken (a
     subsampled Hessian, Byrd et al. 2011, with secant corrections). The fixed point is the
-    optimum of all samples; ``H`` only sets the route. Stops when the predicted decrease
-    of the next step, or the actual one, is below ``tolerance`` x cost, when no parameter
-    moves by more than ``sqrt(tolerance)`` relative, when no damped step lowers the cost,
-    or after ``max_iterations`` gradients. Returns (x, status, iterations).
+    optimum of all samples; ``H`` only sets the route. Stops when the next Gauss-Newton
+    step moves no parameter by more than ``stop_stderrs`` of its standard error ``se``
+    (:func:`step_in_stderrs`; scaled units, None: not checked), when the predicted
+    decrease of the next step, or the actual one, is below ``tolerance`` x cost, when no
+    parameter moves by more than ``sqrt(tolerance)`` relative, when no damped step lowers
+    the cost, or after ``max_iterations`` gradients. ``r``: the residuals at ``x`` when
+    known. Returns (x, status, iterations).
     """
     x = np.asarray(x, float)
     H = np.asarray(H, float)
-    r = obj.residuals(x)
+    r = obj.residuals(x) if r is None else np.asarray(r, float)
     cost = loss_cost(r, loss, f_scale)
     g = obj.gradient(x, loss_weights(r, loss, f_scale) * r)
     lam, status, k = 1e-3, 'max iterations', 0
@@ -837,12 +923,15 @@ def refine(obj: Objective, x, lo, hi, H, *, loss: str, f_scale: float,
         if on_iteration is not None:
             on_iteration()
         d = np.maximum(np.diag(H), 1e-12 * max(np.diag(H).max(), 1e-300))
-        newton = np.linalg.lstsq(H, -g, rcond=None)[0]
+        if se is not None and step_in_stderrs(H, g, x, lo, hi, se) < stop_stderrs:
+            status = f'refine: the next step is below {stop_stderrs:g} standard errors'
+            break
+        newton = bounded_step(H, g, x, lo, hi)
         if -(g @ newton + 0.5 * newton @ H @ newton) < tolerance * cost:
             status = 'refine: predicted decrease below tolerance'
             break
         for _ in range(MAX_TRIALS):
-            step = np.clip(x + np.linalg.solve(H + lam * np.diag(d), -g), lo, hi) - x
+            step = bounded_step(H, g, x, lo, hi, lam * np.diag(d))
             pred = -(g @ step + 0.5 * step @ H @ step)
             if pred <= 0:
                 lam *= 4.0
@@ -875,7 +964,8 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
               objective: str = 'sample', chains: ChainData | None = None,
               heldout_chains: ChainData | None = None,
               fit_samples: int | None = None,
-              jacobian_samples: int | None = JACOBIAN_SAMPLES) -> CalibrationResult:
+              jacobian_samples: int | None = JACOBIAN_SAMPLES,
+              stop_stderrs: float = STOP_STDERRS) -> CalibrationResult:
     """
     Fit ``params`` to ``fit`` (see the module docstring); errors on ``heldout`` too.
 
@@ -891,9 +981,12 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
     all, the subset's Gauss-Newton matrix with BFGS corrections). The standard errors and
     :func:`identifiability` come from the Gauss-Newton matrix at the optimum (of the
     subset, scaled to all samples, when ``jacobian_samples`` is smaller) and the
-    residuals of all of them. Stops when the relative change of the cost, of the
-    parameters or the gradient falls below ``tolerance`` (scipy's ftol / xtol / gtol), or
-    after ``max_iterations`` iterations (Jacobians, then the refinement's gradients).
+    residuals of all of them. Each phase stops when its next Gauss-Newton step moves no
+    parameter by more than ``stop_stderrs`` of its standard error (the larger of the
+    robust and the conventional one, :func:`step_in_stderrs`; 0: not checked), when the
+    relative change of the cost, of the parameters or the gradient falls below
+    ``tolerance`` (scipy's ftol / xtol / gtol), or after ``max_iterations`` iterations
+    (Jacobians, then the refinement's gradients).
     Raises :class:`CalibrationError` when the fit diverges (its cost after the fit is not
     finite or larger than before).
     """
@@ -901,6 +994,8 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
         raise CalibrationError(f'loss must be one of {", ".join(LOSSES)}, got {loss!r}')
     if jacobian_samples is not None and jacobian_samples < 1:
         raise CalibrationError(f'jacobian samples must be >= 1, got {jacobian_samples}')
+    if not stop_stderrs >= 0:
+        raise CalibrationError(f'stop_stderrs must be >= 0, got {stop_stderrs}')
     t0 = time.perf_counter()
     used = fit.subset(spread_subset(len(fit), fit_samples))
     obj = Objective(sc, params, view_factors, used, objective=objective, chains=chains)
@@ -921,6 +1016,7 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
 
     def jac(x):
         J = obj.jacobian(x, first)
+        state['J'] = (np.array(x), J.copy())   # scipy scales J in place for a robust loss
         tick()
         return J
 
@@ -936,22 +1032,44 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
             return cache.pop('x0')
         return obj.residuals(x, first)
     f_scale = max(float(np.mean(np.abs(r0))), 1e-6)
+
+    def near_optimum(intermediate_result):    # scipy passes its state to this name
+        """Stop scipy (its callback) where the next step is below stop_stderrs (subset)."""
+        x, r = intermediate_result.x, np.asarray(intermediate_result.fun, float)
+        xj, J = state.get('J', (None, None))
+        if not stop_stderrs > 0 or xj is None or not np.array_equal(xj, x):
+            return
+        H = gauss_newton(obj, first, J, x, loss, f_scale, r=r)[0]
+        w = _row_scale(obj, first, len(r)) * loss_weights(r, loss, f_scale)
+        sd, robust = standard_errors(obj, first, J, x, r, loss=loss, f_scale=f_scale)[1:3]
+        if step_in_stderrs(H, J.T @ (w * r), x, lo, hi,
+                           interval_stderr(sd, robust)) < stop_stderrs:
+            raise StopIteration
     try:
         res = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method='trf',
                             x_scale='jac', ftol=tolerance, xtol=tolerance, gtol=tolerance,
-                            max_nfev=max_iterations, loss=loss, f_scale=f_scale)
+                            max_nfev=max_iterations, loss=loss, f_scale=f_scale,
+                            callback=near_optimum)
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise CalibrationError(f'divergent fit: {exc}') from None
-    x, status = res.x, res.message
+    x = res.x
+    status = res.message if getattr(res, 'status', None) != -2 else \
+        f'the next step is below {stop_stderrs:g} standard errors'
     if sub and state['iterations'] < max_iterations:
         x1 = np.clip(x, lo, hi)
-        reuse = loss == 'linear' and np.array_equal(x1, res.x)   # scipy's J at x1
-        H0 = gauss_newton(obj, first, res.jac if reuse else obj.jacobian(x1, first), x1,
-                          loss, f_scale)[0]
-        x, status, _ = refine(obj, x1, lo, hi, H0, loss=loss, f_scale=f_scale,
-                              max_iterations=max_iterations - state['iterations'],
-                              tolerance=tolerance, on_iteration=tick)
-        status = f'{res.message}; {status}'
+        xj, J1 = state.get('J', (None, None))
+        if xj is None or not np.array_equal(xj, x1):
+            J1 = obj.jacobian(x1, first)
+        r_sub, r_all = obj.residuals(x1, first), obj.residuals(x1)
+        H0 = gauss_newton(obj, first, J1, x1, loss, f_scale, r=r_sub)[0]
+        sd, robust = standard_errors(obj, first, J1, x1, r_sub, loss=loss, f_scale=f_scale,
+                                     sum_sq=float(r_all @ r_all), n_rows=len(r_all))[1:3]
+        x, status2, _ = refine(obj, x1, lo, hi, H0, loss=loss, f_scale=f_scale,
+                               max_iterations=max_iterations - state['iterations'],
+                               tolerance=tolerance, on_iteration=tick,
+                               se=interval_stderr(sd, robust) if stop_stderrs > 0 else None,
+                               stop_stderrs=stop_stderrs, r=r_all)
+        status = f'{status}; {status2}'
     if not obj.stable(x):
         raise CalibrationError('divergent fit: the fitted values give an unstable step')
     pred = obj.predict(x, fit)
@@ -963,21 +1081,15 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
                                f'{before["rmse_K"]:.4g} K -> {after["rmse_K"]:.4g} K '
                                f'({res.message})')
     # the Gauss-Newton matrix at the optimum, over all the residuals the optimizer saw
-    if not sub and loss == 'linear' and np.array_equal(np.asarray(res.x), x):
-        J = res.jac
-    else:
+    xj, J = state.get('J', (None, None))
+    if xj is None or not np.array_equal(xj, x):
         J = obj.jacobian(x, first)
-    H = gauss_newton(obj, first, J, x)[1]
-    m, p = len(r1), len(params)
     sum_sq = float(r1 @ r1)
-    cov = sum_sq / max(1, m - p) * np.linalg.pinv(H)
-    sd = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    H, sd, robust_cov, units = standard_errors(
+        obj, first, J, x, obj.residuals(x, first) if sub else r1, loss=loss,
+        f_scale=f_scale, sum_sq=sum_sq, n_rows=len(r1))
+    cov = sum_sq / max(1, len(r1) - len(params)) * np.linalg.pinv(H)
     corr = cov / np.where(sd[:, None] * sd[None, :] > 0, sd[:, None] * sd[None, :], 1.0)
-    unit, row_w, copies = obj.row_units(first)
-    r_rows = obj.residuals(x, first) if sub else r1
-    if loss != 'linear':            # an M-estimator: the loss weights in H and the scores
-        row_w = row_w * loss_weights(r_rows, loss, f_scale)
-    robust_cov, units = cluster_covariance(J, r_rows, unit, row_w, copies)
     ident = identifiability(H, sum_sq, x, obj.scale, robust_cov=robust_cov, units=units,
                             stderr=sd * obj.scale)
     hb = ha = None
@@ -997,7 +1109,7 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
                              samples_fitted=len(used) if len(used) < len(fit) else None,
                              identifiability=ident,
                              jacobian_samples=len(first) if sub else None,
-                             residual_rms_K=math.sqrt(sum_sq / max(1, m)),
+                             residual_rms_K=math.sqrt(sum_sq / max(1, len(r1))),
                              units=units, unit_kind='group' if obj.grouped else 'sample')
 
 
