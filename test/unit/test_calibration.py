@@ -520,8 +520,8 @@ def test_gradient_is_the_jacobian_transposed_times_the_weights():
     assert obj.jacobian(x, [1, 3]).shape == (2 * start.n_dense, 3)
 
 
-def test_a_jacobian_subset_still_reaches_the_optimum_of_every_sample():
-    """With noise the optimum of a subset differs; the refinement reaches the full one."""
+def noisy_plates():
+    """(start, view factors, data, params): 12 HF samples of changed plates, 50 mK noise."""
     start, truth = plates(), plates(eps=0.7, thickness=0.0025, h=45.0)
     vf = synthetic_view_factors(start, scale=5e-2)
     T0, Q, T = hf_data(truth, vf, n=12, seed=7)
@@ -529,6 +529,12 @@ def test_a_jacobian_subset_still_reaches_the_optimum_of_every_sample():
     data = cal.FitData(T0, Q, T, np.ones_like(T0, bool))
     params = cal.select_parameters(start, 'materials.m.emissivity,materials.m.thickness,'
                                           'conductors.j')
+    return start, vf, data, params
+
+
+def test_a_jacobian_subset_still_reaches_the_optimum_of_every_sample():
+    """With noise the optimum of a subset differs; the refinement reaches the full one."""
+    start, vf, data, params = noisy_plates()
     full = cal.calibrate(start, params, vf, data, jacobian_samples=None, stop_stderrs=0)
     part = cal.calibrate(start, params, vf, data, fit_samples=3, stop_stderrs=0)
     rotating = cal.calibrate(start, params, vf, data, jacobian_samples=3, stop_stderrs=0)
@@ -542,16 +548,21 @@ def test_a_jacobian_subset_still_reaches_the_optimum_of_every_sample():
     assert rotating.stderr == pytest.approx(full.stderr, rel=0.5)
 
 
-def test_step_in_stderrs_is_the_clipped_newton_step_over_the_standard_errors():
+def test_step_in_stderrs_is_the_bounded_newton_step_over_the_standard_errors():
     H, g = np.diag([4.0, 1.0]), np.array([-4.0, 2.0])          # Newton step (1, -2)
     lo, hi, x = np.array([-10.0, -1.0]), np.array([10.0, 10.0]), np.zeros(2)
     assert cal.step_in_stderrs(H, g, x, lo, hi, np.array([10.0, 0.5])) == pytest.approx(2.0)
     assert cal.step_in_stderrs(H, g, x, lo, hi, np.array([0.5, 10.0])) == pytest.approx(2.0)
-    assert cal.step_in_stderrs(H, g, x, lo, np.array([10.0, 10.0]), np.array([10.0, 0.5])) \
-        == pytest.approx(2.0)
+    assert cal.step_in_stderrs(H, g, x, lo, np.array([0.5, 10.0]), np.array([0.1, 10.0])) \
+        == pytest.approx(5.0)                                  # clipped to its bound
     # a parameter held on its bound by the step does not count
     assert cal.step_in_stderrs(H, g, np.array([0.0, -1.0]), lo, hi, np.array([10.0, 1e-9])) \
         == pytest.approx(0.1)
+    # coupled parameters: the free one's step is solved without the held one, not clipped
+    H2, g2 = np.array([[2.0, 1.0], [1.0, 2.0]]), np.array([-1.0, 3.0])
+    lo2, hi2 = np.array([-10.0, 0.0]), np.array([10.0, 10.0])
+    assert cal.bounded_step(H2, g2, np.zeros(2), lo2, hi2).tolist() == pytest.approx([0.5, 0])
+    assert np.clip(np.linalg.solve(H2, -g2), lo2, hi2).tolist() == pytest.approx([5 / 3, 0])
     se = cal.interval_stderr(np.array([0.2, 0.3]), np.diag([0.09, 0.01]))
     assert se.tolist() == pytest.approx([0.3, 0.3])
 
@@ -559,13 +570,7 @@ def test_step_in_stderrs_is_the_clipped_newton_step_over_the_standard_errors():
 @pytest.mark.parametrize('jacobian_samples', [None, 3])
 def test_the_fit_stops_within_a_tenth_of_a_standard_error_of_the_optimum(jacobian_samples):
     """With noisy data the default stop ends earlier, as near the optimum as it promises."""
-    start, truth = plates(), plates(eps=0.7, thickness=0.0025, h=45.0)
-    vf = synthetic_view_factors(start, scale=5e-2)
-    T0, Q, T = hf_data(truth, vf, n=12, seed=7)
-    T = T + 0.05 * np.random.default_rng(7).standard_normal(T.shape)
-    data = cal.FitData(T0, Q, T, np.ones_like(T0, bool))
-    params = cal.select_parameters(start, 'materials.m.emissivity,materials.m.thickness,'
-                                          'conductors.j')
+    start, vf, data, params = noisy_plates()
     converged = cal.calibrate(start, params, vf, data, jacobian_samples=jacobian_samples,
                               stop_stderrs=0, tolerance=1e-12)
     stopped = cal.calibrate(start, params, vf, data, jacobian_samples=jacobian_samples)
