@@ -285,8 +285,11 @@ def test_client_killed_mid_call_does_not_affect_node(ros, ros_env, run_client_sc
     p = subprocess.Popen([PY, '-c', KILLED_CLIENT], env=ros_env, cwd=REPO, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     try:
-        line = p.stdout.readline()
-        assert line.strip() == 'SENT', p.stderr.read()
+        # Fast DDS may log to stdout first (e.g. a shared-memory port another process left)
+        seen = []
+        while (line := p.stdout.readline()) and line.strip() != 'SENT':
+            seen.append(line.strip())
+        assert line.strip() == 'SENT', '\n'.join(seen) + p.stderr.read()
         time.sleep(0.3)                                     # the node is computing 36000 steps
         p.kill()
         p.wait(timeout=10)
