@@ -125,7 +125,7 @@ def test_a_fit_that_ends_worse_than_it_started_is_refused(monkeypatch):
 
     class Worse:
         def __init__(self, x0):
-            self.x, self.message = x0 * 0.5, 'forced'
+            self.x, self.message, self.status = x0 * 0.5, 'forced', 1
             self.jac, self.fun = np.ones((3, 1)), np.ones(3)
 
     monkeypatch.setattr(cal, 'least_squares', lambda f, x0, **kw: Worse(x0))

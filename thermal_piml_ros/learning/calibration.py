@@ -656,7 +656,9 @@ def identifiability(H: np.ndarray, sum_sq: float, x: np.ndarray, scale: np.ndarr
     from scipy.stats import t as student_t
     s = schur_curvature(H)
     x, scale = np.asarray(x, float), np.asarray(scale, float)
-    var = np.clip(np.diag(np.asarray(robust_cov, float)), 0.0, None)
+    size = np.abs(scale)
+    robust_se = interval_stderr(np.zeros(len(x)), robust_cov) * size
+    wide = interval_stderr(np.asarray(stderr, float) / size, robust_cov) * size
     t95 = float(student_t.ppf(0.975, units - 1.0)) if units > 1 else math.inf
     out = []
     for i in range(len(x)):
@@ -664,9 +666,8 @@ def identifiability(H: np.ndarray, sum_sq: float, x: np.ndarray, scale: np.ndarr
         gain = s[i] * d * d
         rise = math.sqrt(1.0 + gain / sum_sq) - 1.0 if sum_sq > 0 else math.inf
         bound = math.sqrt(sum_sq / s[i]) * abs(scale[i]) if s[i] > 0 else math.inf
-        se = math.sqrt(var[i]) * abs(scale[i]) if math.isfinite(var[i]) else math.inf
-        wide = max(se, float(stderr[i]))
-        ci = (t95 * wide if wide > 0 else 0.0) if s[i] > 0 else math.inf
+        se = float(robust_se[i])
+        ci = (t95 * wide[i] if wide[i] > 0 else 0.0) if s[i] > 0 else math.inf
         ok = bool(s[i] > 0 and gain > 0 and ci <= fraction * abs(x[i] * scale[i]))
         out.append({'identifiable': ok, 'robust_stderr': se, 'ci95': ci,
                     'error_bound': bound, 'rms_increase': rise if gain > 0 else 0.0})
@@ -804,27 +805,37 @@ def standard_errors(obj: Objective, samples, J: np.ndarray, x, r: np.ndarray, *,
                     loss: str = 'linear', f_scale: float = 1.0,
                     sum_sq: float | None = None, n_rows: int | None = None) -> tuple:
     """
-    Return (H_plain, stderr, robust covariance, units) of the scaled parameters at ``x``.
+    Return (H_plain, covariance, robust covariance, units) of the scaled parameters at ``x``.
 
     ``J`` and ``r``: the Jacobian and the residuals of ``samples`` (None: all) at ``x``.
-    ``stderr``: the conventional standard errors ``sqrt(diag(s^2 H^+))``, with ``s^2 =
-    sum_sq / (n_rows - p)`` (default: of ``r``); the robust covariance and the number of
-    independent units: :func:`cluster_covariance` over :meth:`Objective.row_units`, with
-    the loss weights for an M-estimator.
+    ``covariance``: the conventional one, ``s^2 H^+`` with ``s^2 = sum_sq / (n_rows - p)``
+    (default: of ``r``); the robust covariance and the number of independent units:
+    :func:`cluster_covariance` over :meth:`Objective.row_units`, with the loss weights for
+    an M-estimator.
     """
     H = gauss_newton(obj, samples, J, x)[1]
     sum_sq = float(r @ r) if sum_sq is None else sum_sq
     m, p = (len(r) if n_rows is None else n_rows), J.shape[1]
-    sd = np.sqrt(np.clip(np.diag(sum_sq / max(1, m - p) * np.linalg.pinv(H)), 0.0, None))
+    cov = sum_sq / max(1, m - p) * np.linalg.pinv(H)
     unit, row_w, copies = obj.row_units(samples)
     if loss != 'linear':
         row_w = row_w * loss_weights(r, loss, f_scale)
     robust_cov, units = cluster_covariance(J, r, unit, row_w, copies)
-    return H, sd, robust_cov, units
+    return H, cov, robust_cov, units
+
+
+def stderr_of(cov: np.ndarray) -> np.ndarray:
+    """Return the standard errors of a covariance (its diagonal's square root, >= 0)."""
+    return np.sqrt(np.clip(np.diag(np.asarray(cov, float)), 0.0, None))
 
 
 def interval_stderr(stderr: np.ndarray, robust_cov: np.ndarray) -> np.ndarray:
-    """Return the standard error of the 95 % interval: max(robust, conventional), per parameter."""
+    """
+    Return the standard error of the 95 % interval: max(robust, conventional), per parameter.
+
+    ``stderr``: the conventional standard errors; a robust variance that is not finite
+    gives infinity. :func:`identifiability`'s ``ci95`` and :func:`step_in_stderrs` use it.
+    """
     var = np.clip(np.diag(np.asarray(robust_cov, float)), 0.0, None)
     return np.maximum(np.sqrt(np.where(np.isfinite(var), var, np.inf)), stderr)
 
@@ -845,16 +856,14 @@ def bounded_step(H: np.ndarray, g: np.ndarray, x, lo, hi,
     near_lo = x - lo <= BOUND_TOL * np.maximum(1.0, np.abs(np.where(np.isfinite(lo), lo, 0)))
     near_hi = hi - x <= BOUND_TOL * np.maximum(1.0, np.abs(np.where(np.isfinite(hi), hi, 0)))
     free = ~((near_lo & (g > 0)) | (near_hi & (g < 0)))
-    d = np.zeros_like(x)
-    for _ in range(len(x)):
+    while True:             # each pass fixes at least one more parameter, or ends
         d = np.zeros_like(x)
         if free.any():
             d[free] = np.linalg.lstsq(A[np.ix_(free, free)], -g[free], rcond=None)[0]
         out = free & ((near_lo & (d < 0)) | (near_hi & (d > 0)))
         if not out.any():
-            break
+            return np.clip(x + d, lo, hi) - x
         free &= ~out
-    return np.clip(x + d, lo, hi) - x
 
 
 def step_in_stderrs(H: np.ndarray, g: np.ndarray, x, lo, hi, se: np.ndarray) -> float:
@@ -1041,9 +1050,9 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
             return
         H = gauss_newton(obj, first, J, x, loss, f_scale, r=r)[0]
         w = _row_scale(obj, first, len(r)) * loss_weights(r, loss, f_scale)
-        sd, robust = standard_errors(obj, first, J, x, r, loss=loss, f_scale=f_scale)[1:3]
+        cov, robust = standard_errors(obj, first, J, x, r, loss=loss, f_scale=f_scale)[1:3]
         if step_in_stderrs(H, J.T @ (w * r), x, lo, hi,
-                           interval_stderr(sd, robust)) < stop_stderrs:
+                           interval_stderr(stderr_of(cov), robust)) < stop_stderrs:
             raise StopIteration
     try:
         res = least_squares(fun, x0, jac=jac, bounds=(lo, hi), method='trf',
@@ -1053,7 +1062,7 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise CalibrationError(f'divergent fit: {exc}') from None
     x = res.x
-    status = res.message if getattr(res, 'status', None) != -2 else \
+    status = res.message if res.status != -2 else \
         f'the next step is below {stop_stderrs:g} standard errors'
     if sub and state['iterations'] < max_iterations:
         x1 = np.clip(x, lo, hi)
@@ -1062,13 +1071,13 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
             J1 = obj.jacobian(x1, first)
         r_sub, r_all = obj.residuals(x1, first), obj.residuals(x1)
         H0 = gauss_newton(obj, first, J1, x1, loss, f_scale, r=r_sub)[0]
-        sd, robust = standard_errors(obj, first, J1, x1, r_sub, loss=loss, f_scale=f_scale,
-                                     sum_sq=float(r_all @ r_all), n_rows=len(r_all))[1:3]
+        cov, robust = standard_errors(obj, first, J1, x1, r_sub, loss=loss, f_scale=f_scale,
+                                      sum_sq=float(r_all @ r_all), n_rows=len(r_all))[1:3]
+        se = interval_stderr(stderr_of(cov), robust) if stop_stderrs > 0 else None
         x, status2, _ = refine(obj, x1, lo, hi, H0, loss=loss, f_scale=f_scale,
                                max_iterations=max_iterations - state['iterations'],
                                tolerance=tolerance, on_iteration=tick,
-                               se=interval_stderr(sd, robust) if stop_stderrs > 0 else None,
-                               stop_stderrs=stop_stderrs, r=r_all)
+                               se=se, stop_stderrs=stop_stderrs, r=r_all)
         status = f'{status}; {status2}'
     if not obj.stable(x):
         raise CalibrationError('divergent fit: the fitted values give an unstable step')
@@ -1085,10 +1094,10 @@ def calibrate(sc: Spacecraft, params: list, view_factors, fit: FitData,
     if xj is None or not np.array_equal(xj, x):
         J = obj.jacobian(x, first)
     sum_sq = float(r1 @ r1)
-    H, sd, robust_cov, units = standard_errors(
+    H, cov, robust_cov, units = standard_errors(
         obj, first, J, x, obj.residuals(x, first) if sub else r1, loss=loss,
         f_scale=f_scale, sum_sq=sum_sq, n_rows=len(r1))
-    cov = sum_sq / max(1, len(r1) - len(params)) * np.linalg.pinv(H)
+    sd = stderr_of(cov)
     corr = cov / np.where(sd[:, None] * sd[None, :] > 0, sd[:, None] * sd[None, :], 1.0)
     ident = identifiability(H, sum_sq, x, obj.scale, robust_cov=robust_cov, units=units,
                             stderr=sd * obj.scale)
