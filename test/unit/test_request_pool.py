@@ -178,3 +178,58 @@ def test_a_capped_kind_never_takes_the_last_worker():
     pool.shutdown()
     with pytest.raises(ValueError, match='kind_limits must be >= 1'):
         RequestPool(workers=1, kind_limits={'forecast': 0})
+
+
+def test_run_computes_in_the_callers_thread_when_a_slot_is_free():
+    pool = RequestPool(workers=1)
+    caller = threading.get_ident()
+    assert pool.run('sq', lambda x: (x * x, threading.get_ident()), 7) == (49, caller)
+    with pytest.raises(ZeroDivisionError):
+        pool.run('div', lambda x: 1 / x, 0)              # its exception, as from a future
+    assert pool.stats.submitted == 2 and pool.stats.completed == 2
+    pool.shutdown()
+
+
+def test_run_keeps_the_bound_of_workers_computations_at_once():
+    """A run while every slot is taken waits in the queue; a queued item waits for a slot."""
+    pool, gate, first = blocked_pool()
+    caller = threading.get_ident()
+    out = []
+    t = threading.Thread(target=lambda: out.append(pool.run('id', lambda _: threading.get_ident(),
+                                                            None)))
+    t.start()
+    time.sleep(0.1)
+    assert out == [] and pool.pending() == 1           # queued behind the held worker
+    gate.set()
+    t.join(5.0)
+    assert out and out[0] != caller                    # served by the pool's worker
+    assert first.result(5.0)
+
+    inside, release = threading.Event(), threading.Event()
+
+    def held(_):
+        inside.set()
+        return release.wait(5.0)
+    runner = threading.Thread(target=lambda: pool.run('hold', held, None))
+    runner.start()
+    assert inside.wait(5.0)                            # the one slot, in the caller's thread
+    queued = pool.submit('sq', lambda x: x * x, 3)
+    time.sleep(0.1)
+    assert not queued.done()                           # the worker waits for the slot
+    release.set()
+    assert queued.result(5.0) == 9
+    runner.join(5.0)
+    pool.shutdown()
+
+
+def test_run_joins_a_batch_through_the_queue_when_batching_is_on():
+    calls = []
+    pool = RequestPool(workers=1, max_batch=4)
+    pool.register_batcher('p', lambda reqs: calls.append(list(reqs)) or [r + 1 for r in reqs])
+    assert pool.run('p', None, 1, batch_key='k') == 2
+    single = RequestPool(workers=1, max_batch=1)
+    single.register_batcher('p', lambda reqs: calls.append(list(reqs)) or [r + 1 for r in reqs])
+    assert single.run('p', None, 5, batch_key='k') == 6     # batcher of one, here
+    assert calls == [[1], [5]]
+    pool.shutdown()
+    single.shutdown()

@@ -15,17 +15,22 @@
 """
 A bounded compute pool for service requests, batching requests that arrive together.
 
-The node's service callbacks only validate a request and hand it over with
-:meth:`RequestPool.submit` ``(kind, fn, request, batch_key)``; they return to the executor
-at once, so no request computation can occupy the executor threads that the estimator's
-timer and inputs need. ``workers`` threads (one per core) take the queued requests in
-order. When a *batcher* is registered for a kind,
+The node's service callbacks validate a request and hand it to :meth:`RequestPool.run`
+``(kind, fn, request, batch_key)``. At most ``workers`` (one per core) computations run at
+once; a request beyond them waits in a bounded queue, whose length the node's executor
+threads exceed, so the estimator's timer and inputs always find a free one. ``workers``
+threads take the queued requests in order. When a *batcher* is registered for a kind,
 a worker takes every queued request of that kind with the same ``batch_key`` (up to
 ``max_batch``, waiting ``gather_s`` for more to arrive) and serves them with one
 ``batcher(requests)`` call; each result (or exception) goes to its own future. The queue
 is bounded: beyond ``max_pending`` waiting requests, :meth:`submit` refuses with
 :class:`PoolBusy` (a ValueError, one line). Any service may be routed through it (the
 forecast service as ``kind='forecast'``).
+
+**In the caller's thread.** :meth:`run` computes a request in the calling thread when a
+compute slot is free and nothing is queued (no batch to join): the same bound of
+``workers`` computations at once, without the two thread hand-offs of a queued request
+(about a third of a millisecond each on the 2-core machine when it is busy).
 
 **Lanes.** ``kind_limits`` caps how many workers may serve one kind at once: the node
 lets forecasts (tens to hundreds of ms each) take at most ``workers - 1`` workers, so a
@@ -96,6 +101,7 @@ class RequestPool:
         if any(v < 1 for v in self.kind_limits.values()):
             raise ValueError(f'request pool: kind_limits must be >= 1, got {kind_limits}')
         self._running: collections.Counter = collections.Counter()
+        self._active = 0              # computations in progress: workers' and callers'
         self.max_pending = int(max_pending)
         self.max_batch = int(max_batch)
         self.gather_s = float(gather_s)
@@ -139,6 +145,37 @@ class RequestPool:
             self._cond.notify()
         return future
 
+    def run(self, kind: str, fn: Callable, request, batch_key=None):
+        """
+        Return ``fn(request)`` (or its batch's result); raise what it raised or PoolBusy.
+
+        Computed here when a slot is free, nothing is queued and the request could not
+        join a batch; else queued as by :meth:`submit` and waited for.
+        """
+        batchable = kind in self._batchers and batch_key is not None and self.max_batch > 1
+        with self._cond:
+            here = (not self._closed and not batchable and not self._queue and
+                    self._active < self.workers and self._below_cap(kind))
+            if here:
+                self._active += 1
+                self._running[kind] += 1
+                self.stats.submitted += 1
+        if not here:
+            return self.submit(kind, fn, request, batch_key).result()
+        try:
+            if kind in self._batchers and batch_key is not None:
+                result = self._batchers[kind]([request])[0]
+                if isinstance(result, BaseException):
+                    raise result
+                return result
+            return fn(request)
+        finally:
+            with self._cond:
+                self._active -= 1
+                self._running[kind] -= 1
+                self.stats.completed += 1
+                self._cond.notify_all()
+
     def pending(self) -> int:
         with self._cond:
             return len(self._queue)
@@ -157,11 +194,16 @@ class RequestPool:
             t.join(max(0.0, end - time.monotonic()))
 
     # ------------------------------------------------------------------ workers
+    def _below_cap(self, kind: str) -> bool:
+        cap = self.kind_limits.get(kind)
+        return cap is None or self._running[kind] < cap
+
     def _eligible(self):
         """Return the oldest queued item whose kind is below its lane cap (or None)."""
+        if self._active >= self.workers:        # every slot taken (callers run some)
+            return None
         for item in self._queue:
-            cap = self.kind_limits.get(item.kind)
-            if cap is None or self._running[item.kind] < cap:
+            if self._below_cap(item.kind):
                 return item
         return None
 
@@ -174,6 +216,7 @@ class RequestPool:
                 return None
             self._queue.remove(first)
             self._running[first.kind] += 1
+            self._active += 1
             if first.kind not in self._batchers or first.batch_key is None:
                 return [first]
             batch = [first]
@@ -199,6 +242,7 @@ class RequestPool:
             if not live:
                 with self._cond:
                     self._running[batch[0].kind] -= 1
+                    self._active -= 1
                     self._cond.notify_all()
                 continue
             try:
@@ -216,6 +260,7 @@ class RequestPool:
                 results = [exc] * len(live)
             with self._cond:
                 self._running[batch[0].kind] -= 1
+                self._active -= 1
                 self._cond.notify_all()             # a capped kind may run again
                 self.stats.completed += len(live)
                 if len(live) > 1:

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from functools import cached_property
 import math
 from typing import Mapping, Sequence
 
@@ -182,7 +183,7 @@ class Spacecraft:
     def material_of(self, surface: Surface) -> Material:
         return self.materials[surface.material]
 
-    @property
+    @cached_property
     def dense_nodalization(self) -> tuple:
         return tuple(self.node_limits.dense for _ in self.surfaces)
 
@@ -192,7 +193,7 @@ class Spacecraft:
     def node_total(self, nodalization: Sequence[int]) -> int:
         return sum(s.node_count(int(n)) for s, n in zip(self.surfaces, nodalization))
 
-    @property
+    @cached_property
     def n_dense(self) -> int:
         return self.node_total(self.dense_nodalization)
 
@@ -202,8 +203,12 @@ class Spacecraft:
         return np.concatenate([[0], np.cumsum(counts)]).astype(int)
 
     def dense_slices(self) -> list:
+        return list(self._dense_slices)
+
+    @cached_property
+    def _dense_slices(self) -> tuple:
         off = self.offsets(self.dense_nodalization)
-        return [slice(int(off[i]), int(off[i + 1])) for i in range(len(self.surfaces))]
+        return tuple(slice(int(off[i]), int(off[i + 1])) for i in range(len(self.surfaces)))
 
     def check_nodalization(self, nodalization: Sequence[int]) -> tuple:
         """Validate a per-surface nodalization against the node limits; return it as a tuple."""

@@ -35,6 +35,7 @@ without its own table uses lf's).
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 import hashlib
 import math
 import pathlib
@@ -244,6 +245,8 @@ class ServedBounds:
                 self._sha[name] = file_sha256(path)
             except OSError:
                 self._sha[name] = 'unreadable'
+        # a request's bounds depend only on (model, horizon, regime): remembered
+        self._lookup_one = functools.lru_cache(maxsize=256)(self._lookup_one_uncached)
 
     def table(self, model: str, regime: str = 'learned'):
         """Return the table of the answering ``model`` (learned: its checkpoint's) or None."""
@@ -257,11 +260,23 @@ class ServedBounds:
 
         Without a table: (None, nan, 'no error bounds (why)').
         """
+        if np.ndim(elapsed_s) == 0:
+            return self._lookup_one(model, float(elapsed_s), regime)
+        return self._lookup(model, elapsed_s, regime)
+
+    def _lookup(self, model: str, elapsed_s, regime: str):
         table = self.table(model, regime)
         if table is None:
             why = self.why or f'none fitted for {model} with this checkpoint'
             return None, math.nan, f'{NO_BOUNDS} ({why})'
         return table.at(elapsed_s), table.coverage, ''
+
+    def _lookup_one_uncached(self, model: str, elapsed_s: float, regime: str):
+        """Serve :meth:`lookup` at one elapsed time (a request's horizon), read-only."""
+        bounds, coverage, note = self._lookup(model, elapsed_s, regime)
+        if bounds is not None:
+            bounds.setflags(write=False)
+        return bounds, coverage, note
 
 
 def load_served_bounds(path, sc, checkpoints=None) -> ServedBounds:

@@ -33,9 +33,10 @@ checks live in :mod:`thermal_piml_ros.estimation.estimator`, the parameter table
 
 Threading (docs/ros_node.md, "Serving"): a MultiThreadedExecutor; the periodic update
 and the inputs run in one mutually exclusive callback group, the service in a reentrant
-group. The service callback validates the request and hands the computation to a
-bounded compute pool (:mod:`thermal_piml_ros.estimation.request_pool`, threads sized
-for the cores, requests that arrive together batched) and waits for its answer. The
+group. The service callback validates the request and computes it within a bounded
+compute pool (:mod:`thermal_piml_ros.estimation.request_pool`: as many computations at
+once as cores, in the callback's thread when a slot is free, else queued; requests that
+arrive together batched when ``service.max_batch`` > 1) and waits for its answer. The
 executor has more threads than the pool can hold requests (the pool refuses beyond
 its queue), so waiting requests never take the last threads from the estimator's
 timer and inputs. The estimator state is guarded by a lock that is never
@@ -64,6 +65,7 @@ from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -256,15 +258,25 @@ class ThermalEstimatorNode(Node):
         # ---------------------------------------------------------------- ROS entities
         self.state_group = MutuallyExclusiveCallbackGroup()
         self.service_group = ReentrantCallbackGroup()
-        self.state_pub = self.create_publisher(ThermalState, '~/thermal_state', STATE_QOS)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS)
+        # No QoS event handlers of our own: rclpy's defaults (warnings on an incompatible
+        # QoS or type) are two waitables per publisher or subscription, which every executor
+        # wake walks in Python (three or more wakes per request). The peer's default handler
+        # still reports a mismatch, and a best-effort volatile subscription is compatible
+        # with any reliability or durability offered.
+        pub_events = PublisherEventCallbacks(use_default_callbacks=False)
+        sub_events = SubscriptionEventCallbacks(use_default_callbacks=False)
+        self.state_pub = self.create_publisher(ThermalState, '~/thermal_state', STATE_QOS,
+                                               event_callbacks=pub_events)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', DIAGNOSTICS_QOS,
+                                              event_callbacks=pub_events)
         self.create_subscription(ThermalLoads, '~/thermal_loads', self.loads_callback,
-                                 INPUT_QOS, callback_group=self.state_group)
+                                 INPUT_QOS, callback_group=self.state_group,
+                                 event_callbacks=sub_events)
         self.create_subscription(OrbitState, '~/orbit_state', self.orbit_callback, INPUT_QOS,
-                                 callback_group=self.state_group)
+                                 callback_group=self.state_group, event_callbacks=sub_events)
         self.create_subscription(Temperature, '~/measured_temperatures',
                                  self.measurement_callback, SENSOR_QOS,
-                                 callback_group=self.state_group)
+                                 callback_group=self.state_group, event_callbacks=sub_events)
         self.update_timer = self.create_timer(1.0 / v['publish_rate_hz'], self.update_callback,
                                               callback_group=self.state_group)
         self.diag_timer = self.create_timer(1.0 / v['diagnostics_rate_hz'],
@@ -647,8 +659,8 @@ class ThermalEstimatorNode(Node):
                 current_estimate=self._current_estimate, orbit_loads=self.orbit_loads)
             self.budget.max_compute_s = v['service.max_compute_s']
             self.budget.check(prep)
-            res = self.pool.submit('predict', self._solve, prep,
-                                   batch_key=self.batcher.batch_key(prep)).result()
+            res = self.pool.run('predict', self._solve, prep,
+                                batch_key=self.batcher.batch_key(prep))
         except Exception as exc:     # noqa: BLE001 -- every failure is an answer, never a crash
             with self.stats_lock:
                 self.requests += 1
@@ -710,8 +722,8 @@ class ThermalEstimatorNode(Node):
                 schedule_power_w=list(request.schedule_power_w),
                 orbit_loads=self.orbit_loads, limits=dict(self.limits),
                 want_dense=bool(request.want_dense), error_bounds=self.error_bounds)
-            # computed by the request pool, like predictions: never on an executor thread
-            res = self.pool.submit('forecast', lambda _: job(), None).result()
+            # within the request pool's bound, like predictions
+            res = self.pool.run('forecast', lambda _: job(), None)
         except Exception as exc:     # noqa: BLE001 -- every failure is an answer, never a crash
             response.success = False
             response.message = one_line(exc)

@@ -202,14 +202,8 @@ def dense_output(sc: Spacecraft, nod: tuple, T0, T0c, Tc_end, increment: bool = 
 
 
 def surface_stats(sc: Spacecraft, T_dense) -> tuple:
-    """Per-surface (min, max, mean) of a dense temperature vector (area-weighted mean)."""
-    T = np.asarray(T_dense, float)
-    mins, maxs, means = [], [], []
-    for sl in sc.dense_slices():
-        seg = T[sl]
-        mins.append(float(seg.min()))
-        maxs.append(float(seg.max()))
-        means.append(float(seg.mean()))     # equal node areas within a surface
+    """Per-surface (min, max, mean) lists of a dense temperature vector (batch_surface_stats)."""
+    mins, maxs, means = batch_surface_stats(sc, np.asarray(T_dense, float)[None])[0].tolist()
     return mins, maxs, means
 
 

@@ -72,8 +72,13 @@ class BlendedTable:
         return self.lo.f_earth
 
     def interpolate(self, angles: np.ndarray):
-        s0, a0 = self.lo.interpolate(angles)
-        s1, a1 = self.hi.interpolate(angles)
+        return self._blend(self.lo.interpolate(angles), self.hi.interpolate(angles))
+
+    def at_angle(self, theta: float):
+        return self._blend(self.lo.at_angle(theta), self.hi.at_angle(theta))
+
+    def _blend(self, lo, hi):
+        (s0, a0), (s1, a1) = lo, hi
         return (1.0 - self.w) * s0 + self.w * s1, (1.0 - self.w) * a0 + self.w * a1
 
 

@@ -247,6 +247,15 @@ class _Table:
         albedo = (1.0 - w) * self.albedo[i] + w * self.albedo[i + 1]
         return solar, albedo
 
+    def at_angle(self, theta: float):
+        """(sunlit solar (N,), albedo (N,)) at one angle in [0, 360): :meth:`interpolate`'s."""
+        pos = theta / TABLE_STEP_DEG
+        i = min(max(math.floor(pos), 0), len(self.albedo) - 2)
+        w = pos - i
+        solar = (1.0 - w) * self.solar_sunlit[i] + w * self.solar_sunlit[i + 1]
+        albedo = (1.0 - w) * self.albedo[i] + w * self.albedo[i + 1]
+        return solar, albedo
+
 
 _TABLE_FIELDS = ('solar_sunlit', 'albedo', 'earth_ir', 'f_earth')
 
@@ -427,10 +436,10 @@ def loads_at(sc: Spacecraft, beta_deg: float, orbit_angle_deg: float,
     table = _table(sc, beta, *_check_settings(n_rays, seed), False)
     theta = angle % 360.0
     eclipse = bool(orbit.in_eclipse(sc.environment, beta, theta)[0])
-    solar, albedo = table.interpolate(np.array([theta]))
-    loads = albedo[0] + table.earth_ir
+    solar, albedo = table.at_angle(theta)
+    loads = albedo + table.earth_ir
     if not eclipse:
-        loads = loads + solar[0]
+        loads = loads + solar
     return loads, eclipse
 
 
