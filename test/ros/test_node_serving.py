@@ -19,8 +19,13 @@ Long requests cannot starve the estimate, the compute budget refuses what costs 
 and a request at an unseen beta does no ray tracing.
 """
 import re
+import signal
+import subprocess
+import sys
 import threading
 import time
+
+from helpers import REPO_ROOT
 
 RATE_HZ = 10.0
 
@@ -85,3 +90,28 @@ def test_request_at_an_unseen_beta_uses_the_beta_grid_and_no_ray_tracing(running
         assert 'at beta 17.3' not in log                  # no per-beta table built or loaded
         assert re.search(r'orbit loads of .* at beta 30 deg: (disk|computed) in \d+ ms', log)
         assert node.alive()
+
+
+def test_the_serving_floor_server_answers_as_the_load_test_reads_it(ros_env, new_client):
+    """scripts/serving_floor_server.py (README, *Service load*) serves and counts requests."""
+    proc = subprocess.Popen([sys.executable, str(REPO_ROOT / 'scripts' /
+                                                 'serving_floor_server.py')],
+                            env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    client = new_client()
+    try:
+        assert client.wait_for_service(30.0), proc.stderr.read() if proc.poll() else ''
+        for _ in range(3):
+            r = client.call(model='persistence', beta_deg=0.0, timeout=10.0)
+            assert r.success and len(r.temperatures_k) == 830
+
+        def counted():
+            with client.lock:
+                return any(kv.key == 'requests' and int(kv.value) >= 3
+                           for _, m in client.diagnostics for s in m.status for kv in s.values)
+        client.wait_for(counted, 10.0, 'the requests counter on /diagnostics')
+        client.wait_for(lambda: client.latest_state() is not None, 5.0, '~/thermal_state')
+    finally:
+        client.close()
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=10.0) == 0
