@@ -18,6 +18,8 @@ import math
 import threading
 
 from helpers import make_spacecraft, rect
+from hypothesis import given, HealthCheck, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
 
@@ -66,6 +68,18 @@ def test_grid_betas_are_exact_and_other_betas_the_linear_blend_of_their_neighbou
         BetaGrid(sc, step_deg=7.0)
     with pytest.raises(ValueError, match='step'):
         BetaGrid(sc, step_deg=float('nan'))
+
+
+# the private cache (function-scoped) serves every example: the tables do not change
+@settings(max_examples=200, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(theta=st.floats(0.0, 360.0, exclude_max=True), beta=st.sampled_from([30.0, 41.0]))
+def test_one_angle_is_bit_for_bit_the_interpolation_of_many(theta, beta):
+    """loads_at's scalar path (at_angle) equals interpolate at that angle, exact and blended."""
+    table = BetaGrid(shading_pair(), step_deg=30.0).table(beta)
+    one = table.at_angle(theta)
+    many = table.interpolate(np.array([theta, 123.0]))
+    assert all(np.array_equal(a, b[0]) for a, b in zip(one, many))
 
 
 def test_installed_grid_serves_loads_at_any_beta_with_the_exact_eclipse_and_no_new_table():

@@ -242,19 +242,17 @@ class _Table:
         """(sunlit solar (M, N), albedo (M, N)) at the orbit angles (M,), deg."""
         pos = np.mod(angles, 360.0) / TABLE_STEP_DEG
         i = np.clip(np.floor(pos).astype(int), 0, len(self.albedo) - 2)
-        w = (pos - i)[:, None]
-        solar = (1.0 - w) * self.solar_sunlit[i] + w * self.solar_sunlit[i + 1]
-        albedo = (1.0 - w) * self.albedo[i] + w * self.albedo[i + 1]
-        return solar, albedo
+        return self._lerp(i, (pos - i)[:, None])
 
     def at_angle(self, theta: float):
         """(sunlit solar (N,), albedo (N,)) at one angle in [0, 360): :meth:`interpolate`'s."""
         pos = theta / TABLE_STEP_DEG
         i = min(max(math.floor(pos), 0), len(self.albedo) - 2)
-        w = pos - i
-        solar = (1.0 - w) * self.solar_sunlit[i] + w * self.solar_sunlit[i + 1]
-        albedo = (1.0 - w) * self.albedo[i] + w * self.albedo[i + 1]
-        return solar, albedo
+        return self._lerp(i, pos - i)
+
+    def _lerp(self, i, w):
+        return ((1.0 - w) * self.solar_sunlit[i] + w * self.solar_sunlit[i + 1],
+                (1.0 - w) * self.albedo[i] + w * self.albedo[i + 1])
 
 
 _TABLE_FIELDS = ('solar_sunlit', 'albedo', 'earth_ir', 'f_earth')
