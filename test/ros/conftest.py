@@ -362,12 +362,6 @@ def ros_env(ros_domain_id) -> dict:
     return child_env(ros_domain_id)
 
 
-@pytest.fixture(scope='module')
-def new_client(ros_domain_id):
-    """Give a factory of :class:`RosClient` instances on this module's domain (close each)."""
-    return lambda: RosClient(ros_domain_id)
-
-
 @pytest.fixture(scope='session')
 def node_params_file() -> pathlib.Path:
     """Give the shipped parameter file of the node (config/thermal_estimator.yaml)."""

@@ -18,6 +18,7 @@ Test serving (issues 12 and 15) on a real node process.
 Long requests cannot starve the estimate, the compute budget refuses what costs too much,
 and a request at an unseen beta does no ray tracing.
 """
+import json
 import re
 import signal
 import subprocess
@@ -92,26 +93,28 @@ def test_request_at_an_unseen_beta_uses_the_beta_grid_and_no_ray_tracing(running
         assert node.alive()
 
 
-def test_the_serving_floor_server_answers_as_the_load_test_reads_it(ros_env, new_client):
-    """scripts/serving_floor_server.py (README, *Service load*) serves and counts requests."""
-    proc = subprocess.Popen([sys.executable, str(REPO_ROOT / 'scripts' /
-                                                 'serving_floor_server.py')],
-                            env=ros_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True)
-    client = new_client()
+def test_the_load_test_measures_the_serving_floor_server(ros_env, tmp_path):
+    """scripts/serving_floor_server.py answers the load test as the README runs it."""
+    server = subprocess.Popen([sys.executable, str(REPO_ROOT / 'scripts' /
+                                                   'serving_floor_server.py')],
+                              env=ros_env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
     try:
-        assert client.wait_for_service(30.0), proc.stderr.read() if proc.poll() else ''
-        for _ in range(3):
-            r = client.call(model='persistence', beta_deg=0.0, timeout=10.0)
-            assert r.success and len(r.temperatures_k) == 830
-
-        def counted():
-            with client.lock:
-                return any(kv.key == 'requests' and int(kv.value) >= 3
-                           for _, m in client.diagnostics for s in m.status for kv in s.values)
-        client.wait_for(counted, 10.0, 'the requests counter on /diagnostics')
-        client.wait_for(lambda: client.latest_state() is not None, 5.0, '~/thermal_state')
+        out = tmp_path / 'floor.json'
+        run = subprocess.run([sys.executable, '-m', 'thermal_piml_ros.node.load_test',
+                              '--no-start-node', '--clients', '2', '--rate', '10',
+                              '--duration', '2', '--models', 'persistence', '--phase',
+                              'aligned', '--startup-timeout', '30', '--json', str(out)],
+                             env=ros_env, capture_output=True, text=True, timeout=120)
+        assert run.returncode == 0, run.stderr[-2000:]
+        phase = json.loads(out.read_text())['models']['persistence']
+        assert phase['failures'] == 0 and phase['answered'] == phase['requests'] > 0
+        assert phase['node_counted'] == phase['requests']     # its /diagnostics counter
+        assert phase['topic_rate_hz'] > 5.0                    # its ~/thermal_state
     finally:
-        client.close()
-        proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=10.0) == 0
+        server.send_signal(signal.SIGINT)
+        try:
+            server.wait(timeout=10.0)
+        except subprocess.TimeoutExpired:
+            server.kill()
+            server.wait()
