@@ -291,6 +291,10 @@ class RosClient:
             self._clock_stop.set()
         with contextlib.suppress(Exception):
             self.executor.shutdown(timeout_sec=2.0)
+        # the spin thread ends before the node goes (as in training/recorder.py): without
+        # this join one client's spin thread kept looping with the GIL after close and
+        # starved the test process
+        self.thread.join(timeout=5.0)
         with contextlib.suppress(Exception):
             self.node.destroy_node()
         with contextlib.suppress(Exception):
