@@ -77,7 +77,7 @@ def load_node_map(path, sc, partial: bool = False) -> NodeMap:
                             f'(SUBMODEL.<id>: {{surface: NAME, index: K}})')
     unit = data.get('temperature_unit')
     unit = check_unit(unit) if unit is not None else None
-    offsets = sc.offsets(sc.dense_nodalization)
+    offsets = sc.dense_offsets
     names = sc.surface_names
     keys, dense = [], []
     owner = {}
@@ -121,7 +121,7 @@ def load_node_map(path, sc, partial: bool = False) -> NodeMap:
 
 
 def _dense_name(sc, g: int) -> str:
-    off = sc.offsets(sc.dense_nodalization)
+    off = sc.dense_offsets
     s = int(np.searchsorted(off, g, side='right')) - 1
     return f'{sc.surfaces[s].name}[{g - off[s]}]'
 

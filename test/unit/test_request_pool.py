@@ -202,7 +202,7 @@ def test_run_keeps_the_bound_of_workers_computations_at_once():
     assert out == [] and pool.pending() == 1           # queued behind the held worker
     gate.set()
     t.join(5.0)
-    assert out and out[0] != caller                    # served by the pool's worker
+    assert out and out[0] not in (caller, t.ident)     # served by the pool's worker
     assert first.result(5.0)
 
     inside, release = threading.Event(), threading.Event()

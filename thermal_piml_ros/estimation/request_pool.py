@@ -29,8 +29,7 @@ forecast service as ``kind='forecast'``).
 
 **In the caller's thread.** :meth:`run` computes a request in the calling thread when a
 compute slot is free and nothing is queued (no batch to join): the same bound of
-``workers`` computations at once, without the two thread hand-offs of a queued request
-(about a third of a millisecond each on the 2-core machine when it is busy).
+``workers`` computations at once, without the two thread hand-offs of a queued request.
 
 **Lanes.** ``kind_limits`` caps how many workers may serve one kind at once: the node
 lets forecasts (tens to hundreds of ms each) take at most ``workers - 1`` workers, so a
@@ -163,12 +162,10 @@ class RequestPool:
         if not here:
             return self.submit(kind, fn, request, batch_key).result()
         try:
-            if kind in self._batchers and batch_key is not None:
-                result = self._batchers[kind]([request])[0]
-                if isinstance(result, BaseException):
-                    raise result
-                return result
-            return fn(request)
+            result = self._serve(kind, fn, [request], batch_key)[0]
+            if isinstance(result, BaseException):
+                raise result
+            return result
         finally:
             with self._cond:
                 self._active -= 1
@@ -233,6 +230,22 @@ class RequestPool:
                     return batch
                 self._cond.wait(left)
 
+    def _serve(self, kind: str, fn: Callable, requests: list, batch_key) -> list:
+        """
+        Return one result or exception per request.
+
+        By the kind's batcher when it has one and a batch key is given, else ``fn`` of the
+        one request.
+        """
+        if kind not in self._batchers or batch_key is None:
+            return [_call(fn, requests[0])]
+        results = _call(self._batchers[kind], requests)
+        if isinstance(results, BaseException):
+            return [results] * len(requests)
+        if len(results) != len(requests):
+            return [RuntimeError('batcher returned the wrong number of results')] * len(requests)
+        return list(results)
+
     def _run(self) -> None:
         while True:
             batch = self._take()
@@ -247,15 +260,8 @@ class RequestPool:
                 continue
             try:
                 first = live[0]
-                if first.kind in self._batchers and first.batch_key is not None:
-                    results = _call(self._batchers[first.kind], [it.request for it in live])
-                    if isinstance(results, BaseException):
-                        results = [results] * len(live)
-                    elif len(results) != len(live):
-                        results = [RuntimeError('batcher returned the wrong number of results')
-                                   ] * len(live)
-                else:
-                    results = [_call(first.fn, first.request)]
+                results = self._serve(first.kind, first.fn, [it.request for it in live],
+                                      first.batch_key)
             except BaseException as exc:     # noqa: BLE001 -- a worker never dies
                 results = [exc] * len(live)
             with self._cond:

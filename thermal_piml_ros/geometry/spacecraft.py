@@ -202,12 +202,19 @@ class Spacecraft:
         counts = [s.node_count(int(n)) for s, n in zip(self.surfaces, nodalization)]
         return np.concatenate([[0], np.cumsum(counts)]).astype(int)
 
+    @cached_property
+    def dense_offsets(self) -> np.ndarray:
+        """Return :meth:`offsets` of the dense nodalization (read-only, computed once)."""
+        off = self.offsets(self.dense_nodalization)
+        off.setflags(write=False)
+        return off
+
     def dense_slices(self) -> list:
         return list(self._dense_slices)
 
     @cached_property
     def _dense_slices(self) -> tuple:
-        off = self.offsets(self.dense_nodalization)
+        off = self.dense_offsets
         return tuple(slice(int(off[i]), int(off[i + 1])) for i in range(len(self.surfaces)))
 
     def check_nodalization(self, nodalization: Sequence[int]) -> tuple:

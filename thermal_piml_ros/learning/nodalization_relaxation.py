@@ -118,7 +118,7 @@ def coupling_groups(physics: PhysicsSolver, n_groups: int) -> np.ndarray:
         return np.zeros(S, int)
     F = np.asarray(physics.view_factors[0], float)
     A = radiating_areas(sc, sc.dense_nodalization)
-    off = sc.offsets(sc.dense_nodalization)
+    off = sc.dense_offsets
     onehot = np.zeros((sc.n_dense, S))
     onehot[np.arange(sc.n_dense), np.repeat(np.arange(S), np.diff(off))] = 1.0
     G = onehot.T @ (A[:, None] * F) @ onehot
@@ -159,7 +159,7 @@ class RelaxedNodalization:
         self.batch = BatchSolver(physics, horizon_s, increment)
         lim = self.sc.node_limits
         self.n_min, self.n_max = lim.min, lim.max
-        off = self.sc.offsets(self.sc.dense_nodalization)
+        off = self.sc.dense_offsets
         self.surface_of = np.repeat(np.arange(len(self.sc.surfaces)), np.diff(off))
         self._surface_of_j = jnp.asarray(self.surface_of)
         self.groups = coupling_groups(physics, n_groups)

@@ -63,7 +63,7 @@ def state_features(sc: Spacecraft, T0, Q, offsets=None) -> np.ndarray:
     """
     T0 = np.atleast_2d(np.asarray(T0, float))
     Q = np.atleast_2d(np.asarray(Q, float))
-    off = sc.offsets(sc.dense_nodalization) if offsets is None else offsets
+    off = sc.dense_offsets if offsets is None else offsets
     start = off[:-1]
     return np.concatenate([np.minimum.reduceat(T0, start, axis=1),
                            np.maximum.reduceat(T0, start, axis=1),
@@ -94,7 +94,7 @@ class NoveltyScore:
 
     def __init__(self, sc: Spacecraft, mean, std, whiten, reference, threshold: float,
                  shift_full: float, n_fit: int | None = None):
-        self.offsets = sc.offsets(sc.dense_nodalization)
+        self.offsets = sc.dense_offsets
         self.sc = sc
         self.mean = np.asarray(mean, float)
         self.std = np.asarray(std, float)

@@ -101,7 +101,7 @@ class PimlModel(ThermalModel):
         self.featurizer = Featurizer(self.sc, self.cfg)
         self.fast = None if self.cfg.shift else TransferInference(self.featurizer, self.net,
                                                                   ROUND_MARGIN)
-        off = self.sc.offsets(self.sc.dense_nodalization)
+        off = self.sc.dense_offsets
         self.surface_of = np.repeat(np.arange(len(self.sc.surfaces)), np.diff(off))
         self.last_nodes = None
         self._batch = {}

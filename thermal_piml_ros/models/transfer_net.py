@@ -152,7 +152,7 @@ class Featurizer:
         cand = list(range(cfg.n_min, min(cfg.n_max, cfg.dense_nodes - 1) + 1))
         self.candidates = cand
         nd = cfg.dense_nodes
-        off = sc.offsets(sc.dense_nodalization)
+        off = sc.dense_offsets
 
         def rows(mask):
             return np.stack([np.arange(off[s], off[s + 1]) for s in np.flatnonzero(mask)]) \

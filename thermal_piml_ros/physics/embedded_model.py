@@ -214,7 +214,7 @@ def batch_surface_stats(sc: Spacecraft, T) -> np.ndarray:
     The values of :func:`surface_stats` for many states at once (equal node areas within
     a surface: the plain mean).
     """
-    off = sc.offsets(sc.dense_nodalization)
+    off = sc.dense_offsets
     start, counts = off[:-1], np.diff(off)
     return np.stack([np.minimum.reduceat(T, start, axis=1), np.maximum.reduceat(T, start, axis=1),
                      np.add.reduceat(T, start, axis=1) / counts], axis=1)

@@ -75,7 +75,7 @@ def spline_1d(n_coarse: int, n_dense: int) -> np.ndarray:
 def _block_diag(sc: Spacecraft, nodalization, make_1d, coarse_rows: bool) -> np.ndarray:
     nd = sc.node_limits.dense
     off_c = sc.offsets(nodalization)
-    off_d = sc.offsets(sc.dense_nodalization)
+    off_d = sc.dense_offsets
     shape = (off_c[-1], off_d[-1]) if coarse_rows else (off_d[-1], off_c[-1])
     M = np.zeros(shape)
     for s, (surface, n) in enumerate(zip(sc.surfaces, nodalization)):
@@ -111,7 +111,7 @@ def upsampler(sc: Spacecraft, nodalization: tuple) -> np.ndarray:
 def nearest_dense_index(sc: Spacecraft, nodalization) -> np.ndarray:
     """(N_coarse,) dense node nearest to every coarse node (ties go to the higher index)."""
     nd = sc.node_limits.dense
-    off_d = sc.offsets(sc.dense_nodalization)
+    off_d = sc.dense_offsets
     out = []
     for s, (surface, n) in enumerate(zip(sc.surfaces, nodalization)):
         k = np.clip(np.floor(cell_centres(n) * nd), 0, nd - 1).astype(int)

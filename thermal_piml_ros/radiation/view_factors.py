@@ -104,7 +104,7 @@ class ViewFactorData:
 
 def node_surface(sc: Spacecraft) -> np.ndarray:
     """(N,) surface index of every dense node."""
-    return np.repeat(np.arange(len(sc.surfaces)), np.diff(sc.offsets(sc.dense_nodalization)))
+    return np.repeat(np.arange(len(sc.surfaces)), np.diff(sc.dense_offsets))
 
 
 def earth_bin_normals(sc: Spacecraft, rings: int = EARTH_RINGS,

@@ -513,7 +513,7 @@ def distribution_check(sc: Spacecraft, train, heldout, cases, orbit_loads: Calla
     novelty = NoveltyScore.fit(sc, train.T0, train.Q)
     d_held = novelty.score(heldout.T0, heldout.Q)
     yardstick = float(d_held.max())
-    off = sc.offsets(sc.dense_nodalization)
+    off = sc.dense_offsets
     q_train = np.add.reduceat(train.Q, off[:-1], axis=1)
     q_lo, q_hi = q_train.min(axis=0), q_train.max(axis=0)
     node_hi = train.Q.max(axis=0)
