@@ -55,9 +55,10 @@ from thermal_piml_ros.models.ann import AnnConfig, AnnNet
 from thermal_piml_ros.models.checkpoints import (add_novelty, build_network, check_checkpoint,
                                                  CheckpointError, read_checkpoint,
                                                  save_checkpoint)
+from thermal_piml_ros.models.floor_refinement import FloorRefinement
 from thermal_piml_ros.models.names import PIML_MODELS
 from thermal_piml_ros.models.novelty import NoveltyScore
-from thermal_piml_ros.models.piml import chosen_nodalizations
+from thermal_piml_ros.models.piml import chosen_nodalizations, DEFAULT_FLOOR, floor_nodalization
 from thermal_piml_ros.models.transfer_net import default_config, Featurizer, TransferNet
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 from thermal_piml_ros.training.dataset_format import Dataset
@@ -359,6 +360,7 @@ def train_model(ds: Dataset, physics: PhysicsSolver, settings: TrainSettings, ou
     extra = task.finalize(build_network(best_ckpt, out, sc))
     if settings.model in PIML_MODELS:
         extra['novelty'] = training_novelty(sub, sc).to_dict()
+        extra['floor_refinement'] = training_floor_refinement(sub, sc).to_dict()
     if any(best_ckpt.get(k) != v for k, v in extra.items()):
         save_checkpoint(out, {**best_ckpt, **extra})
     return TrainResult(out, best, epochs_run, step, time.perf_counter() - t_start, history)
@@ -378,11 +380,19 @@ def training_novelty(ds: Dataset, sc) -> NoveltyScore:
     return NoveltyScore.fit(sc, tr.T0, tr.Q)
 
 
-def fit_novelty(path, ds: Dataset, sc) -> NoveltyScore:
-    """
-    Add the novelty score to the PIML checkpoint ``path`` without retraining (atomic write).
+def training_floor_refinement(ds: Dataset, sc) -> FloorRefinement:
+    """Return the physics floor's refinement fitted on the training split of ``ds``."""
+    tr = ds.split('train')
+    return FloorRefinement.fit(sc, floor_nodalization(sc, None, DEFAULT_FLOOR), tr.Q)
 
-    The score is fitted on the training split of the checkpoint's own ``source`` in ``ds``.
+
+def fit_novelty(path, ds: Dataset, sc, keep_score: bool = False) -> NoveltyScore:
+    """
+    Add the physics floor's data to the PIML checkpoint ``path`` without retraining.
+
+    The novelty score and the floor refinement are fitted on the training split of the
+    checkpoint's own ``source`` in ``ds`` (atomic write). ``keep_score``: the checkpoint's
+    novelty score stays as it is (only the refinement is added); returns the score stored.
     """
     ckpt = read_checkpoint(path)
     check_checkpoint(ckpt, path, sc)
@@ -391,6 +401,10 @@ def fit_novelty(path, ds: Dataset, sc) -> NoveltyScore:
     if len(sub) == 0:
         raise ValueError(f'checkpoint {path}: trained on source {source!r}, which the dataset '
                          f'does not hold (sources: {", ".join(sorted(set(ds.source.tolist())))})')
+    refinement = training_floor_refinement(sub, sc)
+    if keep_score and ckpt.get('novelty') is not None:
+        add_novelty(path, sc, None, refinement)
+        return NoveltyScore.from_dict(ckpt['novelty'], sc)
     novelty = training_novelty(sub, sc)
-    add_novelty(path, sc, novelty)
+    add_novelty(path, sc, novelty, refinement)
     return novelty

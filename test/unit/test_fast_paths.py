@@ -174,9 +174,11 @@ def reference_chain(model, T0, Q_seg, bounds, seg_bounds):
         ends = bounds[(bounds > a) & (bounds <= b)]
         floored = model.novelty is not None and \
             bool(model.novelty.floor(T[None], Q_seg[s][None]).outside[0])
-        if floored:             # the physics floor: LF's fixed network and output form
-            nod, shift, increment = model.floor_nodalization, None, piml.FLOOR_INCREMENT
-            net = model.physics.network(nod, 'fixed')
+        if floored:             # the physics floor: LF's output form (refined: padded layout)
+            nod = tuple(int(n) for n in model.floor_nodalizations(Q_seg[s][None])[0][0])
+            shift, increment = None, piml.FLOOR_INCREMENT
+            net = model.physics.network(nod, 'fixed') if nod == model.floor_nodalization \
+                else reference_network(model.physics, nod)
         else:
             nod_rows, shift = model.choose_reference(T[None], Q_seg[s][None])
             nod, increment = tuple(int(n) for n in nod_rows[0]), model.cfg.increment
@@ -214,23 +216,39 @@ def test_piml_forecast_equals_the_reference_chain(setup, states, monkeypatch, na
     np.testing.assert_allclose(fast.temperatures_k, ref.temperatures_k, rtol=0, atol=ATOL_K)
 
 
-@pytest.mark.parametrize('start', ['example', 'hot'])
+def patch_loads(sc, loads, angles=(90.0, 120.0), watts=30.0):
+    """Return orbit loads plus ``watts`` on a 2 x 2 patch of the bench within ``angles``."""
+    patch = np.zeros(sc.n_dense)
+    off = sc.dense_offsets[sc.surface_index('optical_bench')]
+    patch[off + np.array([11, 12, 21, 22])] = watts / 4
+
+    def out(beta, angle):
+        Q, eclipse = loads(beta, angle)
+        inside = angles[0] <= float(angle) % 360.0 < angles[1]
+        return (Q + patch if inside else Q), eclipse
+    return out
+
+
+@pytest.mark.parametrize('start', ['example', 'hot', 'hot+patch'])
 def test_floor_runs_equal_the_floor_segment_by_segment(setup, sc, monkeypatch, start):
     """
     Runs of floor segments in one call = one segment at a time, decisions included.
 
     From the shipped forecast example (an HF periodic state: piml-a's first segments are
-    inside its training data, the chained ones outside) and from a uniform hot start (every
-    segment on the floor). The reference decides, and solves, one segment at a time.
+    inside its training data, the chained ones outside), from a uniform hot start (every
+    segment on the floor) and from the hot start with a local load on the bench for part of
+    the horizon (those floor segments refined: the bench at the dense count, each solved on
+    its own). The reference decides, and solves, one segment at a time.
     """
     physics, _, loads = setup
     model = create_model('piml-a', physics)
-    assert model.novelty is not None
+    assert model.novelty is not None and model.refinement is not None
     case = json.loads((CASES / 'forecast_orbit_beta30.json').read_text())
     T0 = np.asarray(case['initial_temperatures_K']) if start == 'example' else \
         np.full(sc.n_dense, 330.0)
     args = {'initial_temperatures_k': T0, 'beta_deg': 30.0, 'orbit_angle_deg': 60.0,
-            'horizon_s': 2000.0, 'output_interval_s': 60.0, 'orbit_loads': loads,
+            'horizon_s': 2000.0, 'output_interval_s': 60.0,
+            'orbit_loads': patch_loads(sc, loads) if 'patch' in start else loads,
             'limits': {}, 'want_dense': True}
     fast = F.forecast(model, **args)
     monkeypatch.setattr(model, 'chain_segments',
@@ -238,10 +256,17 @@ def test_floor_runs_equal_the_floor_segment_by_segment(setup, sc, monkeypatch, s
     ref = F.forecast(model, **args)
     floor = [list(model.floor_nodalization)]
     n_floor = sum(n == floor[0] for n in fast.nodalizations)
+    bench = sc.surface_index('optical_bench')
+    refined = [n for n in fast.nodalizations if n[bench] == sc.dense_nodalization[bench]]
     if start == 'example':
         assert 0 < n_floor < len(fast.nodalizations)      # both kinds, so runs are cut
-    else:
+    elif start == 'hot':
         assert n_floor == len(fast.nodalizations)
+    else:           # runs cut by the refined segments; the bench alone refined in those
+        assert 0 < n_floor and len(refined) > 0 and n_floor + len(refined) == \
+            len(fast.nodalizations)
+        assert all(np.count_nonzero(np.subtract(n, floor[0])) == 1 for n in refined)
+        assert 'dense mesh on optical_bench in' in fast.message
     assert fast.nodalizations == ref.nodalizations
     np.testing.assert_allclose(fast.temperatures_k, ref.temperatures_k, rtol=0, atol=ATOL_K)
 

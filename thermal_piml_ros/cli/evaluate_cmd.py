@@ -22,6 +22,7 @@ Examples::
     thermal-piml evaluate --report models/report            # report.md, PNGs, metrics.json
     thermal-piml evaluate --ood-only --json ood.json        # only the OOD suite (faster)
     thermal-piml evaluate --fit-novelty --models-dir models # add the physics floor's score
+    thermal-piml evaluate --fit-novelty --keep-score        # add only the floor refinement
 
 ``--json`` writes ``{"models": {NAME: {"mae_K", "rmse_K", "mae_by_surface_K",
 "median_nodes", "ms_per_sample", "bound_coverage", ...}}, "samples", "dataset", "ood":
@@ -33,11 +34,13 @@ out-of-distribution suite (``ood``, training/evaluation/ood.py) runs by default;
 ``--no-ood`` skips it, ``--ood-only`` runs only it.
 
 ``--fit-novelty`` evaluates nothing: it fits the novelty score of the physics floor
-(:mod:`thermal_piml_ros.models.novelty`) on the training split of each PIML checkpoint's
-own source in the dataset and stores it in the checkpoint (atomic rewrite, no
-retraining): the checkpoints given by ``--piml-a`` / ``--piml-as``, else every PIML
-checkpoint of ``--models-dir`` (default: the shipped models/). ``thermal-piml train``
-stores it by itself.
+(:mod:`thermal_piml_ros.models.novelty`) and the floor's refinement
+(:mod:`thermal_piml_ros.models.floor_refinement`) on the training split of each PIML
+checkpoint's own source in the dataset and stores them in the checkpoint (atomic rewrite,
+no retraining): the checkpoints given by ``--piml-a`` / ``--piml-as``, else every PIML
+checkpoint of ``--models-dir`` (default: the shipped models/); ``--keep-score`` leaves a
+checkpoint's novelty score as it is and adds only the refinement. ``thermal-piml train``
+stores both by itself.
 
 With a bounds file (``error_bounds.json`` in ``--models-dir``, default the shipped
 models/; written by ``thermal-piml bounds``), ``bound_coverage`` is the fraction of the
@@ -79,6 +82,9 @@ def add_arguments(p) -> None:
     ood.add_argument('--fit-novelty', action='store_true',
                      help='evaluate nothing: fit the novelty score of the physics floor on the '
                           'training split of each PIML checkpoint and store it there')
+    p.add_argument('--keep-score', action='store_true',
+                   help='with --fit-novelty: keep the novelty score of a checkpoint that has '
+                        'one, add only the floor refinement')
     add_spacecraft_argument(p)
 
 
@@ -86,6 +92,8 @@ def run(args) -> int:
     from thermal_piml_ros.physics.embedded_model import PhysicsSolver
     from thermal_piml_ros.training.dataset_format import load_dataset
     from thermal_piml_ros.training.evaluation.evaluate import evaluate
+    if args.keep_score and not args.fit_novelty:
+        raise ValueError('--keep-score only goes with --fit-novelty')
     sc = spacecraft_from(args.spacecraft)
     path = resolve_dataset(args.dataset, args.quick, args.spacecraft)
     ds = load_dataset(path)
@@ -93,7 +101,7 @@ def run(args) -> int:
     ckpts = {k: getattr(args, k.replace('-', '_')) for k in LEARNED_MODELS}
     ckpts = {k: v for k, v in ckpts.items() if v is not None}
     if args.fit_novelty:
-        return _fit_novelty(sc, ds, ckpts, args.models_dir)
+        return _fit_novelty(sc, ds, ckpts, args.models_dir, args.keep_score)
 
     def progress(msg):
         print(f'evaluate: {msg}', file=sys.stderr, flush=True)
@@ -123,7 +131,7 @@ def run(args) -> int:
     return 0
 
 
-def _fit_novelty(sc, ds, ckpts: dict, models_dir) -> int:
+def _fit_novelty(sc, ds, ckpts: dict, models_dir, keep_score: bool = False) -> int:
     import pathlib
 
     from thermal_piml_ros.models.checkpoints import DEFAULT_FILES, SOURCE_FILES
@@ -138,7 +146,8 @@ def _fit_novelty(sc, ds, ckpts: dict, models_dir) -> int:
                  for f in names]
         paths = [p for p in paths if p.exists()]
     for path in paths:
-        nov = fit_novelty(path, ds, sc)
-        print(f'{path}: novelty score fitted on {nov.n_fit} training samples, threshold '
-              f'{nov.threshold:.4g}, shift whole up to {nov.shift_full:.4g}')
+        nov = fit_novelty(path, ds, sc, keep_score)
+        print(f'{path}: novelty score ({"kept" if keep_score else "fitted"}) of '
+              f'{nov.n_fit} training samples, threshold {nov.threshold:.4g}, shift whole up '
+              f'to {nov.shift_full:.4g}; floor refinement fitted')
     return 0

@@ -457,21 +457,34 @@ def forecast(model: ThermalModel, *, initial_temperatures_k, beta_deg, orbit_ang
         first_error_s=error, segment_end_s=seg_bounds[1:] * dt, nodalizations=nods,
         compute_time_s=time.perf_counter() - t_start,
         temperatures_k=all_states[at_out] if want_dense else None,
-        message=floor_summary(model, floor_log, len(seg_bounds) - 1) or 'ok',
+        message=floor_summary(model, floor_log, len(seg_bounds) - 1, nods) or 'ok',
         physics_floor=bool(floor_log), floor_from_s=floor_from_s)
     if error_bounds is not None:
         result.set_bounds(None if err is None else err[at_out], coverage, note)
     return result
 
 
-def floor_summary(model, floor_log: list, n_segments: int) -> str:
-    """Return '' or the one-line note of the forecast segments served by the physics floor."""
+def floor_summary(model, floor_log: list, n_segments: int, nods=()) -> str:
+    """
+    Return '' or the one-line note of the forecast segments served by the physics floor.
+
+    ``nods``: every segment's nodalization; floor segments refined beyond the floor
+    nodalization are named with their surfaces.
+    """
     if not floor_log:
         return ''
     top = max(score for _, score in floor_log)
+    base = np.asarray(model.floor_nodalization)
+    refined = [np.asarray(nods[k]) != base for k, _ in floor_log if k < len(nods)]
+    refined = [r for r in refined if r.any()]
+    more = ''
+    if refined:
+        names = [model.sc.surface_names[j] for j in np.flatnonzero(np.any(refined, axis=0))]
+        more = (f'; dense mesh on {", ".join(names)} in {len(refined)} of them: load beyond '
+                'training')
     return (f'{model.name}: input outside training data in {len(floor_log)} of {n_segments} '
             f'segments (novelty up to {top:.3g} > {model.novelty.threshold:.3g}): physics '
-            f'floor ({model.floor_kind} nodalization, no shift) there')
+            f'floor ({model.floor_kind} nodalization, no shift) there{more}')
 
 
 def forecast_bounds(error_bounds, name: str, elapsed_s, floor_from_s=None):

@@ -48,10 +48,12 @@ operator (about 10 ms, several times that on a loaded machine) in the middle of
 answering a request. PIML checkpoints also carry ``novelty``: the
 :class:`~.novelty.NoveltyScore` fitted on the training split (the physics floor of
 :class:`~.piml.PimlModel`); :func:`add_novelty` adds it to an existing checkpoint
-(``thermal-piml evaluate --fit-novelty``). A checkpoint without it still loads and its
-model has no floor (said once in the log). A truncated or unreadable file, one made for
-another spacecraft, or one whose shapes do not fit is refused with a one-line
-:class:`CheckpointError`.
+(``thermal-piml evaluate --fit-novelty``), and ``floor_refinement``: the
+:class:`~.floor_refinement.FloorRefinement` fitted on the same split (which surfaces the
+floor solves at the dense count). A checkpoint without a novelty score still loads and its
+model has no floor (said once in the log); one without a refinement has an unrefined
+floor. A truncated or unreadable file, one made for another spacecraft, or one whose
+shapes do not fit is refused with a one-line :class:`CheckpointError`.
 """
 from __future__ import annotations
 
@@ -62,6 +64,7 @@ from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.common.io_utils import atomic_path
 from thermal_piml_ros.common.paths import shipped
 from thermal_piml_ros.models.ann import AnnConfig, AnnNet
+from thermal_piml_ros.models.floor_refinement import FloorRefinement
 from thermal_piml_ros.models.names import PIML_MODELS
 from thermal_piml_ros.models.novelty import NoveltyScore
 from thermal_piml_ros.models.transfer_net import TransferConfig, TransferNet
@@ -209,15 +212,36 @@ def checkpoint_novelty(ckpt: dict, path, sc):
         raise CheckpointError(f'checkpoint {path}: {one_line(exc)}') from None
 
 
-def add_novelty(path, sc, novelty: NoveltyScore) -> None:
+def checkpoint_floor_refinement(ckpt: dict, path, sc):
     """
-    Store ``novelty`` (fitted on the checkpoint's training split) in the checkpoint ``path``.
+    Return the checkpoint's :class:`~.floor_refinement.FloorRefinement`, or None.
 
-    The checkpoint is otherwise unchanged and rewritten atomically (no retraining).
+    None where it has none (made before the refinement: its floor is not refined); one that
+    does not fit ``sc`` is refused (:class:`CheckpointError`).
+    """
+    data = ckpt.get('floor_refinement')
+    if data is None:
+        return None
+    try:
+        return FloorRefinement.from_dict(data, sc)
+    except ValueError as exc:
+        raise CheckpointError(f'checkpoint {path}: {one_line(exc)}') from None
+
+
+def add_novelty(path, sc, novelty: NoveltyScore | None,
+                refinement: FloorRefinement | None = None) -> None:
+    """
+    Store ``novelty`` and ``refinement`` (fitted on the training split) in the checkpoint.
+
+    Either may be None (left as it is). The checkpoint ``path`` is otherwise unchanged and
+    rewritten atomically (no retraining).
     """
     ckpt = read_checkpoint(path)
     check_checkpoint(ckpt, path, sc)
     if ckpt['model'] not in PIML_MODELS:
         raise CheckpointError(f'checkpoint {path}: a {ckpt["model"]} model has no physics '
                               'floor (novelty score: piml-a, piml-as only)')
-    save_checkpoint(path, {**ckpt, 'novelty': novelty.to_dict()})
+    extra = {} if novelty is None else {'novelty': novelty.to_dict()}
+    if refinement is not None:
+        extra['floor_refinement'] = refinement.to_dict()
+    save_checkpoint(path, {**ckpt, **extra})

@@ -79,6 +79,9 @@ class FloorDecision:
     outside: np.ndarray           # bool: score > threshold (the physics floor)
     shift_factor: np.ndarray      # in [0, 1]
     threshold: float
+    # (B, S) bool: the surfaces the floor solves at the dense count (a row outside the
+    # data only; models/floor_refinement.py), or None
+    refined: np.ndarray | None = None
 
 
 class NoveltyScore:

@@ -26,13 +26,17 @@ in :meth:`PimlModel.choose`. A request whose score is above the score's threshol
 outside the training data: it is solved at the *floor nodalization* (:data:`FLOOR_KINDS`;
 default :data:`DEFAULT_FLOOR`, LF's) in LF's output form (:data:`FLOOR_INCREMENT`) with
 no shift, and the caller is told
-(:meth:`PimlModel.floor_note`). Below the threshold the PIML-AS shift is scaled by
-:meth:`~.novelty.NoveltyScore.shift_factor` (1 inside the data, 0 at the threshold).
+(:meth:`PimlModel.floor_note`). A checkpoint's :class:`~.floor_refinement.FloorRefinement`
+gives a surface whose load the floor nodalization cannot place the dense count (padded
+layout; the other surfaces keep the floor's counts). Below the threshold the PIML-AS shift
+is scaled by :meth:`~.novelty.NoveltyScore.shift_factor` (1 inside the data, 0 at the
+threshold).
 Forecasts decide per 50 s segment (:meth:`PimlModel.chain_segments`), so a forecast
 leaves the floor when its state returns to the data.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 import time
 
@@ -90,7 +94,7 @@ class PimlModel(ThermalModel):
     """PIML-A / PIML-AS: transfer network -> integer nodalization (+ shift) -> FD solve."""
 
     def __init__(self, physics: PhysicsSolver, net: TransferNet, name: str, checkpoint=None,
-                 nodalizations=(), novelty=None, floor: str | None = None):
+                 nodalizations=(), novelty=None, floor: str | None = None, refinement=None):
         super().__init__(physics)
         single_threaded_torch()
         self.name = name
@@ -108,6 +112,9 @@ class PimlModel(ThermalModel):
         self.novelty = novelty
         self.floor_kind = DEFAULT_FLOOR if floor is None else floor
         self.floor_nodalization = floor_nodalization(self.sc, self.cfg, self.floor_kind)
+        # the refinement applies to the floor nodalization it was fitted at
+        self.refinement = refinement if refinement is not None and \
+            refinement.base == self.floor_nodalization else None
 
     def choose(self, T0, Q):
         """
@@ -127,16 +134,30 @@ class PimlModel(ThermalModel):
         if self.novelty is None:
             return (*self._choose_net(T0, Q), None)
         decision = self.novelty.floor(T0, Q)
+        if decision.outside.any():
+            floor_nod, refined = self.floor_nodalizations(Q)
+            if refined is not None:
+                decision = dataclasses.replace(decision,
+                                               refined=refined & decision.outside[:, None])
         if decision.outside.all():                # the network is not needed
-            return np.tile(np.asarray(self.floor_nodalization, np.int64), (len(T0), 1)), \
-                None, decision
+            return floor_nod, None, decision
         nod, shift = self._choose_net(T0, Q)
         if decision.outside.any():
             nod = np.array(nod, copy=True)
-            nod[decision.outside] = self.floor_nodalization
+            nod[decision.outside] = floor_nod[decision.outside]
         if shift is not None and (decision.shift_factor != 1.0).any():
             shift = shift * decision.shift_factor[:, None]
         return nod, shift, decision
+
+    def floor_nodalizations(self, Q) -> tuple:
+        """
+        Return the floor's ((B, S) nodalizations, (B, S) refined or None) for loads Q (B, N).
+
+        Without a refinement every row is the floor nodalization (refined None).
+        """
+        if self.refinement is None:
+            return np.tile(np.asarray(self.floor_nodalization, np.int64), (len(Q), 1)), None
+        return self.refinement.refine(Q)
 
     def _choose_net(self, T0, Q):
         if self.fast is not None:
@@ -178,8 +199,11 @@ class PimlModel(ThermalModel):
         """Return the floor note of each of ``n`` solved rows ('' inside the data)."""
         if decision is None:
             return [''] * n
-        return [floor_text(self.name, float(s), decision.threshold, self.floor_kind) if out
-                else '' for s, out in zip(decision.score, decision.outside)]
+        names = self.sc.surface_names
+        refined = [[] for _ in range(n)] if decision.refined is None else \
+            [[names[j] for j in np.flatnonzero(row)] for row in decision.refined]
+        return [floor_text(self.name, float(s), decision.threshold, self.floor_kind, r)
+                if out else '' for s, out, r in zip(decision.score, decision.outside, refined)]
 
     def predict_batch(self, T0, Q, horizon_s=None):
         return self.solve_batch(T0, Q, horizon_s)[:2]
@@ -193,8 +217,8 @@ class PimlModel(ThermalModel):
         nods = [tuple(int(n) for n in row) for row in nod]
         steps = self.physics.n_steps(horizon_s)
         floored = np.zeros(len(nods), bool) if decision is None else decision.outside
-        if len(nods) == 1 and floored[0]:     # the floor is LF's solve (fixed layout)
-            out = self.floor_solve(T0, Q, floored, horizon_s)
+        if len(nods) == 1 and floored[0]:     # the floor's solve (LF's: fixed layout)
+            out = self.floor_solve(T0, Q, floored, horizon_s, nods)
         elif len(nods) == 1:
             out = solve_one(self.physics, nods[0], T0[0], Q[0], steps, self.cfg.increment)[None]
         else:
@@ -202,26 +226,28 @@ class PimlModel(ThermalModel):
                 self._batch[steps] = BatchSolver(self.physics, steps * self.sc.solver.dt,
                                                  self.cfg.increment)
             # the whole group, floored rows too: the batcher compiled the group's size
-            out = self.floor_solve(T0, Q, floored, horizon_s) if floored.all() else \
+            out = self.floor_solve(T0, Q, floored, horizon_s, nods) if floored.all() else \
                 self._batch[steps].solve(T0, Q, nods)
             if floored.any() and not floored.all():
-                out[floored] = self.floor_solve(T0, Q, floored, horizon_s)[floored]
+                out[floored] = self.floor_solve(T0, Q, floored, horizon_s, nods)[floored]
         if shift is not None:
             out = out + shift[:, self.surface_of]
         self.last_nodes = int(self.sc.node_total(nods[-1]))
         return out, nods, decision
 
-    def floor_solve(self, T0, Q, rows, horizon_s):
+    def floor_solve(self, T0, Q, rows, horizon_s, nods):
         """
         Return (B, N) with the floor's solve in the ``rows`` (bool (B,)) of dense T0, Q (B, N).
 
-        LF's solve at the floor nodalization, fixed layout, one request at a time (a
-        stacked rollout differs from single ones in the float32 radiation term).
+        ``nods``: the rows' nodalizations. One request at a time (a stacked rollout differs
+        from single ones in the float32 radiation term), in LF's output form: at the floor
+        nodalization LF's solve (fixed layout), refined ones in the padded layout.
         """
         out = np.zeros_like(T0)
         for i in np.flatnonzero(rows):
-            out[i] = self.physics.solve(T0[i], Q[i], self.floor_nodalization, horizon_s,
-                                        layout='fixed')
+            nod = tuple(nods[i])
+            layout = 'fixed' if nod == self.floor_nodalization else 'padded'
+            out[i] = self.physics.solve(T0[i], Q[i], nod, horizon_s, layout=layout)
         return out
 
     def chain_segments(self, T0, Q_seg, bounds, seg_bounds, floor_log: list | None = None):
@@ -240,8 +266,9 @@ class PimlModel(ThermalModel):
         :data:`~.segment_solver.SEGMENT_RUN` of them are solved in one call, each as LF
         solves one segment (:func:`~.segment_solver.solve_fixed_segments`); the novelty of
         the state at every later segment start in the run is scored at once, and the run is
-        kept up to the first segment that starts inside the training data. The chain goes
-        on from there, so the decisions are those of one segment at a time.
+        kept up to the first segment that starts inside the training data or whose loads
+        the floor refines. The chain goes on from there, so the decisions are those of one
+        segment at a time. A refined floor segment is solved on its own (padded layout).
 
         Returns (dense states (M, N) at bounds[1:], the nodalization of every segment).
         """
@@ -255,18 +282,21 @@ class PimlModel(ThermalModel):
         n_seg, s = len(seg_bounds) - 1, 0
         while s < n_seg:
             nod_rows, shift, decision = self.choose_with_floor(T[None], Q_seg[s][None])
-            if decision is not None and bool(decision.outside[0]):
+            floored = decision is not None and bool(decision.outside[0])
+            nod = tuple(int(n) for n in nod_rows[0])
+            if floored and nod == self.floor_nodalization:
                 s, T = self._floor_run(T, Q_seg, steps, first, s, float(decision.score[0]),
                                        out, nods, floor_log)
                 continue
-            nod = tuple(int(n) for n in nod_rows[0])
             a, b = seg_bounds[s], seg_bounds[s + 1]
             k, k_end = first[s], first[s + 1]
             sub = steps[k:k_end]
             net = physics.padded_network(nod)
             physics.check_stable(net, T)
             dense = solve_segment(net, separable_maps(self.sc, nod, net.n_pad), T, Q_seg[s],
-                                  sub, self.increment(False))
+                                  sub, self.increment(floored))   # floored: a refined floor
+            if floored and floor_log is not None:
+                floor_log.append((int(s), float(decision.score[0])))
             if shift is not None:
                 dense = dense + (np.cumsum(sub) / (b - a))[:, None] * shift[0][self.surface_of]
             out[k:k_end] = dense
@@ -293,7 +323,10 @@ class PimlModel(ThermalModel):
         keep, scores = 1, [score]
         if len(run) > 1:                    # the starts of the run's later segments
             later = self.novelty.floor(ends[:-1], Q_seg[run[1:]])
-            inside = np.flatnonzero(~later.outside)
+            stay = later.outside.copy()
+            if self.refinement is not None:     # a refined segment leaves the run
+                stay &= ~self.refinement.refine(Q_seg[run[1:]])[1].any(axis=1)
+            inside = np.flatnonzero(~stay)
             keep = 1 + (int(inside[0]) if inside.size else len(run) - 1)
             scores += [float(x) for x in later.score[:keep - 1]]
         for i in range(keep):
@@ -327,12 +360,22 @@ class PimlModel(ThermalModel):
                               [1] * k, increment)
 
     def warm_up_floor_runs(self, pieces=(2,)) -> None:
-        """Compile the solve of :meth:`chain_segments`' runs of floor segments."""
+        """Compile the solve of :meth:`chain_segments`' floor segments (runs and refined)."""
         T0 = np.full(self.sc.n_dense, DEFAULT_TEMPERATURE_K)
         net = self.physics.network(self.floor_nodalization, 'fixed')
         for k in pieces:
             solve_fixed_segments(net, self.sc, T0, np.zeros((1, self.sc.n_dense)), [[1] * k],
                                  self.increment(True))
+        self.warm_up_segments(self._refined_by_bucket(), pieces, self.increment(True))
+
+    def _refined_by_bucket(self) -> list:
+        """Return one single-surface refined floor nodalization per padding bucket."""
+        if self.refinement is None:
+            return []
+        by_bucket = {}
+        for nod in self.refinement.single_surface_nodalizations():
+            by_bucket.setdefault(self.physics.padded_network(nod).n_pad, nod)
+        return list(by_bucket.values())
 
     def warm_up(self) -> None:
         """
@@ -346,9 +389,10 @@ class PimlModel(ThermalModel):
         self.choose_reference(np.full((1, N), DEFAULT_TEMPERATURE_K), np.zeros((1, N)))
         for nod in self.nodalizations[:WARM_NODALIZATIONS]:
             self.physics.padded_network(nod)
-        if self.novelty is not None:           # the floor's solve (LF's)
+        if self.novelty is not None:           # the floor's solve (LF's), refined ones
             self.physics.solve(np.full(N, DEFAULT_TEMPERATURE_K), np.zeros(N),
                                self.floor_nodalization, None, layout='fixed')
+            self.physics.warm_up(padded=self._refined_by_bucket())
 
 
 def round_nodes(nodes, n_min: int, n_max: int) -> np.ndarray:
@@ -369,7 +413,12 @@ def floor_nodalization(sc, cfg, kind: str) -> tuple:
     raise ValueError(f'physics floor must be one of {", ".join(FLOOR_KINDS)}, got {kind!r}')
 
 
-def floor_text(name: str, score: float, threshold: float, kind: str) -> str:
-    """Return the one-line note of a request served by the physics floor."""
+def floor_text(name: str, score: float, threshold: float, kind: str, refined=()) -> str:
+    """
+    Return the one-line note of a request served by the physics floor.
+
+    ``refined``: the names of the surfaces the floor solved at the dense count.
+    """
+    more = f'; dense mesh on {", ".join(refined)}: load beyond training' if refined else ''
     return (f'{name}: input outside training data (novelty {score:.3g} > {threshold:.3g}): '
-            f'physics floor ({kind} nodalization, no shift)')
+            f'physics floor ({kind} nodalization, no shift{more})')

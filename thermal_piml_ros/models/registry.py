@@ -31,7 +31,8 @@ from __future__ import annotations
 import pathlib
 
 from thermal_piml_ros.models.ann import AnnModel
-from thermal_piml_ros.models.checkpoints import (checkpoint_nodalizations, checkpoint_novelty,
+from thermal_piml_ros.models.checkpoints import (checkpoint_floor_refinement,
+                                                 checkpoint_nodalizations, checkpoint_novelty,
                                                  default_checkpoint, DEFAULT_FILES,
                                                  load_checkpoint)
 from thermal_piml_ros.models.names import MODEL_NAMES
@@ -47,7 +48,8 @@ def model_from_checkpoint(name: str, physics: PhysicsSolver, path):
         return AnnModel(physics, net, checkpoint=str(path))
     return PimlModel(physics, net, name, checkpoint=str(path),
                      nodalizations=checkpoint_nodalizations(ckpt, path, physics.sc),
-                     novelty=checkpoint_novelty(ckpt, path, physics.sc))
+                     novelty=checkpoint_novelty(ckpt, path, physics.sc),
+                     refinement=checkpoint_floor_refinement(ckpt, path, physics.sc))
 
 
 def load_learned_model(name: str, physics: PhysicsSolver, checkpoint=None):
