@@ -37,6 +37,8 @@ a hot spot in the start state alone does not refine (the floor then smears it as
 """
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.physics.resampling import load_downsampler
@@ -44,6 +46,7 @@ from thermal_piml_ros.physics.resampling import load_downsampler
 REFINEMENT_VERSION = 1
 REFINE_FACTOR = 1.5           # x the training split's largest misplaced load of the surface
 REFINE_MARGIN_W = 1.0         # W added to that limit (a surface that never had a load)
+WARM_REFINED = 2              # warm-up builds the networks of up to this many refined surfaces
 
 
 def spread_back(sc: Spacecraft, nodalization: tuple) -> np.ndarray:
@@ -116,13 +119,15 @@ class FloorRefinement:
         nod = np.where(refined, self.dense, np.asarray(self.base, np.int64))
         return nod, refined
 
-    def single_surface_nodalizations(self) -> list:
-        """Return the base with one surface refined, for every surface (for warm-up)."""
+    def warm_nodalizations(self, max_refined: int = WARM_REFINED) -> list:
+        """Return the base with every set of up to ``max_refined`` surfaces refined (warm-up)."""
         out = []
-        for s in range(len(self.base)):
-            nod = list(self.base)
-            nod[s] = int(self.dense[s])
-            out.append(tuple(nod))
+        for k in range(1, max_refined + 1):
+            for surfaces in itertools.combinations(range(len(self.base)), k):
+                nod = list(self.base)
+                for s in surfaces:
+                    nod[s] = int(self.dense[s])
+                out.append(tuple(nod))
         return out
 
     # ------------------------------------------------------------------ storage

@@ -369,11 +369,16 @@ class PimlModel(ThermalModel):
         self.warm_up_segments(self._refined_by_bucket(), pieces, self.increment(True))
 
     def _refined_by_bucket(self) -> list:
-        """Return one single-surface refined floor nodalization per padding bucket."""
+        """
+        Build the networks of the refined floor nodalizations warm-up covers; one per bucket.
+
+        Up to :data:`~.floor_refinement.WARM_REFINED` refined surfaces (e.g. main_4 and
+        solar_array_1 at negative betas): a request then assembles no network.
+        """
         if self.refinement is None:
             return []
         by_bucket = {}
-        for nod in self.refinement.single_surface_nodalizations():
+        for nod in self.refinement.warm_nodalizations():
             by_bucket.setdefault(self.physics.padded_network(nod).n_pad, nod)
         return list(by_bucket.values())
 
