@@ -40,6 +40,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+from scipy import sparse
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.physics.resampling import load_downsampler
 
@@ -56,18 +57,24 @@ def spread_back(sc: Spacecraft, nodalization: tuple) -> np.ndarray:
     return (D / D.sum(axis=1, keepdims=True)).T
 
 
+def resampling_maps(sc: Spacecraft, nodalization: tuple) -> tuple:
+    """Return (D, B) of :func:`misplaced_load` as sparse matrices (few nonzeros per node)."""
+    return (sparse.csr_matrix(load_downsampler(sc, tuple(nodalization))),
+            sparse.csr_matrix(spread_back(sc, nodalization)))
+
+
 def misplaced_load(sc: Spacecraft, nodalization: tuple, Q, offsets=None,
                    maps=None) -> np.ndarray:
     """
     Return the (M, S) misplaced load (W) of dense loads ``Q`` (M, N) at ``nodalization``.
 
-    See the module docstring; ``maps``: (D, B) when precomputed.
+    See the module docstring; ``maps``: :func:`resampling_maps` when precomputed.
     """
     Q = np.atleast_2d(np.asarray(Q, float))
-    D, B = maps if maps is not None else (load_downsampler(sc, tuple(nodalization)),
-                                          spread_back(sc, nodalization))
+    D, B = resampling_maps(sc, nodalization) if maps is None else maps
     off = sc.dense_offsets if offsets is None else offsets
-    return 0.5 * np.add.reduceat(np.abs(Q - (Q @ D.T) @ B.T), off[:-1], axis=1)
+    back = np.asarray((B @ (D @ Q.T))).T
+    return 0.5 * np.add.reduceat(np.abs(Q - back), off[:-1], axis=1)
 
 
 class FloorRefinement:
@@ -95,7 +102,7 @@ class FloorRefinement:
                              f'{self.factor!r}, {self.margin_w!r}')
         self.limit_w = self.factor * self.train_max_w + self.margin_w
         self.dense = np.asarray(sc.dense_nodalization, np.int64)
-        self._maps = (load_downsampler(sc, self.base), spread_back(sc, self.base))
+        self._maps = resampling_maps(sc, self.base)
 
     @classmethod
     def fit(cls, sc: Spacecraft, base, Q) -> 'FloorRefinement':
