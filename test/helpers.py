@@ -159,3 +159,12 @@ def synthetic_view_factors(sc, seed=0, scale=2e-3):
     F *= 0.6 / max(1.0, F.sum(axis=1).max())
     F = 0.5 * (A[:, None] * F + (A[:, None] * F).T) / A[:, None]
     return F, 1.0 - F.sum(axis=1)
+
+
+def no_radiation_physics():
+    """Return the default spacecraft's PhysicsSolver without radiation between nodes."""
+    from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
+    from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+    sc = load_spacecraft()
+    n = sc.n_dense
+    return PhysicsSolver(sc, view_factors=(np.zeros((n, n)), np.ones(n)))

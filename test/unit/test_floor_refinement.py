@@ -20,19 +20,18 @@ concentrated loads, its storage, and PIML-A's floor with a local load on the opt
 (no radiation between nodes here: the conduction and the load placement are what is
 compared).
 """
-from helpers import REPO_ROOT
+from helpers import no_radiation_physics, REPO_ROOT
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 from test_physics_floor import orbit_samples
-from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
 from thermal_piml_ros.models import checkpoints
 from thermal_piml_ros.models.floor_refinement import (FloorRefinement, misplaced_load,
                                                       REFINE_FACTOR, REFINE_MARGIN_W)
 from thermal_piml_ros.models.novelty import NoveltyScore
 from thermal_piml_ros.models.piml import floor_nodalization
 from thermal_piml_ros.models.registry import create_model
-from thermal_piml_ros.physics.embedded_model import batch_surface_stats, PhysicsSolver
+from thermal_piml_ros.physics.embedded_model import batch_surface_stats
 
 MODELS = REPO_ROOT / 'models'
 PATCH = np.array([11, 12, 21, 22])        # a 2 x 2 block of a 10 x 10 surface
@@ -40,9 +39,7 @@ PATCH = np.array([11, 12, 21, 22])        # a 2 x 2 block of a 10 x 10 surface
 
 @pytest.fixture(scope='module')
 def physics():
-    sc = load_spacecraft()
-    n = sc.n_dense
-    return PhysicsSolver(sc, view_factors=(np.zeros((n, n)), np.ones(n)))
+    return no_radiation_physics()
 
 
 @pytest.fixture(scope='module')

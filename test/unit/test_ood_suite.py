@@ -22,6 +22,7 @@ solve, the surface-extreme metric on a hand-made example, and the distribution c
 """
 import json
 
+from helpers import no_radiation_physics
 import numpy as np
 import pytest
 
@@ -29,7 +30,6 @@ from thermal_piml_ros.cli.main import main as cli_main
 from thermal_piml_ros.geometry.mesh import dense_mesh
 from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
 from thermal_piml_ros.models.registry import create_model
-from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 from thermal_piml_ros.training.dataset_format import Dataset, save_dataset
 from thermal_piml_ros.training.evaluation import ood
 from thermal_piml_ros.training.evaluation.evaluate import evaluate
@@ -43,9 +43,7 @@ SUITE = {'horizons': (50.0, 100.0), 'step_cases': STEP, 'orbit_cases': ORBIT,
 
 @pytest.fixture(scope='module')
 def physics():
-    sc = load_spacecraft()
-    n = sc.n_dense
-    return PhysicsSolver(sc, view_factors=(np.zeros((n, n)), np.ones(n)))
+    return no_radiation_physics()
 
 
 class Orbit:

@@ -21,7 +21,7 @@ checkpoints of the source tree (models/).
 """
 import logging
 
-from helpers import REPO_ROOT
+from helpers import no_radiation_physics, REPO_ROOT
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
@@ -29,22 +29,18 @@ from thermal_piml_ros.estimation.forecast import forecast
 from thermal_piml_ros.estimation.model_set import ModelSet
 from thermal_piml_ros.estimation.prediction_service import run_prediction
 from thermal_piml_ros.geometry.mesh import dense_mesh
-from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
 from thermal_piml_ros.models import checkpoints
 from thermal_piml_ros.models.novelty import NoveltyScore, SHIFT_FULL_QUANTILE
 from thermal_piml_ros.models.piml import floor_nodalization
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.node.diagnostics import health_status, HealthInfo
-from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 
 MODELS = REPO_ROOT / 'models'
 
 
 @pytest.fixture(scope='module')
 def physics():
-    sc = load_spacecraft()
-    n = sc.n_dense
-    return PhysicsSolver(sc, view_factors=(np.zeros((n, n)), np.ones(n)))
+    return no_radiation_physics()
 
 
 def orbit_samples(sc, betas, angles):

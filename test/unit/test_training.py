@@ -16,7 +16,7 @@
 import json
 import pathlib
 
-from helpers import modified_default
+from helpers import modified_default, no_radiation_physics
 import numpy as np
 import pytest
 from thermal_piml_ros.cli.main import main as cli_main
@@ -24,7 +24,6 @@ from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
 from thermal_piml_ros.models.checkpoints import (CheckpointError, load_checkpoint, read_checkpoint,
                                                  save_checkpoint)
 from thermal_piml_ros.models.registry import create_model, load_learned_model
-from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 from thermal_piml_ros.training.dataset_format import save_dataset
 from thermal_piml_ros.training.evaluation.evaluate import evaluate
 from thermal_piml_ros.training.synthetic_samples import analytic_dataset
@@ -37,9 +36,7 @@ HORIZON_KEYS = ('mae_K', 'rmse_K', 'mae_by_surface_K', 'median_nodes', 'ms_per_s
 
 @pytest.fixture(scope='module')
 def physics():
-    sc = load_spacecraft()
-    n = sc.n_dense
-    return PhysicsSolver(sc, view_factors=(np.zeros((n, n)), np.ones(n)))
+    return no_radiation_physics()
 
 
 @pytest.fixture(scope='module')
