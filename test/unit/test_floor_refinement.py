@@ -157,6 +157,7 @@ def test_a_local_load_on_the_floor_solves_the_bench_dense_and_says_so(
                           physics.solve(T0, Q, pred.nodalization, 300.0, layout='padded'))
     assert 'physics floor (lf nodalization, no shift; dense mesh on optical_bench: load ' \
         'beyond training)' in pred.floor_note
+    assert piml_a.floor_note(T0, Q) == pred.floor_note
     hf = create_model('hf', physics).predict(T0, Q, 300.0).temperatures_K
     lf_pred = create_model('lf', physics).predict(T0, Q, 300.0).temperatures_K
     err = {k: np.abs(batch_surface_stats(sc, v[None])[0, 1, bench] -

@@ -133,12 +133,7 @@ class PimlModel(ThermalModel):
         T0, Q = np.atleast_2d(np.asarray(T0, float)), np.atleast_2d(np.asarray(Q, float))
         if self.novelty is None:
             return (*self._choose_net(T0, Q), None)
-        decision = self.novelty.floor(T0, Q)
-        if decision.outside.any():
-            floor_nod, refined = self.floor_nodalizations(Q)
-            if refined is not None:
-                decision = dataclasses.replace(decision,
-                                               refined=refined & decision.outside[:, None])
+        decision, floor_nod = self._floor_decision(T0, Q)
         if decision.outside.all():                # the network is not needed
             return floor_nod, None, decision
         nod, shift = self._choose_net(T0, Q)
@@ -148,6 +143,20 @@ class PimlModel(ThermalModel):
         if shift is not None and (decision.shift_factor != 1.0).any():
             shift = shift * decision.shift_factor[:, None]
         return nod, shift, decision
+
+    def _floor_decision(self, T0, Q) -> tuple:
+        """
+        Return the novelty's decision (with the refined surfaces) and the floor nodalizations.
+
+        The nodalizations (B, S) are None when no row is outside the data.
+        """
+        decision = self.novelty.floor(T0, Q)
+        if not decision.outside.any():
+            return decision, None
+        floor_nod, refined = self.floor_nodalizations(Q)
+        if refined is not None:
+            decision = dataclasses.replace(decision, refined=refined & decision.outside[:, None])
+        return decision, floor_nod
 
     def floor_nodalizations(self, Q) -> tuple:
         """
@@ -177,7 +186,8 @@ class PimlModel(ThermalModel):
         """
         if self.novelty is None:
             return ''
-        return self.floor_notes(self.novelty.floor(np.atleast_2d(T0), np.atleast_2d(Q)), 1)[0]
+        return self.floor_notes(self._floor_decision(np.atleast_2d(T0), np.atleast_2d(Q))[0],
+                                1)[0]
 
     def choose_reference(self, T0, Q):
         """:meth:`choose` through the torch network (the reference path)."""
