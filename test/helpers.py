@@ -28,8 +28,10 @@ import subprocess
 import sys
 
 import numpy as np
-from thermal_piml_ros.geometry.mesh import radiating_areas
-from thermal_piml_ros.geometry.spacecraft_parser import DEFAULT_SPACECRAFT, parse_spacecraft
+from thermal_piml_ros.geometry.mesh import dense_mesh, radiating_areas
+from thermal_piml_ros.geometry.spacecraft_parser import (DEFAULT_SPACECRAFT, load_spacecraft,
+                                                         parse_spacecraft)
+from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 import yaml
 
 REPO_ROOT = pathlib.Path(__file__).resolve().parent.parent
@@ -163,8 +165,22 @@ def synthetic_view_factors(sc, seed=0, scale=2e-3):
 
 def no_radiation_physics():
     """Return the default spacecraft's PhysicsSolver without radiation between nodes."""
-    from thermal_piml_ros.geometry.spacecraft_parser import load_spacecraft
-    from thermal_piml_ros.physics.embedded_model import PhysicsSolver
     sc = load_spacecraft()
     n = sc.n_dense
     return PhysicsSolver(sc, view_factors=(np.zeros((n, n)), np.ones(n)))
+
+
+def orbit_samples(sc, betas, angles):
+    """Return (T0, Q) (M, N): smooth orbit-like states and loads, a phase per surface."""
+    mesh = dense_mesh(sc)
+    s = mesh.surface_of
+    phase = np.radians(33.0 * s)
+    pattern = np.sin(7.0 * mesh.positions[:, 0] + 5.0 * mesh.positions[:, 1])
+    T0, Q = [], []
+    for b in np.radians(betas):
+        for th in np.radians(angles):
+            T0.append(280.0 + 20.0 * np.cos(th - phase - 0.6) * np.cos(b) + 8.0 * np.sin(b)
+                      + 2.0 * pattern)
+            sun = np.clip(np.cos(th - phase), 0.0, None) * np.cos(b)
+            Q.append(mesh.areas * (100.0 + 300.0 * sun + 40.0 * np.sin(b)))
+    return np.array(T0), np.array(Q)

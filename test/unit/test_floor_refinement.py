@@ -20,11 +20,10 @@ concentrated loads, its storage, and PIML-A's floor with a local load on the opt
 (no radiation between nodes here: the conduction and the load placement are what is
 compared).
 """
-from helpers import no_radiation_physics, REPO_ROOT
+from helpers import no_radiation_physics, orbit_samples, REPO_ROOT
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
-from test_physics_floor import orbit_samples
 from thermal_piml_ros.models import checkpoints
 from thermal_piml_ros.models.floor_refinement import (FloorRefinement, misplaced_load,
                                                       REFINE_FACTOR, REFINE_MARGIN_W)

@@ -21,14 +21,13 @@ checkpoints of the source tree (models/).
 """
 import logging
 
-from helpers import no_radiation_physics, REPO_ROOT
+from helpers import no_radiation_physics, orbit_samples, REPO_ROOT
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 from thermal_piml_ros.estimation.forecast import forecast
 from thermal_piml_ros.estimation.model_set import ModelSet
 from thermal_piml_ros.estimation.prediction_service import run_prediction
-from thermal_piml_ros.geometry.mesh import dense_mesh
 from thermal_piml_ros.models import checkpoints
 from thermal_piml_ros.models.novelty import NoveltyScore, SHIFT_FULL_QUANTILE
 from thermal_piml_ros.models.piml import floor_nodalization
@@ -41,22 +40,6 @@ MODELS = REPO_ROOT / 'models'
 @pytest.fixture(scope='module')
 def physics():
     return no_radiation_physics()
-
-
-def orbit_samples(sc, betas, angles):
-    """Return (T0, Q) (M, N): smooth orbit-like states and loads, a phase per surface."""
-    mesh = dense_mesh(sc)
-    s = mesh.surface_of
-    phase = np.radians(33.0 * s)
-    pattern = np.sin(7.0 * mesh.positions[:, 0] + 5.0 * mesh.positions[:, 1])
-    T0, Q = [], []
-    for b in np.radians(betas):
-        for th in np.radians(angles):
-            T0.append(280.0 + 20.0 * np.cos(th - phase - 0.6) * np.cos(b) + 8.0 * np.sin(b)
-                      + 2.0 * pattern)
-            sun = np.clip(np.cos(th - phase), 0.0, None) * np.cos(b)
-            Q.append(mesh.areas * (100.0 + 300.0 * sun + 40.0 * np.sin(b)))
-    return np.array(T0), np.array(Q)
 
 
 @pytest.fixture(scope='module')
