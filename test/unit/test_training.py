@@ -75,8 +75,11 @@ def test_checkpoint_holds_the_training_state_and_loads_into_a_model(physics, dat
             tr = dataset.by_source(ckpt['source']).split('train')
             assert m.novelty is not None and m.novelty.n_fit == len(tr)
             assert np.max(m.novelty.score(tr.T0, tr.Q)) < 1e-6 * m.novelty.threshold
+            # and its refinement, fitted there too: the training loads refine nothing
+            assert m.refinement is not None and m.refinement.n_fit == len(tr)
+            assert not m.refinement.refine(tr.Q)[1].any()
         else:
-            assert 'novelty' not in ckpt
+            assert 'novelty' not in ckpt and 'floor_refinement' not in ckpt
 
 
 def test_interrupted_training_resumes_from_its_last_checkpoint(physics, dataset, tmp_path):
