@@ -63,8 +63,7 @@ def resampling_maps(sc: Spacecraft, nodalization: tuple) -> tuple:
             sparse.csr_matrix(spread_back(sc, nodalization)))
 
 
-def misplaced_load(sc: Spacecraft, nodalization: tuple, Q, offsets=None,
-                   maps=None) -> np.ndarray:
+def misplaced_load(sc: Spacecraft, nodalization: tuple, Q, maps=None) -> np.ndarray:
     """
     Return the (M, S) misplaced load (W) of dense loads ``Q`` (M, N) at ``nodalization``.
 
@@ -72,9 +71,8 @@ def misplaced_load(sc: Spacecraft, nodalization: tuple, Q, offsets=None,
     """
     Q = np.atleast_2d(np.asarray(Q, float))
     D, B = resampling_maps(sc, nodalization) if maps is None else maps
-    off = sc.dense_offsets if offsets is None else offsets
     back = np.asarray((B @ (D @ Q.T))).T
-    return 0.5 * np.add.reduceat(np.abs(Q - back), off[:-1], axis=1)
+    return 0.5 * np.add.reduceat(np.abs(Q - back), sc.dense_offsets[:-1], axis=1)
 
 
 class FloorRefinement:

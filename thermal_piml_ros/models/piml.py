@@ -290,13 +290,16 @@ class PimlModel(ThermalModel):
             raise ValueError('every segment bound must be a piece bound')
         steps = np.diff(bounds)
         n_seg, s = len(seg_bounds) - 1, 0
+        # which segments' loads the floor refines: once for the chain (the runs' cut points)
+        refined = None if self.refinement is None or self.novelty is None else \
+            self.refinement.refine(Q_seg[:n_seg])[1].any(axis=1)
         while s < n_seg:
             nod_rows, shift, decision = self.choose_with_floor(T[None], Q_seg[s][None])
             floored = decision is not None and bool(decision.outside[0])
             nod = tuple(int(n) for n in nod_rows[0])
             if floored and nod == self.floor_nodalization:
                 s, T = self._floor_run(T, Q_seg, steps, first, s, float(decision.score[0]),
-                                       out, nods, floor_log)
+                                       out, nods, floor_log, refined)
                 continue
             a, b = seg_bounds[s], seg_bounds[s + 1]
             k, k_end = first[s], first[s + 1]
@@ -316,9 +319,12 @@ class PimlModel(ThermalModel):
         return out, nods
 
     def _floor_run(self, T, Q_seg, steps, first, s: int, score: float, out, nods,
-                   floor_log):
+                   floor_log, refined=None):
         """
         Solve a run of floor segments from segment ``s`` (its start scored ``score``).
+
+        ``refined``: (segments,) bool, the segments whose loads the floor refines (they
+        end the run), or None.
 
         Fills ``out`` and ``nods`` for the segments kept; returns (next segment, its start).
         """
@@ -334,8 +340,8 @@ class PimlModel(ThermalModel):
         if len(run) > 1:                    # the starts of the run's later segments
             later = self.novelty.floor(ends[:-1], Q_seg[run[1:]])
             stay = later.outside.copy()
-            if self.refinement is not None:     # a refined segment leaves the run
-                stay &= ~self.refinement.refine(Q_seg[run[1:]])[1].any(axis=1)
+            if refined is not None:             # a refined segment leaves the run
+                stay &= ~refined[run[1:]]
             inside = np.flatnonzero(~stay)
             keep = 1 + (int(inside[0]) if inside.size else len(run) - 1)
             scores += [float(x) for x in later.score[:keep - 1]]
