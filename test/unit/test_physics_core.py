@@ -28,8 +28,8 @@ from thermal_piml_ros.physics import explicit_solver as solver
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 from thermal_piml_ros.physics.network import (build_network, conduction_matrix, material_table,
                                               MaterialTable)
-from thermal_piml_ros.physics.resampling import (load_downsampler, temperature_downsampler,
-                                                 upsampler)
+from thermal_piml_ros.physics.resampling import (coarse_view_factors, load_downsampler,
+                                                 temperature_downsampler, upsampler)
 from thermal_piml_ros.radiation.gebhart import gebhart_conductances, net_radiation
 
 
@@ -119,6 +119,37 @@ def test_load_downsampling_preserves_surface_totals_at_every_nodalization(sc):
             off = sc.offsets(nod)
             totals = np.array([Qc[off[s]:off[s + 1]].sum() for s in range(len(sc.surfaces))])
             np.testing.assert_allclose(totals, dense_totals, rtol=1e-13, atol=0)
+
+
+def test_coarse_view_factors_keep_the_blocked_fraction(sc):
+    """Blocked rays (neither a node nor space) stay blocked on every nodalization."""
+    F_d, Fs_full = synthetic_view_factors(sc, seed=2)
+    rng = np.random.default_rng(5)
+    blocked_d = rng.uniform(0.0, 0.3, sc.n_dense) * Fs_full     # a share of the free rows
+    bench = sc.dense_slices()[sc.surface_index('optical_bench')]
+    blocked_d[bench] = 0.0
+    blocked_d[bench.start:bench.start + 4] = 0.8 * Fs_full[bench.start:bench.start + 4]
+    Fs_d = Fs_full - blocked_d
+    A_d = radiating_areas(sc, sc.dense_nodalization)
+    lo, hi = sc.node_limits.min, sc.node_limits.max
+    for nod in (sc.uniform_nodalization(lo), sc.uniform_nodalization(hi - 1),
+                tuple(int(x) for x in rng.integers(lo, hi + 1, len(sc.surfaces)))):
+        F, Fs = coarse_view_factors(sc, nod, F_d, Fs_d)
+        A = radiating_areas(sc, nod)
+        blocked = 1.0 - F.sum(axis=1) - Fs
+        assert F.min() >= 0.0 and Fs.min() >= 0.0 and blocked.min() >= -1e-12
+        np.testing.assert_allclose(A[:, None] * F, (A[:, None] * F).T, atol=1e-15)
+        # the blocked exchange area A b is conserved (no row here leaves too little room)
+        np.testing.assert_allclose((A * blocked).sum(), (A_d * blocked_d).sum(), rtol=1e-9)
+    # a surface at its dense count keeps each dense node's own space view factor
+    nod = list(sc.uniform_nodalization(lo))
+    nod[sc.surface_index('optical_bench')] = sc.node_limits.dense
+    off = sc.offsets(tuple(nod))
+    s = sc.surface_index('optical_bench')
+    _, Fs = coarse_view_factors(sc, tuple(nod), F_d, Fs_d)
+    bench_fs = Fs[off[s]:off[s + 1]]
+    assert bench_fs[:4].max() < 0.5 * Fs_full[bench.start:bench.start + 4].min()
+    np.testing.assert_allclose(bench_fs[4:], Fs_d[bench][4:], atol=0.05)
 
 
 def test_resampling_is_identity_at_dense(sc):

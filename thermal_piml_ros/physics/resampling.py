@@ -29,7 +29,8 @@ Every map is a linear operator, precomputed once per nodalization as a matrix
 * :func:`coarse_view_factors` -- view-factor lookup: a coarse emitting node takes
   the row of its nearest dense node; the receiving side is aggregated with the
   same area-overlap weights; reciprocity A_i F_ij = A_j F_ji is then enforced
-  by symmetrizing the exchange area and space takes the remainder.
+  by symmetrizing the exchange area; each coarse cell keeps the area average of
+  its dense cells' blocked fraction and space takes the remainder.
 
 At the dense nodalization every map is the identity (to round-off).
 """
@@ -129,8 +130,14 @@ def coarse_view_factors(sc: Spacecraft, nodalization, F_dense: np.ndarray,
     View factors (N_c, N_c) and to space (N_c,) at a coarse nodalization.
 
     F_dense: (N_d, N_d) dense node-to-node view factors relative to the emitter's
-    radiating area; F_space_dense: (N_d,). Returns (F, F_space) with reciprocity
-    and the summation rule sum_j F_ij + F_space_i = 1 holding exactly.
+    radiating area; F_space_dense: (N_d,). The dense rows may sum to less than 1:
+    the remainder ``b = 1 - sum_j F_ij - F_space,i`` is blocked (rays ending on an
+    insulated face, returned to the emitter, see ``default_view_factors``). A
+    coarse cell keeps the area average of its dense cells' blocked fraction, so
+    the blocked exchange area ``sum A b`` is the same on every nodalization.
+    Returns (F, F_space) with reciprocity exact and
+    ``sum_j F_ij + F_space,i + b_i = 1`` (``b_i`` lowered where the cell's
+    nearest-node row leaves less than it).
     """
     nod = tuple(int(n) for n in nodalization)
     near = nearest_dense_index(sc, nod)
@@ -144,5 +151,8 @@ def coarse_view_factors(sc: Spacecraft, nodalization, F_dense: np.ndarray,
         scale = np.minimum(1.0, 1.0 / np.where(row > 0, row, 1.0))
         G = G * np.minimum(scale[:, None], scale[None, :])
         F = G / A[:, None]
-    F_space = np.clip(1.0 - F.sum(axis=1), 0.0, 1.0)
+    A_d = radiating_areas(sc, sc.dense_nodalization)
+    blocked_d = np.clip(1.0 - F_dense.sum(axis=1) - F_space_dense, 0.0, 1.0)
+    blocked = (W @ (A_d * blocked_d)) / np.where(A > 0, A, 1.0)
+    F_space = np.clip(1.0 - F.sum(axis=1) - blocked, 0.0, 1.0)
     return F, F_space
