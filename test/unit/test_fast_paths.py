@@ -169,6 +169,7 @@ def reference_chain(model, T0, Q_seg, bounds, seg_bounds):
     """
     sc = model.sc
     T, out, nods = np.asarray(T0, float), [], []
+    carry = None            # the coarse end of a floor segment at the floor nodalization
     for s in range(len(seg_bounds) - 1):
         a, b = seg_bounds[s], seg_bounds[s + 1]
         ends = bounds[(bounds > a) & (bounds <= b)]
@@ -184,10 +185,12 @@ def reference_chain(model, T0, Q_seg, bounds, seg_bounds):
             nod, increment = tuple(int(n) for n in nod_rows[0]), model.cfg.increment
             net = reference_network(model.physics, nod)
         T0c, Qc = coarse_inputs(sc, nod, T, Q_seg[s])
-        x, res = net.to_internal(T0c, 1.0), []
+        at_floor = floored and nod == model.floor_nodalization
+        x, res = (carry if at_floor and carry is not None else net.to_internal(T0c, 1.0)), []
         for n in np.diff(np.concatenate([[a], ends])):
             x = np.asarray(solver.rollout_jit(net.op, x, net.to_internal(Qc), int(n)))
             res.append(x)
+        carry = x if at_floor else None       # the next floor segment goes on from it
         dense = dense_output(sc, nod, T, T0c, net.to_external(np.stack(res)), increment)
         if shift is not None:       # PIML-AS: in proportion to the time elapsed in the segment
             sub = np.diff(np.concatenate([[a], ends]))

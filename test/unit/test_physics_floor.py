@@ -33,6 +33,7 @@ from thermal_piml_ros.models.novelty import NoveltyScore, SHIFT_FULL_QUANTILE
 from thermal_piml_ros.models.piml import floor_nodalization
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.node.diagnostics import health_status, HealthInfo
+from thermal_piml_ros.physics.segment_solver import SEGMENT_RUN
 
 MODELS = REPO_ROOT / 'models'
 
@@ -168,6 +169,26 @@ def test_a_forecast_floors_per_segment_and_names_the_nodalization_used(
     assert res.message.startswith('piml-a: input outside training data in ')
     assert 'physics floor (lf nodalization, no shift) there' in res.message
     assert res.nodalizations[0] == list(floored.floor_nodalization)
+
+
+def test_a_forecast_on_the_floor_throughout_is_lfs_forecast(physics, train, models):
+    """Consecutive floor segments carry LF's coarse state: no re-down-sampling between."""
+    _, floored = models['piml-a']
+    Q = hot_start(physics.sc, train)[1]
+    # a rough start: re-down-sampling the up-sampled state would move it (by 2.6 K here)
+    T0 = np.random.default_rng(0).uniform(300.0, 380.0, physics.sc.n_dense)
+
+    def loads(beta, angle):       # the loads change every segment, as along an orbit
+        return Q * (1.0 + 0.3 * np.sin(np.radians(angle))), False
+    # beta 90: no eclipse edge, so LF's pieces are the 50 s segments too
+    args = {'initial_temperatures_k': T0, 'beta_deg': 90.0, 'orbit_angle_deg': 0.0,
+            'horizon_s': 2000.0, 'output_interval_s': 50.0, 'orbit_loads': loads,
+            'limits': {}, 'want_dense': True}
+    res = forecast(floored, **args)
+    lf = forecast(create_model('lf', physics), **args)
+    assert len(res.nodalizations) == 40 > 2 * SEGMENT_RUN       # several runs, carried over
+    assert all(n == list(floored.floor_nodalization) for n in res.nodalizations)
+    np.testing.assert_allclose(res.temperatures_k, lf.temperatures_k, rtol=0, atol=1e-9)
 
 
 @settings(max_examples=30, deadline=None)

@@ -32,7 +32,8 @@ layout; the other surfaces keep the floor's counts). Below the threshold the PIM
 is scaled by :meth:`~.novelty.NoveltyScore.shift_factor` (1 inside the data, 0 at the
 threshold).
 Forecasts decide per 50 s segment (:meth:`PimlModel.chain_segments`), so a forecast
-leaves the floor when its state returns to the data.
+leaves the floor when its state returns to the data; consecutive floor segments carry the
+floor's coarse state, so a forecast on the floor throughout is LF's forecast.
 """
 from __future__ import annotations
 
@@ -273,12 +274,15 @@ class PimlModel(ThermalModel):
         novelty score) per segment that took the physics floor.
 
         Segments on the floor come in runs: from a floored segment, up to
-        :data:`~.segment_solver.SEGMENT_RUN` of them are solved in one call, each as LF
-        solves one segment (:func:`~.segment_solver.solve_fixed_segments`); the novelty of
-        the state at every later segment start in the run is scored at once, and the run is
-        kept up to the first segment that starts inside the training data or whose loads
-        the floor refines. The chain goes on from there, so the decisions are those of one
-        segment at a time. A refined floor segment is solved on its own (padded layout).
+        :data:`~.segment_solver.SEGMENT_RUN` of them are solved in one call
+        (:func:`~.segment_solver.solve_fixed_segments`); the novelty of the state at every
+        later segment start in the run is scored at once, and the run is kept up to the
+        first segment that starts inside the training data or whose loads the floor
+        refines. The chain goes on from there, so the decisions are those of one segment
+        at a time. A floor segment that follows one continues from its coarse state (run
+        or not), so consecutive floor segments are LF's forecast over them; the first one
+        after a segment of the network or a refined one starts from the dense state,
+        down-sampled. A refined floor segment is solved on its own (padded layout).
 
         Returns (dense states (M, N) at bounds[1:], the nodalization of every segment).
         """
@@ -293,14 +297,17 @@ class PimlModel(ThermalModel):
         # which segments' loads the floor refines: once for the chain (the runs' cut points)
         refined = None if self.refinement is None or self.novelty is None else \
             self.refinement.refine(Q_seg[:n_seg])[1].any(axis=1)
+        carry = None        # the coarse end of the segment before, if it was a floor run's
         while s < n_seg:
             nod_rows, shift, decision = self.choose_with_floor(T[None], Q_seg[s][None])
             floored = decision is not None and bool(decision.outside[0])
             nod = tuple(int(n) for n in nod_rows[0])
             if floored and nod == self.floor_nodalization:
-                s, T = self._floor_run(T, Q_seg, steps, first, s, float(decision.score[0]),
-                                       out, nods, floor_log, refined)
+                s, T, carry = self._floor_run(T, Q_seg, steps, first, s,
+                                              float(decision.score[0]), out, nods, floor_log,
+                                              refined, carry)
                 continue
+            carry = None
             a, b = seg_bounds[s], seg_bounds[s + 1]
             k, k_end = first[s], first[s + 1]
             sub = steps[k:k_end]
@@ -319,22 +326,24 @@ class PimlModel(ThermalModel):
         return out, nods
 
     def _floor_run(self, T, Q_seg, steps, first, s: int, score: float, out, nods,
-                   floor_log, refined=None):
+                   floor_log, refined=None, carry=None):
         """
         Solve a run of floor segments from segment ``s`` (its start scored ``score``).
 
         ``refined``: (segments,) bool, the segments whose loads the floor refines (they
-        end the run), or None.
+        end the run), or None. ``carry``: the coarse state to start from (the previous
+        run's end), or None to down-sample ``T``.
 
-        Fills ``out`` and ``nods`` for the segments kept; returns (next segment, its start).
+        Fills ``out`` and ``nods`` for the segments kept; returns (next segment, its dense
+        start, its coarse start).
         """
         physics, nod = self.physics, self.floor_nodalization
         run = np.arange(s, min(len(first) - 1, s + SEGMENT_RUN))
         net = physics.network(nod, 'fixed')
         physics.check_stable(net, T)
-        dense = solve_fixed_segments(net, self.sc, T, Q_seg[run],
-                                     [steps[first[j]:first[j + 1]] for j in run],
-                                     self.increment(True))
+        dense, coarse = solve_fixed_segments(net, self.sc, T, Q_seg[run],
+                                             [steps[first[j]:first[j + 1]] for j in run],
+                                             self.increment(True), x0=carry)
         ends = np.stack([d[-1] for d in dense])
         keep, scores = 1, [score]
         if len(run) > 1:                    # the starts of the run's later segments
@@ -353,7 +362,7 @@ class PimlModel(ThermalModel):
             nods.append(list(nod))
             if floor_log is not None:
                 floor_log.append((int(j), scores[i]))
-        return int(run[keep - 1]) + 1, ends[keep - 1]
+        return int(run[keep - 1]) + 1, ends[keep - 1], coarse[keep - 1]
 
     def increment(self, floored: bool) -> bool:
         """Return the solver output form: the network's, or the floor's (FLOOR_INCREMENT)."""
