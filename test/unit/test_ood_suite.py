@@ -212,12 +212,29 @@ def test_the_suite_starts_outside_the_training_distribution(physics, orbit):
         'training_distance'] - 1e-12
 
 
+def test_without_the_floor_the_networks_answer_and_the_json_says_so(physics, orbit, tmp_path):
+    ds = orbit.dataset()
+    path = tmp_path / 'ds.npz'
+    save_dataset(path, ds)
+    suite = dict(SUITE, step_cases=STEP[:1], orbit_cases=(), periodic=orbit.state)
+    runs = {floor: evaluate(physics, ds, str(path), sources=['python'], in_distribution=False,
+                            orbit_loads=orbit.loads, ood_suite=suite, floor=floor)
+            for floor in (True, False)}
+    assert runs[True]['physics_floor'] is True and runs[False]['physics_floor'] is False
+    on, off = (runs[f]['ood']['cases']['hot_start_50s']['models'] for f in (True, False))
+    assert abs(on['piml-a']['mae_K'] - off['piml-a']['mae_K']) > 1e-4
+    for name in ('hf', 'lf', 'persistence'):            # models without a floor: unchanged
+        assert on[name] == off[name]
+
+
 def test_bad_ood_options_are_refused(physics, orbit, capsys):
     with pytest.raises(ValueError, match='multiples of the 50 s segment'):
         ood.build_cases(physics, orbit.loads, periodic=orbit.state, horizons=(75.0,))
     with pytest.raises(SystemExit):
         cli_main(['evaluate', '--ood-only', '--no-ood'])
     assert 'not allowed with argument' in capsys.readouterr().err
+    assert cli_main(['evaluate', '--fit-novelty', '--no-floor']) != 0
+    assert '--no-floor does not go with --fit-novelty' in capsys.readouterr().err
 
 
 def test_reference_truth_agrees_with_hf_and_carries_the_dissipation(physics, orbit):

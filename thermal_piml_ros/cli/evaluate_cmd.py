@@ -23,6 +23,7 @@ Examples::
     thermal-piml evaluate --ood-only --json ood.json        # only the OOD suite (faster)
     thermal-piml evaluate --fit-novelty --models-dir models # add the physics floor's score
     thermal-piml evaluate --fit-novelty --keep-score        # add only the floor refinement
+    thermal-piml evaluate --ood-only --no-floor             # the PIML networks alone
 
 ``--json`` writes ``{"models": {NAME: {"mae_K", "rmse_K", "mae_by_surface_K",
 "median_nodes", "ms_per_sample", "bound_coverage", ...}}, "samples", "dataset", "ood":
@@ -32,6 +33,10 @@ for the first evaluated source (python when present) and every source under ``so
 Every number of the ``td`` source is on the *synthetic TD-format dataset*. The
 out-of-distribution suite (``ood``, training/evaluation/ood.py) runs by default;
 ``--no-ood`` skips it, ``--ood-only`` runs only it.
+
+``--no-floor`` evaluates the PIML models without their physics floor (the networks
+alone, as if the checkpoints had no novelty score; ``"physics_floor": false`` in the
+JSON): what the floor protects against. The served models always have it.
 
 ``--fit-novelty`` evaluates nothing: it fits the novelty score of the physics floor
 (:mod:`thermal_piml_ros.models.novelty`) and the floor's refinement
@@ -82,6 +87,9 @@ def add_arguments(p) -> None:
     ood.add_argument('--fit-novelty', action='store_true',
                      help='evaluate nothing: fit the novelty score of the physics floor on the '
                           'training split of each PIML checkpoint and store it there')
+    p.add_argument('--no-floor', action='store_true',
+                   help='evaluate the PIML models without their physics floor (the networks '
+                        'alone)')
     p.add_argument('--keep-score', action='store_true',
                    help='with --fit-novelty: keep the novelty score of a checkpoint that has '
                         'one, add only the floor refinement')
@@ -94,6 +102,8 @@ def run(args) -> int:
     from thermal_piml_ros.training.evaluation.evaluate import evaluate
     if args.keep_score and not args.fit_novelty:
         raise ValueError('--keep-score only goes with --fit-novelty')
+    if args.no_floor and args.fit_novelty:
+        raise ValueError('--no-floor does not go with --fit-novelty')
     sc = spacecraft_from(args.spacecraft)
     path = resolve_dataset(args.dataset, args.quick, args.spacecraft)
     ds = load_dataset(path)
@@ -108,7 +118,8 @@ def run(args) -> int:
     out = evaluate(physics, ds, str(path), sources=[args.source] if args.source else None,
                    checkpoints=ckpts, report_dir=args.report, json_path=args.json,
                    progress=progress, models_dir=args.models_dir,
-                   in_distribution=not args.ood_only, ood=not args.no_ood)
+                   in_distribution=not args.ood_only, ood=not args.no_ood,
+                   floor=not args.no_floor)
     for source, res in out['sources'].items():
         if 'models' in res:
             print(f'{res["dataset_label"]}: {res["samples"]} held-out samples')

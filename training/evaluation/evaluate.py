@@ -50,6 +50,7 @@ import numpy as np
 
 from thermal_piml_ros.common.errors import one_line
 from thermal_piml_ros.common.io_utils import to_jsonable, write_json_atomic, write_text_atomic
+from thermal_piml_ros.models.piml import PimlModel
 from thermal_piml_ros.models.registry import model_from_checkpoint
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 from thermal_piml_ros.training.dataset_format import Dataset
@@ -69,19 +70,24 @@ from thermal_piml_ros.training.evaluation.rollouts import orbit_rollout, pick_or
 def evaluate_source(physics: PhysicsSolver, ds: Dataset, source: str, checkpoints=None,
                     report_dir=None, rollout: bool = True, progress=None,
                     models_dir=None, in_distribution: bool = True, ood: bool = True,
-                    orbit_loads=None, ood_suite=None) -> dict:
+                    orbit_loads=None, ood_suite=None, floor: bool = True) -> dict:
     """
     Metrics (and figures, when ``report_dir`` is given) for one data source.
 
     ``in_distribution``: the held-out orbits (``models``, ...); ``ood``: the
     out-of-distribution suite (``ood``, :mod:`.ood`; ``orbit_loads`` and ``ood_suite``,
-    the keyword arguments of :func:`.ood.build_cases`, go to it).
+    the keyword arguments of :func:`.ood.build_cases`, go to it); ``floor``: as in
+    :func:`evaluate`.
     """
     data = ds.by_source(source)
     test = data.split('test')
     if len(test) == 0:
         raise ValueError(f'dataset has no held-out (odd-orbit) samples of source {source!r}')
     models, missing = build_models(physics, source, checkpoints, models_dir)
+    if not floor:
+        for model in models.values():
+            if isinstance(model, PimlModel):
+                model.novelty = None            # no score: no floor (and no refinement)
     out = {'source': source, 'dataset_label': source_label(source), 'unavailable': missing}
     bounds, out['error_bounds'] = load_for_evaluation(physics.sc, models_dir)
     if in_distribution:
@@ -186,9 +192,12 @@ def held_out_metrics(physics: PhysicsSolver, ds: Dataset, source: str, models: d
 def evaluate(physics: PhysicsSolver, ds: Dataset, dataset_path: str, sources=None,
              checkpoints=None, report_dir=None, json_path=None, progress=None,
              rollout: bool = True, models_dir=None, in_distribution: bool = True,
-             ood: bool = True, orbit_loads=None, ood_suite=None) -> dict:
+             ood: bool = True, orbit_loads=None, ood_suite=None, floor: bool = True) -> dict:
     """
     Evaluate every source: the held-out orbits and (``ood``) the out-of-distribution suite.
+
+    ``floor``: False evaluates the PIML models without their physics floor (the networks
+    alone); the JSON records it as ``physics_floor``.
 
     Returns (and writes to ``json_path``) the first source's ``models`` and ``ood`` at the
     top level and every source under ``sources``.
@@ -209,12 +218,12 @@ def evaluate(physics: PhysicsSolver, ds: Dataset, dataset_path: str, sources=Non
     results = {s: evaluate_source(physics, ds, s, checkpoints, report_dir, rollout=rollout,
                                   progress=progress, models_dir=models_dir,
                                   in_distribution=in_distribution, ood=ood,
-                                  orbit_loads=orbit_loads, ood_suite=ood_suite)
+                                  orbit_loads=orbit_loads, ood_suite=ood_suite, floor=floor)
                for s in sources}
     main = results[sources[0]]
     out = {'dataset': str(dataset_path), 'source': sources[0],
            'dataset_label': main['dataset_label'], 'spacecraft_sha256': sc.sha256,
-           'sources': results}
+           'physics_floor': bool(floor), 'sources': results}
     if in_distribution:
         out.update(models=main['models'], samples=main['samples'])
     if ood:
