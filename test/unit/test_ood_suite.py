@@ -218,9 +218,14 @@ def test_without_the_floor_the_networks_answer_and_the_json_says_so(physics, orb
     save_dataset(path, ds)
     suite = dict(SUITE, step_cases=STEP[:1], orbit_cases=(), periodic=orbit.state)
     runs = {floor: evaluate(physics, ds, str(path), sources=['python'], in_distribution=False,
-                            orbit_loads=orbit.loads, ood_suite=suite, floor=floor)
+                            orbit_loads=orbit.loads, ood_suite=suite, floor=floor,
+                            report_dir=tmp_path / str(floor))
             for floor in (True, False)}
     assert runs[True]['physics_floor'] is True and runs[False]['physics_floor'] is False
+    assert runs[False]['sources']['python']['physics_floor'] is False
+    said = 'evaluated without their physics floor'
+    assert said in (tmp_path / 'False' / 'report.md').read_text()
+    assert said not in (tmp_path / 'True' / 'report.md').read_text()
     on, off = (runs[f]['ood']['cases']['hot_start_50s']['models'] for f in (True, False))
     assert abs(on['piml-a']['mae_K'] - off['piml-a']['mae_K']) > 1e-4
     for name in ('hf', 'lf', 'persistence'):            # models without a floor: unchanged

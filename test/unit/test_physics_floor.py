@@ -175,7 +175,7 @@ def test_a_forecast_on_the_floor_throughout_is_lfs_forecast(physics, train, mode
     """Consecutive floor segments carry LF's coarse state: no re-down-sampling between."""
     _, floored = models['piml-a']
     Q = hot_start(physics.sc, train)[1]
-    # a rough start: re-down-sampling the up-sampled state would move it (by 2.6 K here)
+    # a rough start: re-down-sampling the up-sampled state at a segment start would move it
     T0 = np.random.default_rng(0).uniform(300.0, 380.0, physics.sc.n_dense)
 
     def loads(beta, angle):       # the loads change every segment, as along an orbit

@@ -213,7 +213,7 @@ def _fixed_segments(op, maps, T0, x_in, carried, Q_seg, steps, increment: bool):
     """
     R segments in a row at a fixed nodalization, the coarse state carried from one to the next.
 
-    Start: the dense T0 (N_d,) down-sampled, or the coarse x_in (P,, internal order) where
+    Start: the dense T0 (N_d,) down-sampled, or the coarse x_in (P,) in the internal order where
     ``carried``; Q_seg (R, N_d), steps (R, K) -> (dense states (R, K, N_d), coarse end of
     every segment (R, P)).
     """

@@ -88,7 +88,8 @@ def evaluate_source(physics: PhysicsSolver, ds: Dataset, source: str, checkpoint
         for model in models.values():
             if isinstance(model, PimlModel):
                 model.novelty = None            # no score: no floor (and no refinement)
-    out = {'source': source, 'dataset_label': source_label(source), 'unavailable': missing}
+    out = {'source': source, 'dataset_label': source_label(source), 'unavailable': missing,
+           'physics_floor': bool(floor)}
     bounds, out['error_bounds'] = load_for_evaluation(physics.sc, models_dir)
     if in_distribution:
         out.update(held_out_metrics(physics, ds, source, models, report_dir, rollout, progress,

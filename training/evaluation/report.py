@@ -29,6 +29,9 @@ def markdown_report(results: dict, dataset_path: str, sc) -> str:
     lines = ['# thermal_piml_ros evaluation', '',
              f'Dataset: `{dataset_path}`; spacecraft `{sc.name}` (sha256 {sc.sha256[:12]}); '
              f'held-out odd orbits; horizon {sc.solver.horizon:g} s.', '']
+    if not all(res.get('physics_floor', True) for res in results.values()):
+        lines += ['**The PIML models are evaluated without their physics floor** (`--no-floor`: '
+                  'the networks alone; the served models have it).', '']
     for source, res in results.items():
         label = res['dataset_label']
         if 'models' not in res:          # the OOD suite only
