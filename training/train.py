@@ -78,6 +78,9 @@ class Split:
         return len(self.T0)
 
 
+DATASET_META = ('created_by', 'created_at', 'augmented')     # kept in the checkpoint
+
+
 def train_val_split(ds: Dataset, settings: TrainSettings):
     """(train, val) from the even (training) orbits; the odd orbits are not touched."""
     tr = ds.split('train')
@@ -348,8 +351,7 @@ def train_model(ds: Dataset, physics: PhysicsSolver, settings: TrainSettings, ou
                     'train': settings.to_dict(), 'history': history,
                     'train_state': {'temperature_scale': scale, 'n_train': len(train),
                                     'n_val': len(val)},
-                    'dataset': {k: ds.meta.get(k) for k in ('created_by', 'created_at')
-                                if k in ds.meta}})
+                    'dataset': {k: ds.meta.get(k) for k in DATASET_META if k in ds.meta}})
     if bar is not None:
         bar.close()
     if not out.exists():

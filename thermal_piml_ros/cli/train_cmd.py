@@ -65,6 +65,10 @@ def add_arguments(p) -> None:
                    help="unit of the temperatures in L_m, K, or 'std' (default: see docs)")
     p.add_argument('--ann-residual', action='store_true',
                    help='ann: predict the change T - T0 instead of T (the reference variant)')
+    p.add_argument('--augment', type=int, default=0, metavar='N',
+                   help='add N perturbed python training samples (perturbed starts, '
+                        'dissipation, load steps; HF targets; training/augmentation.py) '
+                        '(default 0: none)')
     p.add_argument('--no-progress', action='store_true', help='no progress bar')
     add_spacecraft_argument(p)
 
@@ -95,6 +99,14 @@ def run(args) -> int:
     ds = load_dataset(path)
     out = pathlib.Path(args.out) if args.out else default_out(args.model, source)
     physics = PhysicsSolver(sc)
+    if args.augment:
+        from thermal_piml_ros.training.augmentation import augment, SOURCE
+        if source != SOURCE:
+            raise ValueError(f'--augment: only the {SOURCE} source (HF targets); the {source} '
+                             "source's targets come from its own exports")
+        ds = augment(ds, physics, args.augment, seed=args.seed)
+        print(f'{args.model}: {args.augment} augmented {SOURCE} training samples (seed '
+              f'{args.seed})')
     res = train_model(ds, physics, settings, out, resume=args.resume,
                       progress=not args.no_progress)
     last = res.history[-1] if res.history else {}
