@@ -33,6 +33,7 @@ from thermal_piml_ros.models.novelty import NoveltyScore, SHIFT_FULL_QUANTILE
 from thermal_piml_ros.models.piml import floor_nodalization
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.node.diagnostics import health_status, HealthInfo
+from thermal_piml_ros.physics.fine_structure import fine_structure
 from thermal_piml_ros.physics.segment_solver import SEGMENT_RUN
 
 MODELS = REPO_ROOT / 'models'
@@ -171,12 +172,19 @@ def test_a_forecast_floors_per_segment_and_names_the_nodalization_used(
     assert res.nodalizations[0] == list(floored.floor_nodalization)
 
 
-def test_a_forecast_on_the_floor_throughout_is_lfs_forecast(physics, train, models):
-    """Consecutive floor segments carry LF's coarse state: no re-down-sampling between."""
+def test_a_forecast_on_the_floor_throughout_is_lfs_forecast_plus_the_decaying_fine_structure(
+        physics, train, models):
+    """
+    Carry LF's coarse state over consecutive floor segments, and T0's fine structure.
+
+    No re-down-sampling between segments; the start's fine structure decays at its rate
+    over the whole stretch.
+    """
     _, floored = models['piml-a']
-    Q = hot_start(physics.sc, train)[1]
+    sc = physics.sc
+    Q = hot_start(sc, train)[1]
     # a rough start: re-down-sampling the up-sampled state at a segment start would move it
-    T0 = np.random.default_rng(0).uniform(300.0, 380.0, physics.sc.n_dense)
+    T0 = np.random.default_rng(0).uniform(300.0, 380.0, sc.n_dense)
 
     def loads(beta, angle):       # the loads change every segment, as along an orbit
         return Q * (1.0 + 0.3 * np.sin(np.radians(angle))), False
@@ -188,7 +196,29 @@ def test_a_forecast_on_the_floor_throughout_is_lfs_forecast(physics, train, mode
     lf = forecast(create_model('lf', physics), **args)
     assert len(res.nodalizations) == 40 > 2 * SEGMENT_RUN       # several runs, carried over
     assert all(n == list(floored.floor_nodalization) for n in res.nodalizations)
-    np.testing.assert_allclose(res.temperatures_k, lf.temperatures_k, rtol=0, atol=1e-9)
+    fine = fine_structure(physics, floored.floor_nodalization, T0)
+    assert res.times_s[0] == 0.0 and np.array_equal(res.temperatures_k[0], T0)
+    want = np.maximum(lf.temperatures_k[1:] + fine.at(res.times_s[1:]), 0.0)
+    np.testing.assert_allclose(res.temperatures_k[1:], want, rtol=0, atol=1e-9)
+    # it keeps T0's fine structure at first and is LF's forecast once that has decayed
+    assert np.max(np.abs(res.temperatures_k[1] - lf.temperatures_k[1])) > 1.0
+    np.testing.assert_allclose(res.temperatures_k[-1], lf.temperatures_k[-1], rtol=0,
+                               atol=1e-6 * np.max(np.abs(fine.F0)) + 1e-9)
+
+
+def test_a_floor_prediction_keeps_the_start_at_zero_horizon_and_its_fine_structure_after(
+        physics, train, models):
+    _, floored = models['piml-a']
+    sc = physics.sc
+    Q = hot_start(sc, train)[1]
+    T0 = 320.0 + 15.0 * np.sin(np.arange(sc.n_dense) * 0.7)    # rough: outside the data
+    assert floored.floor_note(T0, Q) != ''
+    np.testing.assert_allclose(floored.predict(T0, Q, 0.0).temperatures_K, T0, rtol=0,
+                               atol=1e-9)
+    lf = create_model('lf', physics).predict(T0, Q, 50.0).temperatures_K
+    fine = fine_structure(physics, floored.floor_nodalization, T0)
+    np.testing.assert_allclose(floored.predict(T0, Q, 50.0).temperatures_K,
+                               np.maximum(lf + fine.at(50.0), 0.0), rtol=0, atol=1e-9)
 
 
 @settings(max_examples=30, deadline=None)

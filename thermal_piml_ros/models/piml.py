@@ -49,6 +49,7 @@ from thermal_piml_ros.models.physical import LF_NODES
 from thermal_piml_ros.models.transfer_net import Featurizer, TransferInference, TransferNet
 from thermal_piml_ros.physics.batch_solver import BatchSolver, solve_one
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
+from thermal_piml_ros.physics.fine_structure import fine_structure
 from thermal_piml_ros.physics.segment_solver import (SEGMENT_RUN, separable_maps,
                                                      solve_fixed_segments, solve_segment)
 import torch
@@ -63,9 +64,11 @@ ROUND_MARGIN = 1e-3
 FLOOR_KINDS = ('lf', 'n_max', 'dense')
 DEFAULT_FLOOR = 'lf'
 # The floor solves in LF's output form (the coarse solution up-sampled), not the increment
-# form of the network (T0 + U (T_c - L T0), which keeps T0's fine structure): a prediction
-# in LF's fixed layout (bit for bit the fixed model at that nodalization), a forecast's
-# runs of floor segments in that layout too (segment_solver.solve_fixed_segments).
+# form of the network (T0 + U (T_c - L T0), which keeps T0's fine structure unchanged): a
+# prediction in LF's fixed layout (bit for bit the fixed model at that nodalization), a
+# forecast's runs of floor segments in that layout too (segment_solver.solve_fixed_segments).
+# To that it adds the start's fine structure, decaying at the dense model's rate
+# (physics/fine_structure.py): T0 at t = 0, LF's output form once it has decayed.
 FLOOR_INCREMENT = False
 
 
@@ -252,13 +255,19 @@ class PimlModel(ThermalModel):
 
         ``nods``: the rows' nodalizations. One request at a time (a stacked rollout differs
         from single ones in the float32 radiation term), in LF's output form: at the floor
-        nodalization LF's solve (fixed layout), refined ones in the padded layout.
+        nodalization LF's solve (fixed layout), refined ones in the padded layout; plus the
+        start's fine structure decayed over the horizon
+        (:mod:`~thermal_piml_ros.physics.fine_structure`).
         """
         out = np.zeros_like(T0)
+        t = self.physics.n_steps(horizon_s) * self.sc.solver.dt
         for i in np.flatnonzero(rows):
             nod = tuple(nods[i])
             layout = 'fixed' if nod == self.floor_nodalization else 'padded'
             out[i] = self.physics.solve(T0[i], Q[i], nod, horizon_s, layout=layout)
+            fine = fine_structure(self.physics, nod, T0[i])
+            if fine is not None:
+                out[i] = fine.add_to(out[i], t)
         return out
 
     def chain_segments(self, T0, Q_seg, bounds, seg_bounds, floor_log: list | None = None):
@@ -280,9 +289,12 @@ class PimlModel(ThermalModel):
         first segment that starts inside the training data or whose loads the floor
         refines. The chain goes on from there, so the decisions are those of one segment
         at a time. A floor segment that follows one continues from its coarse state (run
-        or not), so consecutive floor segments are LF's forecast over them; the first one
-        after a segment of the network or a refined one starts from the dense state,
-        down-sampled. A refined floor segment is solved on its own (padded layout).
+        or not), so consecutive floor segments are LF's forecast over them plus the fine
+        structure of the state the stretch started from, decaying
+        (:mod:`~thermal_piml_ros.physics.fine_structure`); the first one after a segment of
+        the network or a refined one starts from the dense state, down-sampled. A refined
+        floor segment is solved on its own (padded layout), its start's fine structure
+        decaying over it.
 
         Returns (dense states (M, N) at bounds[1:], the nodalization of every segment).
         """
@@ -297,7 +309,7 @@ class PimlModel(ThermalModel):
         # which segments' loads the floor refines: once for the chain (the runs' cut points)
         refined = None if self.refinement is None or self.novelty is None else \
             self.refinement.refine(Q_seg[:n_seg])[1].any(axis=1)
-        carry = None        # the coarse end of the segment before, if it was a floor run's
+        carry = None        # (coarse end, fine structure, start step) of a floor run before
         while s < n_seg:
             nod_rows, shift, decision = self.choose_with_floor(T[None], Q_seg[s][None])
             floored = decision is not None and bool(decision.outside[0])
@@ -315,6 +327,9 @@ class PimlModel(ThermalModel):
             physics.check_stable(net, T)
             dense = solve_segment(net, separable_maps(self.sc, nod, net.n_pad), T, Q_seg[s],
                                   sub, self.increment(floored))   # floored: a refined floor
+            fine = fine_structure(physics, nod, T) if floored else None
+            if fine is not None:
+                dense = fine.add_to(dense, np.cumsum(sub) * self.sc.solver.dt)
             if floored and floor_log is not None:
                 floor_log.append((int(s), float(decision.score[0])))
             if shift is not None:
@@ -331,19 +346,31 @@ class PimlModel(ThermalModel):
         Solve a run of floor segments from segment ``s`` (its start scored ``score``).
 
         ``refined``: (segments,) bool, the segments whose loads the floor refines (they
-        end the run), or None. ``carry``: the coarse state to start from (the previous
-        run's end), or None to down-sample ``T``.
+        end the run), or None. ``carry``: (coarse state, fine structure, start step) of the
+        floor stretch the run continues (the previous run's end), or None to start one
+        from ``T``: down-sampled, with ``T``'s fine structure decaying from there
+        (:mod:`~thermal_piml_ros.physics.fine_structure`).
 
         Fills ``out`` and ``nods`` for the segments kept; returns (next segment, its dense
-        start, its coarse start).
+        start, the carry of the stretch).
         """
         physics, nod = self.physics, self.floor_nodalization
         run = np.arange(s, min(len(first) - 1, s + SEGMENT_RUN))
         net = physics.network(nod, 'fixed')
         physics.check_stable(net, T)
+        piece_end = np.cumsum(steps)
+        if carry is None:
+            x0, fine, start = None, fine_structure(physics, nod, T), \
+                int(piece_end[first[s]] - steps[first[s]])
+        else:
+            x0, fine, start = carry
         dense, coarse = solve_fixed_segments(net, self.sc, T, Q_seg[run],
                                              [steps[first[j]:first[j + 1]] for j in run],
-                                             self.increment(True), x0=carry)
+                                             self.increment(True), x0=x0)
+        if fine is not None:
+            dt = self.sc.solver.dt
+            dense = [fine.add_to(d, (piece_end[first[j]:first[j + 1]] - start) * dt)
+                     for d, j in zip(dense, run)]
         ends = np.stack([d[-1] for d in dense])
         keep, scores = 1, [score]
         if len(run) > 1:                    # the starts of the run's later segments
@@ -362,7 +389,7 @@ class PimlModel(ThermalModel):
             nods.append(list(nod))
             if floor_log is not None:
                 floor_log.append((int(j), scores[i]))
-        return int(run[keep - 1]) + 1, ends[keep - 1], coarse[keep - 1]
+        return int(run[keep - 1]) + 1, ends[keep - 1], (coarse[keep - 1], fine, start)
 
     def increment(self, floored: bool) -> bool:
         """Return the solver output form: the network's, or the floor's (FLOOR_INCREMENT)."""
