@@ -79,8 +79,11 @@ def test_fine_structure_splits_the_state_and_decays(sc):
     T0 = np.random.default_rng(4).uniform(250.0, 330.0, sc.n_dense)
     fine = fs.fine_structure(physics, nod, T0)
     np.testing.assert_allclose(fine.F0, fs.fine_part(sc, nod, T0), rtol=0, atol=0)
-    np.testing.assert_allclose(T0 - fine.F0, fs.upsampler(sc, nod) @ (
-        fs.temperature_downsampler(sc, nod) @ T0), rtol=0, atol=1e-9)
+    L, U = fs.temperature_downsampler(sc, nod), fs.upsampler(sc, nod)
+    np.testing.assert_allclose(L @ fine.F0, 0.0, rtol=0, atol=1e-9)   # the coarse solve's start
+    x = np.random.default_rng(5).uniform(250.0, 330.0, L.shape[0])
+    np.testing.assert_allclose(fs.fine_part(sc, nod, U @ x), 0.0, rtol=0, atol=1e-9)  # U x: none
+    np.testing.assert_allclose(fs.fine_part(sc, nod, T0 - fine.F0), 0.0, rtol=0, atol=1e-9)
     assert np.all(fine.rate > 0)          # conduction and the loss to space decay it
     at = fine.at([0.0, 50.0, 500.0])
     np.testing.assert_array_equal(at[0], fine.F0)

@@ -33,7 +33,7 @@ from thermal_piml_ros.models.novelty import NoveltyScore, SHIFT_FULL_QUANTILE
 from thermal_piml_ros.models.piml import floor_nodalization
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.node.diagnostics import health_status, HealthInfo
-from thermal_piml_ros.physics.fine_structure import fine_structure
+from thermal_piml_ros.physics.fine_structure import fine_part, fine_structure
 from thermal_piml_ros.physics.segment_solver import SEGMENT_RUN
 
 MODELS = REPO_ROOT / 'models'
@@ -206,19 +206,24 @@ def test_a_forecast_on_the_floor_throughout_is_lfs_forecast_plus_the_decaying_fi
                                atol=1e-6 * np.max(np.abs(fine.F0)) + 1e-9)
 
 
-def test_a_floor_prediction_keeps_the_start_at_zero_horizon_and_its_fine_structure_after(
+def test_a_floor_prediction_is_lfs_plus_the_fine_structure_that_decays_and_never_piles_up(
         physics, train, models):
     _, floored = models['piml-a']
     sc = physics.sc
+    nod = floored.floor_nodalization
     Q = hot_start(sc, train)[1]
     T0 = 320.0 + 15.0 * np.sin(np.arange(sc.n_dense) * 0.7)    # rough: outside the data
     assert floored.floor_note(T0, Q) != ''
-    np.testing.assert_allclose(floored.predict(T0, Q, 0.0).temperatures_K, T0, rtol=0,
-                               atol=1e-9)
-    lf = create_model('lf', physics).predict(T0, Q, 50.0).temperatures_K
-    fine = fine_structure(physics, floored.floor_nodalization, T0)
-    np.testing.assert_allclose(floored.predict(T0, Q, 50.0).temperatures_K,
-                               np.maximum(lf + fine.at(50.0), 0.0), rtol=0, atol=1e-9)
+    lf = create_model('lf', physics)
+    fine = fine_structure(physics, nod, T0)
+    for h in (0.0, 50.0):
+        np.testing.assert_allclose(
+            floored.predict(T0, Q, h).temperatures_K,
+            np.maximum(lf.predict(T0, Q, h).temperatures_K + fine.at(h), 0.0), rtol=0, atol=1e-9)
+    # chained predictions: the fine structure of each output is the start's, decayed; the
+    # up-sampling of the coarse solve adds none
+    T1 = floored.predict(T0, Q, 50.0).temperatures_K
+    np.testing.assert_allclose(fine_part(sc, nod, T1), fine.at(50.0), rtol=0, atol=1e-9)
 
 
 @settings(max_examples=30, deadline=None)

@@ -25,7 +25,8 @@ per surface.
 in :meth:`PimlModel.choose`. A request whose score is above the score's threshold is
 outside the training data: it is solved at the *floor nodalization* (:data:`FLOOR_KINDS`;
 default :data:`DEFAULT_FLOOR`, LF's) in LF's output form (:data:`FLOOR_INCREMENT`) with
-no shift, and the caller is told
+no shift, plus the start's fine structure decaying at the dense model's rate
+(:mod:`~thermal_piml_ros.physics.fine_structure`), and the caller is told
 (:meth:`PimlModel.floor_note`). A checkpoint's :class:`~.floor_refinement.FloorRefinement`
 gives a surface whose load the floor nodalization cannot place the dense count (padded
 layout; the other surfaces keep the floor's counts). Below the threshold the PIML-AS shift
@@ -33,7 +34,8 @@ is scaled by :meth:`~.novelty.NoveltyScore.shift_factor` (1 inside the data, 0 a
 threshold).
 Forecasts decide per 50 s segment (:meth:`PimlModel.chain_segments`), so a forecast
 leaves the floor when its state returns to the data; consecutive floor segments carry the
-floor's coarse state, so a forecast on the floor throughout is LF's forecast.
+floor's coarse state and that fine structure, so a forecast on the floor throughout is
+LF's forecast plus the start's fine structure decaying.
 """
 from __future__ import annotations
 

@@ -15,10 +15,16 @@
 """
 The fine structure a coarse mesh cannot hold, and its decay under the dense model.
 
-A dense state ``T0`` seen through a coarse nodalization splits into what the coarse mesh
-holds, ``U L T0`` (down-sampled, then up-sampled: :mod:`.resampling`), and the rest,
+A dense state ``T0`` seen through a coarse nodalization (down-sampling ``L``, up-sampling
+``U``: :mod:`.resampling`) splits into what the coarse mesh holds and the rest,
 
-    F0 = T0 - U L T0                                  (the fine structure, K)
+    T0 = P T0 + F0,    P = U (L U)^-1 L,    F0 = (I - P) T0   (the fine structure, K)
+
+``P`` projects onto the up-sampled fields along what the down-sampling does not see:
+``L F0 = 0``, so the coarse solve (which starts from ``L T0``, as LF's does) does not see
+``F0``, and a field the coarse model produced, ``U x``, has none, so chaining predictions
+does not pile up up-sampling artefacts as fine structure. (``L U`` is within 0.05 of the
+identity on the default spacecraft.)
 
 LF's output form ``U T_c`` drops ``F0`` at once; the increment form of the PIML networks
 keeps it unchanged for ever. The physics floor (:mod:`~thermal_piml_ros.models.piml`)
@@ -35,10 +41,10 @@ mode of the dense mesh, ``lambda_s`` is that mode's decay rate exactly
 
     T(t) = U T_c(t) + F0 exp(-lambda_s t)
 
-which is ``T0`` at t = 0 and LF's output form once the fine structure has decayed (tens
-of seconds to a few minutes on the default spacecraft). A surface whose fine structure
-is below :data:`FINE_TOLERANCE_K` everywhere (e.g. a uniform start: rounding only)
-carries none, so such a start is LF's solve bit for bit.
+which keeps the start's fine structure at first and is LF's output form once it has
+decayed (tens of seconds to a few minutes on the default spacecraft). A surface whose
+fine structure is below :data:`FINE_TOLERANCE_K` everywhere (e.g. a uniform start:
+rounding only) carries none, so such a start is LF's solve bit for bit.
 """
 from __future__ import annotations
 
@@ -98,13 +104,20 @@ class FineStructure:
         return np.maximum(np.asarray(dense, float) + self.at(t_s), 0.0)
 
 
+@functools.lru_cache(maxsize=32)
+def coarse_weights(sc, nodalization: tuple) -> np.ndarray:
+    """Return (n, N) ``(L U)^-1 L``: ``P T0 = U @ (coarse_weights @ T0)``."""
+    L = temperature_downsampler(sc, nodalization)
+    return np.linalg.solve(L @ upsampler(sc, nodalization), L)
+
+
 def fine_part(sc, nodalization: tuple, T0) -> np.ndarray:
-    """Return ``F0 = T0 - U L T0`` (N,) of the dense state ``T0`` at ``nodalization``."""
+    """Return ``F0 = T0 - P T0`` (..., N) of dense states ``T0`` at ``nodalization``."""
     nod = tuple(int(n) for n in nodalization)
     T0 = np.asarray(T0, float)
     if nod == tuple(sc.dense_nodalization):
         return np.zeros_like(T0)
-    return T0 - upsampler(sc, nod) @ (temperature_downsampler(sc, nod) @ T0)
+    return T0 - (T0 @ coarse_weights(sc, nod).T) @ upsampler(sc, nod).T
 
 
 def decay_rates(op: DenseDecayOperator, F, T0) -> np.ndarray:
