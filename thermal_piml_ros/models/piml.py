@@ -51,7 +51,8 @@ from thermal_piml_ros.models.physical import LF_NODES
 from thermal_piml_ros.models.transfer_net import Featurizer, TransferInference, TransferNet
 from thermal_piml_ros.physics.batch_solver import BatchSolver, solve_one
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
-from thermal_piml_ros.physics.fine_structure import fine_structure
+from thermal_piml_ros.physics.fine_structure import (coarse_weights, dense_decay_operator,
+                                                     fine_structure)
 from thermal_piml_ros.physics.segment_solver import (SEGMENT_RUN, separable_maps,
                                                      solve_fixed_segments, solve_segment)
 import torch
@@ -70,7 +71,7 @@ DEFAULT_FLOOR = 'lf'
 # prediction in LF's fixed layout (bit for bit the fixed model at that nodalization), a
 # forecast's runs of floor segments in that layout too (segment_solver.solve_fixed_segments).
 # To that it adds the start's fine structure, decaying at the dense model's rate
-# (physics/fine_structure.py): T0 at t = 0, LF's output form once it has decayed.
+# (physics/fine_structure.py): kept at first, LF's output form once it has decayed.
 FLOOR_INCREMENT = False
 
 
@@ -448,10 +449,12 @@ class PimlModel(ThermalModel):
         self.choose_reference(np.full((1, N), DEFAULT_TEMPERATURE_K), np.zeros((1, N)))
         for nod in self.nodalizations[:WARM_NODALIZATIONS]:
             self.physics.padded_network(nod)
-        if self.novelty is not None:           # the floor's solve (LF's), refined ones
+        if self.novelty is not None:   # the floor's solve (LF's), refined ones, fine structure
             self.physics.solve(np.full(N, DEFAULT_TEMPERATURE_K), np.zeros(N),
                                self.floor_nodalization, None, layout='fixed')
             self.physics.warm_up(padded=self._refined_by_bucket())
+            dense_decay_operator(self.physics)
+            coarse_weights(self.sc, self.floor_nodalization)
 
 
 def round_nodes(nodes, n_min: int, n_max: int) -> np.ndarray:
