@@ -53,6 +53,7 @@ from thermal_piml_ros.physics.batch_solver import BatchSolver, solve_one
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 from thermal_piml_ros.physics.fine_structure import (coarse_weights, dense_decay_operator,
                                                      fine_structure)
+from thermal_piml_ros.physics.resampling import load_downsampler
 from thermal_piml_ros.physics.segment_solver import (SEGMENT_RUN, separable_maps,
                                                      solve_fixed_segments, solve_segment)
 import torch
@@ -454,7 +455,11 @@ class PimlModel(ThermalModel):
                                self.floor_nodalization, None, layout='fixed')
             self.physics.warm_up(padded=self._refined_by_bucket())
             dense_decay_operator(self.physics)
-            coarse_weights(self.sc, self.floor_nodalization)
+            warm = [self.floor_nodalization] + ([] if self.refinement is None else
+                                                self.refinement.warm_nodalizations())
+            for nod in warm:        # the resampling maps and LU factors of the fine part
+                load_downsampler(self.sc, tuple(nod))
+                coarse_weights(self.sc, tuple(nod))
 
 
 def round_nodes(nodes, n_min: int, n_max: int) -> np.ndarray:

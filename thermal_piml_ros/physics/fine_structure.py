@@ -53,7 +53,7 @@ import functools
 
 import jax.numpy as jnp
 import numpy as np
-from scipy import sparse
+from scipy import linalg, sparse
 from thermal_piml_ros.physics.resampling import temperature_downsampler, upsampler
 
 FINE_TOLERANCE_K = 1e-6
@@ -104,11 +104,12 @@ class FineStructure:
         return np.maximum(np.asarray(dense, float) + self.at(t_s), 0.0)
 
 
-@functools.lru_cache(maxsize=32)
-def coarse_weights(sc, nodalization: tuple) -> np.ndarray:
-    """Return (n, N) ``(L U)^-1 L``: ``P T0 = U @ (coarse_weights @ T0)``."""
-    L = temperature_downsampler(sc, nodalization)
-    return np.linalg.solve(L @ upsampler(sc, nodalization), L)
+@functools.lru_cache(maxsize=256)
+def coarse_weights(sc, nodalization: tuple):
+    """Return the LU factors of the (n, n) ``L U`` (``scipy.linalg.lu_factor``)."""
+    LU = sparse.csr_matrix(temperature_downsampler(sc, nodalization)) @ \
+        sparse.csr_matrix(upsampler(sc, nodalization))        # block-diagonal per surface
+    return linalg.lu_factor(LU.toarray())
 
 
 def fine_part(sc, nodalization: tuple, T0) -> np.ndarray:
@@ -117,7 +118,9 @@ def fine_part(sc, nodalization: tuple, T0) -> np.ndarray:
     T0 = np.asarray(T0, float)
     if nod == tuple(sc.dense_nodalization):
         return np.zeros_like(T0)
-    return T0 - (T0 @ coarse_weights(sc, nod).T) @ upsampler(sc, nod).T
+    Lt = temperature_downsampler(sc, nod) @ T0.reshape(-1, T0.shape[-1]).T       # (n, B)
+    x = linalg.lu_solve(coarse_weights(sc, nod), Lt)
+    return T0 - (upsampler(sc, nod) @ x).T.reshape(T0.shape)
 
 
 def decay_rates(op: DenseDecayOperator, F, T0) -> np.ndarray:
