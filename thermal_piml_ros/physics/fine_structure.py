@@ -53,7 +53,7 @@ import functools
 
 import jax.numpy as jnp
 import numpy as np
-from scipy import linalg, sparse
+from scipy import sparse
 from thermal_piml_ros.physics.resampling import temperature_downsampler, upsampler
 
 FINE_TOLERANCE_K = 1e-6
@@ -105,11 +105,16 @@ class FineStructure:
 
 
 @functools.lru_cache(maxsize=256)
-def coarse_weights(sc, nodalization: tuple):
-    """Return the LU factors of the (n, n) ``L U`` (``scipy.linalg.lu_factor``)."""
+def coarse_weights(sc, nodalization: tuple) -> np.ndarray:
+    """
+    Return the (n, n) inverse of ``L U``: ``P T0 = U @ (coarse_weights @ (L @ T0))``.
+
+    Built once per nodalization (warm-up builds the floor's); a request then multiplies
+    with numpy only: no LAPACK call on the service threads.
+    """
     LU = sparse.csr_matrix(temperature_downsampler(sc, nodalization)) @ \
         sparse.csr_matrix(upsampler(sc, nodalization))        # block-diagonal per surface
-    return linalg.lu_factor(LU.toarray())
+    return np.linalg.inv(LU.toarray())
 
 
 def fine_part(sc, nodalization: tuple, T0) -> np.ndarray:
@@ -118,9 +123,8 @@ def fine_part(sc, nodalization: tuple, T0) -> np.ndarray:
     T0 = np.asarray(T0, float)
     if nod == tuple(sc.dense_nodalization):
         return np.zeros_like(T0)
-    Lt = temperature_downsampler(sc, nod) @ T0.reshape(-1, T0.shape[-1]).T       # (n, B)
-    x = linalg.lu_solve(coarse_weights(sc, nod), Lt)
-    return T0 - (upsampler(sc, nod) @ x).T.reshape(T0.shape)
+    x = (T0 @ temperature_downsampler(sc, nod).T) @ coarse_weights(sc, nod).T
+    return T0 - x @ upsampler(sc, nod).T
 
 
 def decay_rates(op: DenseDecayOperator, F, T0) -> np.ndarray:
