@@ -41,6 +41,7 @@ import numpy as np
 from thermal_piml_ros.estimation.forecast import surface_weights
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
 from thermal_piml_ros.physics.physical_bounds import check_loads, check_temperatures
+from thermal_piml_ros.radiation.view_factors import node_surface
 from thermal_piml_ros.training.dataset_format import ARRAYS, Dataset
 
 GLOBAL_OFFSET_K = 40.0
@@ -61,7 +62,7 @@ def perturbed_inputs(sc, T0: np.ndarray, Q: np.ndarray, swap_Q: np.ndarray,
     """
     n = len(T0)
     S = len(sc.surfaces)
-    owner = np.repeat(np.arange(S), np.diff(sc.dense_offsets))
+    owner = node_surface(sc)
     W = surface_weights(sc)          # (S, N): a node's share of its surface's area
     T, L = np.array(T0, float), np.array(Q, float)
     extra = np.zeros_like(L)

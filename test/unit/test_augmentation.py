@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 from thermal_piml_ros.cli.main import main as cli_main
 from thermal_piml_ros.estimation.forecast import surface_weights
+from thermal_piml_ros.radiation.view_factors import node_surface
 from thermal_piml_ros.training import augmentation as aug
 from thermal_piml_ros.training.dataset_format import ARRAYS, save_dataset
 from thermal_piml_ros.training.synthetic_samples import analytic_dataset
@@ -90,7 +91,7 @@ def test_perturbations_are_the_documented_kinds(sc, seed, n):
     T, L, kinds, swapped = aug.perturbed_inputs(sc, T0, Q, swap, np.random.default_rng(seed + 1))
     assert np.all(np.isfinite(T)) and np.all((T >= aug.MIN_K) & (T <= aug.MAX_K))
     W = surface_weights(sc)
-    owner = np.repeat(np.arange(len(sc.surfaces)), np.diff(sc.dense_offsets))
+    owner = node_surface(sc)
     for i in range(n):
         extra = L[i] - (swap[i] if swapped[i] else Q[i])
         assert np.all(extra >= -1e-12)

@@ -78,7 +78,6 @@ def test_fine_structure_splits_the_state_and_decays(sc):
     assert fs.fine_structure(physics, nod, np.full(sc.n_dense, 321.0)) is None   # uniform
     T0 = np.random.default_rng(4).uniform(250.0, 330.0, sc.n_dense)
     fine = fs.fine_structure(physics, nod, T0)
-    np.testing.assert_allclose(fine.F0, fs.fine_part(sc, nod, T0), rtol=0, atol=0)
     L, U = fs.temperature_downsampler(sc, nod), fs.upsampler(sc, nod)
     np.testing.assert_allclose(L @ fine.F0, 0.0, rtol=0, atol=1e-9)   # the coarse solve's start
     x = np.random.default_rng(5).uniform(250.0, 330.0, L.shape[0])

@@ -23,8 +23,8 @@ A dense state ``T0`` seen through a coarse nodalization (down-sampling ``L``, up
 ``P`` projects onto the up-sampled fields along what the down-sampling does not see:
 ``L F0 = 0``, so the coarse solve (which starts from ``L T0``, as LF's does) does not see
 ``F0``, and a field the coarse model produced, ``U x``, has none, so chaining predictions
-does not pile up up-sampling artefacts as fine structure. (``L U`` is within 0.05 of the
-identity on the default spacecraft.)
+does not pile up up-sampling artefacts as fine structure. (``L U`` is close to the
+identity: both maps interpolate.)
 
 LF's output form ``U T_c`` drops ``F0`` at once; the increment form of the PIML networks
 keeps it unchanged for ever. The physics floor (:mod:`~thermal_piml_ros.models.piml`)
@@ -51,10 +51,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 import functools
 
-import jax.numpy as jnp
 import numpy as np
 from scipy import sparse
+from thermal_piml_ros.physics.network import conduction_matrix
 from thermal_piml_ros.physics.resampling import temperature_downsampler, upsampler
+from thermal_piml_ros.radiation.view_factors import node_surface
 
 FINE_TOLERANCE_K = 1e-6
 
@@ -75,16 +76,10 @@ def dense_decay_operator(physics) -> DenseDecayOperator:
     """Return the :class:`DenseDecayOperator` of ``physics`` (its dense fixed network)."""
     sc = physics.sc
     net = physics.network(sc.dense_nodalization, 'fixed')
-    P = len(net.perm)
-    # (P, P) in the internal order: power = J @ T
-    J = np.asarray(net.op.cond.power(jnp.eye(P, dtype=jnp.float64)))
-    inv = net.inv_perm
-    K = sparse.csr_matrix(-J[np.ix_(inv, inv)])
-    K.eliminate_zeros()
-    owner = np.repeat(np.arange(len(sc.surfaces)), np.diff(sc.dense_offsets))
+    K = sparse.csr_matrix(conduction_matrix(sc, sc.dense_nodalization))
     return DenseDecayOperator(K, net.to_external(np.asarray(net.op.rad_diag, float)),
                               1.0 / net.to_external(np.asarray(net.op.inv_c, float)),
-                              owner, len(sc.surfaces))
+                              node_surface(sc), len(sc.surfaces))
 
 
 @dataclass(frozen=True)
