@@ -35,7 +35,7 @@ from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.physics import explicit_solver as solver
 from thermal_piml_ros.physics.embedded_model import (_on_device, coarse_inputs, dense_output,
                                                      PhysicsSolver)
-from thermal_piml_ros.physics.fine_structure import fine_structure
+from thermal_piml_ros.physics.fine_structure import continued, fine_structure
 from thermal_piml_ros.physics.network import build_network
 from thermal_piml_ros.physics.segment_solver import separable_maps, solve_segment
 import torch
@@ -187,19 +187,21 @@ def reference_chain(model, T0, Q_seg, bounds, seg_bounds):
             net = reference_network(model.physics, nod)
         T0c, Qc = coarse_inputs(sc, nod, T, Q_seg[s])
         at_floor = floored and nod == model.floor_nodalization
-        if at_floor and carry is not None:
-            x, fine, start = carry
-        else:       # a floor stretch starts here: T's fine structure decays from now on
-            x, start = net.to_internal(T0c, 1.0), a
-            fine = fine_structure(model.physics, nod, T) if floored else None
+        if at_floor and carry is not None:      # the floor stretch goes on: its fine part
+            x, F, Uc = carry
+            fine = continued(model.physics, nod, F, Uc, Q_seg[s])
+        else:       # a floor stretch starts here, from T's fine part
+            x = net.to_internal(T0c, 1.0)
+            fine = fine_structure(model.physics, nod, T, Q_seg[s]) if floored else None
         res = []
         for n in np.diff(np.concatenate([[a], ends])):
             x = np.asarray(solver.rollout_jit(net.op, x, net.to_internal(Qc), int(n)))
             res.append(x)
-        carry = (x, fine, start) if at_floor else None    # the next floor segment goes on
         dense = dense_output(sc, nod, T, T0c, net.to_external(np.stack(res)), increment)
+        F_end = np.zeros(sc.n_dense) if fine is None else fine.at((b - a) * sc.solver.dt)
+        carry = (x, F_end, dense[-1]) if at_floor else None    # the next floor segment goes on
         if fine is not None:
-            dense = np.maximum(dense + fine.at((ends - start) * sc.solver.dt), 0.0)
+            dense = np.maximum(dense + fine.at((ends - a) * sc.solver.dt), 0.0)
         if shift is not None:       # PIML-AS: in proportion to the time elapsed in the segment
             sub = np.diff(np.concatenate([[a], ends]))
             dense = dense + (np.cumsum(sub) / (b - a))[:, None] * shift[0][model.surface_of]

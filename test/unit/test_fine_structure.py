@@ -72,22 +72,54 @@ def test_the_dense_model_decays_a_mode_at_that_rate(plate):
         (1.0 - rate * sc.solver.dt) ** steps, rel=5e-3)
 
 
-def test_fine_structure_splits_the_state_and_decays(sc):
+def test_fine_structure_splits_the_state_and_relaxes_towards_the_quasi_steady_part(sc):
     physics = no_radiation_physics()
     nod = sc.uniform_nodalization(3)
-    assert fs.fine_structure(physics, nod, np.full(sc.n_dense, 321.0)) is None   # uniform
+    zero = np.zeros(sc.n_dense)
+    assert fs.fine_structure(physics, nod, np.full(sc.n_dense, 321.0), zero) is None  # uniform
     T0 = np.random.default_rng(4).uniform(250.0, 330.0, sc.n_dense)
-    fine = fs.fine_structure(physics, nod, T0)
+    Q = np.random.default_rng(6).uniform(0.0, 2.0, sc.n_dense)
+    fine = fs.fine_structure(physics, nod, T0, Q)
     L, U = fs.temperature_downsampler(sc, nod), fs.upsampler(sc, nod)
-    np.testing.assert_allclose(L @ fine.F0, 0.0, rtol=0, atol=1e-9)   # the coarse solve's start
+    # the coarse solve (from L T0) sees neither the start's fine part nor the quasi-steady one
+    np.testing.assert_allclose(L @ fine.F0, 0.0, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(L @ fine.G, 0.0, rtol=0, atol=1e-9)
     x = np.random.default_rng(5).uniform(250.0, 330.0, L.shape[0])
     np.testing.assert_allclose(fs.fine_part(sc, nod, U @ x), 0.0, rtol=0, atol=1e-9)  # U x: none
     np.testing.assert_allclose(fs.fine_part(sc, nod, T0 - fine.F0), 0.0, rtol=0, atol=1e-9)
-    assert np.all(fine.rate > 0)          # conduction and the loss to space decay it
-    at = fine.at([0.0, 50.0, 500.0])
-    np.testing.assert_array_equal(at[0], fine.F0)
-    assert np.all(np.abs(at[1]) <= np.abs(at[0])) and np.all(np.abs(at[2]) <= np.abs(at[1]))
-    assert fs.fine_structure(physics, sc.dense_nodalization, T0) is None   # nothing unresolved
+    assert np.all(fine.rate > 0)          # conduction and the loss to space relax it
+    at = fine.at([0.0, 50.0, 500.0, 1e6])
+    np.testing.assert_allclose(at[0], fine.F0, rtol=0, atol=1e-12)
+    gap = np.abs(at - fine.G)
+    assert np.all(gap[1] <= gap[0]) and np.all(gap[2] <= gap[1])
+    np.testing.assert_allclose(at[3], fine.G, rtol=0, atol=1e-9)
+    assert fs.fine_structure(physics, sc.dense_nodalization, T0, Q) is None  # nothing unresolved
+
+
+@pytest.mark.parametrize('count', [2, 3, 4])
+def test_the_quasi_steady_part_is_the_dense_models_fine_part_once_transients_decayed(
+        plate, count):
+    """
+    Closed form: conduction only under a constant uneven load.
+
+    The dense state tends to a uniform drift plus a fixed profile, whose fine part the KKT
+    system gives exactly.
+
+    (K phi = q - C a, a uniform: the drift is an up-sampled field, so G = (I - P) phi.)
+    """
+    sc = plate.sc
+    n = sc.n_dense
+    nod = (count,)
+    xy = np.stack(np.meshgrid(np.arange(N_PLATE), np.arange(N_PLATE), indexing='ij'), -1)
+    Q = 0.2 + 0.5 * np.exp(-np.sum((xy.reshape(-1, 2) - [1.0, 4.0]) ** 2, axis=1))
+    T0 = np.full(n, 300.0)
+    T = plate.solve(T0, Q, sc.dense_nodalization, horizon_s=300.0, layout='fixed')
+    F = fs.fine_part(sc, nod, T)
+    assert np.max(np.abs(F)) > 1e-3           # a profile the coarse mesh cannot hold
+    np.testing.assert_allclose(fs.quasi_steady(plate, nod, T - F, Q), F, rtol=0, atol=1e-8)
+    # and a floor segment from there keeps it: relaxing from the fine part to itself
+    fine = fs.fine_structure(plate, nod, T, Q)
+    np.testing.assert_allclose(fine.at(50.0), F, rtol=0, atol=1e-8)
 
 
 @settings(max_examples=40, deadline=None)

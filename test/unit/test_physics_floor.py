@@ -25,7 +25,7 @@ from helpers import no_radiation_physics, orbit_samples, REPO_ROOT
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
-from thermal_piml_ros.estimation.forecast import forecast
+from thermal_piml_ros.estimation.forecast import forecast, piece_loads
 from thermal_piml_ros.estimation.model_set import ModelSet
 from thermal_piml_ros.estimation.prediction_service import run_prediction
 from thermal_piml_ros.models import checkpoints
@@ -33,7 +33,8 @@ from thermal_piml_ros.models.novelty import NoveltyScore, SHIFT_FULL_QUANTILE
 from thermal_piml_ros.models.piml import floor_nodalization
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.node.diagnostics import health_status, HealthInfo
-from thermal_piml_ros.physics.fine_structure import fine_part, fine_structure
+from thermal_piml_ros.physics.fine_structure import continued, fine_part, fine_structure
+from thermal_piml_ros.physics.resampling import temperature_downsampler
 from thermal_piml_ros.physics.segment_solver import SEGMENT_RUN
 
 MODELS = REPO_ROOT / 'models'
@@ -172,16 +173,17 @@ def test_a_forecast_floors_per_segment_and_names_the_nodalization_used(
     assert res.nodalizations[0] == list(floored.floor_nodalization)
 
 
-def test_a_forecast_on_the_floor_throughout_is_lfs_forecast_plus_the_decaying_fine_structure(
+def test_a_forecast_on_the_floor_throughout_is_lfs_forecast_plus_the_relaxing_fine_part(
         physics, train, models):
     """
-    Carry LF's coarse state over consecutive floor segments, and T0's fine structure.
+    Carry LF's coarse state over consecutive floor segments, and the fine part.
 
-    No re-down-sampling between segments; the start's fine structure decays at its rate
-    over the whole stretch.
+    No re-down-sampling between segments; segment by segment the fine part relaxes from
+    where the last one ended towards the one the segment's loads sustain.
     """
     _, floored = models['piml-a']
     sc = physics.sc
+    nod = floored.floor_nodalization
     Q = hot_start(sc, train)[1]
     # a rough start: re-down-sampling the up-sampled state at a segment start would move it
     T0 = np.random.default_rng(0).uniform(300.0, 380.0, sc.n_dense)
@@ -195,18 +197,25 @@ def test_a_forecast_on_the_floor_throughout_is_lfs_forecast_plus_the_decaying_fi
     res = forecast(floored, **args)
     lf = forecast(create_model('lf', physics), **args)
     assert len(res.nodalizations) == 40 > 2 * SEGMENT_RUN       # several runs, carried over
-    assert all(n == list(floored.floor_nodalization) for n in res.nodalizations)
-    fine = fine_structure(physics, floored.floor_nodalization, T0)
+    assert all(n == list(nod) for n in res.nodalizations)
     assert res.times_s[0] == 0.0 and np.array_equal(res.temperatures_k[0], T0)
-    want = np.maximum(lf.temperatures_k[1:] + fine.at(res.times_s[1:]), 0.0)
-    np.testing.assert_allclose(res.temperatures_k[1:], want, rtol=0, atol=1e-9)
-    # it keeps T0's fine structure at first and is LF's forecast once that has decayed
+    Q_seg = piece_loads(sc, res.times_s, beta_deg=90.0, angle0_deg=0.0, schedule=(),
+                        orbit_loads=loads)
+    F = fine_part(sc, nod, T0)
+    for k in range(1, len(res.times_s)):          # one 50 s segment per output
+        start = T0 - F if k == 1 else lf.temperatures_k[k - 1]
+        fine = continued(physics, nod, F, start, Q_seg[k - 1])
+        np.testing.assert_allclose(res.temperatures_k[k], fine.add_to(lf.temperatures_k[k], 50.0),
+                                   rtol=0, atol=1e-9)
+        F = fine.at(50.0)
+    # the floor adds fine parts only: the coarse mesh sees LF's forecast
+    L = temperature_downsampler(sc, nod)
+    np.testing.assert_allclose((res.temperatures_k - lf.temperatures_k)[1:] @ L.T, 0.0,
+                               rtol=0, atol=1e-9)
     assert np.max(np.abs(res.temperatures_k[1] - lf.temperatures_k[1])) > 1.0
-    np.testing.assert_allclose(res.temperatures_k[-1], lf.temperatures_k[-1], rtol=0,
-                               atol=1e-6 * np.max(np.abs(fine.F0)) + 1e-9)
 
 
-def test_a_floor_prediction_is_lfs_plus_the_fine_structure_that_decays_and_never_piles_up(
+def test_a_floor_prediction_is_lfs_plus_the_relaxing_fine_part_that_never_piles_up(
         physics, train, models):
     _, floored = models['piml-a']
     sc = physics.sc
@@ -215,12 +224,12 @@ def test_a_floor_prediction_is_lfs_plus_the_fine_structure_that_decays_and_never
     T0 = 320.0 + 15.0 * np.sin(np.arange(sc.n_dense) * 0.7)    # rough: outside the data
     assert floored.floor_note(T0, Q) != ''
     lf = create_model('lf', physics)
-    fine = fine_structure(physics, nod, T0)
+    fine = fine_structure(physics, nod, T0, Q)
     for h in (0.0, 50.0):
         np.testing.assert_allclose(
             floored.predict(T0, Q, h).temperatures_K,
             np.maximum(lf.predict(T0, Q, h).temperatures_K + fine.at(h), 0.0), rtol=0, atol=1e-9)
-    # chained predictions: the fine structure of each output is the start's, decayed; the
+    # chained predictions: the fine part of each output is the one the rule gives; the
     # up-sampling of the coarse solve adds none
     T1 = floored.predict(T0, Q, 50.0).temperatures_K
     np.testing.assert_allclose(fine_part(sc, nod, T1), fine.at(50.0), rtol=0, atol=1e-9)

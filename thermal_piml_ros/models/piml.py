@@ -25,8 +25,9 @@ per surface.
 in :meth:`PimlModel.choose`. A request whose score is above the score's threshold is
 outside the training data: it is solved at the *floor nodalization* (:data:`FLOOR_KINDS`;
 default :data:`DEFAULT_FLOOR`, LF's) in LF's output form (:data:`FLOOR_INCREMENT`) with
-no shift, plus the start's fine structure decaying at the dense model's rate
-(:mod:`~thermal_piml_ros.physics.fine_structure`), and the caller is told
+no shift, plus a fine part that relaxes from the start's towards the one the loads
+sustain under the dense model (:mod:`~thermal_piml_ros.physics.fine_structure`), and the
+caller is told
 (:meth:`PimlModel.floor_note`). A checkpoint's :class:`~.floor_refinement.FloorRefinement`
 gives a surface whose load the floor nodalization cannot place the dense count (padded
 layout; the other surfaces keep the floor's counts). Below the threshold the PIML-AS shift
@@ -34,8 +35,8 @@ is scaled by :meth:`~.novelty.NoveltyScore.shift_factor` (1 inside the data, 0 a
 threshold).
 Forecasts decide per 50 s segment (:meth:`PimlModel.chain_segments`), so a forecast
 leaves the floor when its state returns to the data; consecutive floor segments carry the
-floor's coarse state and that fine structure, so a forecast on the floor throughout is
-LF's forecast plus the start's fine structure decaying.
+floor's coarse state and fine part, so a forecast on the floor throughout is LF's
+forecast plus that fine part, relaxing segment by segment.
 """
 from __future__ import annotations
 
@@ -51,8 +52,10 @@ from thermal_piml_ros.models.physical import LF_NODES
 from thermal_piml_ros.models.transfer_net import Featurizer, TransferInference, TransferNet
 from thermal_piml_ros.physics.batch_solver import BatchSolver, solve_one
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
-from thermal_piml_ros.physics.fine_structure import (coarse_weights, dense_decay_operator,
-                                                     fine_structure)
+from thermal_piml_ros.physics.fine_structure import (coarse_weights, continued,
+                                                     dense_decay_operator, fine_part,
+                                                     fine_structure, quasi_steady,
+                                                     surface_response)
 from thermal_piml_ros.physics.resampling import load_downsampler
 from thermal_piml_ros.physics.segment_solver import (SEGMENT_RUN, separable_maps,
                                                      solve_fixed_segments, solve_segment)
@@ -71,8 +74,8 @@ DEFAULT_FLOOR = 'lf'
 # form of the network (T0 + U (T_c - L T0), which keeps T0's fine structure unchanged): a
 # prediction in LF's fixed layout (bit for bit the fixed model at that nodalization), a
 # forecast's runs of floor segments in that layout too (segment_solver.solve_fixed_segments).
-# To that it adds the start's fine structure, decaying at the dense model's rate
-# (physics/fine_structure.py): kept at first, LF's output form once it has decayed.
+# To that it adds a fine part (physics/fine_structure.py): the start's at first, relaxing
+# towards the one the loads sustain under the dense model.
 FLOOR_INCREMENT = False
 
 
@@ -260,7 +263,7 @@ class PimlModel(ThermalModel):
         ``nods``: the rows' nodalizations. One request at a time (a stacked rollout differs
         from single ones in the float32 radiation term), in LF's output form: at the floor
         nodalization LF's solve (fixed layout), refined ones in the padded layout; plus the
-        start's fine structure decayed over the horizon
+        start's fine structure relaxed over the horizon towards the one the loads sustain
         (:mod:`~thermal_piml_ros.physics.fine_structure`).
         """
         out = np.zeros_like(T0)
@@ -269,7 +272,7 @@ class PimlModel(ThermalModel):
             nod = tuple(nods[i])
             layout = 'fixed' if nod == self.floor_nodalization else 'padded'
             out[i] = self.physics.solve(T0[i], Q[i], nod, horizon_s, layout=layout)
-            fine = fine_structure(self.physics, nod, T0[i])
+            fine = fine_structure(self.physics, nod, T0[i], Q[i])
             if fine is not None:
                 out[i] = fine.add_to(out[i], t)
         return out
@@ -292,13 +295,13 @@ class PimlModel(ThermalModel):
         later segment start in the run is scored at once, and the run is kept up to the
         first segment that starts inside the training data or whose loads the floor
         refines. The chain goes on from there, so the decisions are those of one segment
-        at a time. A floor segment that follows one continues from its coarse state (run
-        or not), so consecutive floor segments are LF's forecast over them plus the fine
-        structure of the state the stretch started from, decaying
-        (:mod:`~thermal_piml_ros.physics.fine_structure`); the first one after a segment of
-        the network or a refined one starts from the dense state, down-sampled. A refined
-        floor segment is solved on its own (padded layout), its start's fine structure
-        decaying over it.
+        at a time. A floor segment that follows one continues from its coarse state and
+        fine part (run or not), so consecutive floor segments are LF's forecast over them
+        plus a fine part that relaxes, segment by segment, towards the one each segment's
+        loads sustain (:mod:`~thermal_piml_ros.physics.fine_structure`); the first one
+        after a segment of the network or a refined one starts from the dense state,
+        down-sampled. A refined floor segment is solved on its own (padded layout), its
+        start's fine structure relaxing over it.
 
         Returns (dense states (M, N) at bounds[1:], the nodalization of every segment).
         """
@@ -331,7 +334,7 @@ class PimlModel(ThermalModel):
             physics.check_stable(net, T)
             dense = solve_segment(net, separable_maps(self.sc, nod, net.n_pad), T, Q_seg[s],
                                   sub, self.increment(floored))   # floored: a refined floor
-            fine = fine_structure(physics, nod, T) if floored else None
+            fine = fine_structure(physics, nod, T, Q_seg[s]) if floored else None
             if fine is not None:
                 dense = fine.add_to(dense, np.cumsum(sub) * self.sc.solver.dt)
             if floored and floor_log is not None:
@@ -350,10 +353,11 @@ class PimlModel(ThermalModel):
         Solve a run of floor segments from segment ``s`` (its start scored ``score``).
 
         ``refined``: (segments,) bool, the segments whose loads the floor refines (they
-        end the run), or None. ``carry``: (coarse state, fine structure, start step) of the
-        floor stretch the run continues (the previous run's end), or None to start one
-        from ``T``: down-sampled, with ``T``'s fine structure decaying from there
-        (:mod:`~thermal_piml_ros.physics.fine_structure`).
+        end the run), or None. ``carry``: (coarse state, fine part, up-sampled coarse field)
+        at the end of the floor stretch the run continues (the previous run's end), or None
+        to start one from ``T``: down-sampled, its fine part relaxing from there. Segment by
+        segment the fine part relaxes towards the one the segment's loads sustain
+        (:func:`~thermal_piml_ros.physics.fine_structure.continued`).
 
         Fills ``out`` and ``nods`` for the segments kept; returns (next segment, its dense
         start, the carry of the stretch).
@@ -364,17 +368,27 @@ class PimlModel(ThermalModel):
         physics.check_stable(net, T)
         piece_end = np.cumsum(steps)
         if carry is None:
-            x0, fine, start = None, fine_structure(physics, nod, T), \
-                int(piece_end[first[s]] - steps[first[s]])
+            x0, F = None, fine_part(self.sc, nod, T)
+            Uc = T - F
         else:
-            x0, fine, start = carry
+            x0, F, Uc = carry
         dense, coarse = solve_fixed_segments(net, self.sc, T, Q_seg[run],
                                              [steps[first[j]:first[j + 1]] for j in run],
                                              self.increment(True), x0=x0)
-        if fine is not None:
-            dt = self.sc.solver.dt
-            dense = [fine.add_to(d, (piece_end[first[j]:first[j + 1]] - start) * dt)
-                     for d, j in zip(dense, run)]
+        dense, dt, carried = list(dense), self.sc.solver.dt, []
+        starts = np.stack([Uc] + [d[-1] for d in dense[:-1]])    # every segment's U c
+        G = quasi_steady(physics, nod, starts, Q_seg[run])
+        for i, j in enumerate(run):       # the fine part, segment by segment
+            fine = continued(physics, nod, F, starts[i], Q_seg[j], G[i])
+            Uc = dense[i][-1]
+            if fine is not None:
+                t = (piece_end[first[j]:first[j + 1]] - piece_end[first[j]] +
+                     steps[first[j]]) * dt
+                F = fine.at(t[-1])
+                dense[i] = fine.add_to(dense[i], t)
+            else:
+                F = np.zeros_like(F)
+            carried.append((F, Uc))
         ends = np.stack([d[-1] for d in dense])
         keep, scores = 1, [score]
         if len(run) > 1:                    # the starts of the run's later segments
@@ -393,7 +407,7 @@ class PimlModel(ThermalModel):
             nods.append(list(nod))
             if floor_log is not None:
                 floor_log.append((int(j), scores[i]))
-        return int(run[keep - 1]) + 1, ends[keep - 1], (coarse[keep - 1], fine, start)
+        return int(run[keep - 1]) + 1, ends[keep - 1], (coarse[keep - 1],) + carried[keep - 1]
 
     def increment(self, floored: bool) -> bool:
         """Return the solver output form: the network's, or the floor's (FLOOR_INCREMENT)."""
@@ -457,9 +471,13 @@ class PimlModel(ThermalModel):
             dense_decay_operator(self.physics)
             warm = [self.floor_nodalization] + ([] if self.refinement is None else
                                                 self.refinement.warm_nodalizations())
-            for nod in warm:        # the resampling maps and LU factors of the fine part
+            for nod in warm:    # the resampling maps, (L U)^-1 and responses of the fine part
                 load_downsampler(self.sc, tuple(nod))
                 coarse_weights(self.sc, tuple(nod))
+                for s, n in enumerate(nod):
+                    surface_response(self.physics, s, int(n))
+            dense_decay_operator(self.physics).power(np.full(N, DEFAULT_TEMPERATURE_K),
+                                                     np.zeros(N))
 
 
 def round_nodes(nodes, n_min: int, n_max: int) -> np.ndarray:

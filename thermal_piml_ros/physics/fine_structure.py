@@ -28,36 +28,62 @@ identity: both maps interpolate.)
 
 LF's output form ``U T_c`` drops ``F0`` at once; the increment form of the PIML networks
 keeps it unchanged for ever. The physics floor (:mod:`~thermal_piml_ros.models.piml`)
-keeps it and lets it decay as the dense model would: each surface s at the Rayleigh
-quotient of ``F0`` under the dense operator linearized at ``T0``,
+keeps it and relaxes it towards the fine structure that the segment's loads sustain.
 
-    lambda_s = sum_{i in s} F_i ((K F)_i + 4 sigma r_i T_i^3 F_i) / sum_{i in s} C_i F_i^2
+**The quasi-steady fine structure** ``G``: with the coarse field ``U c`` given, the fine
+part that is in equilibrium under the dense model. Per surface (surfaces do not conduct to
+each other), linearized about ``U c``: ``C_i dT_i/dt = p_i(U c) - (A F)_i`` with ``p`` the
+dense model's net power per node at ``U c`` (loads, conduction, emission and exchange:
+:func:`~thermal_piml_ros.physics.explicit_solver.power` on the dense network) and
+``A = K_s + diag(4 sigma r_i T^3)`` (the surface's conduction and radiative loss). The fine
+part is in equilibrium when the rate ``C^-1 (p - A F)`` is an up-sampled field (the coarse
+cells warm or cool as a whole):
+
+    A G + C U mu = p,    L G = 0        (one KKT system per surface; mu: the coarse rates)
+
+whose solution is linear in ``p``: ``G = R_s(T) p``. ``R_s`` is built once per surface and
+node count at temperature levels ``LEVEL_RATIO`` apart (the radiative term at the level;
+between two levels ``R_s p`` is interpolated in ``T^3`` at the surface's mean
+temperature), so a request only multiplies with numpy. At a steady state of the dense
+model ``G`` is its fine part, to the linearization (``test/unit/test_fine_structure.py``).
+
+**The relaxation**: each surface s at the Rayleigh quotient of ``D = F0 - G`` under the
+dense operator linearized at the state,
+
+    lambda_s = sum_{i in s} D_i ((K D)_i + 4 sigma r_i T_i^3 D_i) / sum_{i in s} C_i D_i^2
 
 with ``K`` the dense conduction matrix (stencil and conductors, power = -K T), ``sigma
 r_i`` the node's radiative loss coefficient (``Operator.rad_diag``), ``C_i`` its heat
 capacity; the exchange between nodes is left out. For a pattern that is one conduction
-mode of the dense mesh, ``lambda_s`` is that mode's decay rate exactly
-(``test/unit/test_fine_structure.py``). The state at time t after the start is then
+mode of the dense mesh, ``lambda_s`` is that mode's decay rate exactly. Over a segment
+with constant loads, ``t`` after its start,
 
-    T(t) = U T_c(t) + F0 exp(-lambda_s t)
+    T(t) = U T_c(t) + G + (F0 - G) exp(-lambda_s t)
 
-which keeps the start's fine structure at first and is LF's output form once it has
-decayed (tens of seconds to a few minutes on the default spacecraft). A surface whose
-fine structure is below :data:`FINE_TOLERANCE_K` everywhere (e.g. a uniform start:
-rounding only) carries none, so such a start is LF's solve bit for bit.
+which keeps the start's fine structure at first and tends to the one the loads sustain
+(tens of seconds to a few minutes on the default spacecraft); the next segment starts
+from the fine part reached (:meth:`FineStructure.at`) and its own loads
+(:func:`continued`). A surface whose ``F0`` and ``G`` are below :data:`FINE_TOLERANCE_K`
+everywhere carries none (e.g. a surface at the dense count).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 import functools
 
+import jax
 import numpy as np
 from scipy import sparse
-from thermal_piml_ros.physics.network import conduction_matrix
+from thermal_piml_ros.physics import explicit_solver
+from thermal_piml_ros.physics.network import conduction_matrix, Network
+from thermal_piml_ros.physics.physical_bounds import physical_bounds
 from thermal_piml_ros.physics.resampling import temperature_downsampler, upsampler
 from thermal_piml_ros.radiation.view_factors import node_surface
 
 FINE_TOLERANCE_K = 1e-6
+LEVEL_RATIO = 1.1           # the temperature levels of the quasi-steady response
+LEVEL_MIN_K = 10.0          # the lowest level (below it the radiative term is negligible)
+_power = jax.jit(explicit_solver.power)
 
 
 @dataclass(frozen=True)
@@ -69,6 +95,14 @@ class DenseDecayOperator:
     capacity: np.ndarray        # (N,) C_i, J/K
     owner: np.ndarray           # (N,) surface index of every node
     n_surfaces: int
+    network: Network            # the dense fixed network (the net power of the forcing)
+    levels: np.ndarray          # (J,) K, the temperature levels of the quasi-steady response
+
+    def power(self, T, Q) -> np.ndarray:
+        """Return the dense model's net heat flow into every node at ``T`` (N,) K, (N,) W."""
+        net = self.network
+        return net.to_external(np.asarray(_power(net.op, net.to_internal(T, 1.0),
+                                                 net.to_internal(Q))))
 
 
 @functools.lru_cache(maxsize=8)
@@ -77,22 +111,31 @@ def dense_decay_operator(physics) -> DenseDecayOperator:
     sc = physics.sc
     net = physics.network(sc.dense_nodalization, 'fixed')
     K = sparse.csr_matrix(conduction_matrix(sc, sc.dense_nodalization))
+    t_max = physical_bounds(sc).max_k
+    levels = LEVEL_MIN_K * LEVEL_RATIO ** np.arange(
+        int(np.ceil(np.log(max(t_max, LEVEL_MIN_K) / LEVEL_MIN_K) / np.log(LEVEL_RATIO))) + 1)
     return DenseDecayOperator(K, net.to_external(np.asarray(net.op.rad_diag, float)),
                               1.0 / net.to_external(np.asarray(net.op.inv_c, float)),
-                              node_surface(sc), len(sc.surfaces))
+                              node_surface(sc), len(sc.surfaces), net, levels)
 
 
 @dataclass(frozen=True)
 class FineStructure:
-    """``F0`` (N,) K and the decay rate of every node (its surface's ``lambda_s``), 1/s."""
+    """
+    The fine part over one segment, its start and its quasi-steady end.
+
+    ``F0`` (N,) K at its start, ``G`` (N,) K the quasi-steady one under its loads, and the
+    decay rate of every node (its surface's ``lambda_s``), 1/s.
+    """
 
     F0: np.ndarray
+    G: np.ndarray
     rate: np.ndarray
 
     def at(self, t_s):
-        """Return the fine structure after ``t_s`` s: (N,) for a number, (K, N) for (K,)."""
+        """Return the fine part ``t_s`` s into the segment: (N,) for a number, (K, N) for (K,)."""
         t = np.asarray(t_s, float)
-        return self.F0 * np.exp(-np.multiply.outer(t, self.rate))
+        return self.G + (self.F0 - self.G) * np.exp(-np.multiply.outer(t, self.rate))
 
     def add_to(self, dense, t_s):
         """Return ``dense`` (N,) or (K, N) plus :meth:`at` ``t_s``, floored at 0 K."""
@@ -132,19 +175,101 @@ def decay_rates(op: DenseDecayOperator, F, T0) -> np.ndarray:
     return np.where(den_s > 0, np.maximum(num_s, 0.0) / np.where(den_s > 0, den_s, 1.0), 0.0)
 
 
-def fine_structure(physics, nodalization: tuple, T0) -> FineStructure | None:
+@functools.lru_cache(maxsize=512)
+def surface_response(physics, surface: int, count: int) -> np.ndarray | None:
     """
-    Return the :class:`FineStructure` of dense ``T0`` (N,) at ``nodalization``, or None.
+    Return the (J, n_s, n_s) quasi-steady responses ``R_s`` of a surface at ``count`` nodes.
 
-    None when no surface's fine structure reaches :data:`FINE_TOLERANCE_K` (module
-    docstring).
+    One per temperature level of :class:`DenseDecayOperator` (module docstring); None at
+    the dense count (no fine part). Built once (warm-up builds the floor's).
+    """
+    sc = physics.sc
+    if int(count) == sc.dense_nodalization[surface]:
+        return None
+    op = dense_decay_operator(physics)
+    nod = list(sc.dense_nodalization)
+    nod[surface] = int(count)
+    nod = sc.check_nodalization(tuple(nod))
+    i = np.arange(sc.dense_offsets[surface], sc.dense_offsets[surface + 1])
+    off = sc.offsets(nod)
+    j = np.arange(off[surface], off[surface + 1])
+    L = temperature_downsampler(sc, nod)[np.ix_(j, i)]
+    W = op.capacity[i, None] * upsampler(sc, nod)[np.ix_(i, j)]
+    K = op.K[i][:, i].toarray()
+    n, m = len(i), len(j)
+    out = np.empty((len(op.levels), n, n))
+    for k, T in enumerate(op.levels):
+        M = np.zeros((n + m, n + m))
+        M[:n, :n] = K + np.diag(4.0 * op.rad_loss[i] * T ** 3)
+        M[:n, n:], M[n:, :n] = W, L
+        out[k] = np.linalg.inv(M)[:n, :n]
+    out.setflags(write=False)
+    return out
+
+
+def quasi_steady(physics, nodalization: tuple, Uc, Q) -> np.ndarray:
+    """
+    Return the quasi-steady fine part ``G`` K of coarse fields ``Uc`` under loads ``Q``.
+
+    ``Uc`` (N,) or (B, N) K: up-sampled coarse fields (no fine part); ``Q`` the same shape,
+    W: the dense loads. ``G`` has their shape. See the module docstring.
     """
     sc = physics.sc
     op = dense_decay_operator(physics)
-    F = fine_part(sc, nodalization, T0)
+    single = np.ndim(Uc) == 1
+    Uc = np.atleast_2d(np.asarray(Uc, float))
+    Q = np.broadcast_to(np.asarray(Q, float), Uc.shape)
+    # row by row: a stacked call rounds the float32 radiation term differently
+    p = np.stack([op.power(u, q) for u, q in zip(Uc, Q)])
+    off = sc.dense_offsets
+    cubes = op.levels ** 3
+    x = (np.add.reduceat(Uc, off[:-1], axis=1) / np.diff(off)) ** 3    # (B, S) mean T^3
+    k = np.clip(np.searchsorted(cubes, x) - 1, 0, len(cubes) - 2)
+    w = np.clip((x - cubes[k]) / (cubes[k + 1] - cubes[k]), 0.0, 1.0)[..., None]
+    G = np.zeros_like(Uc)
+    for s, n in enumerate(nodalization):
+        R = surface_response(physics, s, int(n))
+        if R is None:
+            continue
+        cols = slice(off[s], off[s + 1])
+        if len(G) == 1:
+            ps, ws, level = p[0, cols], w[0, s, 0], k[0, s]
+            G[0, cols] = (1.0 - ws) * (R[level] @ ps) + ws * (R[level + 1] @ ps)
+            continue
+        for level in np.unique(k[:, s]):          # few levels: the rows of one level at once
+            rows = np.flatnonzero(k[:, s] == level)
+            ps, ws = p[rows, cols], w[rows, s]
+            G[rows, cols] = (1.0 - ws) * (ps @ R[level].T) + ws * (ps @ R[level + 1].T)
+    return G[0] if single else G
+
+
+def continued(physics, nodalization: tuple, F0, Uc, Q, G=None) -> FineStructure | None:
+    """
+    Return the :class:`FineStructure` of a segment that starts at ``Uc + F0`` with loads Q.
+
+    ``F0`` (N,) K: the fine part the segment starts with (``L F0 = 0``), e.g. the end of
+    the segment before (:meth:`FineStructure.at`); ``Uc`` (N,) K: the up-sampled coarse
+    field; ``G``: its :func:`quasi_steady` if computed already. None when no surface's
+    ``F0`` or ``G`` reaches :data:`FINE_TOLERANCE_K`.
+    """
+    op = dense_decay_operator(physics)
+    F0 = np.asarray(F0, float)
+    G = quasi_steady(physics, nodalization, Uc, Q) if G is None else np.asarray(G, float)
     big = np.zeros(op.n_surfaces, bool)
-    np.logical_or.at(big, op.owner, np.abs(F) > FINE_TOLERANCE_K)
+    np.logical_or.at(big, op.owner, np.maximum(np.abs(F0), np.abs(G)) > FINE_TOLERANCE_K)
     if not big.any():
         return None
-    F = np.where(big[op.owner], F, 0.0)
-    return FineStructure(F, decay_rates(op, F, T0)[op.owner])
+    keep = big[op.owner]
+    F0, G = np.where(keep, F0, 0.0), np.where(keep, G, 0.0)
+    return FineStructure(F0, G, decay_rates(op, F0 - G, np.asarray(Uc, float) + F0)[op.owner])
+
+
+def fine_structure(physics, nodalization: tuple, T0, Q) -> FineStructure | None:
+    """
+    Return the :class:`FineStructure` of a segment from dense ``T0`` (N,) with loads Q, or None.
+
+    ``F0 = (I - P) T0`` (module docstring); then :func:`continued`.
+    """
+    T0 = np.asarray(T0, float)
+    F = fine_part(physics.sc, nodalization, T0)
+    return continued(physics, nodalization, F, T0 - F, Q)
