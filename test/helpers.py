@@ -184,3 +184,32 @@ def orbit_samples(sc, betas, angles):
             sun = np.clip(np.cos(th - phase), 0.0, None) * np.cos(b)
             Q.append(mesh.areas * (100.0 + 300.0 * sun + 40.0 * np.sin(b)))
     return np.array(T0), np.array(Q)
+
+
+def floor_segment_reference(physics, net, x, F, Uc, Q, pieces):
+    """
+    One physics-floor segment by the numpy functions, piece by piece (the XLA path's reference).
+
+    ``net``: the floor's fixed network; ``x`` (P,) its internal coarse state, ``F`` and
+    ``Uc`` (N,) the fine part and ``U x`` at the start; ``Q`` (N,) the loads; ``pieces``:
+    solver steps. Returns (dense (K, N), x, F, Uc at the end), as
+    :func:`thermal_piml_ros.physics.floor_segments.solve_floor_segments` per segment.
+    """
+    from thermal_piml_ros.physics import explicit_solver as solver
+    from thermal_piml_ros.physics.coarse_correction import heat_balance_correction
+    from thermal_piml_ros.physics.fine_structure import continued
+    from thermal_piml_ros.physics.resampling import load_downsampler, upsampler
+    sc, nod = physics.sc, tuple(net.nodalization)
+    t = np.cumsum(pieces) * sc.solver.dt
+    fine = continued(physics, nod, F, Uc, Q)
+    F_end = np.zeros(sc.n_dense) if fine is None else fine.at(t[-1])
+    tau = heat_balance_correction(physics, net, x, Uc + F_end, Q)
+    q = net.to_internal(load_downsampler(sc, nod) @ Q) + tau
+    U = upsampler(sc, nod)
+    xs = []
+    for n in pieces:
+        x = np.asarray(solver.rollout_jit(net.op, x, q, int(n)))
+        xs.append(x)
+    coarse = np.maximum(net.to_external(np.stack(xs)) @ U.T, 0.0)
+    dense = coarse if fine is None else np.maximum(coarse + fine.at(t), 0.0)
+    return dense, x, F_end, coarse[-1]

@@ -25,7 +25,7 @@ The fast inference paths equal the reference paths (float reassociation only).
 """
 import json
 
-from helpers import REPO_ROOT
+from helpers import floor_segment_reference, REPO_ROOT
 import numpy as np
 import pytest
 from thermal_piml_ros.estimation import forecast as F
@@ -35,7 +35,7 @@ from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.physics import explicit_solver as solver
 from thermal_piml_ros.physics.embedded_model import (_on_device, coarse_inputs, dense_output,
                                                      PhysicsSolver)
-from thermal_piml_ros.physics.fine_structure import continued, fine_structure
+from thermal_piml_ros.physics.fine_structure import fine_structure
 from thermal_piml_ros.physics.network import build_network
 from thermal_piml_ros.physics.segment_solver import separable_maps, solve_segment
 import torch
@@ -170,7 +170,7 @@ def reference_chain(model, T0, Q_seg, bounds, seg_bounds):
     """
     sc = model.sc
     T, out, nods = np.asarray(T0, float), [], []
-    carry = None            # the coarse end of a floor segment at the floor nodalization
+    carry = None            # (x, F, U x) at the end of a floor segment, numpy's
     for s in range(len(seg_bounds) - 1):
         a, b = seg_bounds[s], seg_bounds[s + 1]
         ends = bounds[(bounds > a) & (bounds <= b)]
@@ -185,21 +185,24 @@ def reference_chain(model, T0, Q_seg, bounds, seg_bounds):
             nod_rows, shift = model.choose_reference(T[None], Q_seg[s][None])
             nod, increment = tuple(int(n) for n in nod_rows[0]), model.cfg.increment
             net = reference_network(model.physics, nod)
+        pieces = np.diff(np.concatenate([[a], ends]))
+        if floored and nod == model.floor_nodalization:   # a floor segment, numpy's
+            if carry is None:       # a floor stretch starts here
+                carry = model.floor_start(net, T)
+            dense, *carry = floor_segment_reference(model.physics, net, *carry, Q_seg[s],
+                                                    pieces)
+            out.append(dense)
+            T = dense[-1]
+            nods.append(list(nod))
+            continue
+        carry = None
         T0c, Qc = coarse_inputs(sc, nod, T, Q_seg[s])
-        at_floor = floored and nod == model.floor_nodalization
-        if at_floor and carry is not None:      # the floor stretch goes on: its fine part
-            x, F, Uc = carry
-            fine = continued(model.physics, nod, F, Uc, Q_seg[s])
-        else:       # a floor stretch starts here, from T's fine part
-            x = net.to_internal(T0c, 1.0)
-            fine = fine_structure(model.physics, nod, T, Q_seg[s]) if floored else None
-        res = []
-        for n in np.diff(np.concatenate([[a], ends])):
+        fine = fine_structure(model.physics, nod, T, Q_seg[s]) if floored else None
+        x, res = net.to_internal(T0c, 1.0), []
+        for n in pieces:
             x = np.asarray(solver.rollout_jit(net.op, x, net.to_internal(Qc), int(n)))
             res.append(x)
         dense = dense_output(sc, nod, T, T0c, net.to_external(np.stack(res)), increment)
-        F_end = np.zeros(sc.n_dense) if fine is None else fine.at((b - a) * sc.solver.dt)
-        carry = (x, F_end, dense[-1]) if at_floor else None    # the next floor segment goes on
         if fine is not None:
             dense = np.maximum(dense + fine.at((ends - a) * sc.solver.dt), 0.0)
         if shift is not None:       # PIML-AS: in proportion to the time elapsed in the segment

@@ -20,7 +20,7 @@ concentrated loads, its storage, and PIML-A's floor with a local load on the opt
 (no radiation between nodes here: the conduction and the load placement are what is
 compared).
 """
-from helpers import no_radiation_physics, orbit_samples, REPO_ROOT
+from helpers import floor_segment_reference, no_radiation_physics, orbit_samples, REPO_ROOT
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
@@ -31,6 +31,7 @@ from thermal_piml_ros.models.novelty import NoveltyScore
 from thermal_piml_ros.models.piml import floor_nodalization
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.physics.embedded_model import batch_surface_stats
+from thermal_piml_ros.physics.fine_structure import fine_structure
 
 MODELS = REPO_ROOT / 'models'
 PATCH = np.array([11, 12, 21, 22])        # a 2 x 2 block of a 10 x 10 surface
@@ -152,8 +153,9 @@ def test_a_local_load_on_the_floor_solves_the_bench_dense_and_says_so(
     want = np.array(lf)
     want[bench] = sc.dense_nodalization[bench]
     assert pred.nodalization == tuple(int(n) for n in want)
-    assert np.array_equal(pred.temperatures_K,
-                          physics.solve(T0, Q, pred.nodalization, 300.0, layout='padded'))
+    want = physics.solve(T0, Q, pred.nodalization, 300.0, layout='padded')  # LF's output form
+    fine = fine_structure(physics, pred.nodalization, T0, Q)
+    assert np.array_equal(pred.temperatures_K, want if fine is None else fine.add_to(want, 300.0))
     assert 'physics floor (lf nodalization, no shift; dense mesh on optical_bench: load ' \
         'beyond training)' in pred.floor_note
     assert piml_a.floor_note(T0, Q) == pred.floor_note
@@ -163,11 +165,13 @@ def test_a_local_load_on_the_floor_solves_the_bench_dense_and_says_so(
                      batch_surface_stats(sc, hf[None])[0, 1, bench])
            for k, v in (('refined', pred.temperatures_K), ('lf', lf_pred))}
     assert err['refined'] < 0.25 * err['lf'] and err['lf'] > 1.0     # the bench's maximum
-    # without the local load the floor is LF's own solve, bit for bit
+    # without the local load the floor is one floor segment at LF's nodalization
     plain = piml_a.predict(T0, train[1][0], 300.0)
     assert plain.nodalization == lf and 'dense mesh' not in plain.floor_note
-    assert np.array_equal(plain.temperatures_K, create_model('lf', physics).predict(
-        T0, train[1][0], 300.0).temperatures_K)
+    net = physics.network(lf, 'fixed')
+    want = floor_segment_reference(physics, net, *piml_a.floor_start(net, T0), train[1][0],
+                                   [3000])[0][-1]
+    np.testing.assert_allclose(plain.temperatures_K, want, rtol=1e-9, atol=1e-9)
 
 
 def test_a_batch_refines_only_its_rows_with_the_local_load(physics, sc, lf, train, piml_a):

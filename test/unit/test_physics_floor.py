@@ -21,7 +21,7 @@ checkpoints of the source tree (models/).
 """
 import logging
 
-from helpers import no_radiation_physics, orbit_samples, REPO_ROOT
+from helpers import floor_segment_reference, no_radiation_physics, orbit_samples, REPO_ROOT
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
@@ -33,9 +33,7 @@ from thermal_piml_ros.models.novelty import NoveltyScore, SHIFT_FULL_QUANTILE
 from thermal_piml_ros.models.piml import floor_nodalization
 from thermal_piml_ros.models.registry import create_model
 from thermal_piml_ros.node.diagnostics import health_status, HealthInfo
-from thermal_piml_ros.physics.fine_structure import continued, fine_part, fine_structure
-from thermal_piml_ros.physics.resampling import temperature_downsampler
-from thermal_piml_ros.physics.segment_solver import SEGMENT_RUN
+from thermal_piml_ros.physics.fine_structure import fine_part
 
 MODELS = REPO_ROOT / 'models'
 
@@ -99,9 +97,10 @@ def test_above_the_threshold_the_prediction_is_the_floor_solve_and_says_so(
     lf = floor_nodalization(sc, floored.cfg, 'lf')
     assert lf == create_model('lf', physics).nodalization
     pred = floored.predict(T0, Q, 50.0)
-    want = create_model('lf', physics).predict(T0, Q, 50.0).temperatures_K
+    net = physics.network(lf, 'fixed')
+    want = floor_segment_reference(physics, net, *floored.floor_start(net, T0), Q, [500])[0][-1]
     assert pred.nodalization == lf
-    assert np.array_equal(pred.temperatures_K, want)       # LF's solve, bit for bit
+    np.testing.assert_allclose(pred.temperatures_K, want, rtol=1e-9, atol=1e-9)  # a floor segment
     assert pred.floor_note == floored.floor_note(T0, Q) != ''
     assert not np.array_equal(bare.predict(T0, Q, 50.0).temperatures_K, want)
 
@@ -115,7 +114,7 @@ def test_above_the_threshold_the_prediction_is_the_floor_solve_and_says_so(
     res = run_prediction(ms, model=name, horizon_s=50.0, initial_temperatures_k=T0,
                          loads_w=Q, beta_deg=0.0, orbit_angle_deg=0.0, default_model=name,
                          default_horizon_s=50.0, current_estimate=None, orbit_loads=None)
-    assert res.nodalization == lf and np.array_equal(res.temperatures_k, want)
+    assert res.nodalization == lf and np.array_equal(res.temperatures_k, pred.temperatures_K)
     assert res.message.startswith(f'{name}: input outside training data (novelty ')
     assert 'physics floor (lf nodalization, no shift)' in res.message
     assert '\n' not in res.message
@@ -154,8 +153,7 @@ def test_a_batch_floors_only_its_rows_outside_the_data(physics, train, models):
     out, nods = floored.predict_batch(T0, Q, 50.0)
     np.testing.assert_allclose(out[0], bare.predict_batch(T0[:1], Q[:1], 50.0)[0][0],
                                rtol=0, atol=1e-9)   # the batch solver: single solves to 1e-9
-    assert np.array_equal(out[1], create_model('lf', physics).predict(T0h, Qh, 50.0)
-                          .temperatures_K)
+    assert np.array_equal(out[1], floored.predict(T0h, Qh, 50.0).temperatures_K)
     assert nods[1] == floored.floor_nodalization
 
 
@@ -173,49 +171,43 @@ def test_a_forecast_floors_per_segment_and_names_the_nodalization_used(
     assert res.nodalizations[0] == list(floored.floor_nodalization)
 
 
-def test_a_forecast_on_the_floor_throughout_is_lfs_forecast_plus_the_relaxing_fine_part(
+def test_a_forecast_on_the_floor_throughout_chains_floor_segments_from_the_start(
         physics, train, models):
     """
-    Carry LF's coarse state over consecutive floor segments, and the fine part.
+    Carry the floor's coarse state and fine part from one floor segment to the next.
 
-    No re-down-sampling between segments; segment by segment the fine part relaxes from
-    where the last one ended towards the one the segment's loads sustain.
+    No re-down-sampling between segments: the forecast equals the floor segments of the
+    numpy reference chained from the start (a rough one, which re-down-sampling the
+    up-sampled state at a segment start would move), and differs from LF's.
     """
     _, floored = models['piml-a']
     sc = physics.sc
     nod = floored.floor_nodalization
     Q = hot_start(sc, train)[1]
-    # a rough start: re-down-sampling the up-sampled state at a segment start would move it
     T0 = np.random.default_rng(0).uniform(300.0, 380.0, sc.n_dense)
 
     def loads(beta, angle):       # the loads change every segment, as along an orbit
         return Q * (1.0 + 0.3 * np.sin(np.radians(angle))), False
-    # beta 90: no eclipse edge, so LF's pieces are the 50 s segments too
+    # beta 90: no eclipse edge, so the pieces are the 50 s segments
     args = {'initial_temperatures_k': T0, 'beta_deg': 90.0, 'orbit_angle_deg': 0.0,
             'horizon_s': 2000.0, 'output_interval_s': 50.0, 'orbit_loads': loads,
             'limits': {}, 'want_dense': True}
     res = forecast(floored, **args)
     lf = forecast(create_model('lf', physics), **args)
-    assert len(res.nodalizations) == 40 > 2 * SEGMENT_RUN       # several runs, carried over
+    assert len(res.nodalizations) == 40
     assert all(n == list(nod) for n in res.nodalizations)
     assert res.times_s[0] == 0.0 and np.array_equal(res.temperatures_k[0], T0)
     Q_seg = piece_loads(sc, res.times_s, beta_deg=90.0, angle0_deg=0.0, schedule=(),
                         orbit_loads=loads)
-    F = fine_part(sc, nod, T0)
+    net = physics.network(nod, 'fixed')
+    state = floored.floor_start(net, T0)
     for k in range(1, len(res.times_s)):          # one 50 s segment per output
-        start = T0 - F if k == 1 else lf.temperatures_k[k - 1]
-        fine = continued(physics, nod, F, start, Q_seg[k - 1])
-        np.testing.assert_allclose(res.temperatures_k[k], fine.add_to(lf.temperatures_k[k], 50.0),
-                                   rtol=0, atol=1e-9)
-        F = fine.at(50.0)
-    # the floor adds fine parts only: the coarse mesh sees LF's forecast
-    L = temperature_downsampler(sc, nod)
-    np.testing.assert_allclose((res.temperatures_k - lf.temperatures_k)[1:] @ L.T, 0.0,
-                               rtol=0, atol=1e-9)
-    assert np.max(np.abs(res.temperatures_k[1] - lf.temperatures_k[1])) > 1.0
+        dense, *state = floor_segment_reference(physics, net, *state, Q_seg[k - 1], [500])
+        np.testing.assert_allclose(res.temperatures_k[k], dense[-1], rtol=1e-9, atol=1e-9)
+    assert np.max(np.abs(res.temperatures_k[1:] - lf.temperatures_k[1:])) > 1.0
 
 
-def test_a_floor_prediction_is_lfs_plus_the_relaxing_fine_part_that_never_piles_up(
+def test_a_floor_prediction_is_one_floor_segment_and_never_piles_up_fine_structure(
         physics, train, models):
     _, floored = models['piml-a']
     sc = physics.sc
@@ -223,16 +215,18 @@ def test_a_floor_prediction_is_lfs_plus_the_relaxing_fine_part_that_never_piles_
     Q = hot_start(sc, train)[1]
     T0 = 320.0 + 15.0 * np.sin(np.arange(sc.n_dense) * 0.7)    # rough: outside the data
     assert floored.floor_note(T0, Q) != ''
-    lf = create_model('lf', physics)
-    fine = fine_structure(physics, nod, T0, Q)
+    net = physics.network(nod, 'fixed')
     for h in (0.0, 50.0):
-        np.testing.assert_allclose(
-            floored.predict(T0, Q, h).temperatures_K,
-            np.maximum(lf.predict(T0, Q, h).temperatures_K + fine.at(h), 0.0), rtol=0, atol=1e-9)
-    # chained predictions: the fine part of each output is the one the rule gives; the
+        want, _, F_end, _ = floor_segment_reference(physics, net, *floored.floor_start(net, T0),
+                                                    Q, [int(round(h / sc.solver.dt))])
+        np.testing.assert_allclose(floored.predict(T0, Q, h).temperatures_K, want[-1],
+                                   rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(floored.predict(T0, Q, 0.0).temperatures_K, T0, rtol=0,
+                               atol=1e-9)                   # no jump at the start
+    # chained predictions: the fine part of each output is the segment's own; the
     # up-sampling of the coarse solve adds none
     T1 = floored.predict(T0, Q, 50.0).temperatures_K
-    np.testing.assert_allclose(fine_part(sc, nod, T1), fine.at(50.0), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fine_part(sc, nod, T1), F_end, rtol=0, atol=1e-9)
 
 
 @settings(max_examples=30, deadline=None)

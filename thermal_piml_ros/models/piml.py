@@ -24,19 +24,22 @@ per surface.
 (:class:`~.novelty.NoveltyScore`, fitted on the training split) has every request scored
 in :meth:`PimlModel.choose`. A request whose score is above the score's threshold is
 outside the training data: it is solved at the *floor nodalization* (:data:`FLOOR_KINDS`;
-default :data:`DEFAULT_FLOOR`, LF's) in LF's output form (:data:`FLOOR_INCREMENT`) with
-no shift, plus a fine part that relaxes from the start's towards the one the loads
-sustain under the dense model (:mod:`~thermal_piml_ros.physics.fine_structure`), and the
-caller is told
+default :data:`DEFAULT_FLOOR`, LF's) with no shift, as *floor segments*
+(:mod:`~thermal_piml_ros.physics.floor_segments`): the nodalization's fixed network with
+its heat balance corrected to the dense model's at the segment start
+(:mod:`~thermal_piml_ros.physics.coarse_correction`), up-sampled, plus a fine part that
+relaxes from the start's towards the one the loads sustain under the dense model
+(:mod:`~thermal_piml_ros.physics.fine_structure`); the caller is told
 (:meth:`PimlModel.floor_note`). A checkpoint's :class:`~.floor_refinement.FloorRefinement`
 gives a surface whose load the floor nodalization cannot place the dense count (padded
-layout; the other surfaces keep the floor's counts). Below the threshold the PIML-AS shift
+layout, LF's output form plus the fine part, no correction; the other surfaces keep the
+floor's counts). Below the threshold the PIML-AS shift
 is scaled by :meth:`~.novelty.NoveltyScore.shift_factor` (1 inside the data, 0 at the
 threshold).
 Forecasts decide per 50 s segment (:meth:`PimlModel.chain_segments`), so a forecast
 leaves the floor when its state returns to the data; consecutive floor segments carry the
-floor's coarse state and fine part, so a forecast on the floor throughout is LF's
-forecast plus that fine part, relaxing segment by segment.
+floor's coarse state and fine part, so a forecast on the floor throughout is the floor
+segments chained from its start.
 """
 from __future__ import annotations
 
@@ -51,14 +54,14 @@ from thermal_piml_ros.models.base import Prediction, ThermalModel
 from thermal_piml_ros.models.physical import LF_NODES
 from thermal_piml_ros.models.transfer_net import Featurizer, TransferInference, TransferNet
 from thermal_piml_ros.physics.batch_solver import BatchSolver, solve_one
+from thermal_piml_ros.physics.coarse_correction import coarse_state
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
-from thermal_piml_ros.physics.fine_structure import (coarse_weights, continued,
-                                                     dense_decay_operator, fine_part,
-                                                     fine_structure, quasi_steady,
+from thermal_piml_ros.physics.fine_structure import (coarse_weights, dense_decay_operator,
+                                                     fine_part, fine_structure,
                                                      surface_response)
+from thermal_piml_ros.physics.floor_segments import floor_constants, solve_floor_segments
 from thermal_piml_ros.physics.resampling import load_downsampler
-from thermal_piml_ros.physics.segment_solver import (SEGMENT_RUN, separable_maps,
-                                                     solve_fixed_segments, solve_segment)
+from thermal_piml_ros.physics.segment_solver import separable_maps, solve_segment
 import torch
 
 WARM_NODALIZATIONS = 256    # networks built by PimlModel.warm_up (most frequent first)
@@ -70,12 +73,10 @@ ROUND_MARGIN = 1e-3
 # docs/learning.md.
 FLOOR_KINDS = ('lf', 'n_max', 'dense')
 DEFAULT_FLOOR = 'lf'
-# The floor solves in LF's output form (the coarse solution up-sampled), not the increment
-# form of the network (T0 + U (T_c - L T0), which keeps T0's fine structure unchanged): a
-# prediction in LF's fixed layout (bit for bit the fixed model at that nodalization), a
-# forecast's runs of floor segments in that layout too (segment_solver.solve_fixed_segments).
-# To that it adds a fine part (physics/fine_structure.py): the start's at first, relaxing
-# towards the one the loads sustain under the dense model.
+# A refined floor nodalization solves in LF's output form (the coarse solution up-sampled),
+# not the increment form of the network (T0 + U (T_c - L T0), which keeps T0's fine
+# structure unchanged), and adds the relaxing fine part (physics/fine_structure.py); at the
+# floor nodalization itself the floor segments (physics/floor_segments.py) do both.
 FLOOR_INCREMENT = False
 
 
@@ -261,17 +262,25 @@ class PimlModel(ThermalModel):
         Return (B, N) with the floor's solve in the ``rows`` (bool (B,)) of dense T0, Q (B, N).
 
         ``nods``: the rows' nodalizations. One request at a time (a stacked rollout differs
-        from single ones in the float32 radiation term), in LF's output form: at the floor
-        nodalization LF's solve (fixed layout), refined ones in the padded layout; plus the
-        start's fine structure relaxed over the horizon towards the one the loads sustain
+        from single ones in the float32 radiation term). At the floor nodalization one floor
+        segment (:mod:`~thermal_piml_ros.physics.floor_segments`: LF's network, its heat
+        balance corrected, plus the fine part); refined ones in LF's output form (padded
+        layout) plus the start's fine structure relaxed over the horizon towards the one
+        the loads sustain
         (:mod:`~thermal_piml_ros.physics.fine_structure`).
         """
         out = np.zeros_like(T0)
-        t = self.physics.n_steps(horizon_s) * self.sc.solver.dt
+        steps = self.physics.n_steps(horizon_s)
+        t = steps * self.sc.solver.dt
         for i in np.flatnonzero(rows):
             nod = tuple(nods[i])
-            layout = 'fixed' if nod == self.floor_nodalization else 'padded'
-            out[i] = self.physics.solve(T0[i], Q[i], nod, horizon_s, layout=layout)
+            if nod == self.floor_nodalization:
+                net = self.physics.network(nod, 'fixed')
+                self.physics.check_stable(net, T0[i])
+                out[i] = solve_floor_segments(self.physics, net, *self.floor_start(net, T0[i]),
+                                              Q[i][None], [[steps]])[0][0][-1]
+                continue
+            out[i] = self.physics.solve(T0[i], Q[i], nod, horizon_s, layout='padded')
             fine = fine_structure(self.physics, nod, T0[i], Q[i])
             if fine is not None:
                 out[i] = fine.add_to(out[i], t)
@@ -289,19 +298,16 @@ class PimlModel(ThermalModel):
         in it (all of it at its end). ``floor_log``: if given, receives one (segment,
         novelty score) per segment that took the physics floor.
 
-        Segments on the floor come in runs: from a floored segment, up to
-        :data:`~.segment_solver.SEGMENT_RUN` of them are solved in one call
-        (:func:`~.segment_solver.solve_fixed_segments`); the novelty of the state at every
-        later segment start in the run is scored at once, and the run is kept up to the
-        first segment that starts inside the training data or whose loads the floor
-        refines. The chain goes on from there, so the decisions are those of one segment
-        at a time. A floor segment that follows one continues from its coarse state and
-        fine part (run or not), so consecutive floor segments are LF's forecast over them
-        plus a fine part that relaxes, segment by segment, towards the one each segment's
-        loads sustain (:mod:`~thermal_piml_ros.physics.fine_structure`); the first one
-        after a segment of the network or a refined one starts from the dense state,
-        down-sampled. A refined floor segment is solved on its own (padded layout), its
-        start's fine structure relaxing over it.
+        Segments on the floor come in runs (:meth:`_floor_run`): from a floored segment,
+        one floor segment after another
+        (:func:`~thermal_piml_ros.physics.floor_segments.solve_floor_segments`: LF's
+        network with its heat balance corrected, plus the fine part), as long as the next
+        start is outside the training data and its loads are not refined. A floor segment
+        that follows one continues from its coarse state and fine part (run or not); the
+        first one after a segment of the network or a refined one starts from the dense
+        state (:meth:`floor_start`). A refined floor segment is solved on its own (padded
+        layout) in LF's output form, its start's fine structure relaxing over it towards
+        the one its loads sustain (:mod:`~thermal_piml_ros.physics.fine_structure`).
 
         Returns (dense states (M, N) at bounds[1:], the nodalization of every segment).
         """
@@ -352,62 +358,47 @@ class PimlModel(ThermalModel):
         """
         Solve a run of floor segments from segment ``s`` (its start scored ``score``).
 
-        ``refined``: (segments,) bool, the segments whose loads the floor refines (they
-        end the run), or None. ``carry``: (coarse state, fine part, up-sampled coarse field)
-        at the end of the floor stretch the run continues (the previous run's end), or None
-        to start one from ``T``: down-sampled, its fine part relaxing from there. Segment by
-        segment the fine part relaxes towards the one the segment's loads sustain
-        (:func:`~thermal_piml_ros.physics.fine_structure.continued`).
+        One :func:`~thermal_piml_ros.physics.floor_segments.solve_floor_segments` call per
+        segment; the run goes on while the next segment's start is outside the training
+        data and its loads are not refined (``refined``: (segments,) bool, or None).
+        ``carry``: (coarse state, fine part, up-sampled coarse field) at the end of the
+        floor stretch the run continues (the previous run's end), or None to start one from
+        ``T`` (:meth:`floor_start`).
 
         Fills ``out`` and ``nods`` for the segments kept; returns (next segment, its dense
         start, the carry of the stretch).
         """
         physics, nod = self.physics, self.floor_nodalization
-        run = np.arange(s, min(len(first) - 1, s + SEGMENT_RUN))
         net = physics.network(nod, 'fixed')
-        physics.check_stable(net, T)
-        piece_end = np.cumsum(steps)
-        if carry is None:
-            x0, F = None, fine_part(self.sc, nod, T)
-            Uc = T - F
-        else:
-            x0, F, Uc = carry
-        dense, coarse = solve_fixed_segments(net, self.sc, T, Q_seg[run],
-                                             [steps[first[j]:first[j + 1]] for j in run],
-                                             self.increment(True), x0=x0)
-        dense, dt, carried = list(dense), self.sc.solver.dt, []
-        starts = np.stack([Uc] + [d[-1] for d in dense[:-1]])    # every segment's U c
-        G = quasi_steady(physics, nod, starts, Q_seg[run])
-        for i, j in enumerate(run):       # the fine part, segment by segment
-            fine = continued(physics, nod, F, starts[i], Q_seg[j], G[i])
-            Uc = dense[i][-1]
-            if fine is not None:
-                t = (piece_end[first[j]:first[j + 1]] - piece_end[first[j]] +
-                     steps[first[j]]) * dt
-                F = fine.at(t[-1])
-                dense[i] = fine.add_to(dense[i], t)
-            else:
-                F = np.zeros_like(F)
-            carried.append((F, Uc))
-        ends = np.stack([d[-1] for d in dense])
-        keep, scores = 1, [score]
-        if len(run) > 1:                    # the starts of the run's later segments
-            later = self.novelty.floor(ends[:-1], Q_seg[run[1:]])
-            stay = later.outside.copy()
-            if refined is not None:             # a refined segment leaves the run
-                stay &= ~refined[run[1:]]
-            inside = np.flatnonzero(~stay)
-            keep = 1 + (int(inside[0]) if inside.size else len(run) - 1)
-            scores += [float(x) for x in later.score[:keep - 1]]
-        for i in range(keep):
-            j = run[i]
-            if i:
-                physics.check_stable(net, ends[i - 1])
-            out[first[j]:first[j + 1]] = dense[i]
+        state = self.floor_start(net, T) if carry is None else carry
+        n_seg = len(first) - 1
+        while True:         # one segment per call: the next start decides whether to go on
+            physics.check_stable(net, T)
+            dense, *state = (r[0] for r in solve_floor_segments(
+                physics, net, *state, Q_seg[s][None], [steps[first[s]:first[s + 1]]]))
+            out[first[s]:first[s + 1]] = dense
             nods.append(list(nod))
             if floor_log is not None:
-                floor_log.append((int(j), scores[i]))
-        return int(run[keep - 1]) + 1, ends[keep - 1], (coarse[keep - 1],) + carried[keep - 1]
+                floor_log.append((int(s), score))
+            T, s = dense[-1], s + 1
+            if s == n_seg or (refined is not None and refined[s]):
+                break               # the end, or a refined segment: it leaves the run
+            later = self.novelty.floor(T[None], Q_seg[s][None])
+            if not later.outside[0]:
+                break               # back inside the training data
+            score = float(later.score[0])
+        return s, T, tuple(state)
+
+    def floor_start(self, net, T) -> tuple:
+        """
+        Return the floor's (coarse state, fine part, up-sampled coarse field) of dense ``T``.
+
+        The coarse state ``(L U)^-1 L T`` in ``net``'s internal order, ``F = (I - P) T``
+        and ``U x = T - F`` (:mod:`~thermal_piml_ros.physics.coarse_correction`).
+        """
+        F = fine_part(self.sc, self.floor_nodalization, T)
+        x = net.to_internal(coarse_state(self.sc, self.floor_nodalization, T), 1.0)
+        return x, F, np.asarray(T, float) - F
 
     def increment(self, floored: bool) -> bool:
         """Return the solver output form: the network's, or the floor's (FLOOR_INCREMENT)."""
@@ -434,8 +425,8 @@ class PimlModel(ThermalModel):
         T0 = np.full(self.sc.n_dense, DEFAULT_TEMPERATURE_K)
         net = self.physics.network(self.floor_nodalization, 'fixed')
         for k in pieces:
-            solve_fixed_segments(net, self.sc, T0, np.zeros((1, self.sc.n_dense)), [[1] * k],
-                                 self.increment(True))
+            solve_floor_segments(self.physics, net, *self.floor_start(net, T0),
+                                 np.zeros((1, self.sc.n_dense)), [[1] * k])
         self.warm_up_segments(self._refined_by_bucket(), pieces, self.increment(True))
 
     def _refined_by_bucket(self) -> list:
@@ -465,8 +456,10 @@ class PimlModel(ThermalModel):
         for nod in self.nodalizations[:WARM_NODALIZATIONS]:
             self.physics.padded_network(nod)
         if self.novelty is not None:   # the floor's solve (LF's), refined ones, fine structure
-            self.physics.solve(np.full(N, DEFAULT_TEMPERATURE_K), np.zeros(N),
-                               self.floor_nodalization, None, layout='fixed')
+            T0 = np.full(N, DEFAULT_TEMPERATURE_K)
+            net = self.physics.network(self.floor_nodalization, 'fixed')
+            solve_floor_segments(self.physics, net, *self.floor_start(net, T0),
+                                 np.zeros((1, N)), [[1]])
             self.physics.warm_up(padded=self._refined_by_bucket())
             dense_decay_operator(self.physics)
             warm = [self.floor_nodalization] + ([] if self.refinement is None else
@@ -476,8 +469,8 @@ class PimlModel(ThermalModel):
                 coarse_weights(self.sc, tuple(nod))
                 for s, n in enumerate(nod):
                     surface_response(self.physics, s, int(n))
-            dense_decay_operator(self.physics).power(np.full(N, DEFAULT_TEMPERATURE_K),
-                                                     np.zeros(N))
+            dense_decay_operator(self.physics).power(T0, np.zeros(N))
+            floor_constants(self.physics, self.floor_nodalization)
 
 
 def round_nodes(nodes, n_min: int, n_max: int) -> np.ndarray:

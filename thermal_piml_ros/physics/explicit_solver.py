@@ -111,6 +111,7 @@ def rollout_chains(op, T0, Q_seq, n_steps):
 # compiled function serves every horizon.
 rollout_jit = jax.jit(rollout)
 rollout_sequence_jit = jax.jit(rollout_sequence)
+power_jit = jax.jit(power)
 
 
 @functools.partial(jax.jit, static_argnames=('n_steps',))

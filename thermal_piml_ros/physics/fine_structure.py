@@ -44,8 +44,10 @@ cells warm or cool as a whole):
 whose solution is linear in ``p``: ``G = R_s(T) p``. ``R_s`` is built once per surface and
 node count at temperature levels ``LEVEL_RATIO`` apart (the radiative term at the level;
 between two levels ``R_s p`` is interpolated in ``T^3`` at the surface's mean
-temperature), so a request only multiplies with numpy. At a steady state of the dense
-model ``G`` is its fine part, to the linearization (``test/unit/test_fine_structure.py``).
+temperature), so a request only multiplies with numpy. :data:`QS_ITERATIONS` chord steps
+``G += R_s p(U c + G)`` from ``G = 0`` take each node's own emission and the exchange into
+account; their fixed point is exact: at a steady state of the dense model ``G`` is its
+fine part (``test/unit/test_fine_structure.py``, ``test/unit/test_floor_segments.py``).
 
 **The relaxation**: each surface s at the Rayleigh quotient of ``D = F0 - G`` under the
 dense operator linearized at the state,
@@ -71,7 +73,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 import functools
 
-import jax
 import numpy as np
 from scipy import sparse
 from thermal_piml_ros.physics import explicit_solver
@@ -83,7 +84,7 @@ from thermal_piml_ros.radiation.view_factors import node_surface
 FINE_TOLERANCE_K = 1e-6
 LEVEL_RATIO = 1.1           # the temperature levels of the quasi-steady response
 LEVEL_MIN_K = 10.0          # the lowest level (below it the radiative term is negligible)
-_power = jax.jit(explicit_solver.power)
+QS_ITERATIONS = 3           # chord steps of the quasi-steady fine part
 
 
 @dataclass(frozen=True)
@@ -101,8 +102,8 @@ class DenseDecayOperator:
     def power(self, T, Q) -> np.ndarray:
         """Return the dense model's net heat flow into every node at ``T`` (N,) K, (N,) W."""
         net = self.network
-        return net.to_external(np.asarray(_power(net.op, net.to_internal(T, 1.0),
-                                                 net.to_internal(Q))))
+        return net.to_external(np.asarray(explicit_solver.power_jit(
+            net.op, net.to_internal(T, 1.0), net.to_internal(Q))))
 
 
 @functools.lru_cache(maxsize=8)
@@ -207,54 +208,46 @@ def surface_response(physics, surface: int, count: int) -> np.ndarray | None:
     return out
 
 
-def quasi_steady(physics, nodalization: tuple, Uc, Q) -> np.ndarray:
+def quasi_steady(physics, nodalization: tuple, Uc, Q,
+                 iterations: int = QS_ITERATIONS) -> np.ndarray:
     """
-    Return the quasi-steady fine part ``G`` K of coarse fields ``Uc`` under loads ``Q``.
+    Return the quasi-steady fine part ``G`` (N,) K of the coarse field ``Uc`` under loads Q.
 
-    ``Uc`` (N,) or (B, N) K: up-sampled coarse fields (no fine part); ``Q`` the same shape,
-    W: the dense loads. ``G`` has their shape. See the module docstring.
+    ``Uc`` (N,) K: an up-sampled coarse field (no fine part); ``Q`` (N,) W: the dense
+    loads. ``iterations`` chord steps ``G += R p(Uc + G)`` from ``G = 0`` (module
+    docstring): the first is the linear response, each later one takes the emission at
+    every node's own temperature and the exchange into account.
     """
     sc = physics.sc
     op = dense_decay_operator(physics)
-    single = np.ndim(Uc) == 1
-    Uc = np.atleast_2d(np.asarray(Uc, float))
-    Q = np.broadcast_to(np.asarray(Q, float), Uc.shape)
-    # row by row: a stacked call rounds the float32 radiation term differently
-    p = np.stack([op.power(u, q) for u, q in zip(Uc, Q)])
+    Uc, Q = np.asarray(Uc, float), np.asarray(Q, float)
     off = sc.dense_offsets
     cubes = op.levels ** 3
-    x = (np.add.reduceat(Uc, off[:-1], axis=1) / np.diff(off)) ** 3    # (B, S) mean T^3
+    x = (np.add.reduceat(Uc, off[:-1]) / np.diff(off)) ** 3     # (S,) mean T^3
     k = np.clip(np.searchsorted(cubes, x) - 1, 0, len(cubes) - 2)
-    w = np.clip((x - cubes[k]) / (cubes[k + 1] - cubes[k]), 0.0, 1.0)[..., None]
+    w = np.clip((x - cubes[k]) / (cubes[k + 1] - cubes[k]), 0.0, 1.0)
+    blocks = [(slice(off[s], off[s + 1]), R[k[s]], R[k[s] + 1], w[s])
+              for s, n in enumerate(nodalization)
+              if (R := surface_response(physics, s, int(n))) is not None]
     G = np.zeros_like(Uc)
-    for s, n in enumerate(nodalization):
-        R = surface_response(physics, s, int(n))
-        if R is None:
-            continue
-        cols = slice(off[s], off[s + 1])
-        if len(G) == 1:
-            ps, ws, level = p[0, cols], w[0, s, 0], k[0, s]
-            G[0, cols] = (1.0 - ws) * (R[level] @ ps) + ws * (R[level + 1] @ ps)
-            continue
-        for level in np.unique(k[:, s]):          # few levels: the rows of one level at once
-            rows = np.flatnonzero(k[:, s] == level)
-            ps, ws = p[rows, cols], w[rows, s]
-            G[rows, cols] = (1.0 - ws) * (ps @ R[level].T) + ws * (ps @ R[level + 1].T)
-    return G[0] if single else G
+    for _ in range(iterations):
+        p = op.power(Uc + G, Q)
+        for cols, Ra, Rb, ws in blocks:
+            G[cols] += (1.0 - ws) * (Ra @ p[cols]) + ws * (Rb @ p[cols])
+    return G
 
 
-def continued(physics, nodalization: tuple, F0, Uc, Q, G=None) -> FineStructure | None:
+def continued(physics, nodalization: tuple, F0, Uc, Q) -> FineStructure | None:
     """
     Return the :class:`FineStructure` of a segment that starts at ``Uc + F0`` with loads Q.
 
     ``F0`` (N,) K: the fine part the segment starts with (``L F0 = 0``), e.g. the end of
     the segment before (:meth:`FineStructure.at`); ``Uc`` (N,) K: the up-sampled coarse
-    field; ``G``: its :func:`quasi_steady` if computed already. None when no surface's
-    ``F0`` or ``G`` reaches :data:`FINE_TOLERANCE_K`.
+    field. None when no surface's ``F0`` or ``G`` reaches :data:`FINE_TOLERANCE_K`.
     """
     op = dense_decay_operator(physics)
     F0 = np.asarray(F0, float)
-    G = quasi_steady(physics, nodalization, Uc, Q) if G is None else np.asarray(G, float)
+    G = quasi_steady(physics, nodalization, Uc, Q)
     big = np.zeros(op.n_surfaces, bool)
     np.logical_or.at(big, op.owner, np.maximum(np.abs(F0), np.abs(G)) > FINE_TOLERANCE_K)
     if not big.any():
