@@ -197,13 +197,14 @@ def floor_segment_reference(physics, net, x, F, Uc, Q, pieces):
     """
     from thermal_piml_ros.physics import explicit_solver as solver
     from thermal_piml_ros.physics.coarse_correction import heat_balance_correction
-    from thermal_piml_ros.physics.fine_structure import continued
+    from thermal_piml_ros.physics.fine_structure import continued, dense_decay_operator
     from thermal_piml_ros.physics.resampling import load_downsampler, upsampler
     sc, nod = physics.sc, tuple(net.nodalization)
     t = np.cumsum(pieces) * sc.solver.dt
     fine = continued(physics, nod, F, Uc, Q)
     F_end = np.zeros(sc.n_dense) if fine is None else fine.at(t[-1])
-    tau = heat_balance_correction(physics, net, x, Uc + F_end, Q)
+    op = dense_decay_operator(physics)
+    tau = heat_balance_correction(physics, net, x, op.power_near(op.power(Uc, Q), Uc, F_end), Q)
     q = net.to_internal(load_downsampler(sc, nod) @ Q) + tau
     U = upsampler(sc, nod)
     xs = []

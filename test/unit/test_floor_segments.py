@@ -21,7 +21,8 @@ from thermal_piml_ros.physics import explicit_solver as solver
 from thermal_piml_ros.physics.coarse_correction import (coarse_state, dense_cell_rates,
                                                         heat_balance_correction)
 from thermal_piml_ros.physics.embedded_model import PhysicsSolver
-from thermal_piml_ros.physics.fine_structure import fine_part, quasi_steady
+from thermal_piml_ros.physics.fine_structure import (dense_decay_operator, fine_part,
+                                                     quasi_steady)
 from thermal_piml_ros.physics.floor_segments import solve_floor_segments
 from thermal_piml_ros.physics.resampling import load_downsampler, upsampler
 
@@ -57,10 +58,11 @@ def test_the_corrected_coarse_network_starts_at_the_dense_models_cell_rates(plat
     T = 280.0 + 20.0 * np.random.default_rng(0).random(sc.n_dense)
     Q = uneven_load(sc)
     net, x, F, Uc = start(plate, T)
-    tau = heat_balance_correction(plate, net, x, T, Q)
+    p = dense_decay_operator(plate).power(T, Q)
+    tau = heat_balance_correction(plate, net, x, p, Q)
     q = net.to_internal(load_downsampler(sc, COARSE) @ Q) + tau
     x1 = np.asarray(solver.rollout_jit(net.op, x, q, 1))
-    want = sc.solver.dt * net.to_internal(dense_cell_rates(plate, COARSE, T, Q))
+    want = sc.solver.dt * net.to_internal(dense_cell_rates(plate, COARSE, p))
     np.testing.assert_allclose(x1 - x, want, rtol=1e-9, atol=1e-12)
     # and without it LF's own rates differ: the correction does something
     x_lf = np.asarray(solver.rollout_jit(net.op, x, q - tau, 1))

@@ -359,8 +359,9 @@ class PimlModel(ThermalModel):
         Solve a run of floor segments from segment ``s`` (its start scored ``score``).
 
         One :func:`~thermal_piml_ros.physics.floor_segments.solve_floor_segments` call per
-        segment; the run goes on while the next segment's start is outside the training
-        data and its loads are not refined (``refined``: (segments,) bool, or None).
+        segment (batching them measured slower: forecasts go in and out of the floor); the
+        run goes on while the next start is outside the training data and its loads are
+        not refined (``refined``: (segments,) bool, or None).
         ``carry``: (coarse state, fine part, up-sampled coarse field) at the end of the
         floor stretch the run continues (the previous run's end), or None to start one from
         ``T`` (:meth:`floor_start`).

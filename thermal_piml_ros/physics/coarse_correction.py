@@ -35,9 +35,10 @@ projector of :mod:`.fine_structure` (``U x = P T``), so ``U x + F`` is the dense
 with no jump at a segment start.
 
 ``T_ref`` is the segment's up-sampled coarse start with the fine part it reaches at the
-segment's end (``U x + F(t_end)``): the fine part relaxes within minutes, and its
-relaxed value stands for it over the segment better than its start (measured on the
-out-of-distribution suite of ``thermal-piml evaluate``: ``docs/learning.md``). At a
+segment's end (``U x + F(t_end)``; the exchange between nodes held at ``U x``'s:
+:meth:`~.fine_structure.DenseDecayOperator.power_near`): the fine part relaxes within
+minutes, and its relaxed value stands for it over the segment better than its start
+(``docs/learning.md``). At a
 steady state of the dense model (``p = 0``) the corrected coarse network does not move
 (``test/unit/test_coarse_correction.py``).
 """
@@ -55,22 +56,22 @@ def coarse_state(sc, nodalization: tuple, T) -> np.ndarray:
     return coarse_weights(sc, nod) @ (temperature_downsampler(sc, nod) @ np.asarray(T, float))
 
 
-def dense_cell_rates(physics, nodalization: tuple, T_ref, Q) -> np.ndarray:
-    """Return ``(L U)^-1 L C^-1 p(T_ref)`` (external coarse order), K/s: the dense cell rates."""
+def dense_cell_rates(physics, nodalization: tuple, p) -> np.ndarray:
+    """Return ``(L U)^-1 L C^-1 p`` (external coarse order), K/s, of a dense heat flow ``p``."""
     op = dense_decay_operator(physics)
-    return coarse_state(physics.sc, nodalization, op.power(T_ref, Q) / op.capacity)
+    return coarse_state(physics.sc, nodalization, np.asarray(p, float) / op.capacity)
 
 
-def heat_balance_correction(physics, net, x, T_ref, Q) -> np.ndarray:
+def heat_balance_correction(physics, net, x, p_ref, Q) -> np.ndarray:
     """
     Return the correction ``tau`` (P,) W (``net``'s internal order) of the module docstring.
 
     ``net``: a fixed-layout coarse network; ``x`` (P,) its coarse state (internal order);
-    ``T_ref`` (N,) K the dense field the dense rates are taken at; ``Q`` (N,) W the dense
-    loads of the segment.
+    ``p_ref`` (N,) W the dense model's net heat flow at the reference field; ``Q`` (N,) W
+    the dense loads of the segment.
     """
     sc, nod = physics.sc, tuple(net.nodalization)
-    rates = net.to_internal(dense_cell_rates(physics, nod, T_ref, Q))
+    rates = net.to_internal(dense_cell_rates(physics, nod, p_ref))
     q_c = net.to_internal(load_downsampler(sc, nod) @ np.asarray(Q, float))
     own = np.asarray(power_jit(net.op, np.asarray(x, float), q_c))
     inv_c = np.asarray(net.op.inv_c, float)

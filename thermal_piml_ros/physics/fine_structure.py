@@ -43,11 +43,13 @@ cells warm or cool as a whole):
 
 whose solution is linear in ``p``: ``G = R_s(T) p``. ``R_s`` is built once per surface and
 node count at temperature levels ``LEVEL_RATIO`` apart (the radiative term at the level;
-between two levels ``R_s p`` is interpolated in ``T^3`` at the surface's mean
-temperature), so a request only multiplies with numpy. :data:`QS_ITERATIONS` chord steps
-``G += R_s p(U c + G)`` from ``G = 0`` take each node's own emission and the exchange into
-account; their fixed point is exact: at a steady state of the dense model ``G`` is its
-fine part (``test/unit/test_fine_structure.py``, ``test/unit/test_floor_segments.py``).
+a surface takes the level nearest its mean ``T^3``), so a request only multiplies with
+numpy. :data:`QS_ITERATIONS` chord steps ``G += R_s p(U c + G)`` from ``G = 0`` correct
+the level's radiative term to each node's own emission (the
+exchange between nodes held at ``U c``'s: :meth:`DenseDecayOperator.power_near`); for a
+surface that exchanges with nothing their fixed point is exact: at a steady state of the
+dense model ``G`` is its fine part (``test/unit/test_fine_structure.py``,
+``test/unit/test_floor_segments.py``).
 
 **The relaxation**: each surface s at the Rayleigh quotient of ``D = F0 - G`` under the
 dense operator linearized at the state,
@@ -98,6 +100,15 @@ class DenseDecayOperator:
     n_surfaces: int
     network: Network            # the dense fixed network (the net power of the forcing)
     levels: np.ndarray          # (J,) K, the temperature levels of the quasi-steady response
+
+    def power_near(self, p0, T, X) -> np.ndarray:
+        """
+        Return the net heat flow at ``T + X`` from ``p0``, the one at ``T`` (all (N,)).
+
+        Conduction and each node's emission at ``T + X``; the exchange between nodes held
+        at ``T``'s (a fine part ``X`` changes it little: the view factors are smooth).
+        """
+        return p0 - self.K @ X - self.rad_loss * ((T + X) ** 4 - T ** 4)
 
     def power(self, T, Q) -> np.ndarray:
         """Return the dense model's net heat flow into every node at ``T`` (N,) K, (N,) W."""
@@ -223,18 +234,22 @@ def quasi_steady(physics, nodalization: tuple, Uc, Q,
     Uc, Q = np.asarray(Uc, float), np.asarray(Q, float)
     off = sc.dense_offsets
     cubes = op.levels ** 3
-    x = (np.add.reduceat(Uc, off[:-1]) / np.diff(off)) ** 3     # (S,) mean T^3
-    k = np.clip(np.searchsorted(cubes, x) - 1, 0, len(cubes) - 2)
-    w = np.clip((x - cubes[k]) / (cubes[k + 1] - cubes[k]), 0.0, 1.0)
-    blocks = [(slice(off[s], off[s + 1]), R[k[s]], R[k[s] + 1], w[s])
-              for s, n in enumerate(nodalization)
+    k = nearest_level(cubes, (np.add.reduceat(Uc, off[:-1]) / np.diff(off)) ** 3)
+    blocks = [(slice(off[s], off[s + 1]), R[k[s]]) for s, n in enumerate(nodalization)
               if (R := surface_response(physics, s, int(n))) is not None]
     G = np.zeros_like(Uc)
+    p0 = op.power(Uc, Q)
     for _ in range(iterations):
-        p = op.power(Uc + G, Q)
-        for cols, Ra, Rb, ws in blocks:
-            G[cols] += (1.0 - ws) * (Ra @ p[cols]) + ws * (Rb @ p[cols])
+        p = op.power_near(p0, Uc, G)
+        for cols, R in blocks:
+            G[cols] += R @ p[cols]
     return G
+
+
+def nearest_level(cubes, x, xp=np):
+    """Return the index of the level whose ``T^3`` (``cubes``) is nearest ``x`` (per entry)."""
+    k = xp.clip(xp.searchsorted(cubes, x) - 1, 0, len(cubes) - 2)
+    return k + (x - cubes[k] > cubes[k + 1] - x)
 
 
 def continued(physics, nodalization: tuple, F0, Uc, Q) -> FineStructure | None:

@@ -40,8 +40,8 @@ import jax.numpy as jnp
 import numpy as np
 from thermal_piml_ros.physics import explicit_solver as solver
 from thermal_piml_ros.physics.fine_structure import (coarse_weights, dense_decay_operator,
-                                                     FINE_TOLERANCE_K, QS_ITERATIONS,
-                                                     surface_response)
+                                                     FINE_TOLERANCE_K, nearest_level,
+                                                     QS_ITERATIONS, surface_response)
 from thermal_piml_ros.physics.resampling import (load_downsampler, temperature_downsampler,
                                                  upsampler)
 from thermal_piml_ros.physics.segment_solver import piece_count
@@ -115,29 +115,27 @@ def _per_surface(c: FloorConstants, v):
 
 def _quasi_steady(c: FloorConstants, Uc, Q):
     """:func:`~.fine_structure.quasi_steady` (N,) of one field (its chord steps)."""
-    x = (_per_surface(c, Uc) / c.counts) ** 3
-    J = c.cubes.shape[0]
-    k = jnp.clip(jnp.searchsorted(c.cubes, x) - 1, 0, J - 2)
-    w = jnp.clip((x - c.cubes[k]) / (c.cubes[k + 1] - c.cubes[k]), 0.0, 1.0)
-    blocks = []
-    for surfaces, nodes, R in c.groups:
-        rows = jnp.arange(surfaces.shape[0])
-        ks = k[surfaces]
-        blocks.append((nodes, R[rows, ks], R[rows, ks + 1], w[surfaces][:, None]))
+    k = nearest_level(c.cubes, (_per_surface(c, Uc) / c.counts) ** 3, jnp)
+    blocks = [(nodes, R[jnp.arange(surfaces.shape[0]), k[surfaces]])
+              for surfaces, nodes, R in c.groups]
     G = jnp.zeros_like(Uc)
+    p0 = _dense_power(c, Uc, Q)
     for _ in range(QS_ITERATIONS):
-        p = _dense_power(c, Uc + G, Q)
-        for nodes, Ra, Rb, ws in blocks:
-            ps = p[nodes]                                               # (S_g, n)
-            G = G.at[nodes].add((1.0 - ws) * jnp.einsum('sij,sj->si', Ra, ps) +
-                                ws * jnp.einsum('sij,sj->si', Rb, ps))
-    return G
+        p = _power_near(c, p0, Uc, G)
+        for nodes, R in blocks:
+            G = G.at[nodes].add(jnp.einsum('sij,sj->si', R, p[nodes]))
+    return G, p0
+
+
+def _power_near(c: FloorConstants, p0, T, X):
+    """:meth:`~.fine_structure.DenseDecayOperator.power_near`."""
+    return p0 - _conduction(c, X) - c.rad_loss * ((T + X) ** 4 - T ** 4)
 
 
 def _segment(c: FloorConstants, carry, inputs):
     x, F, Uc = carry
     Q, steps = inputs
-    G = _quasi_steady(c, Uc, Q)
+    G, p0 = _quasi_steady(c, Uc, Q)
     big = _per_surface(c, (jnp.maximum(jnp.abs(F), jnp.abs(G)) > FINE_TOLERANCE_K)
                        .astype(Uc.dtype)) > 0
     keep = big[c.owner]
@@ -152,7 +150,7 @@ def _segment(c: FloorConstants, carry, inputs):
     fine = G + D * jnp.exp(-t[:, None] * rate)                          # (K, N)
     F_end = fine[-1]
     # the heat-balance correction at Uc + F(t_end)
-    rates = c.to_coarse @ (_dense_power(c, Uc + F_end, Q) / c.capacity)
+    rates = c.to_coarse @ (_power_near(c, p0, Uc, F_end) / c.capacity)
     q = c.down_q @ Q
     own = solver.power(c.coarse_op, x, q)
     inv_c = c.coarse_op.inv_c
