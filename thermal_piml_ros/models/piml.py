@@ -78,6 +78,8 @@ DEFAULT_FLOOR = 'lf'
 # structure unchanged), and adds the relaxing fine part (physics/fine_structure.py); at the
 # floor nodalization itself the floor segments (physics/floor_segments.py) do both.
 FLOOR_INCREMENT = False
+# The most floor segments solved in one call (chain_segments' runs: 1, 2, 4, ... of them)
+FLOOR_BATCH = 16
 
 
 @dataclass
@@ -358,10 +360,12 @@ class PimlModel(ThermalModel):
         """
         Solve a run of floor segments from segment ``s`` (its start scored ``score``).
 
-        One :func:`~thermal_piml_ros.physics.floor_segments.solve_floor_segments` call per
-        segment (batching them measured slower: forecasts go in and out of the floor); the
-        run goes on while the next start is outside the training data and its loads are
-        not refined (``refined``: (segments,) bool, or None).
+        :func:`~thermal_piml_ros.physics.floor_segments.solve_floor_segments` solves 1, 2,
+        4, ... up to :data:`FLOOR_BATCH` segments per call (a forecast that goes in and
+        out of the floor wastes little, one on the floor throughout calls a few times); the
+        run is kept up to the first segment whose start is inside the training data or
+        whose loads are refined (``refined``: (segments,) bool, or None), so the decisions
+        are those of one segment at a time.
         ``carry``: (coarse state, fine part, up-sampled coarse field) at the end of the
         floor stretch the run continues (the previous run's end), or None to start one from
         ``T`` (:meth:`floor_start`).
@@ -372,22 +376,39 @@ class PimlModel(ThermalModel):
         physics, nod = self.physics, self.floor_nodalization
         net = physics.network(nod, 'fixed')
         state = self.floor_start(net, T) if carry is None else carry
-        n_seg = len(first) - 1
-        while True:         # one segment per call: the next start decides whether to go on
-            physics.check_stable(net, T)
-            dense, *state = (r[0] for r in solve_floor_segments(
-                physics, net, *state, Q_seg[s][None], [steps[first[s]:first[s + 1]]]))
-            out[first[s]:first[s + 1]] = dense
-            nods.append(list(nod))
-            if floor_log is not None:
-                floor_log.append((int(s), score))
-            T, s = dense[-1], s + 1
-            if s == n_seg or (refined is not None and refined[s]):
-                break               # the end, or a refined segment: it leaves the run
-            later = self.novelty.floor(T[None], Q_seg[s][None])
-            if not later.outside[0]:
+        n_seg, run = len(first) - 1, 1
+        physics.check_stable(net, T)
+        while True:         # batches of 1, 2, 4, ... FLOOR_BATCH segments while they stay out
+            seg = np.arange(s, min(n_seg, s + run))
+            if refined is not None and refined[seg[1:]].any():   # a refined one ends it
+                seg = seg[:1 + int(np.flatnonzero(refined[seg[1:]])[0])]
+            dense, xs, Fs, Ucs = solve_floor_segments(
+                physics, net, *state, Q_seg[seg], [steps[first[j]:first[j + 1]] for j in seg],
+                pad_to=run)
+            keep, scores = len(seg), [score]
+            if keep > 1:                # the starts of the batch's later segments
+                later = self.novelty.floor(np.stack([d[-1] for d in dense[:-1]]),
+                                           Q_seg[seg[1:]])
+                inside = np.flatnonzero(~later.outside)
+                keep = 1 + (int(inside[0]) if inside.size else keep - 1)
+                scores += [float(x) for x in later.score[:keep - 1]]
+            for i in range(keep):
+                j = seg[i]
+                if i:
+                    physics.check_stable(net, dense[i - 1][-1])
+                out[first[j]:first[j + 1]] = dense[i]
+                nods.append(list(nod))
+                if floor_log is not None:
+                    floor_log.append((int(j), scores[i]))
+            i = keep - 1
+            s, T, state = int(seg[i]) + 1, dense[i][-1], (xs[i], Fs[i], Ucs[i])
+            if keep < len(seg) or s == n_seg or (refined is not None and refined[s]):
+                break
+            nxt = self.novelty.floor(T[None], Q_seg[s][None])
+            if not nxt.outside[0]:
                 break               # back inside the training data
-            score = float(later.score[0])
+            physics.check_stable(net, T)
+            score, run = float(nxt.score[0]), min(2 * run, FLOOR_BATCH)
         return s, T, tuple(state)
 
     def floor_start(self, net, T) -> tuple:
@@ -425,9 +446,12 @@ class PimlModel(ThermalModel):
         """Compile the solve of :meth:`chain_segments`' floor segments (runs and refined)."""
         T0 = np.full(self.sc.n_dense, DEFAULT_TEMPERATURE_K)
         net = self.physics.network(self.floor_nodalization, 'fixed')
-        for k in pieces:
-            solve_floor_segments(self.physics, net, *self.floor_start(net, T0),
-                                 np.zeros((1, self.sc.n_dense)), [[1] * k])
+        run = 1
+        while run <= FLOOR_BATCH:       # every batch size of _floor_run
+            for k in pieces:
+                solve_floor_segments(self.physics, net, *self.floor_start(net, T0),
+                                     np.zeros((run, self.sc.n_dense)), [[1] * k] * run)
+            run *= 2
         self.warm_up_segments(self._refined_by_bucket(), pieces, self.increment(True))
 
     def _refined_by_bucket(self) -> list:

@@ -170,21 +170,21 @@ def _floor_segments(c: FloorConstants, x, F, Uc, Q_seg, steps):
     return jax.lax.scan(functools.partial(_segment, c), (x, F, Uc), (Q_seg, steps))[1]
 
 
-def solve_floor_segments(physics, net, x, F, Uc, Q_seg, piece_steps) -> tuple:
+def solve_floor_segments(physics, net, x, F, Uc, Q_seg, piece_steps, pad_to: int = 1) -> tuple:
     """
     Solve R floor segments one after another; return per segment (dense, x, F, Uc) at its end.
 
     ``net``: the fixed coarse network (LF's nodalization); ``x`` (P,) its internal
     coarse state, ``F`` and ``Uc`` (N,) K the fine part and ``U x`` at the first
     segment's start; ``Q_seg`` (R, N) W the loads of every segment; ``piece_steps``: per
-    segment the solver steps of its pieces (padded to one :func:`piece_count`, so few
-    shapes compile; the physics floor solves one segment per call). Returns (list of
+    segment the solver steps of its pieces (padded to one :func:`piece_count`, and R to
+    ``pad_to`` with segments of no steps, so few shapes compile). Returns (list of
     (K_r, N) dense states at every piece end, (R, P) coarse ends, (R, N) fine parts at the
     ends, (R, N) ``U x`` at the ends). The caller checks stability.
     """
     R = len(piece_steps)
     K = piece_count(max(len(p) for p in piece_steps))
-    R_pad = R
+    R_pad = max(R, int(pad_to))
     steps = np.zeros((R_pad, K), np.int64)
     for r, p in enumerate(piece_steps):
         steps[r, :len(p)] = p
