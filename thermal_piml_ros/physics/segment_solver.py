@@ -31,12 +31,7 @@ matrix per map). The explicit steps are those of :func:`.explicit_solver.rollout
 resampled vectors equal the matrix products up to float reassociation (1e-9 K checked
 against the piece-by-piece path in ``test/unit/test_fast_paths.py``). At the dense
 nodalization the maps are the identity and the result is the solver's state itself.
-
-:func:`solve_fixed_segments` solves a run of segments one after another at one fixed
-nodalization (the PIML physics floor's, LF's) in one call on LF's fixed-layout network:
-the coarse state carries over from segment to segment (down-sampled once, at the run's
-start, or handed in from the run before) and is up-sampled at every piece end in LF's
-output form, as LF's forecast does.
+The physics floor's segments have their own solver (:mod:`.floor_segments`).
 """
 from __future__ import annotations
 
@@ -49,9 +44,7 @@ import numpy as np
 
 from thermal_piml_ros.geometry.spacecraft import Spacecraft
 from thermal_piml_ros.physics import explicit_solver as solver
-from thermal_piml_ros.physics.resampling import (linear_1d, load_downsampler, overlap_1d,
-                                                 spline_1d, temperature_downsampler,
-                                                 upsampler)
+from thermal_piml_ros.physics.resampling import linear_1d, overlap_1d, spline_1d
 
 
 class SeparableMaps(NamedTuple):
@@ -192,76 +185,3 @@ def solve_segment(net, maps: SeparableMaps, T0, Q, piece_steps,
     steps[:K] = piece_steps
     return np.asarray(_segment(net.op, maps, np.asarray(T0, float), np.asarray(Q, float),
                                steps, increment))[:K]
-
-
-# ----------------------------------------------------------------------------- fixed runs
-
-SEGMENT_RUN = 16   # segments per call of :func:`solve_fixed_segments` (padded to a multiple)
-
-
-@functools.lru_cache(maxsize=64)
-def _fixed_maps(sc: Spacecraft, nodalization: tuple, perm: tuple):
-    """(temperature down, load down, up) maps in a fixed network's internal order (on device)."""
-    p = np.asarray(perm)
-    return jax.device_put((temperature_downsampler(sc, nodalization)[p],
-                           load_downsampler(sc, nodalization)[p],
-                           upsampler(sc, nodalization)[:, p]))
-
-
-@functools.partial(jax.jit, static_argnames=('increment',))
-def _fixed_segments(op, maps, T0, x_in, carried, Q_seg, steps, increment: bool):
-    """
-    R segments in a row at a fixed nodalization, the coarse state carried from one to the next.
-
-    Start: the dense T0 (N_d,) down-sampled, or the coarse x_in (P,) in the internal order where
-    ``carried``; Q_seg (R, N_d), steps (R, K) -> (dense states (R, K, N_d), coarse end of
-    every segment (R, P)).
-    """
-    down_t, down_q, up = maps
-    x0 = jnp.where(carried, x_in, down_t @ T0)
-
-    def segment(x, inputs):
-        Q, n = inputs
-        q = down_q @ Q
-
-        def piece(c, k):
-            c = solver.rollout(op, c, q, k)
-            return c, c
-        xs = jax.lax.scan(piece, x, n)[1]                               # (K, P)
-        dense = jnp.maximum(T0 + (xs - x0) @ up.T if increment else xs @ up.T, 0.0)
-        return xs[-1], (dense, xs[-1])   # padding pieces (0 steps) repeat the last state
-    return jax.lax.scan(segment, x0, (Q_seg, steps))[1]
-
-
-def solve_fixed_segments(net, sc: Spacecraft, T0, Q_seg, piece_steps,
-                         increment: bool = False, x0=None) -> tuple:
-    """
-    Return ([(K_r, N_d)] dense states after each piece of R segments in a row, coarse ends).
-
-    ``net``: the fixed-layout network of the nodalization (LF's for the floor). Segment
-    r holds the loads ``Q_seg[r]`` (R, N_d) over its pieces ``piece_steps[r]``. The run
-    starts from the dense state ``T0`` down-sampled, or from the coarse state ``x0``
-    (the network's internal order: a coarse end returned by an earlier run), and each
-    later segment from the coarse state the one before ended in, as LF's forecast steps
-    its loads. Every piece end is up-sampled in the output form ``increment`` of
-    :func:`~.embedded_model.dense_output` (default LF's, ``U T_c``; floored at 0 K;
-    the increment form adds the change since the run's start to ``T0``). The coarse ends
-    are (R, P) in the internal order. R is padded to a multiple of
-    :data:`SEGMENT_RUN`, the pieces to one :func:`piece_count`. The caller checks
-    stability.
-    """
-    R = len(piece_steps)
-    K = piece_count(max(len(p) for p in piece_steps))
-    R_pad = -(-R // SEGMENT_RUN) * SEGMENT_RUN
-    steps = np.zeros((R_pad, K), np.int64)
-    for r, p in enumerate(piece_steps):
-        steps[r, :len(p)] = p
-    Q = np.zeros((R_pad, sc.n_dense))
-    Q[:R] = Q_seg
-    maps = _fixed_maps(sc, tuple(net.nodalization), tuple(int(i) for i in net.perm))
-    T0 = np.asarray(T0, float)
-    carried = x0 is not None
-    x_in = x0 if carried else np.zeros(len(net.perm))
-    dense, ends = _fixed_segments(net.op, maps, T0, x_in, carried, Q, steps, increment)
-    dense = np.asarray(dense)
-    return [dense[r, :len(p)] for r, p in enumerate(piece_steps)], ends[:R]
