@@ -200,8 +200,8 @@ def test_bad_requests_are_refused_and_node_keeps_serving(ros):
     assert node.alive()
 
 
-def test_a_request_outside_the_training_data_takes_the_physics_floor(ros):
-    """A uniform hot start: piml-a answers as LF, says so, and /diagnostics counts it."""
+def test_a_request_outside_the_training_data_takes_the_physics_floor(ros, tmp_path, ros_env):
+    """A uniform hot start: piml-a answers with its floor (as the CLI), says so, is counted."""
     _, client = ros
     _, Q = example_case()
     res = client.call(model='piml-a', horizon_s=50.0, initial_temperatures_k=[340.0] * N_DENSE,
@@ -210,9 +210,21 @@ def test_a_request_outside_the_training_data_takes_the_physics_floor(ros):
     assert res.message.startswith('piml-a: input outside training data (novelty ')
     assert res.message.endswith('physics floor (lf nodalization, no shift)')
     assert list(res.nodalization) == [3] * len(res.nodalization)
+    case = tmp_path / 'hot.json'
+    case.write_text(json.dumps({'initial_temperatures_K': [340.0] * N_DENSE,
+                                'loads_W': Q.tolist(), 'horizon_s': 50.0}))
+    p = subprocess.run([PY, '-m', 'thermal_piml_ros.cli', 'predict', str(case), '--model',
+                        'piml-a'], cwd=REPO, env=ros_env, capture_output=True, text=True,
+                       timeout=180)
+    assert p.returncode == 0, p.stderr
+    ref = json.loads(p.stdout)
+    assert ref['physics_floor'] is True
+    diff = np.max(np.abs(np.asarray(res.temperatures_k) - np.asarray(ref['temperatures_K'])))
+    assert diff <= 1e-6, f'node and CLI differ by {diff:.3g} K'
     lf = client.call(model='lf', horizon_s=50.0, initial_temperatures_k=[340.0] * N_DENSE,
                      loads_w=Q.tolist())
-    assert list(res.temperatures_k) == list(lf.temperatures_k)    # LF's solve, bit for bit
+    # the floor is LF's network corrected, plus the fine part: not LF's answer
+    assert np.max(np.abs(np.asarray(res.temperatures_k) - np.asarray(lf.temperatures_k))) > 1e-3
     assert res.physics_floor and not lf.physics_floor
     assert len(res.surface_error_bound_k) == len(res.surface_names)
     assert list(res.surface_error_bound_k) == list(lf.surface_error_bound_k)   # lf's bounds
