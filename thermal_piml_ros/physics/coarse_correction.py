@@ -40,7 +40,7 @@ segment's end (``U x + F(t_end)``; the exchange between nodes held at ``U x``'s:
 minutes, and its relaxed value stands for it over the segment better than its start
 (``docs/learning.md``). At a
 steady state of the dense model (``p = 0``) the corrected coarse network does not move
-(``test/unit/test_coarse_correction.py``).
+(``test/unit/test_floor_segments.py``).
 """
 from __future__ import annotations
 
